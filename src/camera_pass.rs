@@ -1,0 +1,207 @@
+//! Camera paths and merging: for each pixel, NB(p) camera paths; at their first D + 1
+//! diffuse vertices they merge with every photon within r, MIS-weighted (`mis.rs`).
+//! Each merge is handed to the pixel's `PixelGather` with its light-path index, so the
+//! noise components see C_ij.
+
+use crate::light_paths::RAY_EPS_REL;
+use crate::material::{continue_probability, lambert, sample, Transport};
+use crate::mis;
+use crate::noise::{IterEstimates, PixelGather};
+use crate::photon_map::PhotonMap;
+use crate::rng::{Purpose, Rng};
+use crate::scene::{luminance, Material, Scene};
+use glam::Vec3;
+use std::f32::consts::PI;
+use std::time::Instant;
+
+/// One merge vertex of a camera path.
+#[derive(Clone, Copy)]
+pub struct CameraVertex {
+    pub pos: Vec3,
+    /// Shading normal turned towards the camera side.
+    pub n: Vec3,
+    /// Path throughput times the BRDF (albedo / pi).
+    pub tp_f: Vec3,
+    /// 1-based index among the path's diffuse vertices.
+    pub m: u32,
+    pub segments: u32,
+    /// Camera-side MIS sum of equation (4) in `mis.rs`.
+    pub cam_sum: f32,
+    pub path: u32,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PassCounters {
+    pub camera_paths: u64,
+    pub merge_queries: u64,
+    pub photons_found: u64,
+    pub camera_seconds: f64,
+    pub merge_seconds: f64,
+}
+
+impl PassCounters {
+    pub fn add(mut self, o: PassCounters) -> PassCounters {
+        self.camera_paths += o.camera_paths;
+        self.merge_queries += o.merge_queries;
+        self.photons_found += o.photons_found;
+        self.camera_seconds += o.camera_seconds;
+        self.merge_seconds += o.merge_seconds;
+        self
+    }
+}
+
+pub struct CameraSettings {
+    pub nf: u64,
+    pub diffuse_depth: u32,
+    pub max_length: u32,
+    pub seed: u64,
+    pub iteration: u64,
+    pub stats: bool,
+}
+
+/// Per-thread scratch, reused from pixel to pixel.
+#[derive(Default)]
+pub struct Scratch {
+    pub gather: PixelGather,
+    verts: Vec<CameraVertex>,
+    emission: Vec<Vec3>,
+    chain: Vec<(bool, f32)>,
+}
+
+/// The result of one pixel in one iteration.
+pub struct PixelSample {
+    pub rgb: [f64; 3],
+    pub estimates: Option<IterEstimates>,
+}
+
+/// Trace camera path j of pixel (x, y); push its merge vertices; return its emission E_j.
+#[allow(clippy::too_many_arguments)]
+fn trace_camera_path(scene: &Scene, s: &CameraSettings, x: u32, y: u32, j: u32, pixel: u64, verts: &mut Vec<CameraVertex>, chain: &mut Vec<(bool, f32)>) -> Vec3 {
+    let cam = &scene.camera;
+    let eps = RAY_EPS_REL * scene.size();
+    let mut rng = Rng::new(s.seed, s.iteration, Purpose::CameraPath, (pixel << 24) | j as u64);
+    let (u, v) = rng.uniform2();
+    let mut dir = cam.direction(x as f32 + u, y as f32 + v);
+    let mut origin = cam.eye;
+    let mut tp = Vec3::ONE;
+    let mut emission = Vec3::ZERO;
+    let mut m = 0u32;
+    let (mut prev_cos, mut prev_pdf) = (1.0f32, 1.0f32);
+    chain.clear();
+    for seg in 1..s.max_length {
+        let Some(hit) = scene.geometry.closest(origin, dir, if seg == 1 { 0.0 } else { eps }, f32::INFINITY) else {
+            break;
+        };
+        let pos = origin + dir * hit.t;
+        let ng = scene.geometric_normal(hit.prim);
+        let n = scene.shading_normal(hit.prim, hit.b1, hit.b2);
+        let wo = -dir;
+        let mat = scene.material(hit.prim);
+        let diffuse = mat.is_diffuse();
+        let kappa = mis::ratio_at_arrival(diffuse, prev_cos, prev_pdf, n.dot(wo).abs().max(1e-8));
+        chain.push((diffuse, kappa));
+        if m == 0 && ng.dot(wo) > 0.0 {
+            let le = scene.tri_emission[hit.prim as usize];
+            if le != Vec3::ZERO {
+                emission += tp * le;
+            }
+        }
+        if let Material::Diffuse { albedo } = mat {
+            m += 1;
+            // Camera-side sum: every earlier diffuse camera vertex is a valid technique.
+            let mut cum = kappa;
+            let mut cam_sum = 0.0;
+            for &(d, k) in chain.iter().rev().skip(1) {
+                if d {
+                    cam_sum += cum;
+                }
+                cum *= k;
+            }
+            verts.push(CameraVertex {
+                pos,
+                n: if n.dot(wo) >= 0.0 { n } else { -n },
+                tp_f: tp * lambert(albedo),
+                m,
+                segments: seg,
+                cam_sum,
+                path: j,
+            });
+            if m > s.diffuse_depth {
+                break;
+            }
+        }
+        let Some(sc) = sample(&mat, n, ng, wo, &mut rng, Transport::Radiance) else {
+            break;
+        };
+        if diffuse && m >= 2 {
+            let q = continue_probability(sc.weight);
+            if rng.uniform() >= q {
+                break;
+            }
+            tp *= sc.weight / q;
+        } else {
+            tp *= sc.weight;
+        }
+        prev_cos = if sc.specular { sc.dir.dot(n).abs().max(1e-8) } else { sc.pdf * PI };
+        prev_pdf = sc.pdf;
+        let off = if sc.dir.dot(ng) > 0.0 { ng } else { -ng };
+        origin = pos + off * eps;
+        dir = sc.dir;
+    }
+    emission
+}
+
+/// Render one pixel of one iteration with `n` camera paths.
+pub fn render_pixel(scene: &Scene, map: &PhotonMap, s: &CameraSettings, x: u32, y: u32, n: u32, scr: &mut Scratch, counters: &mut PassCounters) -> PixelSample {
+    let pixel = y as u64 * scene.camera.width as u64 + x as u64;
+    let t0 = Instant::now();
+    scr.verts.clear();
+    scr.emission.clear();
+    for j in 0..n {
+        let e = trace_camera_path(scene, s, x, y, j, pixel, &mut scr.verts, &mut scr.chain);
+        scr.emission.push(e);
+    }
+    let t1 = Instant::now();
+    let inv_area = 1.0 / (PI * map.radius() * map.radius());
+    let mut rgb_e = Vec3::ZERO.as_dvec3();
+    let mut rgb_m = Vec3::ZERO.as_dvec3();
+    if s.stats {
+        scr.gather.begin(s.nf, n as usize);
+    }
+    for (j, e) in scr.emission.iter().enumerate() {
+        if *e != Vec3::ZERO {
+            rgb_e += e.as_dvec3();
+            if s.stats {
+                scr.gather.emission(j, luminance(*e) as f64);
+            }
+        }
+    }
+    let mut found = 0u64;
+    for v in &scr.verts {
+        let budget = s.max_length - v.segments;
+        let gather = &mut scr.gather;
+        found += map.query(v.pos, |ph, partial| {
+            if ph.segments > budget || ph.wi.dot(v.n) <= 0.0 {
+                return;
+            }
+            let w = 1.0 / (1.0 + mis::light_sum(partial, v.m, s.diffuse_depth) + v.cam_sum);
+            let c = v.tp_f * ph.power * (w * inv_area);
+            rgb_m += c.as_dvec3();
+            if s.stats {
+                gather.merge(v.path as usize, ph.path, luminance(c) as f64);
+            }
+        }) as u64;
+    }
+    let estimates = s.stats.then(|| scr.gather.finish());
+    let t2 = Instant::now();
+    counters.camera_paths += n as u64;
+    counters.merge_queries += scr.verts.len() as u64;
+    counters.photons_found += found;
+    counters.camera_seconds += (t1 - t0).as_secs_f64();
+    counters.merge_seconds += (t2 - t1).as_secs_f64();
+    let rgb = rgb_e / n as f64 + rgb_m / (s.nf as f64 * n as f64);
+    PixelSample {
+        rgb: rgb.to_array(),
+        estimates,
+    }
+}

@@ -1,0 +1,417 @@
+//! The command line: `bdpm render`, and `bdpm` alone (the embedded default scene).
+
+use crate::noise::{Estimator, RegionStats};
+use crate::render::{Integrator, IterationStats, Renderer, Settings};
+use crate::scene::{default_scene, load_scene, Scene};
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(name = "bdpm", version, about = "Bidirectional path tracing with photon maps, and where its noise comes from")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Render a scene headless; write an EXR and a JSON summary.
+    Render(RenderArgs),
+}
+
+#[derive(Args, Clone, Debug)]
+pub struct RenderArgs {
+    /// Scene file (TOML); `embedded:default` for the built-in scene.
+    pub scene: String,
+    /// Light paths per iteration.
+    #[arg(long)]
+    pub nf: Option<u64>,
+    /// Camera paths per pixel per iteration.
+    #[arg(long)]
+    pub nb: Option<u32>,
+    /// Merge radius (scene units).
+    #[arg(long, conflicts_with = "radius_rel")]
+    pub radius: Option<f64>,
+    /// Merge radius relative to the largest side of the scene's bounding box.
+    #[arg(long)]
+    pub radius_rel: Option<f64>,
+    /// Diffuse scatterings a camera path may make (merges at the first D + 1 diffuse vertices).
+    #[arg(long)]
+    pub diffuse_depth: Option<u32>,
+    /// Most segments of a full path, light to camera.
+    #[arg(long)]
+    pub max_length: Option<u32>,
+    /// Iterations to run (default 16 unless --seconds is given).
+    #[arg(long, conflicts_with = "seconds")]
+    pub iters: Option<u64>,
+    /// Render for this many seconds (whole iterations).
+    #[arg(long)]
+    pub seconds: Option<f64>,
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    #[arg(long)]
+    pub width: Option<u32>,
+    #[arg(long)]
+    pub height: Option<u32>,
+    #[arg(long, value_enum, default_value = "bdpm")]
+    pub integrator: Integrator,
+    /// Estimator of the B and F moments: all-pairs U-statistics or the paper's split.
+    #[arg(long, value_parser = parse_estimator, default_value = "u")]
+    pub estimator: Estimator,
+    /// Region for the statistics: X0,Y0,X1,Y1 in pixels (X1, Y1 exclusive).
+    #[arg(long, value_parser = parse_roi)]
+    pub roi: Option<[u32; 4]>,
+    /// Switch off the noise-component accumulation (to measure its cost).
+    #[arg(long)]
+    pub no_stats: bool,
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long)]
+    pub summary: Option<PathBuf>,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+fn parse_estimator(s: &str) -> Result<Estimator, String> {
+    match s {
+        "u" => Ok(Estimator::U),
+        "split" => Ok(Estimator::Split),
+        _ => Err("expected u or split".into()),
+    }
+}
+
+fn parse_roi(s: &str) -> Result<[u32; 4], String> {
+    let v: Vec<u32> = s.split(',').map(|x| x.trim().parse::<u32>()).collect::<Result<_, _>>().map_err(|_| "expected X0,Y0,X1,Y1 (non-negative integers)".to_string())?;
+    if v.len() != 4 {
+        return Err("expected four numbers X0,Y0,X1,Y1".into());
+    }
+    if v[2] <= v[0] || v[3] <= v[1] {
+        return Err("the region is empty: need X1 > X0 and Y1 > Y0".into());
+    }
+    Ok([v[0], v[1], v[2], v[3]])
+}
+
+/// Load the scene a command names, with the resolution overrides applied.
+pub fn open_scene(name: &str, width: Option<u32>, height: Option<u32>) -> Result<Scene> {
+    let mut scene = if name == "embedded:default" { default_scene()? } else { load_scene(Path::new(name))? };
+    let (w, h) = (width.unwrap_or(scene.camera.width), height.unwrap_or(scene.camera.height));
+    if w == 0 || h == 0 {
+        bail!("width and height must be at least 1");
+    }
+    if w > 16384 || h > 16384 {
+        bail!("width and height must be at most 16384");
+    }
+    scene.camera = scene.camera.with_resolution(w, h);
+    Ok(scene)
+}
+
+/// Settings from the scene's defaults and the command line.
+pub fn settings_for(scene: &Scene, a: &RenderArgs) -> Result<Settings> {
+    let d = &scene.defaults;
+    let radius = match (a.radius, a.radius_rel, d.radius, d.radius_rel) {
+        (Some(r), _, _, _) => r,
+        (None, Some(f), _, _) => f * scene.size() as f64,
+        (None, None, Some(r), _) => r,
+        (None, None, None, Some(f)) => f * scene.size() as f64,
+        _ => 0.008333 * scene.size() as f64,
+    };
+    if !(radius > 0.0 && radius.is_finite()) {
+        bail!("the merge radius must be positive (got {radius})");
+    }
+    let nb = a.nb.or(d.nb.map(|x| x.min(u32::MAX as u64) as u32)).unwrap_or(4);
+    Ok(Settings {
+        nf: a.nf.or(d.nf).unwrap_or(100_000),
+        nb,
+        nb_map: None,
+        radius: radius as f32,
+        diffuse_depth: a.diffuse_depth.or(d.diffuse_depth).unwrap_or(1),
+        max_length: a.max_length.or(d.max_length).unwrap_or(10),
+        seed: a.seed.or(d.seed).unwrap_or(1),
+        integrator: a.integrator,
+        estimator: a.estimator,
+        stats: !a.no_stats && a.integrator == Integrator::Bdpm,
+    })
+}
+
+#[derive(Serialize)]
+pub struct Summary {
+    pub scene: String,
+    pub integrator: Integrator,
+    pub estimator: Estimator,
+    pub width: u32,
+    pub height: u32,
+    pub nf: u64,
+    pub nb: u32,
+    pub radius: f32,
+    pub diffuse_depth: u32,
+    pub max_length: u32,
+    pub seed: u64,
+    pub threads: usize,
+    pub iterations: u64,
+    pub seconds: f64,
+    /// Medians over the iterations.
+    pub seconds_per_iteration: crate::render::PhaseSeconds,
+    /// Means over the iterations.
+    pub counts_per_iteration: crate::render::Counts,
+    pub mean_rgb: [f64; 3],
+    pub roi: [u32; 4],
+    pub roi_stats: RegionStats,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+pub fn per_iteration(h: &[IterationStats]) -> (crate::render::PhaseSeconds, crate::render::Counts) {
+    let m = |f: fn(&IterationStats) -> f64| median(h.iter().map(f).collect());
+    let secs = crate::render::PhaseSeconds {
+        total: m(|s| s.seconds.total),
+        light: m(|s| s.seconds.light),
+        build: m(|s| s.seconds.build),
+        camera: m(|s| s.seconds.camera),
+        merge: m(|s| s.seconds.merge),
+    };
+    let n = h.len().max(1) as u64;
+    let sum = |f: fn(&IterationStats) -> u64| h.iter().map(f).sum::<u64>() / n;
+    let counts = crate::render::Counts {
+        light_paths: sum(|s| s.counts.light_paths),
+        photons: sum(|s| s.counts.photons),
+        camera_paths: sum(|s| s.counts.camera_paths),
+        merge_queries: sum(|s| s.counts.merge_queries),
+        photons_found: sum(|s| s.counts.photons_found),
+    };
+    (secs, counts)
+}
+
+/// Check early that an output file can be created, so a long render never ends in an
+/// unwritable path. Leaves nothing behind.
+fn check_writable(path: &Path) -> Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    if !dir.is_dir() {
+        bail!("{}: cannot write here: the folder {} does not exist", path.display(), dir.display());
+    }
+    if path.is_dir() {
+        bail!("{}: is a folder, not a file", path.display());
+    }
+    let probe = dir.join(format!(".bdpm-probe-{}", std::process::id()));
+    std::fs::File::create(&probe).with_context(|| format!("{}: cannot write to the folder {}", path.display(), dir.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// Atomic text write (temp file and rename).
+pub fn write_text(path: &Path, text: &str) -> Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let tmp = dir.join(format!(".{}.tmp{}", path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default(), std::process::id()));
+    std::fs::write(&tmp, text).with_context(|| format!("{}: cannot write", path.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        anyhow::anyhow!("{}: cannot write: {e}", path.display())
+    })
+}
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+/// Render per the arguments; returns the renderer and the summary (used by tests too).
+pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
+    if let Some(p) = &a.out {
+        check_writable(p)?;
+    }
+    if let Some(p) = &a.summary {
+        check_writable(p)?;
+    }
+    let scene = open_scene(&a.scene, a.width, a.height)?;
+    let settings = settings_for(&scene, a)?;
+    let (w, h) = (scene.camera.width, scene.camera.height);
+    let roi = a.roi.unwrap_or([0, 0, w, h]);
+    if roi[2] > w || roi[3] > h {
+        bail!("--roi {},{},{},{} lies outside the {w}x{h} image", roi[0], roi[1], roi[2], roi[3]);
+    }
+    let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if threads == 0 {
+        bail!("--threads must be at least 1");
+    }
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("cannot start the worker threads")?;
+    let mut r = Renderer::new(Arc::new(scene), settings)?;
+    let iters = a.iters.unwrap_or(if a.seconds.is_some() { u64::MAX } else { 16 });
+    if iters == 0 {
+        bail!("--iters must be at least 1");
+    }
+    let bar = if a.quiet {
+        indicatif::ProgressBar::hidden()
+    } else if let Some(s) = a.seconds {
+        let b = indicatif::ProgressBar::new((s * 1000.0) as u64);
+        b.set_style(indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {msg} (ETA {eta})").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+        b
+    } else {
+        let b = indicatif::ProgressBar::new(iters);
+        b.set_style(indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} iterations {msg} (ETA {eta})").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+        b
+    };
+    let start = Instant::now();
+    pool.install(|| {
+        for _ in 0..iters {
+            let st = r.iterate();
+            match a.seconds {
+                Some(_) => bar.set_position(start.elapsed().as_millis() as u64),
+                None => bar.inc(1),
+            }
+            bar.set_message(format!("{:.3} s/it", st.seconds.total));
+            if STOP.load(Ordering::Relaxed) {
+                bar.println("interrupted: finishing with the iterations done so far");
+                break;
+            }
+            if let Some(s) = a.seconds {
+                if start.elapsed().as_secs_f64() >= s {
+                    break;
+                }
+            }
+        }
+    });
+    bar.finish_and_clear();
+    let seconds = start.elapsed().as_secs_f64();
+    let noise = pool.install(|| r.noise());
+    let roi_stats = r.region(&noise, roi);
+    let (spi, cpi) = per_iteration(&r.history);
+    let s = &r.settings;
+    let summary = Summary {
+        scene: r.scene.name.clone(),
+        integrator: s.integrator,
+        estimator: s.estimator,
+        width: w,
+        height: h,
+        nf: s.nf,
+        nb: s.nb,
+        radius: s.radius,
+        diffuse_depth: s.diffuse_depth,
+        max_length: s.max_length,
+        seed: s.seed,
+        threads,
+        iterations: r.iteration,
+        seconds,
+        seconds_per_iteration: spi,
+        counts_per_iteration: cpi,
+        mean_rgb: r.mean_rgb(),
+        roi,
+        roi_stats,
+    };
+    if let Some(p) = &a.out {
+        pool.install(|| crate::exr_io::write_exr(&r, p, seconds))?;
+    }
+    if let Some(p) = &a.summary {
+        write_text(p, &serde_json::to_string_pretty(&summary)?)?;
+    }
+    Ok((r, summary))
+}
+
+fn fmt_est(e: &crate::noise::Est) -> String {
+    match (e.value, e.se) {
+        (Some(v), Some(s)) => format!("{v:.4} ± {s:.4}"),
+        (Some(v), None) => format!("{v:.4} ± ?"),
+        _ => "not estimable".into(),
+    }
+}
+
+/// The paper-style region table.
+pub fn region_table(s: &Summary) -> String {
+    let r = &s.roi_stats;
+    let mut t = format!(
+        "region [{}, {}) x [{}, {}): {} pixels, mean L = {}\n",
+        s.roi[0],
+        s.roi[2],
+        s.roi[1],
+        s.roi[3],
+        r.pixels,
+        r.l.value.map_or("-".into(), |v| format!("{v:.5}"))
+    );
+    t += &format!("relative noise of one iteration (NF = {}, NB = {}):\n", s.nf, s.nb);
+    for (name, e) in [
+        ("interaction  sqrt((Cm-L^2)/(NF NB))", &r.term_interaction),
+        ("camera       sqrt((1-1/NF)(B-L^2)/NB)", &r.term_camera),
+        ("light        sqrt((1-1/NB)(F-L^2)/NF)", &r.term_light),
+        ("predicted rms", &r.sigma_predicted),
+        ("measured rms", &r.sigma_measured),
+    ] {
+        t += &format!("  {name:<40} {}\n", fmt_est(e));
+    }
+    t
+}
+
+pub fn main() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { 2 } else { 0 };
+        }
+    };
+    let _ = ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed));
+    let args = match cli.command {
+        Some(Command::Render(a)) => a,
+        None => {
+            // Until the viewer exists: render the embedded default scene for a few seconds.
+            eprintln!("bdpm: rendering the embedded default scene for 5 s to bdpm-default.exr (see `bdpm --help`)");
+            RenderArgs {
+                scene: "embedded:default".into(),
+                nf: None,
+                nb: None,
+                radius: None,
+                radius_rel: None,
+                diffuse_depth: None,
+                max_length: None,
+                iters: None,
+                seconds: Some(5.0),
+                seed: None,
+                threads: None,
+                width: None,
+                height: None,
+                integrator: Integrator::Bdpm,
+                estimator: Estimator::U,
+                roi: None,
+                no_stats: false,
+                out: Some(PathBuf::from("bdpm-default.exr")),
+                summary: None,
+                quiet: false,
+            }
+        }
+    };
+    match render(&args) {
+        Ok((_, s)) => {
+            if !args.quiet {
+                println!(
+                    "{}: {} iterations in {:.2} s ({:.3} s/iteration), mean RGB ({:.4}, {:.4}, {:.4})",
+                    s.scene, s.iterations, s.seconds, s.seconds_per_iteration.total, s.mean_rgb[0], s.mean_rgb[1], s.mean_rgb[2]
+                );
+                if s.integrator == Integrator::Bdpm && !args.no_stats {
+                    print!("{}", region_table(&s));
+                }
+                if let Some(p) = &args.out {
+                    println!("wrote {}", p.display());
+                }
+            }
+            0
+        }
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            1
+        }
+    }
+}

@@ -1,0 +1,286 @@
+//! Triangles and the BVH (obvhs CWBVH): closest hit and occlusion.
+//!
+//! Two problems of obvhs 0.4 are handled here and tested below:
+//! - its CWBVH builder makes a very slow tree when axis-aligned walls lie on the
+//!   max faces of the scene bounds (every Cornell box); a degenerate triangle
+//!   just outside the bounds restores a good tree;
+//! - its triangle test is not watertight, so rays leak through shared edges;
+//!   we intersect with our own test, which accepts hits a hair outside an edge.
+
+use glam::{Vec3, Vec3A};
+use obvhs::{
+    aabb::Aabb,
+    cwbvh::{builder::build_cwbvh_from_tris, CwBvh},
+    ray::{Ray, RayHit},
+    triangle::Triangle,
+    BvhBuildParams,
+};
+use std::time::Duration;
+
+/// Barycentric slack that closes the cracks between triangles sharing an edge.
+const EDGE_EPS: f32 = 1e-6;
+
+#[derive(Clone, Copy, Debug)]
+pub struct Hit {
+    pub t: f32,
+    pub prim: u32,
+    pub b1: f32,
+    pub b2: f32,
+}
+
+pub struct Geometry {
+    /// Triangles in BVH order (so primitive ids index them directly).
+    tris: Vec<Triangle>,
+    /// Original triangle index of each BVH-ordered triangle (u32::MAX for padding).
+    original: Vec<u32>,
+    bvh: CwBvh,
+    pub bounds_min: Vec3,
+    pub bounds_max: Vec3,
+}
+
+#[inline]
+fn intersect(tri: &Triangle, ray: &Ray) -> Option<(f32, f32, f32)> {
+    let e1 = tri.v1 - tri.v0;
+    let e2 = tri.v2 - tri.v0;
+    let p = ray.direction.cross(e2);
+    let det = e1.dot(p);
+    if det.abs() < 1e-20 {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let s = ray.origin - tri.v0;
+    let b1 = s.dot(p) * inv;
+    if !(-EDGE_EPS..=1.0 + EDGE_EPS).contains(&b1) {
+        return None;
+    }
+    let q = s.cross(e1);
+    let b2 = ray.direction.dot(q) * inv;
+    if b2 < -EDGE_EPS || b1 + b2 > 1.0 + EDGE_EPS {
+        return None;
+    }
+    let t = e2.dot(q) * inv;
+    if t > ray.tmin && t < ray.tmax {
+        Some((t, b1, b2))
+    } else {
+        None
+    }
+}
+
+impl Geometry {
+    /// Build over `tris`. `pad_bounds` adds the degenerate triangle that keeps the
+    /// CWBVH builder from producing a degenerate tree (on by default; off only in tests).
+    pub fn build(input: &[[Vec3; 3]], pad_bounds: bool) -> Geometry {
+        let mut tris: Vec<Triangle> = input
+            .iter()
+            .map(|t| Triangle {
+                v0: t[0].into(),
+                v1: t[1].into(),
+                v2: t[2].into(),
+            })
+            .collect();
+        let mut lo = Vec3::splat(f32::INFINITY);
+        let mut hi = Vec3::splat(f32::NEG_INFINITY);
+        for t in input {
+            for v in t {
+                lo = lo.min(*v);
+                hi = hi.max(*v);
+            }
+        }
+        if input.is_empty() {
+            lo = Vec3::ZERO;
+            hi = Vec3::ZERO;
+        }
+        if pad_bounds {
+            let p = hi + (hi - lo).max(Vec3::splat(1e-3)) * 0.01;
+            tris.push(Triangle {
+                v0: p.into(),
+                v1: p.into(),
+                v2: p.into(),
+            });
+        }
+        let bvh = build_cwbvh_from_tris(&tris, BvhBuildParams::medium_build(), &mut Duration::default());
+        let n_real = input.len() as u32;
+        let original: Vec<u32> = bvh
+            .primitive_indices
+            .iter()
+            .map(|&i| if i < n_real { i } else { u32::MAX })
+            .collect();
+        let ordered = bvh.primitive_indices.iter().map(|&i| tris[i as usize]).collect();
+        Geometry {
+            tris: ordered,
+            original,
+            bvh,
+            bounds_min: lo,
+            bounds_max: hi,
+        }
+    }
+
+    pub fn bounds(&self) -> Aabb {
+        Aabb::new(self.bounds_min.into(), self.bounds_max.into())
+    }
+
+    /// Closest hit along the ray in (tmin, tmax).
+    #[inline]
+    pub fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
+        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
+        let mut hit = RayHit::none();
+        let mut best = (0.0f32, 0.0f32);
+        let tris = &self.tris;
+        let found = self.bvh.ray_traverse(ray, &mut hit, |r, id| match intersect(&tris[id], r) {
+            Some((t, b1, b2)) => {
+                if t < r.tmax {
+                    best = (b1, b2);
+                }
+                t
+            }
+            None => f32::INFINITY,
+        });
+        if !found {
+            return None;
+        }
+        let prim = self.original[hit.primitive_id as usize];
+        if prim == u32::MAX {
+            return None;
+        }
+        Some(Hit {
+            t: hit.t,
+            prim,
+            b1: best.0,
+            b2: best.1,
+        })
+    }
+
+    /// True when nothing blocks the open segment (tmin, tmax).
+    #[inline]
+    pub fn unoccluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
+        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
+        let tris = &self.tris;
+        self.bvh.ray_traverse_miss(ray, |r, id| {
+            intersect(&tris[id], r).map_or(f32::INFINITY, |h| h.0)
+        })
+    }
+
+    /// Number of triangle tests made by a closest-hit query (a tree-quality probe).
+    pub fn count_tests(&self, origin: Vec3, dir: Vec3) -> usize {
+        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), 0.0, f32::INFINITY);
+        let mut hit = RayHit::none();
+        let mut n = 0;
+        let tris = &self.tris;
+        self.bvh.ray_traverse(ray, &mut hit, |r, id| {
+            n += 1;
+            intersect(&tris[id], r).map_or(f32::INFINITY, |h| h.0)
+        });
+        n
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::rng::{uniform_sphere, Purpose, Rng};
+
+    /// A closed axis-aligned box [0,1]^3 made of 12 triangles, each wall split
+    /// into a grid of quads so the tree has something to organise.
+    pub fn closed_box(divisions: usize) -> Vec<[Vec3; 3]> {
+        let mut tris = Vec::new();
+        let n = divisions as f32;
+        for axis in 0..3 {
+            for side in [0.0f32, 1.0] {
+                for i in 0..divisions {
+                    for j in 0..divisions {
+                        let p = |a: f32, b: f32| {
+                            let mut v = [0.0; 3];
+                            v[axis] = side;
+                            v[(axis + 1) % 3] = a / n;
+                            v[(axis + 2) % 3] = b / n;
+                            Vec3::from(v)
+                        };
+                        let (a, b) = (i as f32, j as f32);
+                        tris.push([p(a, b), p(a + 1.0, b), p(a + 1.0, b + 1.0)]);
+                        tris.push([p(a, b), p(a + 1.0, b + 1.0), p(a, b + 1.0)]);
+                    }
+                }
+            }
+        }
+        tris
+    }
+
+    #[test]
+    fn no_ray_escapes_a_closed_box() {
+        let geo = Geometry::build(&closed_box(8), true);
+        let mut rng = Rng::new(3, 0, Purpose::PathTracer, 0);
+        let mut escaped = 0;
+        for _ in 0..200_000 {
+            let o = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform()) * 0.98 + 0.01;
+            let d = uniform_sphere(rng.uniform2());
+            if geo.closest(o, d, 0.0, f32::INFINITY).is_none() {
+                escaped += 1;
+            }
+        }
+        assert_eq!(escaped, 0, "rays escaped the closed box");
+    }
+
+    #[test]
+    fn rays_aimed_at_shared_edges_still_hit() {
+        // Rays from the centre straight at the diagonal edge of each wall's quads.
+        let geo = Geometry::build(&closed_box(1), true);
+        let c = Vec3::splat(0.5);
+        let mut rng = Rng::new(4, 0, Purpose::PathTracer, 0);
+        for _ in 0..20_000 {
+            let t = rng.uniform();
+            let target = Vec3::new(0.0, t, t); // the x=0 wall's diagonal
+            let d = (target - c).normalize();
+            let h = geo.closest(c, d, 0.0, f32::INFINITY).expect("leaked through an edge");
+            assert!((h.t - (target - c).length()).abs() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn padding_keeps_the_tree_cheap_for_walls_on_the_bounds() {
+        let tris = closed_box(16);
+        let padded = Geometry::build(&tris, true);
+        let mut rng = Rng::new(5, 0, Purpose::PathTracer, 0);
+        let mut tests = 0usize;
+        let rays = 5_000;
+        for _ in 0..rays {
+            let o = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform()) * 0.9 + 0.05;
+            let d = uniform_sphere(rng.uniform2());
+            tests += padded.count_tests(o, d);
+        }
+        let per_ray = tests as f64 / rays as f64;
+        // 3072 triangles; a sound tree tests a few dozen per ray.
+        assert!(per_ray < 100.0, "padded tree tests {per_ray} triangles per ray");
+    }
+}
+
+#[cfg(test)]
+mod brute_force {
+    use super::*;
+    use crate::rng::{uniform_sphere, Purpose, Rng};
+
+    /// The BVH's closest hit equals a loop over every triangle, on the embedded Cornell box.
+    #[test]
+    fn closest_hit_matches_brute_force_on_the_cornell_box() {
+        let scene = crate::scene::default_scene().unwrap();
+        let tris = &scene.tri_vertices;
+        let input: Vec<Triangle> = tris.iter().map(|t| Triangle { v0: t[0].into(), v1: t[1].into(), v2: t[2].into() }).collect();
+        let geo = &scene.geometry;
+        let mut rng = Rng::new(8, 0, Purpose::PathTracer, 0);
+        let lo = geo.bounds_min;
+        let ext = geo.bounds_max - lo;
+        let mut mismatches = 0;
+        for _ in 0..20_000 {
+            let o = lo + ext * Vec3::new(rng.uniform(), rng.uniform(), rng.uniform());
+            let d = uniform_sphere(rng.uniform2());
+            let ray = Ray::new(o.into(), d.into(), 0.0, f32::INFINITY);
+            let brute = input.iter().filter_map(|t| intersect(t, &ray).map(|h| h.0)).fold(f32::INFINITY, f32::min);
+            let bvh = geo.closest(o, d, 0.0, f32::INFINITY).map_or(f32::INFINITY, |h| h.t);
+            if brute != bvh {
+                mismatches += 1;
+            }
+            let occl = geo.unoccluded(o, d, 0.0, brute * 0.999);
+            assert!(occl || brute == f32::INFINITY, "shadow ray blocked before the first hit");
+        }
+        assert_eq!(mismatches, 0);
+    }
+}

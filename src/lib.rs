@@ -1,0 +1,16 @@
+//! bdpm: bidirectional path tracing with photon maps, the per-pixel noise components of
+//! its three-term variance law, and the ray counts that remove that noise fastest.
+
+pub mod camera_pass;
+pub mod exr_io;
+pub mod geometry;
+pub mod light_paths;
+pub mod material;
+pub mod mis;
+pub mod noise;
+pub mod path_tracer;
+pub mod photon_map;
+pub mod render;
+pub mod rng;
+pub mod scene;
+pub mod cli;

@@ -1,0 +1,163 @@
+//! Light paths (photons): NF paths from the lights, a photon at every diffuse vertex.
+//!
+//! Each photon keeps the index of its light path (the noise components need C_ij per light
+//! path) and the MIS partial sums that `mis.rs` explains.
+
+use crate::material::{continue_probability, sample, Transport};
+use crate::mis;
+use crate::rng::{cosine_hemisphere, uniform_sphere, uniform_triangle, Purpose, Rng};
+use crate::scene::{Light, Scene};
+use glam::Vec3;
+use rayon::prelude::*;
+use std::f32::consts::{FRAC_1_PI, PI};
+
+/// Offset of secondary rays, relative to the scene size.
+pub const RAY_EPS_REL: f32 = 1e-5;
+
+#[derive(Clone, Copy, Debug)]
+pub struct Photon {
+    pub pos: Vec3,
+    /// Index of the light path in this iteration.
+    pub path: u32,
+    /// Direction towards the previous vertex of the light path.
+    pub wi: Vec3,
+    /// Segments of the light path up to this photon.
+    pub segments: u32,
+    /// Flux carried by one light path (not divided by NF), W per channel.
+    pub power: Vec3,
+}
+
+pub struct LightPaths {
+    pub photons: Vec<Photon>,
+    /// `stride` MIS partial sums per photon (see `mis::light_partial_sums`).
+    pub mis: Vec<f32>,
+    pub stride: usize,
+    pub paths: u64,
+}
+
+/// Per-vertex record while tracing, for the MIS partial sums.
+#[derive(Clone, Copy)]
+struct Vtx {
+    diffuse: bool,
+    rho: f32,
+}
+
+pub struct LightSettings {
+    pub nf: u64,
+    pub max_length: u32,
+    pub diffuse_depth: u32,
+    pub seed: u64,
+    pub iteration: u64,
+}
+
+/// Trace all light paths of one iteration. Deterministic: path i always uses stream i and
+/// the photons come out in path order whatever the thread count.
+pub fn trace_light_paths(scene: &Scene, s: &LightSettings) -> LightPaths {
+    let stride = s.diffuse_depth.min(s.max_length) as usize;
+    let chunk = 4096u64;
+    let chunks = s.nf.div_ceil(chunk);
+    let parts: Vec<(Vec<Photon>, Vec<f32>)> = (0..chunks)
+        .into_par_iter()
+        .map(|c| {
+            let mut photons = Vec::new();
+            let mut mis = Vec::new();
+            let mut verts = Vec::with_capacity(s.max_length as usize + 1);
+            for i in c * chunk..((c + 1) * chunk).min(s.nf) {
+                trace_one(scene, s, i, stride, &mut verts, &mut photons, &mut mis);
+            }
+            (photons, mis)
+        })
+        .collect();
+    let total: usize = parts.iter().map(|p| p.0.len()).sum();
+    let mut photons = Vec::with_capacity(total);
+    let mut mis = Vec::with_capacity(total * stride);
+    for (p, m) in parts {
+        photons.extend_from_slice(&p);
+        mis.extend_from_slice(&m);
+    }
+    LightPaths {
+        photons,
+        mis,
+        stride,
+        paths: s.nf,
+    }
+}
+
+fn trace_one(
+    scene: &Scene,
+    s: &LightSettings,
+    i: u64,
+    stride: usize,
+    verts: &mut Vec<Vtx>,
+    photons: &mut Vec<Photon>,
+    mis_out: &mut Vec<f32>,
+) {
+    let eps = RAY_EPS_REL * scene.size();
+    let mut rng = Rng::new(s.seed, s.iteration, Purpose::LightPath, i);
+    let li = scene.pick_light(rng.uniform());
+    let prob = scene.light_prob[li];
+    // Emission: origin, direction, flux weight, and the previous vertex's (cos, pdf).
+    let (mut origin, mut dir, mut power, mut prev_cos, mut prev_pdf) = match scene.lights[li] {
+        Light::Point { position, intensity } => {
+            let d = uniform_sphere(rng.uniform2());
+            (position, d, intensity * (4.0 * PI) / prob, 1.0f32, 1.0 / (4.0 * PI))
+        }
+        Light::Area { tri, radiance } => {
+            let t = scene.tri_vertices[tri as usize];
+            let (b1, b2) = uniform_triangle(rng.uniform2());
+            let p = t[0] * (1.0 - b1 - b2) + t[1] * b1 + t[2] * b2;
+            let n = scene.geometric_normal(tri);
+            let d = cosine_hemisphere(n, rng.uniform2());
+            let c = d.dot(n).max(1e-8);
+            let area = scene.tri_area(tri);
+            (p + n * eps, d, radiance * (PI * area) / prob, c, c * FRAC_1_PI)
+        }
+    };
+    verts.clear();
+    let max_segments = s.max_length.saturating_sub(1);
+    for seg in 1..=max_segments {
+        let Some(hit) = scene.geometry.closest(origin, dir, eps, f32::INFINITY) else {
+            break;
+        };
+        let pos = origin + dir * hit.t;
+        let ng = scene.geometric_normal(hit.prim);
+        let n = scene.shading_normal(hit.prim, hit.b1, hit.b2);
+        let wo = -dir;
+        let mat = scene.material(hit.prim);
+        let diffuse = mat.is_diffuse();
+        let cos_here = n.dot(wo).abs().max(1e-8);
+        let rho = mis::ratio_at_arrival(diffuse, prev_cos, prev_pdf, cos_here);
+        verts.push(Vtx { diffuse, rho });
+        if diffuse {
+            photons.push(Photon {
+                pos,
+                path: i as u32,
+                wi: wo,
+                segments: seg,
+                power,
+            });
+            let start = mis_out.len();
+            mis_out.resize(start + stride, 0.0);
+            mis::light_partial_sums(
+                verts.iter().map(|v| (v.diffuse, v.rho)),
+                &mut mis_out[start..],
+            );
+        }
+        if seg == max_segments {
+            break;
+        }
+        let Some(sc) = sample(&mat, n, ng, wo, &mut rng, Transport::Importance) else {
+            break;
+        };
+        let q = continue_probability(sc.weight);
+        if rng.uniform() >= q {
+            break;
+        }
+        power *= sc.weight / q;
+        prev_cos = if sc.specular { sc.dir.dot(n).abs().max(1e-8) } else { sc.pdf * PI };
+        prev_pdf = sc.pdf;
+        let off = if sc.dir.dot(ng) > 0.0 { ng } else { -ng };
+        origin = pos + off * eps;
+        dir = sc.dir;
+    }
+}

@@ -1,0 +1,312 @@
+//! One progressive renderer: settings, per-pixel accumulators, and the iteration that runs
+//! the four timed phases (light tracing, photon-map build, camera tracing, merging).
+
+use crate::camera_pass::{render_pixel, CameraSettings, PassCounters, Scratch};
+use crate::light_paths::{trace_light_paths, LightSettings, Photon};
+use crate::noise::{Estimator, PixelAccum, PixelNoise, RegionStats};
+use crate::path_tracer;
+use crate::photon_map::PhotonMap;
+use crate::scene::{luminance, Scene};
+use anyhow::{bail, Result};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::sync::Arc;
+use std::time::Instant;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Integrator {
+    Bdpm,
+    Path,
+}
+
+/// What the user set. A change of radius, depth, max length, integrator or seed resets
+/// the accumulators; a change of NF or NB keeps the components.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Settings {
+    pub nf: u64,
+    pub nb: u32,
+    /// Per-pixel camera path counts (overrides `nb` where present).
+    pub nb_map: Option<Arc<Vec<u32>>>,
+    pub radius: f32,
+    pub diffuse_depth: u32,
+    pub max_length: u32,
+    pub seed: u64,
+    pub integrator: Integrator,
+    pub estimator: Estimator,
+    /// Gather the noise components (off only to measure their cost).
+    pub stats: bool,
+}
+
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct PhaseSeconds {
+    pub total: f64,
+    pub light: f64,
+    pub build: f64,
+    pub camera: f64,
+    pub merge: f64,
+}
+
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Counts {
+    pub light_paths: u64,
+    pub photons: u64,
+    pub camera_paths: u64,
+    pub merge_queries: u64,
+    pub photons_found: u64,
+}
+
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct IterationStats {
+    pub iteration: u64,
+    pub nf: u64,
+    pub seconds: PhaseSeconds,
+    pub counts: Counts,
+}
+
+/// Bytes per photon, including its MIS partial sums.
+pub fn photon_bytes(diffuse_depth: u32, max_length: u32) -> u64 {
+    std::mem::size_of::<Photon>() as u64 + 4 * diffuse_depth.min(max_length) as u64
+}
+
+/// Memory the renderer needs at most (photons at their expected worst, accumulators).
+pub fn memory_estimate(nf: u64, width: u32, height: u32, diffuse_depth: u32, max_length: u32) -> u64 {
+    // Photons: at most max_length - 1 per path; the sorted copy doubles them.
+    let per_path = (max_length.saturating_sub(1)).min(8) as u64;
+    let photons = nf.saturating_mul(per_path).saturating_mul(2 * photon_bytes(diffuse_depth, max_length));
+    let pixels = width as u64 * height as u64;
+    photons.saturating_add(pixels.saturating_mul(std::mem::size_of::<PixelAccum>() as u64 + 8))
+}
+
+pub const MEMORY_LIMIT: u64 = 16 << 30;
+
+pub struct Renderer {
+    pub scene: Arc<Scene>,
+    pub settings: Settings,
+    pub width: u32,
+    pub height: u32,
+    pub accum: Vec<PixelAccum>,
+    pub iteration: u64,
+    pub history: Vec<IterationStats>,
+}
+
+impl Renderer {
+    pub fn new(scene: Arc<Scene>, settings: Settings) -> Result<Renderer> {
+        let (width, height) = (scene.camera.width, scene.camera.height);
+        validate(&settings, width, height)?;
+        Ok(Renderer {
+            accum: vec![PixelAccum::default(); (width * height) as usize],
+            scene,
+            settings,
+            width,
+            height,
+            iteration: 0,
+            history: Vec::new(),
+        })
+    }
+
+    /// Change settings between iterations; resets what the change invalidates.
+    pub fn update(&mut self, s: Settings) -> Result<()> {
+        validate(&s, self.width, self.height)?;
+        let old = &self.settings;
+        let reset = s.radius != old.radius || s.diffuse_depth != old.diffuse_depth || s.max_length != old.max_length || s.integrator != old.integrator || s.seed != old.seed;
+        let counts_changed = s.nf != old.nf || s.nb != old.nb || s.nb_map != old.nb_map;
+        if reset {
+            self.reset();
+        } else if counts_changed {
+            for a in &mut self.accum {
+                a.s_meas = Default::default();
+            }
+        }
+        self.settings = s;
+        Ok(())
+    }
+
+    pub fn reset(&mut self) {
+        self.accum.iter_mut().for_each(|a| *a = PixelAccum::default());
+        self.iteration = 0;
+        self.history.clear();
+    }
+
+    #[inline]
+    pub fn nb_at(&self, p: usize) -> u32 {
+        match &self.settings.nb_map {
+            Some(m) => m[p],
+            None => self.settings.nb,
+        }
+    }
+
+    /// Run one iteration on the current rayon pool.
+    pub fn iterate(&mut self) -> IterationStats {
+        let t_start = Instant::now();
+        let s = self.settings.clone();
+        let scene = self.scene.clone();
+        let w = self.width;
+        let nb_map = s.nb_map.clone();
+        let nb_of = move |p: usize| nb_map.as_ref().map_or(s.nb, |m| m[p]);
+        let mut st = IterationStats {
+            iteration: self.iteration,
+            nf: s.nf,
+            ..Default::default()
+        };
+        match s.integrator {
+            Integrator::Bdpm => {
+                let t0 = Instant::now();
+                let paths = trace_light_paths(
+                    &scene,
+                    &LightSettings {
+                        nf: s.nf,
+                        max_length: s.max_length,
+                        diffuse_depth: s.diffuse_depth,
+                        seed: s.seed,
+                        iteration: self.iteration,
+                    },
+                );
+                let t1 = Instant::now();
+                st.counts.light_paths = paths.paths;
+                st.counts.photons = paths.photons.len() as u64;
+                let map = PhotonMap::build(paths, s.radius);
+                let t2 = Instant::now();
+                let cs = CameraSettings {
+                    nf: s.nf,
+                    diffuse_depth: s.diffuse_depth,
+                    max_length: s.max_length,
+                    seed: s.seed,
+                    iteration: self.iteration,
+                    stats: s.stats,
+                };
+                let counters = self
+                    .accum
+                    .par_chunks_mut(w as usize)
+                    .enumerate()
+                    .map_init(Scratch::default, |scr, (y, row)| {
+                        let mut c = PassCounters::default();
+                        for (x, acc) in row.iter_mut().enumerate() {
+                            let p = y * w as usize + x;
+                            let n = nb_of(p);
+                            let px = render_pixel(&scene, &map, &cs, x as u32, y as u32, n, scr, &mut c);
+                            match &px.estimates {
+                                Some(e) => acc.add(px.rgb, e),
+                                None => acc.add_image_only(px.rgb, lum3(px.rgb)),
+                            }
+                        }
+                        c
+                    })
+                    .reduce(PassCounters::default, PassCounters::add);
+                let t3 = Instant::now();
+                drop(map);
+                let wall = (t3 - t2).as_secs_f64();
+                let cpu = counters.camera_seconds + counters.merge_seconds;
+                let frac = if cpu > 0.0 { counters.camera_seconds / cpu } else { 0.5 };
+                st.seconds.light = (t1 - t0).as_secs_f64();
+                st.seconds.build = (t2 - t1).as_secs_f64();
+                st.seconds.camera = wall * frac;
+                st.seconds.merge = wall * (1.0 - frac);
+                st.counts.camera_paths = counters.camera_paths;
+                st.counts.merge_queries = counters.merge_queries;
+                st.counts.photons_found = counters.photons_found;
+            }
+            Integrator::Path => {
+                let t0 = Instant::now();
+                let it = self.iteration;
+                let paths: u64 = self
+                    .accum
+                    .par_chunks_mut(w as usize)
+                    .enumerate()
+                    .map(|(y, row)| {
+                        let mut paths = 0u64;
+                        for (x, acc) in row.iter_mut().enumerate() {
+                            let n = nb_of(y * w as usize + x);
+                            let c = path_tracer::render_pixel(&scene, s.seed, it, x as u32, y as u32, n, s.max_length).as_dvec3().to_array();
+                            acc.add_image_only(c, lum3(c));
+                            paths += n as u64;
+                        }
+                        paths
+                    })
+                    .sum();
+                st.seconds.camera = t0.elapsed().as_secs_f64();
+                st.counts.camera_paths = paths;
+            }
+        }
+        st.seconds.total = t_start.elapsed().as_secs_f64();
+        self.iteration += 1;
+        self.history.push(st);
+        st
+    }
+
+    pub fn mean_image(&self) -> Vec<[f32; 3]> {
+        self.accum.iter().map(|a| a.mean_rgb().map(|x| x as f32)).collect()
+    }
+
+    pub fn mean_rgb(&self) -> [f64; 3] {
+        let mut s = [0.0f64; 3];
+        for a in &self.accum {
+            let m = a.mean_rgb();
+            for k in 0..3 {
+                s[k] += m[k];
+            }
+        }
+        s.map(|x| x / self.accum.len() as f64)
+    }
+
+    /// Per-pixel noise at the current counts.
+    pub fn noise(&self) -> Vec<PixelNoise> {
+        let s = &self.settings;
+        (0..self.accum.len())
+            .into_par_iter()
+            .map(|p| self.accum[p].derive(s.estimator, s.nf as f64, self.nb_at(p) as f64))
+            .collect()
+    }
+
+    /// Region statistics over [x0, x1) x [y0, y1).
+    pub fn region(&self, noise: &[PixelNoise], roi: [u32; 4]) -> RegionStats {
+        let [x0, y0, x1, y1] = roi;
+        let w = self.width;
+        crate::noise::region_stats((y0..y1).flat_map(|y| (x0..x1).map(move |x| (y * w + x) as usize)).map(|p| &noise[p]))
+    }
+}
+
+fn lum3(c: [f64; 3]) -> f64 {
+    luminance(glam::Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32)) as f64
+}
+
+fn validate(s: &Settings, width: u32, height: u32) -> Result<()> {
+    if s.nf == 0 {
+        bail!("nf must be at least 1");
+    }
+    if s.nf > u32::MAX as u64 {
+        bail!("nf = {} is too large (light-path indices are 32-bit)", s.nf);
+    }
+    if s.nb == 0 && s.nb_map.is_none() {
+        bail!("nb must be at least 1");
+    }
+    if s.nb > 1 << 24 {
+        bail!("nb = {} is too large (at most 2^24 camera paths per pixel)", s.nb);
+    }
+    if let Some(m) = &s.nb_map {
+        if m.len() != (width * height) as usize {
+            bail!("the NB map has {} entries but the image has {}x{} pixels", m.len(), width, height);
+        }
+        if m.iter().any(|&n| n == 0 || n > 1 << 24) {
+            bail!("the NB map holds a count of 0 or above 2^24");
+        }
+    }
+    if !(s.radius > 0.0 && s.radius.is_finite()) {
+        bail!("the merge radius must be positive (got {})", s.radius);
+    }
+    if s.max_length < 2 {
+        bail!("max-length must be at least 2 segments");
+    }
+    let need = memory_estimate(s.nf, width, height, s.diffuse_depth, s.max_length);
+    if need > MEMORY_LIMIT {
+        bail!(
+            "these counts would need about {:.1} GiB (NF = {}, {}x{} pixels); the limit is {} GiB",
+            need as f64 / (1u64 << 30) as f64,
+            s.nf,
+            width,
+            height,
+            MEMORY_LIMIT >> 30
+        );
+    }
+    Ok(())
+}

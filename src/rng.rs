@@ -1,0 +1,122 @@
+//! Replayable randomness: every path draws from its own PCG stream, derived from
+//! (seed, iteration, purpose, index). Results therefore never depend on how rayon
+//! schedules the work, so the same seed gives the same image at any thread count.
+
+use glam::Vec3;
+use rand_core::RngCore;
+use rand_pcg::Pcg32;
+use std::f32::consts::PI;
+
+/// What a stream is used for; keeps light and camera streams disjoint.
+#[derive(Clone, Copy)]
+#[repr(u64)]
+pub enum Purpose {
+    LightPath = 1,
+    CameraPath = 2,
+    PathTracer = 3,
+}
+
+fn splitmix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// A small PCG32 stream with the sampling helpers the integrators need.
+pub struct Rng(Pcg32);
+
+impl Rng {
+    pub fn new(seed: u64, iteration: u64, purpose: Purpose, index: u64) -> Self {
+        let a = splitmix64(seed ^ splitmix64(iteration.wrapping_add(0x1234_5678)));
+        let b = splitmix64(a ^ (purpose as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
+        let state = splitmix64(b ^ splitmix64(index));
+        let stream = splitmix64(state ^ 0xA076_1D64_78BD_642F);
+        Rng(Pcg32::new(state, stream))
+    }
+
+    /// Uniform in [0, 1).
+    #[inline]
+    pub fn uniform(&mut self) -> f32 {
+        (self.0.next_u32() >> 8) as f32 * (1.0 / 16_777_216.0)
+    }
+
+    #[inline]
+    pub fn uniform2(&mut self) -> (f32, f32) {
+        (self.uniform(), self.uniform())
+    }
+}
+
+/// An orthonormal basis around `n` (Duff et al. 2017).
+#[inline]
+pub fn basis(n: Vec3) -> (Vec3, Vec3) {
+    let sign = 1.0f32.copysign(n.z);
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    (
+        Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x),
+        Vec3::new(b, sign + n.y * n.y * a, -n.y),
+    )
+}
+
+/// Cosine-weighted direction about `n`; its solid-angle pdf is cos/pi.
+#[inline]
+pub fn cosine_hemisphere(n: Vec3, u: (f32, f32)) -> Vec3 {
+    let r = u.0.sqrt();
+    let phi = 2.0 * PI * u.1;
+    let (t, b) = basis(n);
+    let z = (1.0 - u.0).max(0.0).sqrt();
+    (t * (r * phi.cos()) + b * (r * phi.sin()) + n * z).normalize()
+}
+
+/// Uniform direction on the sphere; pdf 1/(4 pi).
+#[inline]
+pub fn uniform_sphere(u: (f32, f32)) -> Vec3 {
+    let z = 1.0 - 2.0 * u.0;
+    let r = (1.0 - z * z).max(0.0).sqrt();
+    let phi = 2.0 * PI * u.1;
+    Vec3::new(r * phi.cos(), r * phi.sin(), z)
+}
+
+/// Uniform point on a triangle, as barycentrics (b1, b2).
+#[inline]
+pub fn uniform_triangle(u: (f32, f32)) -> (f32, f32) {
+    let s = u.0.sqrt();
+    (1.0 - s, u.1 * s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn streams_are_replayable_and_distinct() {
+        let mut a = Rng::new(1, 2, Purpose::LightPath, 3);
+        let mut b = Rng::new(1, 2, Purpose::LightPath, 3);
+        let mut c = Rng::new(1, 2, Purpose::CameraPath, 3);
+        let xa: Vec<f32> = (0..8).map(|_| a.uniform()).collect();
+        let xb: Vec<f32> = (0..8).map(|_| b.uniform()).collect();
+        let xc: Vec<f32> = (0..8).map(|_| c.uniform()).collect();
+        assert_eq!(xa, xb);
+        assert_ne!(xa, xc);
+    }
+
+    #[test]
+    fn cosine_sampling_has_the_right_mean_cosine() {
+        // E[cos] under pdf cos/pi over the hemisphere is 2/3; the standard
+        // deviation of cos is sqrt(1/2 - 4/9), so with N samples the mean's
+        // standard error is 0.2357/sqrt(N). Allow 4 standard errors.
+        let n = Vec3::new(0.3, -0.5, 0.8).normalize();
+        let mut rng = Rng::new(7, 0, Purpose::LightPath, 0);
+        let count = 200_000;
+        let mut sum = 0.0f64;
+        for _ in 0..count {
+            let d = cosine_hemisphere(n, rng.uniform2());
+            assert!(d.dot(n) >= -1e-6);
+            sum += d.dot(n) as f64;
+        }
+        let mean = sum / count as f64;
+        let se = (0.5f64 - 4.0 / 9.0).sqrt() / (count as f64).sqrt();
+        assert!((mean - 2.0 / 3.0).abs() < 4.0 * se, "mean cos {mean}");
+    }
+}
