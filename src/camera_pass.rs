@@ -40,7 +40,7 @@ pub struct PassCounters {
 }
 
 impl PassCounters {
-    pub fn add(mut self, o: PassCounters) -> PassCounters {
+    pub fn merged(mut self, o: PassCounters) -> PassCounters {
         self.camera_paths += o.camera_paths;
         self.merge_queries += o.merge_queries;
         self.photons_found += o.photons_found;
@@ -76,10 +76,24 @@ pub struct PixelSample {
 
 /// Trace camera path j of pixel (x, y); push its merge vertices; return its emission E_j.
 #[allow(clippy::too_many_arguments)]
-fn trace_camera_path(scene: &Scene, s: &CameraSettings, x: u32, y: u32, j: u32, pixel: u64, verts: &mut Vec<CameraVertex>, chain: &mut Vec<(bool, f32)>) -> Vec3 {
+fn trace_camera_path(
+    scene: &Scene,
+    s: &CameraSettings,
+    x: u32,
+    y: u32,
+    j: u32,
+    pixel: u64,
+    verts: &mut Vec<CameraVertex>,
+    chain: &mut Vec<(bool, f32)>,
+) -> Vec3 {
     let cam = &scene.camera;
     let eps = RAY_EPS_REL * scene.size();
-    let mut rng = Rng::new(s.seed, s.iteration, Purpose::CameraPath, (pixel << 24) | j as u64);
+    let mut rng = Rng::new(
+        s.seed,
+        s.iteration,
+        Purpose::CameraPath,
+        (pixel << 24) | j as u64,
+    );
     let (u, v) = rng.uniform2();
     let mut dir = cam.direction(x as f32 + u, y as f32 + v);
     let mut origin = cam.eye;
@@ -89,7 +103,11 @@ fn trace_camera_path(scene: &Scene, s: &CameraSettings, x: u32, y: u32, j: u32, 
     let (mut prev_cos, mut prev_pdf) = (1.0f32, 1.0f32);
     chain.clear();
     for seg in 1..s.max_length {
-        let Some(hit) = scene.geometry.closest(origin, dir, if seg == 1 { 0.0 } else { eps }, f32::INFINITY) else {
+        let Some(hit) =
+            scene
+                .geometry
+                .closest(origin, dir, if seg == 1 { 0.0 } else { eps }, f32::INFINITY)
+        else {
             break;
         };
         let pos = origin + dir * hit.t;
@@ -142,7 +160,11 @@ fn trace_camera_path(scene: &Scene, s: &CameraSettings, x: u32, y: u32, j: u32, 
         } else {
             tp *= sc.weight;
         }
-        prev_cos = if sc.specular { sc.dir.dot(n).abs().max(1e-8) } else { sc.pdf * PI };
+        prev_cos = if sc.specular {
+            sc.dir.dot(n).abs().max(1e-8)
+        } else {
+            sc.pdf * PI
+        };
         prev_pdf = sc.pdf;
         let off = if sc.dir.dot(ng) > 0.0 { ng } else { -ng };
         origin = pos + off * eps;
@@ -152,7 +174,16 @@ fn trace_camera_path(scene: &Scene, s: &CameraSettings, x: u32, y: u32, j: u32, 
 }
 
 /// Render one pixel of one iteration with `n` camera paths.
-pub fn render_pixel(scene: &Scene, map: &PhotonMap, s: &CameraSettings, x: u32, y: u32, n: u32, scr: &mut Scratch, counters: &mut PassCounters) -> PixelSample {
+pub fn render_pixel(
+    scene: &Scene,
+    map: &PhotonMap,
+    s: &CameraSettings,
+    x: u32,
+    y: u32,
+    n: u32,
+    scr: &mut Scratch,
+    counters: &mut PassCounters,
+) -> PixelSample {
     let pixel = y as u64 * scene.camera.width as u64 + x as u64;
     let t0 = Instant::now();
     scr.verts.clear();

@@ -12,7 +12,11 @@ use std::sync::Arc;
 use std::time::Instant;
 
 #[derive(Parser)]
-#[command(name = "bdpm", version, about = "Bidirectional path tracing with photon maps, and where its noise comes from")]
+#[command(
+    name = "bdpm",
+    version,
+    about = "Bidirectional path tracing with photon maps, and where its noise comes from"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
@@ -90,7 +94,11 @@ fn parse_estimator(s: &str) -> Result<Estimator, String> {
 }
 
 fn parse_roi(s: &str) -> Result<[u32; 4], String> {
-    let v: Vec<u32> = s.split(',').map(|x| x.trim().parse::<u32>()).collect::<Result<_, _>>().map_err(|_| "expected X0,Y0,X1,Y1 (non-negative integers)".to_string())?;
+    let v: Vec<u32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<u32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| "expected X0,Y0,X1,Y1 (non-negative integers)".to_string())?;
     if v.len() != 4 {
         return Err("expected four numbers X0,Y0,X1,Y1".into());
     }
@@ -102,8 +110,15 @@ fn parse_roi(s: &str) -> Result<[u32; 4], String> {
 
 /// Load the scene a command names, with the resolution overrides applied.
 pub fn open_scene(name: &str, width: Option<u32>, height: Option<u32>) -> Result<Scene> {
-    let mut scene = if name == "embedded:default" { default_scene()? } else { load_scene(Path::new(name))? };
-    let (w, h) = (width.unwrap_or(scene.camera.width), height.unwrap_or(scene.camera.height));
+    let mut scene = if name == "embedded:default" {
+        default_scene()?
+    } else {
+        load_scene(Path::new(name))?
+    };
+    let (w, h) = (
+        width.unwrap_or(scene.camera.width),
+        height.unwrap_or(scene.camera.height),
+    );
     if w == 0 || h == 0 {
         bail!("width and height must be at least 1");
     }
@@ -127,7 +142,9 @@ pub fn settings_for(scene: &Scene, a: &RenderArgs) -> Result<Settings> {
     if !(radius > 0.0 && radius.is_finite()) {
         bail!("the merge radius must be positive (got {radius})");
     }
-    let nb = a.nb.or(d.nb.map(|x| x.min(u32::MAX as u64) as u32)).unwrap_or(4);
+    let nb =
+        a.nb.or(d.nb.map(|x| x.min(u32::MAX as u64) as u32))
+            .unwrap_or(4);
     Ok(Settings {
         nf: a.nf.or(d.nf).unwrap_or(100_000),
         nb,
@@ -204,23 +221,45 @@ pub fn per_iteration(h: &[IterationStats]) -> (crate::render::PhaseSeconds, crat
 /// Check early that an output file can be created, so a long render never ends in an
 /// unwritable path. Leaves nothing behind.
 fn check_writable(path: &Path) -> Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     if !dir.is_dir() {
-        bail!("{}: cannot write here: the folder {} does not exist", path.display(), dir.display());
+        bail!(
+            "{}: cannot write here: the folder {} does not exist",
+            path.display(),
+            dir.display()
+        );
     }
     if path.is_dir() {
         bail!("{}: is a folder, not a file", path.display());
     }
     let probe = dir.join(format!(".bdpm-probe-{}", std::process::id()));
-    std::fs::File::create(&probe).with_context(|| format!("{}: cannot write to the folder {}", path.display(), dir.display()))?;
+    std::fs::File::create(&probe).with_context(|| {
+        format!(
+            "{}: cannot write to the folder {}",
+            path.display(),
+            dir.display()
+        )
+    })?;
     let _ = std::fs::remove_file(&probe);
     Ok(())
 }
 
 /// Atomic text write (temp file and rename).
 pub fn write_text(path: &Path, text: &str) -> Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let tmp = dir.join(format!(".{}.tmp{}", path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default(), std::process::id()));
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let tmp = dir.join(format!(
+        ".{}.tmp{}",
+        path.file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_default(),
+        std::process::id()
+    ));
     std::fs::write(&tmp, text).with_context(|| format!("{}: cannot write", path.display()))?;
     std::fs::rename(&tmp, path).map_err(|e| {
         let _ = std::fs::remove_file(&tmp);
@@ -243,15 +282,28 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     let (w, h) = (scene.camera.width, scene.camera.height);
     let roi = a.roi.unwrap_or([0, 0, w, h]);
     if roi[2] > w || roi[3] > h {
-        bail!("--roi {},{},{},{} lies outside the {w}x{h} image", roi[0], roi[1], roi[2], roi[3]);
+        bail!(
+            "--roi {},{},{},{} lies outside the {w}x{h} image",
+            roi[0],
+            roi[1],
+            roi[2],
+            roi[3]
+        );
     }
-    let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = a
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if threads == 0 {
         bail!("--threads must be at least 1");
     }
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("cannot start the worker threads")?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("cannot start the worker threads")?;
     let mut r = Renderer::new(Arc::new(scene), settings)?;
-    let iters = a.iters.unwrap_or(if a.seconds.is_some() { u64::MAX } else { 16 });
+    let iters = a
+        .iters
+        .unwrap_or(if a.seconds.is_some() { u64::MAX } else { 16 });
     if iters == 0 {
         bail!("--iters must be at least 1");
     }
@@ -259,11 +311,21 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         indicatif::ProgressBar::hidden()
     } else if let Some(s) = a.seconds {
         let b = indicatif::ProgressBar::new((s * 1000.0) as u64);
-        b.set_style(indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {msg} (ETA {eta})").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {wide_bar} {msg} (ETA {eta})",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
         b
     } else {
         let b = indicatif::ProgressBar::new(iters);
-        b.set_style(indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} iterations {msg} (ETA {eta})").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} iterations {msg} (ETA {eta})",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
         b
     };
     let start = Instant::now();
@@ -342,7 +404,10 @@ pub fn region_table(s: &Summary) -> String {
         r.pixels,
         r.l.value.map_or("-".into(), |v| format!("{v:.5}"))
     );
-    t += &format!("relative noise of one iteration (NF = {}, NB = {}):\n", s.nf, s.nb);
+    t += &format!(
+        "relative noise of one iteration (NF = {}, NB = {}):\n",
+        s.nf, s.nb
+    );
     for (name, e) in [
         ("interaction  sqrt((Cm-L^2)/(NF NB))", &r.term_interaction),
         ("camera       sqrt((1-1/NF)(B-L^2)/NB)", &r.term_camera),

@@ -17,25 +17,58 @@ pub fn channels(r: &Renderer) -> Vec<(String, Vec<f32>)> {
         ("R".into(), img.iter().map(|c| c[0]).collect()),
         ("G".into(), img.iter().map(|c| c[1]).collect()),
         ("B".into(), img.iter().map(|c| c[2]).collect()),
-        ("count.nb".into(), (0..n).map(|p| r.nb_at(p) as f32).collect()),
-        ("count.iterations".into(), r.accum.iter().map(|a| a.s.n as f32).collect()),
+        (
+            "count.nb".into(),
+            (0..n).map(|p| r.nb_at(p) as f32).collect(),
+        ),
+        (
+            "count.iterations".into(),
+            r.accum.iter().map(|a| a.s.n as f32).collect(),
+        ),
     ];
     let est = r.settings.estimator;
     let moments: Vec<_> = r.accum.iter().map(|a| a.moments(est)).collect();
     let nan = f32::NAN;
     out.push(("raw.L".into(), moments.iter().map(|m| m.l as f32).collect()));
-    out.push(("raw.Cm".into(), moments.iter().map(|m| m.cm as f32).collect()));
-    out.push(("raw.B".into(), moments.iter().map(|m| m.b.map_or(nan, |x| x as f32)).collect()));
-    out.push(("raw.F".into(), moments.iter().map(|m| m.f.map_or(nan, |x| x as f32)).collect()));
-    out.push(("raw.L2".into(), moments.iter().map(|m| m.l2 as f32).collect()));
+    out.push((
+        "raw.Cm".into(),
+        moments.iter().map(|m| m.cm as f32).collect(),
+    ));
+    out.push((
+        "raw.B".into(),
+        moments
+            .iter()
+            .map(|m| m.b.map_or(nan, |x| x as f32))
+            .collect(),
+    ));
+    out.push((
+        "raw.F".into(),
+        moments
+            .iter()
+            .map(|m| m.f.map_or(nan, |x| x as f32))
+            .collect(),
+    ));
+    out.push((
+        "raw.L2".into(),
+        moments.iter().map(|m| m.l2 as f32).collect(),
+    ));
     let noise = r.noise();
     let root = |v: Option<f64>| v.map_or(nan, |x| x.max(0.0).sqrt() as f32);
     let names = ["terms.interaction", "terms.camera", "terms.light"];
     for (k, name) in names.iter().enumerate() {
-        out.push((name.to_string(), noise.iter().map(|p| root(p.terms.map(|t| t[k]))).collect()));
+        out.push((
+            name.to_string(),
+            noise.iter().map(|p| root(p.terms.map(|t| t[k]))).collect(),
+        ));
     }
-    out.push(("sigma.predicted".into(), noise.iter().map(|p| root(p.var_predicted)).collect()));
-    out.push(("sigma.measured".into(), noise.iter().map(|p| root(p.var_measured)).collect()));
+    out.push((
+        "sigma.predicted".into(),
+        noise.iter().map(|p| root(p.var_predicted)).collect(),
+    ));
+    out.push((
+        "sigma.measured".into(),
+        noise.iter().map(|p| root(p.var_measured)).collect(),
+    ));
     out
 }
 
@@ -55,20 +88,46 @@ fn attributes(r: &Renderer, seconds: f64) -> Vec<(String, AttributeValue)> {
         ("nf".into(), AttributeValue::F64(s.nf as f64)),
         ("nb".into(), AttributeValue::F64(s.nb as f64)),
         ("radius".into(), AttributeValue::F64(s.radius as f64)),
-        ("diffuse_depth".into(), AttributeValue::I32(s.diffuse_depth as i32)),
-        ("max_length".into(), AttributeValue::I32(s.max_length as i32)),
+        (
+            "diffuse_depth".into(),
+            AttributeValue::I32(s.diffuse_depth as i32),
+        ),
+        (
+            "max_length".into(),
+            AttributeValue::I32(s.max_length as i32),
+        ),
         ("iterations".into(), AttributeValue::I32(r.iteration as i32)),
         ("seed".into(), AttributeValue::F64(s.seed as f64)),
         ("seconds".into(), AttributeValue::F64(seconds)),
-        ("scene".into(), AttributeValue::Text(Text::from(r.scene.name.as_str()))),
+        (
+            "scene".into(),
+            AttributeValue::Text(Text::from(r.scene.name.as_str())),
+        ),
         ("estimator".into(), AttributeValue::Text(Text::from(est))),
-        ("integrator".into(), AttributeValue::Text(Text::from(format!("{:?}", s.integrator).to_lowercase().as_str()))),
-        ("bdpm_version".into(), AttributeValue::Text(Text::from(concat!("bdpm ", env!("CARGO_PKG_VERSION"))))),
+        (
+            "integrator".into(),
+            AttributeValue::Text(Text::from(
+                format!("{:?}", s.integrator).to_lowercase().as_str(),
+            )),
+        ),
+        (
+            "bdpm_version".into(),
+            AttributeValue::Text(Text::from(concat!("bdpm ", env!("CARGO_PKG_VERSION")))),
+        ),
     ]
 }
 
-pub fn write_channels(path: &Path, width: u32, height: u32, chans: Vec<(String, Vec<f32>)>, attrs: &[(String, AttributeValue)]) -> Result<()> {
-    let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = chans.into_iter().map(|(name, data)| AnyChannel::new(name.as_str(), FlatSamples::F32(data))).collect();
+pub fn write_channels(
+    path: &Path,
+    width: u32,
+    height: u32,
+    chans: Vec<(String, Vec<f32>)>,
+    attrs: &[(String, AttributeValue)],
+) -> Result<()> {
+    let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = chans
+        .into_iter()
+        .map(|(name, data)| AnyChannel::new(name.as_str(), FlatSamples::F32(data)))
+        .collect();
     let mut la = LayerAttributes::default();
     for (k, v) in attrs {
         la.other.insert(Text::from(k.as_str()), v.clone());
@@ -78,12 +137,29 @@ pub fn write_channels(path: &Path, width: u32, height: u32, chans: Vec<(String, 
         blocks: Blocks::ScanLines,
         line_order: LineOrder::Increasing,
     };
-    let layer = Layer::new((width as usize, height as usize), la, encoding, AnyChannels::sort(list));
+    let layer = Layer::new(
+        (width as usize, height as usize),
+        la,
+        encoding,
+        AnyChannels::sort(list),
+    );
     let image = Image::from_layer(layer);
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().with_context(|| format!("{}: not a file path", path.display()))?;
-    let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
-    let res = image.write().to_file(&tmp).map_err(|e| anyhow::anyhow!("{e}"));
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .with_context(|| format!("{}: not a file path", path.display()))?;
+    let tmp = dir.join(format!(
+        ".{}.tmp{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    let res = image
+        .write()
+        .to_file(&tmp)
+        .map_err(|e| anyhow::anyhow!("{e}"));
     if let Err(e) = res {
         let _ = std::fs::remove_file(&tmp);
         return Err(e).with_context(|| format!("{}: cannot write the EXR", path.display()));
@@ -114,6 +190,11 @@ pub fn read_exr(path: &Path) -> Result<ExrContents> {
         .iter()
         .map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect()))
         .collect();
-    let attrs = layer.attributes.other.iter().map(|(k, v)| (k.to_string(), format!("{v:?}"))).collect();
+    let attrs = layer
+        .attributes
+        .other
+        .iter()
+        .map(|(k, v)| (k.to_string(), format!("{v:?}")))
+        .collect();
     Ok((size.0, size.1, chans, attrs))
 }

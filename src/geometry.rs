@@ -98,14 +98,22 @@ impl Geometry {
                 v2: p.into(),
             });
         }
-        let bvh = build_cwbvh_from_tris(&tris, BvhBuildParams::medium_build(), &mut Duration::default());
+        let bvh = build_cwbvh_from_tris(
+            &tris,
+            BvhBuildParams::medium_build(),
+            &mut Duration::default(),
+        );
         let n_real = input.len() as u32;
         let original: Vec<u32> = bvh
             .primitive_indices
             .iter()
             .map(|&i| if i < n_real { i } else { u32::MAX })
             .collect();
-        let ordered = bvh.primitive_indices.iter().map(|&i| tris[i as usize]).collect();
+        let ordered = bvh
+            .primitive_indices
+            .iter()
+            .map(|&i| tris[i as usize])
+            .collect();
         Geometry {
             tris: ordered,
             original,
@@ -126,15 +134,17 @@ impl Geometry {
         let mut hit = RayHit::none();
         let mut best = (0.0f32, 0.0f32);
         let tris = &self.tris;
-        let found = self.bvh.ray_traverse(ray, &mut hit, |r, id| match intersect(&tris[id], r) {
-            Some((t, b1, b2)) => {
-                if t < r.tmax {
-                    best = (b1, b2);
+        let found = self
+            .bvh
+            .ray_traverse(ray, &mut hit, |r, id| match intersect(&tris[id], r) {
+                Some((t, b1, b2)) => {
+                    if t < r.tmax {
+                        best = (b1, b2);
+                    }
+                    t
                 }
-                t
-            }
-            None => f32::INFINITY,
-        });
+                None => f32::INFINITY,
+            });
         if !found {
             return None;
         }
@@ -230,7 +240,9 @@ pub(crate) mod tests {
             let t = rng.uniform();
             let target = Vec3::new(0.0, t, t); // the x=0 wall's diagonal
             let d = (target - c).normalize();
-            let h = geo.closest(c, d, 0.0, f32::INFINITY).expect("leaked through an edge");
+            let h = geo
+                .closest(c, d, 0.0, f32::INFINITY)
+                .expect("leaked through an edge");
             assert!((h.t - (target - c).length()).abs() < 1e-4);
         }
     }
@@ -249,7 +261,10 @@ pub(crate) mod tests {
         }
         let per_ray = tests as f64 / rays as f64;
         // 3072 triangles; a sound tree tests a few dozen per ray.
-        assert!(per_ray < 100.0, "padded tree tests {per_ray} triangles per ray");
+        assert!(
+            per_ray < 100.0,
+            "padded tree tests {per_ray} triangles per ray"
+        );
     }
 }
 
@@ -263,7 +278,14 @@ mod brute_force {
     fn closest_hit_matches_brute_force_on_the_cornell_box() {
         let scene = crate::scene::default_scene().unwrap();
         let tris = &scene.tri_vertices;
-        let input: Vec<Triangle> = tris.iter().map(|t| Triangle { v0: t[0].into(), v1: t[1].into(), v2: t[2].into() }).collect();
+        let input: Vec<Triangle> = tris
+            .iter()
+            .map(|t| Triangle {
+                v0: t[0].into(),
+                v1: t[1].into(),
+                v2: t[2].into(),
+            })
+            .collect();
         let geo = &scene.geometry;
         let mut rng = Rng::new(8, 0, Purpose::PathTracer, 0);
         let lo = geo.bounds_min;
@@ -273,13 +295,21 @@ mod brute_force {
             let o = lo + ext * Vec3::new(rng.uniform(), rng.uniform(), rng.uniform());
             let d = uniform_sphere(rng.uniform2());
             let ray = Ray::new(o.into(), d.into(), 0.0, f32::INFINITY);
-            let brute = input.iter().filter_map(|t| intersect(t, &ray).map(|h| h.0)).fold(f32::INFINITY, f32::min);
-            let bvh = geo.closest(o, d, 0.0, f32::INFINITY).map_or(f32::INFINITY, |h| h.t);
+            let brute = input
+                .iter()
+                .filter_map(|t| intersect(t, &ray).map(|h| h.0))
+                .fold(f32::INFINITY, f32::min);
+            let bvh = geo
+                .closest(o, d, 0.0, f32::INFINITY)
+                .map_or(f32::INFINITY, |h| h.t);
             if brute != bvh {
                 mismatches += 1;
             }
             let occl = geo.unoccluded(o, d, 0.0, brute * 0.999);
-            assert!(occl || brute == f32::INFINITY, "shadow ray blocked before the first hit");
+            assert!(
+                occl || brute == f32::INFINITY,
+                "shadow ray blocked before the first hit"
+            );
         }
         assert_eq!(mismatches, 0);
     }

@@ -2,6 +2,7 @@
 //! its three-term variance law, and the ray counts that remove that noise fastest.
 
 pub mod camera_pass;
+pub mod cli;
 pub mod exr_io;
 pub mod geometry;
 pub mod light_paths;
@@ -13,4 +14,3 @@ pub mod photon_map;
 pub mod render;
 pub mod rng;
 pub mod scene;
-pub mod cli;

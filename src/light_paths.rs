@@ -98,9 +98,18 @@ fn trace_one(
     let prob = scene.light_prob[li];
     // Emission: origin, direction, flux weight, and the previous vertex's (cos, pdf).
     let (mut origin, mut dir, mut power, mut prev_cos, mut prev_pdf) = match scene.lights[li] {
-        Light::Point { position, intensity } => {
+        Light::Point {
+            position,
+            intensity,
+        } => {
             let d = uniform_sphere(rng.uniform2());
-            (position, d, intensity * (4.0 * PI) / prob, 1.0f32, 1.0 / (4.0 * PI))
+            (
+                position,
+                d,
+                intensity * (4.0 * PI) / prob,
+                1.0f32,
+                1.0 / (4.0 * PI),
+            )
         }
         Light::Area { tri, radiance } => {
             let t = scene.tri_vertices[tri as usize];
@@ -110,7 +119,13 @@ fn trace_one(
             let d = cosine_hemisphere(n, rng.uniform2());
             let c = d.dot(n).max(1e-8);
             let area = scene.tri_area(tri);
-            (p + n * eps, d, radiance * (PI * area) / prob, c, c * FRAC_1_PI)
+            (
+                p + n * eps,
+                d,
+                radiance * (PI * area) / prob,
+                c,
+                c * FRAC_1_PI,
+            )
         }
     };
     verts.clear();
@@ -154,7 +169,11 @@ fn trace_one(
             break;
         }
         power *= sc.weight / q;
-        prev_cos = if sc.specular { sc.dir.dot(n).abs().max(1e-8) } else { sc.pdf * PI };
+        prev_cos = if sc.specular {
+            sc.dir.dot(n).abs().max(1e-8)
+        } else {
+            sc.pdf * PI
+        };
         prev_pdf = sc.pdf;
         let off = if sc.dir.dot(ng) > 0.0 { ng } else { -ng };
         origin = pos + off * eps;

@@ -47,7 +47,14 @@ fn fresnel(cos_i: f32, eta: f32) -> (f32, f32) {
 
 /// Sample a scattered direction. `n` is the shading normal (any orientation), `ng` the
 /// geometric normal, `wo` the direction back along the arriving path.
-pub fn sample(mat: &Material, n: Vec3, ng: Vec3, wo: Vec3, rng: &mut Rng, mode: Transport) -> Option<Scatter> {
+pub fn sample(
+    mat: &Material,
+    n: Vec3,
+    ng: Vec3,
+    wo: Vec3,
+    rng: &mut Rng,
+    mode: Transport,
+) -> Option<Scatter> {
     let cos_o = n.dot(wo);
     let nf = if cos_o >= 0.0 { n } else { -n };
     let s = match *mat {
@@ -85,7 +92,11 @@ pub fn sample(mat: &Material, n: Vec3, ng: Vec3, wo: Vec3, rng: &mut Rng, mode: 
                 }
             } else {
                 let dir = (-wo * eta + nf * (eta * cos_i - cos_t)).normalize();
-                let scale = if mode == Transport::Radiance { eta * eta } else { 1.0 };
+                let scale = if mode == Transport::Radiance {
+                    eta * eta
+                } else {
+                    1.0
+                };
                 Scatter {
                     dir,
                     weight: Vec3::splat(scale),
@@ -136,12 +147,17 @@ mod tests {
         let (f, _) = fresnel(0.8, 1.0 / 1.5);
         let p = refl as f64 / (refl + refr) as f64;
         let se = (f as f64 * (1.0 - f as f64) / 100_000.0).sqrt();
-        assert!((p - f as f64).abs() < 4.0 * se, "reflect fraction {p} vs Fresnel {f}");
+        assert!(
+            (p - f as f64).abs() < 4.0 * se,
+            "reflect fraction {p} vs Fresnel {f}"
+        );
     }
 
     #[test]
     fn mirror_reflects_about_the_normal() {
-        let mat = Material::Mirror { reflectance: Vec3::splat(0.9) };
+        let mat = Material::Mirror {
+            reflectance: Vec3::splat(0.9),
+        };
         let mut rng = Rng::new(1, 0, Purpose::LightPath, 0);
         let wo = Vec3::new(0.3, 0.4, 0.866).normalize();
         let s = sample(&mat, Vec3::Z, Vec3::Z, wo, &mut rng, Transport::Radiance).unwrap();

@@ -40,7 +40,10 @@ pub fn ratio_at_arrival(diffuse: bool, prev_cos: f32, prev_pdf: f32, cos_here: f
 /// fill `out[k-1]` with P_k = sum over the k nearest earlier diffuse vertices t' of
 /// prod_{u=t'+1}^{s} rho(u). Entries past the available vertices repeat the last sum, so a
 /// merge at camera diffuse index m reads `out[min(D + 1 - m, stride) - 1]`.
-pub fn light_partial_sums(verts: impl DoubleEndedIterator<Item = (bool, f32)> + ExactSizeIterator, out: &mut [f32]) {
+pub fn light_partial_sums(
+    verts: impl DoubleEndedIterator<Item = (bool, f32)> + ExactSizeIterator,
+    out: &mut [f32],
+) {
     let stride = out.len();
     if stride == 0 {
         return;

@@ -40,7 +40,9 @@ pub fn estimates_dense(c: &[Vec<f64>]) -> IterEstimates {
     let n = c[0].len();
     let (nff, nn) = (nf as f64, n as f64);
     let a: Vec<f64> = (0..n).map(|j| (0..nf).map(|i| c[i][j]).sum()).collect();
-    let q: Vec<f64> = (0..n).map(|j| (0..nf).map(|i| c[i][j] * c[i][j]).sum()).collect();
+    let q: Vec<f64> = (0..n)
+        .map(|j| (0..nf).map(|i| c[i][j] * c[i][j]).sum())
+        .collect();
     let b: Vec<f64> = (0..nf).map(|i| c[i].iter().sum()).collect();
     let r: Vec<f64> = (0..nf).map(|i| c[i].iter().map(|x| x * x).sum()).collect();
     let sa: f64 = a.iter().sum();
@@ -86,24 +88,13 @@ pub fn estimates_dense(c: &[Vec<f64>]) -> IterEstimates {
     e
 }
 
-#[derive(Clone, Copy, Default)]
-struct Entry {
-    key: u32,
-    /// sum_j M_ij, sum_j M_ij^2, sum over even j of M_ij
-    m: f64,
-    r: f64,
-    m_even: f64,
-    /// the (i, cur_j) element being summed, flushed when another camera path arrives
-    cur_j: u32,
-    cur: f64,
-}
-
-const EMPTY: u32 = u32::MAX;
-
 /// Sparse per-pixel gathering of one iteration's C_ij = E_j + M_ij.
 ///
-/// Camera paths must be fed in order j = 0, 1, ..; within path j, merges with any light
-/// path in any order. Work is O(merges) plus O(n), never O(NF).
+/// Camera paths may be fed in any order, merges with any light path in any order. Work is
+/// O(merges) plus O(n), never O(NF): a merge is appended to a list and its light path marked
+/// in a bitset (NF bits, reused pixel after pixel, small enough to stay in cache). Only
+/// light paths met more than once in the pixel — rare — are sorted and combined.
+#[derive(Default)]
 pub struct PixelGather {
     nf: u64,
     n: usize,
@@ -111,46 +102,44 @@ pub struct PixelGather {
     am: Vec<f64>,
     am_even_light: Vec<f64>,
     qm: Vec<f64>,
-    table: Vec<Entry>,
-    used: Vec<u32>,
-    mask: usize,
+    merges: Vec<(u32, u32, f64)>,
+    seen: Vec<u64>,
+    repeated: Vec<u64>,
+    rep: Vec<(u32, u32, f64)>,
 }
 
-impl Default for PixelGather {
-    fn default() -> Self {
-        Self::new()
-    }
+#[inline]
+fn test_and_set(bits: &mut [u64], i: u32) -> bool {
+    let (w, b) = ((i >> 6) as usize, 1u64 << (i & 63));
+    let was = bits[w] & b != 0;
+    bits[w] |= b;
+    was
 }
 
 impl PixelGather {
     pub fn new() -> Self {
-        PixelGather {
-            nf: 0,
-            n: 0,
-            e: Vec::new(),
-            am: Vec::new(),
-            am_even_light: Vec::new(),
-            qm: Vec::new(),
-            table: vec![
-                Entry {
-                    key: EMPTY,
-                    ..Default::default()
-                };
-                256
-            ],
-            used: Vec::new(),
-            mask: 255,
-        }
+        Self::default()
     }
 
     /// Start a pixel with NF light paths and n camera paths.
     pub fn begin(&mut self, nf: u64, n: usize) {
         self.nf = nf;
         self.n = n;
-        for v in [&mut self.e, &mut self.am, &mut self.am_even_light, &mut self.qm] {
+        for v in [
+            &mut self.e,
+            &mut self.am,
+            &mut self.am_even_light,
+            &mut self.qm,
+        ] {
             v.clear();
             v.resize(n, 0.0);
         }
+        let words = nf.div_ceil(64) as usize;
+        if self.seen.len() < words {
+            self.seen.resize(words, 0);
+            self.repeated.resize(words, 0);
+        }
+        self.merges.clear();
     }
 
     /// Light-path-independent contribution of camera path j (emission seen directly).
@@ -159,100 +148,69 @@ impl PixelGather {
         self.e[j] += e;
     }
 
-    #[inline]
-    fn slot(&mut self, key: u32) -> usize {
-        if self.used.len() * 2 >= self.table.len() {
-            self.grow();
-        }
-        let mut h = (key.wrapping_mul(0x9E37_79B1) >> 7) as usize & self.mask;
-        loop {
-            let k = self.table[h].key;
-            if k == key {
-                return h;
-            }
-            if k == EMPTY {
-                self.table[h] = Entry {
-                    key,
-                    cur_j: u32::MAX,
-                    ..Default::default()
-                };
-                self.used.push(h as u32);
-                return h;
-            }
-            h = (h + 1) & self.mask;
-        }
-    }
-
-    fn grow(&mut self) {
-        let old: Vec<Entry> = self.used.iter().map(|&h| self.table[h as usize]).collect();
-        let size = self.table.len() * 2;
-        self.table = vec![
-            Entry {
-                key: EMPTY,
-                ..Default::default()
-            };
-            size
-        ];
-        self.mask = size - 1;
-        self.used.clear();
-        for en in old {
-            let mut h = (en.key.wrapping_mul(0x9E37_79B1) >> 7) as usize & self.mask;
-            while self.table[h].key != EMPTY {
-                h = (h + 1) & self.mask;
-            }
-            self.table[h] = en;
-            self.used.push(h as u32);
-        }
-    }
-
-    #[inline]
-    fn flush(qm: &mut [f64], en: &mut Entry) {
-        if en.cur_j != u32::MAX {
-            let v = en.cur;
-            en.m += v;
-            en.r += v * v;
-            if en.cur_j % 2 == 0 {
-                en.m_even += v;
-            }
-            qm[en.cur_j as usize] += v * v;
-            en.cur = 0.0;
-            en.cur_j = u32::MAX;
-        }
-    }
-
     /// A merge of light path `i` with camera path `j`, luminance `y` (already MIS-weighted).
     #[inline]
     pub fn merge(&mut self, j: usize, i: u32, y: f64) {
         self.am[j] += y;
-        if i % 2 == 0 {
+        if i.is_multiple_of(2) {
             self.am_even_light[j] += y;
         }
-        let h = self.slot(i);
-        let en = &mut self.table[h];
-        if en.cur_j as usize != j {
-            Self::flush(&mut self.qm, en);
-            en.cur_j = j as u32;
+        if test_and_set(&mut self.seen, i) {
+            test_and_set(&mut self.repeated, i);
         }
-        en.cur += y;
+        self.merges.push((i, j as u32, y));
     }
 
     /// Finish the pixel: the iteration's estimates (noise-model.md §3, sparse form).
     pub fn finish(&mut self) -> IterEstimates {
+        // sm2 = sum_i M_i^2, sr = sum_ij M_ij^2, sm12 = sum_i M_i^even M_i^odd (camera halves)
         let (mut sm2, mut sr, mut sm12) = (0.0f64, 0.0f64, 0.0f64);
-        for &h in &self.used {
-            let en = &mut self.table[h as usize];
-            Self::flush(&mut self.qm, en);
-            sm2 += en.m * en.m;
-            sr += en.r;
-            sm12 += en.m_even * (en.m - en.m_even);
-            en.key = EMPTY;
+        self.rep.clear();
+        for &(i, j, y) in &self.merges {
+            let w = (i >> 6) as usize;
+            let b = 1u64 << (i & 63);
+            if self.repeated[w] & b != 0 {
+                self.rep.push((i, j, y));
+            } else {
+                // The only merge of light path i in this pixel: M_ij = y.
+                self.qm[j as usize] += y * y;
+                sm2 += y * y;
+                sr += y * y;
+            }
         }
-        self.used.clear();
+        for &(i, _, _) in &self.merges {
+            let w = (i >> 6) as usize;
+            self.seen[w] = 0;
+            self.repeated[w] = 0;
+        }
+        self.rep.sort_unstable_by_key(|&(i, j, _)| (i, j));
+        let mut k = 0;
+        while k < self.rep.len() {
+            let i = self.rep[k].0;
+            let (mut m, mut m_even) = (0.0, 0.0);
+            while k < self.rep.len() && self.rep[k].0 == i {
+                let j = self.rep[k].1;
+                let mut mij = 0.0;
+                while k < self.rep.len() && self.rep[k].0 == i && self.rep[k].1 == j {
+                    mij += self.rep[k].2;
+                    k += 1;
+                }
+                self.qm[j as usize] += mij * mij;
+                sr += mij * mij;
+                m += mij;
+                if j.is_multiple_of(2) {
+                    m_even += mij;
+                }
+            }
+            sm2 += m * m;
+            sm12 += m_even * (m - m_even);
+        }
         let n = self.n;
         let nf = self.nf as f64;
         let nn = n as f64;
         let (mut sa, mut sa2, mut sq, mut bu_num, mut bs) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        let (mut e_tot, mut e2, mut e_even, mut sm, mut sm_even_cam, mut sem) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut e_tot, mut e2, mut e_even, mut sm, mut sm_even_cam, mut sem) =
+            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         let nf1 = self.nf.div_ceil(2) as f64;
         let nf2 = (self.nf / 2) as f64;
         for j in 0..n {
@@ -291,7 +249,8 @@ impl PixelGather {
             let sr_all = nf * e2 + 2.0 * sem + sr;
             out.f_u = Some((sb2 - sr_all) / (nf * nn * (nn - 1.0)));
             let e_odd = e_tot - e_even;
-            let cross = nf * e_even * e_odd + e_even * (sm - sm_even_cam) + e_odd * sm_even_cam + sm12;
+            let cross =
+                nf * e_even * e_odd + e_even * (sm - sm_even_cam) + e_odd * sm_even_cam + sm12;
             let (n1, n2) = (n.div_ceil(2) as f64, (n / 2) as f64);
             out.f_split = Some(cross / (nf * n1 * n2));
             if self.nf >= 2 {
@@ -322,7 +281,8 @@ impl Moments {
     }
     /// Unbiased sample variance.
     pub fn variance(&self) -> Option<f64> {
-        (self.n >= 2.0).then(|| ((self.sum2 - self.sum * self.sum / self.n) / (self.n - 1.0)).max(0.0))
+        (self.n >= 2.0)
+            .then(|| ((self.sum2 - self.sum * self.sum / self.n) / (self.n - 1.0)).max(0.0))
     }
     /// Standard error of the mean.
     pub fn std_error(&self) -> Option<f64> {
@@ -363,7 +323,11 @@ impl Cov3 {
         let n = self.n;
         let m = [self.sum[0] / n, self.sum[1] / n, self.sum[2] / n];
         let cov = |a: usize, b: usize, p: usize| (self.prod[p] - n * m[a] * m[b]) / (n - 1.0);
-        let s = [[cov(0, 0, 0), cov(0, 1, 3), cov(0, 2, 4)], [cov(0, 1, 3), cov(1, 1, 1), cov(1, 2, 5)], [cov(0, 2, 4), cov(1, 2, 5), cov(2, 2, 2)]];
+        let s = [
+            [cov(0, 0, 0), cov(0, 1, 3), cov(0, 2, 4)],
+            [cov(0, 1, 3), cov(1, 1, 1), cov(1, 2, 5)],
+            [cov(0, 2, 4), cov(1, 2, 5), cov(2, 2, 2)],
+        ];
         let mut var = 0.0;
         for a in 0..3 {
             for b in 0..3 {
@@ -470,7 +434,11 @@ impl PixelAccum {
         let se = |c: [f64; 3]| cov.std_error(c);
         let interaction_se = se([1.0 / (nf * n), 1.0 / (nf * n), 1.0 / (nf * n)]);
         let camera_se = se([0.0, (1.0 - 1.0 / nf) / n, 0.0]);
-        let light_se = if n <= 1.0 { Some(0.0) } else { se([0.0, 0.0, (1.0 - 1.0 / n) / nf]) };
+        let light_se = if n <= 1.0 {
+            Some(0.0)
+        } else {
+            se([0.0, 0.0, (1.0 - 1.0 / n) / nf])
+        };
         let var_se = se([1.0 / (nf * n), 1.0 / n, 1.0 / nf]);
         let measured = self.s_meas.variance();
         PixelNoise {
@@ -508,14 +476,23 @@ impl RawMoments {
     /// even where its moment is not estimable.
     pub fn terms(&self, nf: f64, n: f64) -> Option<[f64; 3]> {
         let interaction = (self.cm - self.l2) / (nf * n);
-        let camera = if nf <= 1.0 { 0.0 } else { (1.0 - 1.0 / nf) * (self.b? - self.l2) / n };
-        let light = if n <= 1.0 { 0.0 } else { (1.0 - 1.0 / n) * (self.f? - self.l2) / nf };
+        let camera = if nf <= 1.0 {
+            0.0
+        } else {
+            (1.0 - 1.0 / nf) * (self.b? - self.l2) / n
+        };
+        let light = if n <= 1.0 {
+            0.0
+        } else {
+            (1.0 - 1.0 / n) * (self.f? - self.l2) / nf
+        };
         Some([interaction, camera, light])
     }
 
     /// Predicted per-iteration standard deviation at other counts ("what-if").
     pub fn sigma_at(&self, nf: f64, n: f64) -> Option<f64> {
-        self.terms(nf, n).map(|t| t.iter().sum::<f64>().max(0.0).sqrt())
+        self.terms(nf, n)
+            .map(|t| t.iter().sum::<f64>().max(0.0).sqrt())
     }
 }
 
@@ -598,7 +575,11 @@ impl RelMean {
             None
         } else {
             let se_mean = self.var.sqrt() / self.n;
-            Some(if v > 0.0 { se_mean / (2.0 * v) } else { se_mean.sqrt() })
+            Some(if v > 0.0 {
+                se_mean / (2.0 * v)
+            } else {
+                se_mean.sqrt()
+            })
         };
         Est { value: Some(v), se }
     }
@@ -610,7 +591,7 @@ pub fn region_stats<'a>(pixels: impl Iterator<Item = &'a PixelNoise>) -> RegionS
     let mut l = Moments::default();
     let mut count = 0;
     for p in pixels {
-        if !(p.l > 0.0) {
+        if p.l.is_nan() || p.l <= 0.0 {
             continue;
         }
         count += 1;

@@ -27,7 +27,11 @@ pub fn radiance(scene: &Scene, rng: &mut Rng, px: f32, py: f32, max_length: u32)
     let mut prev_specular = true;
     let mut prev_pdf = 1.0f32;
     for seg in 1..=max_length {
-        let Some(hit) = scene.geometry.closest(origin, dir, if seg == 1 { 0.0 } else { eps }, f32::INFINITY) else {
+        let Some(hit) =
+            scene
+                .geometry
+                .closest(origin, dir, if seg == 1 { 0.0 } else { eps }, f32::INFINITY)
+        else {
             break;
         };
         let pos = origin + dir * hit.t;
@@ -57,12 +61,18 @@ pub fn radiance(scene: &Scene, rng: &mut Rng, px: f32, py: f32, max_length: u32)
             let f = lambert(albedo);
             let p = pos + off * eps;
             match scene.lights[li] {
-                Light::Point { position, intensity } => {
+                Light::Point {
+                    position,
+                    intensity,
+                } => {
                     let d = position - p;
                     let dist2 = d.length_squared();
                     let wi = d / dist2.sqrt();
                     let c = nf.dot(wi);
-                    if c > 0.0 && off.dot(wi) > 0.0 && scene.geometry.unoccluded(p, wi, 0.0, dist2.sqrt()) {
+                    if c > 0.0
+                        && off.dot(wi) > 0.0
+                        && scene.geometry.unoccluded(p, wi, 0.0, dist2.sqrt())
+                    {
                         l += tp * f * intensity * (c / dist2 / prob);
                     }
                 }
@@ -76,7 +86,11 @@ pub fn radiance(scene: &Scene, rng: &mut Rng, px: f32, py: f32, max_length: u32)
                     let wi = d / dist;
                     let c = nf.dot(wi);
                     let cl = -scene.geometric_normal(tri).dot(wi);
-                    if c > 0.0 && cl > 0.0 && off.dot(wi) > 0.0 && scene.geometry.unoccluded(p, wi, 0.0, dist * (1.0 - 1e-4)) {
+                    if c > 0.0
+                        && cl > 0.0
+                        && off.dot(wi) > 0.0
+                        && scene.geometry.unoccluded(p, wi, 0.0, dist * (1.0 - 1e-4))
+                    {
                         let pl = prob / scene.tri_area(tri) * dist2 / cl;
                         let pb = c * FRAC_1_PI;
                         l += tp * f * radiance * (c / pl * (pl / (pl + pb)));
@@ -106,11 +120,24 @@ pub fn radiance(scene: &Scene, rng: &mut Rng, px: f32, py: f32, max_length: u32)
 }
 
 /// Average of `n` jittered paths through pixel (x, y).
-pub fn render_pixel(scene: &Scene, seed: u64, iteration: u64, x: u32, y: u32, n: u32, max_length: u32) -> Vec3 {
+pub fn render_pixel(
+    scene: &Scene,
+    seed: u64,
+    iteration: u64,
+    x: u32,
+    y: u32,
+    n: u32,
+    max_length: u32,
+) -> Vec3 {
     let pixel = y as u64 * scene.camera.width as u64 + x as u64;
     let mut sum = Vec3::ZERO;
     for j in 0..n {
-        let mut rng = Rng::new(seed, iteration, Purpose::PathTracer, (pixel << 24) | j as u64);
+        let mut rng = Rng::new(
+            seed,
+            iteration,
+            Purpose::PathTracer,
+            (pixel << 24) | j as u64,
+        );
         let (u, v) = rng.uniform2();
         sum += radiance(scene, &mut rng, x as f32 + u, y as f32 + v, max_length);
     }

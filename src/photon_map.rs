@@ -19,7 +19,9 @@ pub struct PhotonMap {
 
 #[inline]
 fn hash(x: i32, y: i32, z: i32) -> u32 {
-    (x as u32).wrapping_mul(73_856_093) ^ (y as u32).wrapping_mul(19_349_663) ^ (z as u32).wrapping_mul(83_492_791)
+    (x as u32).wrapping_mul(73_856_093)
+        ^ (y as u32).wrapping_mul(19_349_663)
+        ^ (z as u32).wrapping_mul(83_492_791)
 }
 
 impl PhotonMap {
@@ -92,7 +94,10 @@ impl PhotonMap {
                     }
                     seen[nseen] = b;
                     nseen += 1;
-                    let (s, e) = (self.starts[b as usize] as usize, self.starts[b as usize + 1] as usize);
+                    let (s, e) = (
+                        self.starts[b as usize] as usize,
+                        self.starts[b as usize + 1] as usize,
+                    );
                     for k in s..e {
                         let ph = &self.photons[k];
                         if (ph.pos - p).length_squared() <= self.r2 {

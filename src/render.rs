@@ -70,10 +70,18 @@ pub fn photon_bytes(diffuse_depth: u32, max_length: u32) -> u64 {
 }
 
 /// Memory the renderer needs at most (photons at their expected worst, accumulators).
-pub fn memory_estimate(nf: u64, width: u32, height: u32, diffuse_depth: u32, max_length: u32) -> u64 {
+pub fn memory_estimate(
+    nf: u64,
+    width: u32,
+    height: u32,
+    diffuse_depth: u32,
+    max_length: u32,
+) -> u64 {
     // Photons: at most max_length - 1 per path; the sorted copy doubles them.
     let per_path = (max_length.saturating_sub(1)).min(8) as u64;
-    let photons = nf.saturating_mul(per_path).saturating_mul(2 * photon_bytes(diffuse_depth, max_length));
+    let photons = nf
+        .saturating_mul(per_path)
+        .saturating_mul(2 * photon_bytes(diffuse_depth, max_length));
     let pixels = width as u64 * height as u64;
     photons.saturating_add(pixels.saturating_mul(std::mem::size_of::<PixelAccum>() as u64 + 8))
 }
@@ -109,7 +117,11 @@ impl Renderer {
     pub fn update(&mut self, s: Settings) -> Result<()> {
         validate(&s, self.width, self.height)?;
         let old = &self.settings;
-        let reset = s.radius != old.radius || s.diffuse_depth != old.diffuse_depth || s.max_length != old.max_length || s.integrator != old.integrator || s.seed != old.seed;
+        let reset = s.radius != old.radius
+            || s.diffuse_depth != old.diffuse_depth
+            || s.max_length != old.max_length
+            || s.integrator != old.integrator
+            || s.seed != old.seed;
         let counts_changed = s.nf != old.nf || s.nb != old.nb || s.nb_map != old.nb_map;
         if reset {
             self.reset();
@@ -123,7 +135,9 @@ impl Renderer {
     }
 
     pub fn reset(&mut self) {
-        self.accum.iter_mut().for_each(|a| *a = PixelAccum::default());
+        self.accum
+            .iter_mut()
+            .for_each(|a| *a = PixelAccum::default());
         self.iteration = 0;
         self.history.clear();
     }
@@ -184,7 +198,8 @@ impl Renderer {
                         for (x, acc) in row.iter_mut().enumerate() {
                             let p = y * w as usize + x;
                             let n = nb_of(p);
-                            let px = render_pixel(&scene, &map, &cs, x as u32, y as u32, n, scr, &mut c);
+                            let px =
+                                render_pixel(&scene, &map, &cs, x as u32, y as u32, n, scr, &mut c);
                             match &px.estimates {
                                 Some(e) => acc.add(px.rgb, e),
                                 None => acc.add_image_only(px.rgb, lum3(px.rgb)),
@@ -192,12 +207,16 @@ impl Renderer {
                         }
                         c
                     })
-                    .reduce(PassCounters::default, PassCounters::add);
+                    .reduce(PassCounters::default, PassCounters::merged);
                 let t3 = Instant::now();
                 drop(map);
                 let wall = (t3 - t2).as_secs_f64();
                 let cpu = counters.camera_seconds + counters.merge_seconds;
-                let frac = if cpu > 0.0 { counters.camera_seconds / cpu } else { 0.5 };
+                let frac = if cpu > 0.0 {
+                    counters.camera_seconds / cpu
+                } else {
+                    0.5
+                };
                 st.seconds.light = (t1 - t0).as_secs_f64();
                 st.seconds.build = (t2 - t1).as_secs_f64();
                 st.seconds.camera = wall * frac;
@@ -217,7 +236,17 @@ impl Renderer {
                         let mut paths = 0u64;
                         for (x, acc) in row.iter_mut().enumerate() {
                             let n = nb_of(y * w as usize + x);
-                            let c = path_tracer::render_pixel(&scene, s.seed, it, x as u32, y as u32, n, s.max_length).as_dvec3().to_array();
+                            let c = path_tracer::render_pixel(
+                                &scene,
+                                s.seed,
+                                it,
+                                x as u32,
+                                y as u32,
+                                n,
+                                s.max_length,
+                            )
+                            .as_dvec3()
+                            .to_array();
                             acc.add_image_only(c, lum3(c));
                             paths += n as u64;
                         }
@@ -235,7 +264,10 @@ impl Renderer {
     }
 
     pub fn mean_image(&self) -> Vec<[f32; 3]> {
-        self.accum.iter().map(|a| a.mean_rgb().map(|x| x as f32)).collect()
+        self.accum
+            .iter()
+            .map(|a| a.mean_rgb().map(|x| x as f32))
+            .collect()
     }
 
     pub fn mean_rgb(&self) -> [f64; 3] {
@@ -262,7 +294,11 @@ impl Renderer {
     pub fn region(&self, noise: &[PixelNoise], roi: [u32; 4]) -> RegionStats {
         let [x0, y0, x1, y1] = roi;
         let w = self.width;
-        crate::noise::region_stats((y0..y1).flat_map(|y| (x0..x1).map(move |x| (y * w + x) as usize)).map(|p| &noise[p]))
+        crate::noise::region_stats(
+            (y0..y1)
+                .flat_map(|y| (x0..x1).map(move |x| (y * w + x) as usize))
+                .map(|p| &noise[p]),
+        )
     }
 }
 
@@ -281,11 +317,19 @@ fn validate(s: &Settings, width: u32, height: u32) -> Result<()> {
         bail!("nb must be at least 1");
     }
     if s.nb > 1 << 24 {
-        bail!("nb = {} is too large (at most 2^24 camera paths per pixel)", s.nb);
+        bail!(
+            "nb = {} is too large (at most 2^24 camera paths per pixel)",
+            s.nb
+        );
     }
     if let Some(m) = &s.nb_map {
         if m.len() != (width * height) as usize {
-            bail!("the NB map has {} entries but the image has {}x{} pixels", m.len(), width, height);
+            bail!(
+                "the NB map has {} entries but the image has {}x{} pixels",
+                m.len(),
+                width,
+                height
+            );
         }
         if m.iter().any(|&n| n == 0 || n > 1 << 24) {
             bail!("the NB map holds a count of 0 or above 2^24");

@@ -179,7 +179,10 @@ impl Scene {
             }
         }
         if lights.is_empty() {
-            return Err(err(name, "the scene has no light: add a [[light]] or a material with Ke > 0"));
+            return Err(err(
+                name,
+                "the scene has no light: add a [[light]] or a material with Ke > 0",
+            ));
         }
         let geometry = Geometry::build(&tri_vertices, true);
         let mut scene = Scene {
@@ -338,9 +341,18 @@ pub struct EmbeddedResolver;
 
 pub const EMBEDDED: &[(&str, &str)] = &[
     ("default.toml", include_str!("../assets/default.toml")),
-    ("paper_cornell.toml", include_str!("../assets/paper_cornell.toml")),
-    ("cornell_gray.obj", include_str!("../assets/cornell_gray.obj")),
-    ("cornell_gray.mtl", include_str!("../assets/cornell_gray.mtl")),
+    (
+        "paper_cornell.toml",
+        include_str!("../assets/paper_cornell.toml"),
+    ),
+    (
+        "cornell_gray.obj",
+        include_str!("../assets/cornell_gray.obj"),
+    ),
+    (
+        "cornell_gray.mtl",
+        include_str!("../assets/cornell_gray.mtl"),
+    ),
 ];
 
 impl Resolver for EmbeddedResolver {
@@ -367,21 +379,32 @@ fn finite3(a: [f32; 3]) -> bool {
 /// Load a scene file from disk.
 pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
     let shown = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| err(&shown, format!("cannot read the scene file: {e}")))?;
-    let dir = path.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
-    let dir = if dir.as_os_str().is_empty() { PathBuf::from(".") } else { dir };
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| err(&shown, format!("cannot read the scene file: {e}")))?;
+    let dir = path
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."));
+    let dir = if dir.as_os_str().is_empty() {
+        PathBuf::from(".")
+    } else {
+        dir
+    };
     parse_scene(&shown, &text, &FsResolver { dir })
 }
 
 /// The embedded default scene.
 pub fn default_scene() -> Result<Scene, SceneError> {
-    let text = EmbeddedResolver.read("default.toml").map_err(|e| err("embedded:default.toml", e))?;
+    let text = EmbeddedResolver
+        .read("default.toml")
+        .map_err(|e| err("embedded:default.toml", e))?;
     parse_scene("embedded:default.toml", &text, &EmbeddedResolver)
 }
 
 /// Parse scene TOML; meshes are read through `resolver`.
 pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<Scene, SceneError> {
-    let file: SceneFile = toml::from_str(text).map_err(|e| err(shown, format!("malformed scene TOML: {}", e.message())))?;
+    let file: SceneFile = toml::from_str(text)
+        .map_err(|e| err(shown, format!("malformed scene TOML: {}", e.message())))?;
     let cam = file
         .camera
         .ok_or_else(|| err(shown, "no [camera] table: a scene needs a camera"))?;
@@ -392,12 +415,18 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
         return Err(err(shown, "camera width and height must be at least 1"));
     }
     if !(cam.vfov_deg > 0.0 && cam.vfov_deg < 179.0) {
-        return Err(err(shown, "camera vfov_deg must be between 0 and 179 degrees"));
+        return Err(err(
+            shown,
+            "camera vfov_deg must be between 0 and 179 degrees",
+        ));
     }
     let forward = (vec3(cam.target) - vec3(cam.eye)).normalize_or_zero();
     let right = forward.cross(vec3(cam.up)).normalize_or_zero();
     if forward == Vec3::ZERO || right == Vec3::ZERO {
-        return Err(err(shown, "camera target equals eye, or up is parallel to the view direction"));
+        return Err(err(
+            shown,
+            "camera target equals eye, or up is parallel to the view direction",
+        ));
     }
     let up = right.cross(forward);
     let camera = Camera {
@@ -419,7 +448,10 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
             return Err(err(shown, format!("unknown light type \"{}\" (supported: \"point\"; area lights come from Ke in the MTL)", l.kind)));
         }
         if !finite3(l.position) || !finite3(l.intensity) || l.intensity.iter().any(|&x| x < 0.0) {
-            return Err(err(shown, "light position and intensity must be finite, intensity non-negative"));
+            return Err(err(
+                shown,
+                "light position and intensity must be finite, intensity non-negative",
+            ));
         }
         points.push((vec3(l.position), vec3(l.intensity)));
     }
@@ -438,7 +470,10 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
         return Err(err(shown, "render.nf and render.nb must be at least 1"));
     }
     if meshes.iter().all(|m| m.tris.is_empty()) {
-        return Err(err(shown, "the scene has no geometry: add a [[mesh]] with obj = \"file.obj\""));
+        return Err(err(
+            shown,
+            "the scene has no geometry: add a [[mesh]] with obj = \"file.obj\"",
+        ));
     }
     Scene::from_parts(shown, camera, meshes, points, file.render)
 }
@@ -452,7 +487,10 @@ fn parse_material(m: &tobj::Material) -> (Material, Vec3) {
         .map(vec3)
         .or_else(|| {
             m.unknown_param.get("Ke").and_then(|s| {
-                let v: Vec<f32> = s.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+                let v: Vec<f32> = s
+                    .split_whitespace()
+                    .filter_map(|x| x.parse().ok())
+                    .collect();
                 (v.len() == 3).then(|| Vec3::new(v[0], v[1], v[2]))
             })
         })
@@ -483,9 +521,11 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
         single_index: false,
         ignore_points: true,
         ignore_lines: true,
-        ..Default::default()
     };
-    let obj_dir = Path::new(name).parent().map(Path::to_path_buf).unwrap_or_default();
+    let obj_dir = Path::new(name)
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
     let mut warnings = Vec::new();
     let mut reader = BufReader::new(Cursor::new(text.as_bytes()));
     let loaded = tobj::load_obj_buf(&mut reader, &opts, |mtl: &Path| {
@@ -500,7 +540,9 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
     let mats = match mats {
         Ok(m) => m,
         Err(e) => {
-            warnings.push(format!("{shown}: material library not loaded ({e}); faces use gray Lambert 0.5"));
+            warnings.push(format!(
+                "{shown}: material library not loaded ({e}); faces use gray Lambert 0.5"
+            ));
             Vec::new()
         }
     };
@@ -518,12 +560,22 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
         let mesh = &model.mesh;
         let nv = mesh.positions.len() / 3;
         if mesh.positions.iter().any(|x| !x.is_finite()) {
-            return Err(err(&shown, format!("object \"{}\" has a NaN or infinite vertex coordinate", model.name)));
+            return Err(err(
+                &shown,
+                format!(
+                    "object \"{}\" has a NaN or infinite vertex coordinate",
+                    model.name
+                ),
+            ));
         }
-        let has_normals = !mesh.normal_indices.is_empty() && mesh.normal_indices.len() == mesh.indices.len();
+        let has_normals =
+            !mesh.normal_indices.is_empty() && mesh.normal_indices.len() == mesh.indices.len();
         let nn = mesh.normals.len() / 3;
         if has_normals && mesh.normals.iter().any(|x| !x.is_finite()) {
-            return Err(err(&shown, format!("object \"{}\" has a NaN or infinite normal", model.name)));
+            return Err(err(
+                &shown,
+                format!("object \"{}\" has a NaN or infinite normal", model.name),
+            ));
         }
         let (mat, emit) = mesh
             .material_id
@@ -531,24 +583,54 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
             .unwrap_or((DEFAULT_MATERIAL, Vec3::ZERO));
         for (f, tri) in mesh.indices.chunks(3).enumerate() {
             if tri.len() < 3 {
-                return Err(err(&shown, format!("object \"{}\": face with fewer than 3 vertices", model.name)));
+                return Err(err(
+                    &shown,
+                    format!("object \"{}\": face with fewer than 3 vertices", model.name),
+                ));
             }
             let mut v = [Vec3::ZERO; 3];
             for k in 0..3 {
                 let idx = tri[k] as usize;
                 if idx >= nv {
-                    return Err(err(&shown, format!("object \"{}\": face {} uses vertex {} but there are only {} vertices", model.name, f + 1, idx + 1, nv)));
+                    return Err(err(
+                        &shown,
+                        format!(
+                            "object \"{}\": face {} uses vertex {} but there are only {} vertices",
+                            model.name,
+                            f + 1,
+                            idx + 1,
+                            nv
+                        ),
+                    ));
                 }
-                v[k] = Vec3::new(mesh.positions[3 * idx], mesh.positions[3 * idx + 1], mesh.positions[3 * idx + 2]);
+                v[k] = Vec3::new(
+                    mesh.positions[3 * idx],
+                    mesh.positions[3 * idx + 1],
+                    mesh.positions[3 * idx + 2],
+                );
             }
             let normals = if has_normals {
                 let mut n = [Vec3::ZERO; 3];
                 for k in 0..3 {
                     let idx = mesh.normal_indices[3 * f + k] as usize;
                     if idx >= nn {
-                        return Err(err(&shown, format!("object \"{}\": face {} uses normal {} but there are only {}", model.name, f + 1, idx + 1, nn)));
+                        return Err(err(
+                            &shown,
+                            format!(
+                                "object \"{}\": face {} uses normal {} but there are only {}",
+                                model.name,
+                                f + 1,
+                                idx + 1,
+                                nn
+                            ),
+                        ));
                     }
-                    n[k] = Vec3::new(mesh.normals[3 * idx], mesh.normals[3 * idx + 1], mesh.normals[3 * idx + 2]).normalize_or_zero();
+                    n[k] = Vec3::new(
+                        mesh.normals[3 * idx],
+                        mesh.normals[3 * idx + 1],
+                        mesh.normals[3 * idx + 2],
+                    )
+                    .normalize_or_zero();
                 }
                 Some(n)
             } else {

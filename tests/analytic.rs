@@ -16,8 +16,10 @@ fn analytic_region(h: f64, res: u32, roi: [u32; 4]) -> f64 {
             let mut acc = 0.0;
             for a in 0..n {
                 for b in 0..n {
-                    let sx = (2.0 * (px as f64 + (a as f64 + 0.5) / n as f64) / res as f64 - 1.0) * t;
-                    let sy = (1.0 - 2.0 * (py as f64 + (b as f64 + 0.5) / n as f64) / res as f64) * t;
+                    let sx =
+                        (2.0 * (px as f64 + (a as f64 + 0.5) / n as f64) / res as f64 - 1.0) * t;
+                    let sy =
+                        (1.0 - 2.0 * (py as f64 + (b as f64 + 0.5) / n as f64) / res as f64) * t;
                     // camera 2 above the plane looking down: hit at (2 sx, 2 sy) in the plane
                     let d2 = h * h + 4.0 * (sx * sx + sy * sy);
                     acc += 0.5 / std::f64::consts::PI * h / d2.powf(1.5);
@@ -42,7 +44,10 @@ fn check(integrator: Integrator, nb: u32, iters: usize) {
         // Radius bias of BDPM: the disk average of L differs from L by (r^2 / 8) lap L;
         // |lap L| <= 12 L / h^2 for this L, so the relative bias is below 1.5 r^2 / h^2.
         let bias = 1.5 * (radius as f64 / h as f64).powi(2) * want;
-        assert!((m - want).abs() < 4.0 * se + bias, "{integrator:?} roi {roi:?}: {m} vs analytic {want} (se {se})");
+        assert!(
+            (m - want).abs() < 4.0 * se + bias,
+            "{integrator:?} roi {roi:?}: {m} vs analytic {want} (se {se})"
+        );
     }
 }
 

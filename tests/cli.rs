@@ -16,7 +16,8 @@ fn tmpdir(name: &str) -> PathBuf {
 }
 
 const CAMERA: &str = "[camera]\neye = [0.278, 0.273, -0.8]\ntarget = [0.278, 0.273, 0.0]\nvfov_deg = 39.3\nwidth = 16\nheight = 16\n";
-const LIGHT: &str = "[[light]]\ntype = \"point\"\nposition = [0.278, 0.45, 0.28]\nintensity = [1.0, 1.0, 1.0]\n";
+const LIGHT: &str =
+    "[[light]]\ntype = \"point\"\nposition = [0.278, 0.45, 0.28]\nintensity = [1.0, 1.0, 1.0]\n";
 const GOOD_OBJ: &str = "v 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nf 1 2 3 4\n";
 
 /// Run `bdpm render` on a scene in `dir`; expect failure mentioning `want`, and no output.
@@ -40,11 +41,24 @@ fn expect_error(dir: &Path, scene: &str, extra: &[&str], want: &str) {
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "expected failure for {scene} {extra:?}");
-    assert!(err.contains(want), "stderr for {scene} {extra:?} lacks {want:?}: {err}");
+    assert!(
+        !o.status.success(),
+        "expected failure for {scene} {extra:?}"
+    );
+    assert!(
+        err.contains(want),
+        "stderr for {scene} {extra:?} lacks {want:?}: {err}"
+    );
     assert!(!err.contains("panicked"), "panic: {err}");
-    assert!(!out.exists() && !summary.exists(), "an output file was written");
-    let leftovers: Vec<_> = std::fs::read_dir(dir).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains("tmp")).collect();
+    assert!(
+        !out.exists() && !summary.exists(),
+        "an output file was written"
+    );
+    let leftovers: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains("tmp"))
+        .collect();
     assert!(leftovers.is_empty(), "temporary files left behind");
 }
 
@@ -57,41 +71,93 @@ fn bad_input_is_reported_clearly() {
     };
     w("good.obj", GOOD_OBJ);
     let missing = d.join("missing.toml").to_string_lossy().to_string();
-    expect_error(&d, &missing, &[], "missing.toml: cannot read the scene file");
+    expect_error(
+        &d,
+        &missing,
+        &[],
+        "missing.toml: cannot read the scene file",
+    );
     let s = w("malformed.toml", "[camera\neye = 1");
     expect_error(&d, &s, &[], "malformed.toml: malformed scene TOML");
-    let s = w("nocam.toml", &format!("[[mesh]]\nobj = \"good.obj\"\n{LIGHT}"));
+    let s = w(
+        "nocam.toml",
+        &format!("[[mesh]]\nobj = \"good.obj\"\n{LIGHT}"),
+    );
     expect_error(&d, &s, &[], "no [camera] table");
-    let s = w("noobj.toml", &format!("{CAMERA}[[mesh]]\nobj = \"nothere.obj\"\n{LIGHT}"));
+    let s = w(
+        "noobj.toml",
+        &format!("{CAMERA}[[mesh]]\nobj = \"nothere.obj\"\n{LIGHT}"),
+    );
     expect_error(&d, &s, &[], "nothere.obj: cannot read the OBJ file");
     w("badidx.obj", "v 0 0 0\nv 1 0 0\nv 1 0 1\nf 1 2 9\n");
-    let s = w("badidx.toml", &format!("{CAMERA}[[mesh]]\nobj = \"badidx.obj\"\n{LIGHT}"));
+    let s = w(
+        "badidx.toml",
+        &format!("{CAMERA}[[mesh]]\nobj = \"badidx.obj\"\n{LIGHT}"),
+    );
     expect_error(&d, &s, &[], "badidx.obj");
     w("garbage.obj", "v 0 0 zebra\nf x y z\n");
-    let s = w("garbage.toml", &format!("{CAMERA}[[mesh]]\nobj = \"garbage.obj\"\n{LIGHT}"));
+    let s = w(
+        "garbage.toml",
+        &format!("{CAMERA}[[mesh]]\nobj = \"garbage.obj\"\n{LIGHT}"),
+    );
     expect_error(&d, &s, &[], "garbage.obj: malformed OBJ");
     w("nan.obj", "v 0 0 nan\nv 1 0 0\nv 1 0 1\nf 1 2 3\n");
-    let s = w("nan.toml", &format!("{CAMERA}[[mesh]]\nobj = \"nan.obj\"\n{LIGHT}"));
+    let s = w(
+        "nan.toml",
+        &format!("{CAMERA}[[mesh]]\nobj = \"nan.obj\"\n{LIGHT}"),
+    );
     expect_error(&d, &s, &[], "NaN or infinite vertex");
     w("inf.obj", "v 0 0 inf\nv 1 0 0\nv 1 0 1\nf 1 2 3\n");
-    let s = w("inf.toml", &format!("{CAMERA}[[mesh]]\nobj = \"inf.obj\"\n{LIGHT}"));
+    let s = w(
+        "inf.toml",
+        &format!("{CAMERA}[[mesh]]\nobj = \"inf.obj\"\n{LIGHT}"),
+    );
     expect_error(&d, &s, &[], "inf.obj");
-    let s = w("nolight.toml", &format!("{CAMERA}[[mesh]]\nobj = \"good.obj\"\n"));
+    let s = w(
+        "nolight.toml",
+        &format!("{CAMERA}[[mesh]]\nobj = \"good.obj\"\n"),
+    );
     expect_error(&d, &s, &[], "no light");
-    let good = w("good.toml", &format!("{CAMERA}[[mesh]]\nobj = \"good.obj\"\n{LIGHT}"));
+    let good = w(
+        "good.toml",
+        &format!("{CAMERA}[[mesh]]\nobj = \"good.obj\"\n{LIGHT}"),
+    );
     expect_error(&d, &good, &["--nf", "0"], "nf must be at least 1");
     expect_error(&d, &good, &["--nb", "0"], "nb must be at least 1");
-    expect_error(&d, &good, &["--width", "0"], "width and height must be at least 1");
+    expect_error(
+        &d,
+        &good,
+        &["--width", "0"],
+        "width and height must be at least 1",
+    );
     expect_error(&d, &good, &["--radius=-1"], "radius must be positive");
     expect_error(&d, &good, &["--nf", "4000000000"], "GiB");
     // An unwritable output: a folder that does not exist.
-    let o = bdpm().args(["render", &good, "--iters", "1", "--out", "/nonexistent-dir/x.exr"]).output().unwrap();
+    let o = bdpm()
+        .args([
+            "render",
+            &good,
+            "--iters",
+            "1",
+            "--out",
+            "/nonexistent-dir/x.exr",
+        ])
+        .output()
+        .unwrap();
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent-dir/x.exr"));
     // A missing MTL warns and falls back to gray.
     w("nomtl.obj", &format!("mtllib gone.mtl\n{GOOD_OBJ}"));
-    let s = w("nomtl.toml", &format!("{CAMERA}[[mesh]]\nobj = \"nomtl.obj\"\n{LIGHT}"));
-    let o = bdpm().args(["render", &s, "--iters", "1", "--nf", "1000", "--nb", "1", "-q"]).output().unwrap();
+    let s = w(
+        "nomtl.toml",
+        &format!("{CAMERA}[[mesh]]\nobj = \"nomtl.obj\"\n{LIGHT}"),
+    );
+    let o = bdpm()
+        .args([
+            "render", &s, "--iters", "1", "--nf", "1000", "--nb", "1", "-q",
+        ])
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).contains("warning"));
 }
@@ -100,7 +166,26 @@ fn render_to(dir: &Path, name: &str, threads: &str) -> PathBuf {
     let out = dir.join(name);
     let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/paper_cornell.toml");
     let o = bdpm()
-        .args(["render", scene, "--width", "24", "--height", "20", "--nf", "5000", "--nb", "3", "--iters", "3", "--seed", "7", "-q", "--threads", threads, "--out"])
+        .args([
+            "render",
+            scene,
+            "--width",
+            "24",
+            "--height",
+            "20",
+            "--nf",
+            "5000",
+            "--nb",
+            "3",
+            "--iters",
+            "3",
+            "--seed",
+            "7",
+            "-q",
+            "--threads",
+            threads,
+            "--out",
+        ])
         .arg(&out)
         .arg("--summary")
         .arg(out.with_extension("json"))
@@ -118,17 +203,50 @@ fn exr_round_trip_and_determinism_across_thread_counts() {
     let (w, h, ca, attrs) = bdpm::exr_io::read_exr(&a).unwrap();
     assert_eq!((w, h), (24, 20));
     let names: Vec<&str> = ca.iter().map(|c| c.0.as_str()).collect();
-    for want in ["R", "G", "B", "count.nb", "count.iterations", "raw.L", "raw.Cm", "raw.B", "raw.F", "raw.L2", "terms.interaction", "terms.camera", "terms.light", "sigma.predicted", "sigma.measured"] {
-        assert!(names.contains(&want), "channel {want} missing from {names:?}");
+    for want in [
+        "R",
+        "G",
+        "B",
+        "count.nb",
+        "count.iterations",
+        "raw.L",
+        "raw.Cm",
+        "raw.B",
+        "raw.F",
+        "raw.L2",
+        "terms.interaction",
+        "terms.camera",
+        "terms.light",
+        "sigma.predicted",
+        "sigma.measured",
+    ] {
+        assert!(
+            names.contains(&want),
+            "channel {want} missing from {names:?}"
+        );
     }
-    for key in ["nf", "nb", "radius", "diffuse_depth", "iterations", "seed", "seconds", "scene", "bdpm_version"] {
-        assert!(attrs.iter().any(|(k, _)| k == key), "attribute {key} missing");
+    for key in [
+        "nf",
+        "nb",
+        "radius",
+        "diffuse_depth",
+        "iterations",
+        "seed",
+        "seconds",
+        "scene",
+        "bdpm_version",
+    ] {
+        assert!(
+            attrs.iter().any(|(k, _)| k == key),
+            "attribute {key} missing"
+        );
     }
     let get = |c: &[(String, Vec<f32>)], n: &str| c.iter().find(|x| x.0 == n).unwrap().1.clone();
     assert!(get(&ca, "count.nb").iter().all(|&x| x == 3.0));
     assert!(get(&ca, "R").iter().any(|&x| x > 0.0));
     // The image's mean in the file equals the summary's mean_rgb.
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(a.with_extension("json")).unwrap()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.with_extension("json")).unwrap()).unwrap();
     let r = get(&ca, "R");
     let mean = r.iter().map(|&x| x as f64).sum::<f64>() / r.len() as f64;
     assert!((mean - summary["mean_rgb"][0].as_f64().unwrap()).abs() < 1e-5 * mean.max(1.0));
@@ -139,7 +257,10 @@ fn exr_round_trip_and_determinism_across_thread_counts() {
     let (_, _, cb, _) = bdpm::exr_io::read_exr(&b).unwrap();
     for (x, y) in ca.iter().zip(cb.iter()) {
         assert_eq!(x.0, y.0);
-        let same = x.1.iter().zip(&y.1).all(|(p, q)| p.to_bits() == q.to_bits());
+        let same =
+            x.1.iter()
+                .zip(&y.1)
+                .all(|(p, q)| p.to_bits() == q.to_bits());
         assert!(same, "channel {} differs between 1 and 2 threads", x.0);
     }
 }

@@ -11,7 +11,11 @@ const RES: u32 = 40;
 const ROI: [u32; 4] = [10, 12, 30, 34];
 
 fn run(nf: u64, nb: u32, iters: usize) -> (Renderer, RegionStats) {
-    let mut scene = bdpm::scene::load_scene(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/paper_low_light.toml"))).unwrap();
+    let mut scene = bdpm::scene::load_scene(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/paper_low_light.toml"
+    )))
+    .unwrap();
     scene.camera = scene.camera.with_resolution(RES, RES);
     let scene = std::sync::Arc::new(scene);
     let radius = 0.008333 * scene.size();
@@ -33,7 +37,10 @@ fn predicted_and_measured_sigma_agree_over_a_region() {
     let (_, s) = run(20_000, 4, 120);
     let (p, sp) = v(&s.sigma_predicted);
     let (m, sm) = v(&s.sigma_measured);
-    assert!((p - m).abs() < 4.0 * (sp * sp + sm * sm).sqrt(), "predicted {p} ± {sp} vs measured {m} ± {sm}");
+    assert!(
+        (p - m).abs() < 4.0 * (sp * sp + sm * sm).sqrt(),
+        "predicted {p} ± {sp} vs measured {m} ± {sm}"
+    );
 }
 
 #[test]
@@ -43,17 +50,29 @@ fn tripling_nb_cuts_interaction_and_camera_terms_by_sqrt3_but_not_the_light_term
     let (_, b) = run(20_000, 6, 100);
     let ratio = |x: &Est, y: &Est| {
         let ((x, sx), (y, sy)) = (v(x), v(y));
-        (x / y, (x / y) * ((sx / x).powi(2) + (sy / y).powi(2)).sqrt())
+        (
+            x / y,
+            (x / y) * ((sx / x).powi(2) + (sy / y).powi(2)).sqrt(),
+        )
     };
     let (ri, si) = ratio(&a.term_interaction, &b.term_interaction);
     let (rc, sc) = ratio(&a.term_camera, &b.term_camera);
     let (rl, sl) = ratio(&a.term_light, &b.term_light);
     let s3 = 3f64.sqrt();
-    assert!((ri - s3).abs() < 4.0 * si, "interaction fell by {ri} ± {si}, expected sqrt 3");
-    assert!((rc - s3).abs() < 4.0 * sc, "camera fell by {rc} ± {sc}, expected sqrt 3");
+    assert!(
+        (ri - s3).abs() < 4.0 * si,
+        "interaction fell by {ri} ± {si}, expected sqrt 3"
+    );
+    assert!(
+        (rc - s3).abs() < 4.0 * sc,
+        "camera fell by {rc} ± {sc}, expected sqrt 3"
+    );
     // Light term: only its factor (1 - 1/NB) changes: sqrt((1 - 1/2) / (1 - 1/6)).
     let want = ((1.0 - 0.5) / (1.0 - 1.0 / 6.0f64)).sqrt();
-    assert!((rl - want).abs() < 4.0 * sl, "light term ratio {rl} ± {sl}, expected {want}");
+    assert!(
+        (rl - want).abs() < 4.0 * sl,
+        "light term ratio {rl} ± {sl}, expected {want}"
+    );
 }
 
 #[test]
@@ -61,12 +80,19 @@ fn moments_measured_at_one_count_predict_the_noise_at_another() {
     let (a, _) = run(10_000, 2, 120);
     // What-if: predict the region's relative rms at (NF, NB) = (40000, 6) from the moments
     // of the (10000, 2) render, then measure it there.
-    let noise_at: Vec<_> = a.accum.iter().map(|p| p.derive(a.settings.estimator, 40_000.0, 6.0)).collect();
+    let noise_at: Vec<_> = a
+        .accum
+        .iter()
+        .map(|p| p.derive(a.settings.estimator, 40_000.0, 6.0))
+        .collect();
     let predicted = a.region(&noise_at, ROI);
     let (_, b) = run(40_000, 6, 120);
     let (p, sp) = v(&predicted.sigma_predicted);
     let (m, sm) = v(&b.sigma_measured);
-    assert!((p - m).abs() < 4.0 * (sp * sp + sm * sm).sqrt(), "what-if {p} ± {sp} vs measured {m} ± {sm}");
+    assert!(
+        (p - m).abs() < 4.0 * (sp * sp + sm * sm).sqrt(),
+        "what-if {p} ± {sp} vs measured {m} ± {sm}"
+    );
 }
 
 #[test]
@@ -80,8 +106,16 @@ fn changing_counts_keeps_components_and_restarts_the_measured_variance() {
     assert_eq!(after.cm, before.cm, "components kept");
     assert_eq!(after.s_meas.n, 0.0, "measured variance restarted");
     r.iterate();
-    assert_eq!(r.accum[(20 * RES + 20) as usize].cm.n, before.cm.n + 1.0, "components keep accumulating");
+    assert_eq!(
+        r.accum[(20 * RES + 20) as usize].cm.n,
+        before.cm.n + 1.0,
+        "components keep accumulating"
+    );
     s.radius *= 0.5;
     r.update(s).unwrap();
-    assert_eq!(r.accum[(20 * RES + 20) as usize].cm.n, 0.0, "a radius change resets everything");
+    assert_eq!(
+        r.accum[(20 * RES + 20) as usize].cm.n,
+        0.0,
+        "a radius change resets everything"
+    );
 }

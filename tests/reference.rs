@@ -15,12 +15,18 @@ use std::sync::Arc;
 fn compare(scene: Arc<bdpm::scene::Scene>, rois: &[[u32; 4]], nf: u64, iters: usize) {
     let radius = 0.002 * scene.size();
     for roi in rois {
-        let mut b = Renderer::new(scene.clone(), settings(nf, 2, radius, Integrator::Bdpm)).unwrap();
-        let mut p = Renderer::new(scene.clone(), settings(nf, 8, radius, Integrator::Path)).unwrap();
+        let mut b =
+            Renderer::new(scene.clone(), settings(nf, 2, radius, Integrator::Bdpm)).unwrap();
+        let mut p =
+            Renderer::new(scene.clone(), settings(nf, 8, radius, Integrator::Path)).unwrap();
         let (mb, sb) = region_mean(&mut b, *roi, iters);
         let (mp, sp) = region_mean(&mut p, *roi, iters);
         let tol = 4.0 * (sb * sb + sp * sp).sqrt() + 1e-4 * mp;
-        assert!((mb - mp).abs() < tol, "{} roi {roi:?}: bdpm {mb} ± {sb} vs path {mp} ± {sp}", scene.name);
+        assert!(
+            (mb - mp).abs() < tol,
+            "{} roi {roi:?}: bdpm {mb} ± {sb} vs path {mp} ± {sp}",
+            scene.name
+        );
     }
 }
 
@@ -28,12 +34,36 @@ fn compare(scene: Arc<bdpm::scene::Scene>, rois: &[[u32; 4]], nf: u64, iters: us
 fn bdpm_agrees_with_the_path_tracer_on_the_paper_scene() {
     let scene = paper_scene(48, 48);
     // floor front, left wall, back wall below the ceiling, top of the short block
-    compare(scene, &[[15, 42, 33, 47], [1, 16, 5, 30], [12, 14, 18, 20], [30, 33, 36, 36]], 60_000, 24);
+    compare(
+        scene,
+        &[
+            [15, 42, 33, 47],
+            [1, 16, 5, 30],
+            [12, 14, 18, 20],
+            [30, 33, 36, 36],
+        ],
+        60_000,
+        24,
+    );
 }
 
 #[test]
 fn bdpm_agrees_with_the_path_tracer_on_the_coloured_box_with_an_area_light() {
-    let mut s = bdpm::scene::load_scene(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/cornell_color.toml"))).unwrap();
+    let mut s = bdpm::scene::load_scene(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/cornell_color.toml"
+    )))
+    .unwrap();
     s.camera = s.camera.with_resolution(48, 48);
-    compare(Arc::new(s), &[[15, 42, 33, 47], [1, 16, 5, 30], [42, 16, 46, 30], [12, 14, 18, 20]], 60_000, 24);
+    compare(
+        Arc::new(s),
+        &[
+            [15, 42, 33, 47],
+            [1, 16, 5, 30],
+            [42, 16, 46, 30],
+            [12, 14, 18, 20],
+        ],
+        60_000,
+        24,
+    );
 }

@@ -78,7 +78,9 @@ impl Toy {
 
 fn law(m: (f64, f64, f64, f64), nf: f64, n: f64) -> f64 {
     let (l, cm, b, f) = m;
-    (cm - l * l) / (nf * n) + (1.0 - 1.0 / nf) * (b - l * l) / n + (1.0 - 1.0 / n) * (f - l * l) / nf
+    (cm - l * l) / (nf * n)
+        + (1.0 - 1.0 / nf) * (b - l * l) / n
+        + (1.0 - 1.0 / n) * (f - l * l) / nf
 }
 
 #[test]
@@ -89,7 +91,11 @@ fn sparse_gather_equals_the_dense_definitions() {
         let mut c = vec![vec![0.0f64; n]; nf];
         g.begin(nf as u64, n);
         for j in 0..n {
-            let e = if rng.uniform() < 0.5 { rng.uniform() as f64 } else { 0.0 };
+            let e = if rng.uniform() < 0.5 {
+                rng.uniform() as f64
+            } else {
+                0.0
+            };
             g.emission(j, e);
             for row in c.iter_mut() {
                 row[j] += e;
@@ -110,10 +116,19 @@ fn sparse_gather_equals_the_dense_definitions() {
             (None, None) => true,
             _ => false,
         };
-        assert!(close(sparse.s, dense.s) && close(sparse.cm, dense.cm), "{nf}x{n}");
-        assert!(opt(sparse.b_u, dense.b_u) && opt(sparse.f_u, dense.f_u), "{nf}x{n}: {sparse:?} vs {dense:?}");
+        assert!(
+            close(sparse.s, dense.s) && close(sparse.cm, dense.cm),
+            "{nf}x{n}"
+        );
+        assert!(
+            opt(sparse.b_u, dense.b_u) && opt(sparse.f_u, dense.f_u),
+            "{nf}x{n}: {sparse:?} vs {dense:?}"
+        );
         assert!(opt(sparse.l2_u, dense.l2_u), "{nf}x{n}");
-        assert!(opt(sparse.b_split, dense.b_split) && opt(sparse.f_split, dense.f_split), "{nf}x{n}");
+        assert!(
+            opt(sparse.b_split, dense.b_split) && opt(sparse.f_split, dense.f_split),
+            "{nf}x{n}"
+        );
     }
 }
 
@@ -125,9 +140,14 @@ fn estimators_match_exact_moments_and_the_law_matches_the_variance() {
     let exact = toy.exact();
     let (l, cm, b, f) = exact;
     let mut g = PixelGather::new();
-    for (k, (nf, n, iters)) in [(200usize, 4usize, 3000usize), (50, 50, 1500), (2000, 2, 1500), (4, 400, 1500)]
-        .into_iter()
-        .enumerate()
+    for (k, (nf, n, iters)) in [
+        (200usize, 4usize, 3000usize),
+        (50, 50, 1500),
+        (2000, 2, 1500),
+        (4, 400, 1500),
+    ]
+    .into_iter()
+    .enumerate()
     {
         let mut rng = Rng::new(42, k as u64, Purpose::CameraPath, 0);
         let mut acc = PixelAccum::default();
@@ -140,7 +160,10 @@ fn estimators_match_exact_moments_and_the_law_matches_the_variance() {
         let check = |name: &str, m: &Moments, want: f64| {
             let got = m.mean().unwrap();
             let se = m.std_error().unwrap();
-            assert!((got - want).abs() < 4.0 * se + 1e-12, "({nf},{n}) {name}: {got} vs exact {want} (se {se})");
+            assert!(
+                (got - want).abs() < 4.0 * se + 1e-12,
+                "({nf},{n}) {name}: {got} vs exact {want} (se {se})"
+            );
         };
         check("L", &acc.s, l);
         check("Cm", &acc.cm, cm);
@@ -154,7 +177,10 @@ fn estimators_match_exact_moments_and_the_law_matches_the_variance() {
         let var_meas = acc.s_meas.variance().unwrap();
         let se_var = s4.std_error().unwrap();
         let var_law = law(exact, nf as f64, n as f64);
-        assert!((var_meas - var_law).abs() < 4.0 * se_var, "({nf},{n}) variance {var_meas} vs law {var_law} (se {se_var})");
+        assert!(
+            (var_meas - var_law).abs() < 4.0 * se_var,
+            "({nf},{n}) variance {var_meas} vs law {var_law} (se {se_var})"
+        );
         // The predicted variance from the estimated moments agrees too.
         let noise = acc.derive(Estimator::U, nf as f64, n as f64);
         let pred = noise.var_predicted.unwrap();
@@ -207,8 +233,14 @@ fn a_single_camera_path_leaves_f_unestimable_but_sigma_predictable() {
     // measured variance has relative standard error ~ sqrt(2/(N-1)) for near-normal S;
     // this S is far from normal (merge counts are Poisson-like), so allow 6 of them.
     let rel = 6.0 * (2.0f64 / 2999.0).sqrt();
-    assert!((pred - law1).abs() < rel * law1 + 4.0 * noise.var_predicted_se.unwrap_or(0.0), "pred {pred} vs law {law1}");
-    assert!((meas - law1).abs() < rel * law1, "meas {meas} vs law {law1}");
+    assert!(
+        (pred - law1).abs() < rel * law1 + 4.0 * noise.var_predicted_se.unwrap_or(0.0),
+        "pred {pred} vs law {law1}"
+    );
+    assert!(
+        (meas - law1).abs() < rel * law1,
+        "meas {meas} vs law {law1}"
+    );
     // What-if at n = 2 needs F: not estimable, and said so.
     assert!(acc.moments(Estimator::U).sigma_at(300.0, 2.0).is_none());
 }
@@ -241,8 +273,14 @@ fn unreached_pixels_and_single_iterations_give_no_nan() {
     let mut acc = PixelAccum::default();
     acc.add([0.0; 3], &e);
     let noise = acc.derive(Estimator::U, 1000.0, 10.0);
-    assert!(noise.var_measured.is_none(), "one iteration: no measured variance");
-    assert!(noise.terms_se.iter().all(|s| s.is_none()), "one iteration: no standard errors");
+    assert!(
+        noise.var_measured.is_none(),
+        "one iteration: no measured variance"
+    );
+    assert!(
+        noise.terms_se.iter().all(|s| s.is_none()),
+        "one iteration: no standard errors"
+    );
     assert!(noise.terms.unwrap().iter().all(|x| *x == 0.0));
     // Region statistics leave the L = 0 pixel out.
     let r = region_stats([noise].iter());
@@ -271,7 +309,11 @@ fn negative_estimates_are_kept_raw_and_clamped_only_under_roots() {
     let noise = acc.derive(Estimator::U, 10.0, 4.0);
     assert!(noise.terms.unwrap()[1] < 0.0);
     let r = region_stats([noise].iter());
-    assert_eq!(r.term_camera.value, Some(0.0), "clamped at 0 under the root");
+    assert_eq!(
+        r.term_camera.value,
+        Some(0.0),
+        "clamped at 0 under the root"
+    );
     assert!(r.sigma_predicted.value.unwrap().is_finite());
 }
 
@@ -289,7 +331,12 @@ fn standard_errors_are_calibrated_even_with_heavy_tails() {
         let mut means = Vec::new();
         let mut se2 = 0.0;
         for rep in 0..replicas {
-            let mut rng = Rng::new(99, rep as u64 + if heavy { 1000 } else { 0 }, Purpose::CameraPath, 0);
+            let mut rng = Rng::new(
+                99,
+                rep as u64 + if heavy { 1000 } else { 0 },
+                Purpose::CameraPath,
+                0,
+            );
             let mut acc = PixelAccum::default();
             for _ in 0..iters {
                 let mut e = toy.iterate(&mut g, &mut rng, nf, n);
@@ -312,6 +359,9 @@ fn standard_errors_are_calibrated_even_with_heavy_tails() {
         // Relative standard error of a standard deviation from R replicas with kurtosis k:
         // sqrt((k - 1) / (4 (R - 1))). Allow 4 of them.
         let tol = 4.0 * ((kurtosis - 1.0) / (4.0 * (r - 1.0))).sqrt();
-        assert!((spread / reported - 1.0).abs() < tol, "heavy={heavy}: spread {spread} vs reported se {reported} (tol {tol})");
+        assert!(
+            (spread / reported - 1.0).abs() < tol,
+            "heavy={heavy}: spread {spread} vs reported se {reported} (tol {tol})"
+        );
     }
 }

@@ -21,7 +21,11 @@ pub fn settings(nf: u64, nb: u32, radius: f32, integrator: Integrator) -> Settin
 }
 
 pub fn paper_scene(w: u32, h: u32) -> Arc<Scene> {
-    let mut s = bdpm::scene::load_scene(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/paper_cornell.toml"))).unwrap();
+    let mut s = bdpm::scene::load_scene(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/paper_cornell.toml"
+    )))
+    .unwrap();
     s.camera = s.camera.with_resolution(w, h);
     Arc::new(s)
 }
@@ -29,7 +33,12 @@ pub fn paper_scene(w: u32, h: u32) -> Arc<Scene> {
 /// A 20 x 20 gray (albedo 0.5) plane at y = 0, a point light of intensity 1 at height
 /// `h`, a camera at height 2 looking straight down (vfov 60 degrees).
 pub fn plane_scene(h: f32, res: u32) -> Arc<Scene> {
-    let c = [Vec3::new(-10.0, 0.0, -10.0), Vec3::new(10.0, 0.0, -10.0), Vec3::new(10.0, 0.0, 10.0), Vec3::new(-10.0, 0.0, 10.0)];
+    let c = [
+        Vec3::new(-10.0, 0.0, -10.0),
+        Vec3::new(10.0, 0.0, -10.0),
+        Vec3::new(10.0, 0.0, 10.0),
+        Vec3::new(-10.0, 0.0, 10.0),
+    ];
     let mesh = MeshData {
         tris: vec![[c[0], c[1], c[2]], [c[0], c[2], c[3]]],
         normals: vec![None, None],
@@ -48,7 +57,16 @@ pub fn plane_scene(h: f32, res: u32) -> Arc<Scene> {
         width: res,
         height: res,
     };
-    Arc::new(Scene::from_parts("plane", camera, vec![mesh], vec![(Vec3::new(0.0, h, 0.0), Vec3::ONE)], RenderDefaults::default()).unwrap())
+    Arc::new(
+        Scene::from_parts(
+            "plane",
+            camera,
+            vec![mesh],
+            vec![(Vec3::new(0.0, h, 0.0), Vec3::ONE)],
+            RenderDefaults::default(),
+        )
+        .unwrap(),
+    )
 }
 
 /// Per-iteration region means of luminance S over `iters` iterations: (mean, standard error).
