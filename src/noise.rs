@@ -90,10 +90,10 @@ pub fn estimates_dense(c: &[Vec<f64>]) -> IterEstimates {
 
 /// Sparse per-pixel gathering of one iteration's C_ij = E_j + M_ij.
 ///
-/// Camera paths may be fed in any order, merges with any light path in any order. Work is
-/// O(merges) plus O(n), never O(NF): a merge is appended to a list and its light path marked
-/// in a bitset (NF bits, reused pixel after pixel, small enough to stay in cache). Only
-/// light paths met more than once in the pixel — rare — are sorted and combined.
+/// Camera paths must be fed in order j = 0, 1, ..; within path j, merges with any light
+/// path in any order. Work is O(merges) plus O(n), never O(NF): each light path met in the
+/// pixel gets one compact entry, found through a small open-addressing index (u32 slots,
+/// load at most 1/2) that stays in the first-level cache; only used slots are cleared.
 #[derive(Default)]
 pub struct PixelGather {
     nf: u64,
@@ -102,18 +102,39 @@ pub struct PixelGather {
     am: Vec<f64>,
     am_even_light: Vec<f64>,
     qm: Vec<f64>,
-    merges: Vec<(u32, u32, f64)>,
-    seen: Vec<u64>,
-    repeated: Vec<u64>,
-    rep: Vec<(u32, u32, f64)>,
+    entries: Vec<Entry>,
+    index: Vec<u32>,
+    shift: u32,
 }
 
-#[inline]
-fn test_and_set(bits: &mut [u64], i: u32) -> bool {
-    let (w, b) = ((i >> 6) as usize, 1u64 << (i & 63));
-    let was = bits[w] & b != 0;
-    bits[w] |= b;
-    was
+const EMPTY: u32 = u32::MAX;
+
+/// One light path i met in the pixel.
+#[derive(Clone, Copy)]
+struct Entry {
+    key: u32,
+    slot: u32,
+    /// The camera path whose merges with i are being summed into `cur`.
+    cur_j: u32,
+    cur: f64,
+    /// sum_j M_ij, sum_j M_ij^2, sum over even j of M_ij
+    m: f64,
+    r: f64,
+    m_even: f64,
+}
+
+impl Entry {
+    /// Close the (i, cur_j) element: M_ij is complete.
+    #[inline]
+    fn flush(&mut self, qm: &mut [f64]) {
+        let v = self.cur;
+        self.m += v;
+        self.r += v * v;
+        if self.cur_j.is_multiple_of(2) {
+            self.m_even += v;
+        }
+        qm[self.cur_j as usize] += v * v;
+    }
 }
 
 impl PixelGather {
@@ -125,21 +146,15 @@ impl PixelGather {
     pub fn begin(&mut self, nf: u64, n: usize) {
         self.nf = nf;
         self.n = n;
-        for v in [
-            &mut self.e,
-            &mut self.am,
-            &mut self.am_even_light,
-            &mut self.qm,
-        ] {
+        for v in [&mut self.e, &mut self.am, &mut self.am_even_light, &mut self.qm] {
             v.clear();
             v.resize(n, 0.0);
         }
-        let words = nf.div_ceil(64) as usize;
-        if self.seen.len() < words {
-            self.seen.resize(words, 0);
-            self.repeated.resize(words, 0);
+        if self.index.is_empty() {
+            self.index = vec![EMPTY; 1024];
+            self.shift = 32 - 10;
         }
-        self.merges.clear();
+        self.entries.clear();
     }
 
     /// Light-path-independent contribution of camera path j (emission seen directly).
@@ -155,55 +170,66 @@ impl PixelGather {
         if i.is_multiple_of(2) {
             self.am_even_light[j] += y;
         }
-        if test_and_set(&mut self.seen, i) {
-            test_and_set(&mut self.repeated, i);
+        let mask = self.index.len() - 1;
+        let mut h = (i.wrapping_mul(0x9E37_79B1) >> self.shift) as usize;
+        loop {
+            let e = self.index[h];
+            if e == EMPTY {
+                self.index[h] = self.entries.len() as u32;
+                self.entries.push(Entry {
+                    key: i,
+                    slot: h as u32,
+                    cur_j: j as u32,
+                    cur: y,
+                    m: 0.0,
+                    r: 0.0,
+                    m_even: 0.0,
+                });
+                if self.entries.len() * 2 > self.index.len() {
+                    self.grow();
+                }
+                return;
+            }
+            let en = &mut self.entries[e as usize];
+            if en.key == i {
+                if en.cur_j as usize != j {
+                    en.flush(&mut self.qm);
+                    en.cur_j = j as u32;
+                    en.cur = 0.0;
+                }
+                en.cur += y;
+                return;
+            }
+            h = (h + 1) & mask;
         }
-        self.merges.push((i, j as u32, y));
+    }
+
+    fn grow(&mut self) {
+        let size = self.index.len() * 2;
+        self.index.clear();
+        self.index.resize(size, EMPTY);
+        self.shift -= 1;
+        let mask = size - 1;
+        for (k, en) in self.entries.iter_mut().enumerate() {
+            let mut h = (en.key.wrapping_mul(0x9E37_79B1) >> self.shift) as usize;
+            while self.index[h] != EMPTY {
+                h = (h + 1) & mask;
+            }
+            self.index[h] = k as u32;
+            en.slot = h as u32;
+        }
     }
 
     /// Finish the pixel: the iteration's estimates (noise-model.md §3, sparse form).
     pub fn finish(&mut self) -> IterEstimates {
         // sm2 = sum_i M_i^2, sr = sum_ij M_ij^2, sm12 = sum_i M_i^even M_i^odd (camera halves)
         let (mut sm2, mut sr, mut sm12) = (0.0f64, 0.0f64, 0.0f64);
-        self.rep.clear();
-        for &(i, j, y) in &self.merges {
-            let w = (i >> 6) as usize;
-            let b = 1u64 << (i & 63);
-            if self.repeated[w] & b != 0 {
-                self.rep.push((i, j, y));
-            } else {
-                // The only merge of light path i in this pixel: M_ij = y.
-                self.qm[j as usize] += y * y;
-                sm2 += y * y;
-                sr += y * y;
-            }
-        }
-        for &(i, _, _) in &self.merges {
-            let w = (i >> 6) as usize;
-            self.seen[w] = 0;
-            self.repeated[w] = 0;
-        }
-        self.rep.sort_unstable_by_key(|&(i, j, _)| (i, j));
-        let mut k = 0;
-        while k < self.rep.len() {
-            let i = self.rep[k].0;
-            let (mut m, mut m_even) = (0.0, 0.0);
-            while k < self.rep.len() && self.rep[k].0 == i {
-                let j = self.rep[k].1;
-                let mut mij = 0.0;
-                while k < self.rep.len() && self.rep[k].0 == i && self.rep[k].1 == j {
-                    mij += self.rep[k].2;
-                    k += 1;
-                }
-                self.qm[j as usize] += mij * mij;
-                sr += mij * mij;
-                m += mij;
-                if j.is_multiple_of(2) {
-                    m_even += mij;
-                }
-            }
-            sm2 += m * m;
-            sm12 += m_even * (m - m_even);
+        for en in self.entries.iter_mut() {
+            en.flush(&mut self.qm);
+            sm2 += en.m * en.m;
+            sr += en.r;
+            sm12 += en.m_even * (en.m - en.m_even);
+            self.index[en.slot as usize] = EMPTY;
         }
         let n = self.n;
         let nf = self.nf as f64;

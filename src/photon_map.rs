@@ -12,6 +12,8 @@ pub struct PhotonMap {
     mask: u32,
     /// Bucket b holds photons[starts[b]..starts[b + 1]].
     starts: Vec<u32>,
+    /// Positions alone, 16-byte aligned, for the distance test (the hot loop of merging).
+    pos: Vec<glam::Vec4>,
     pub photons: Vec<Photon>,
     pub mis: Vec<f32>,
     pub stride: usize,
@@ -50,6 +52,7 @@ impl PhotonMap {
             fill[b as usize] += 1;
         }
         let photons: Vec<Photon> = order.iter().map(|&i| paths.photons[i as usize]).collect();
+        let pos = photons.iter().map(|p| p.pos.extend(0.0)).collect();
         let mut mis = Vec::with_capacity(n * stride);
         if stride > 0 {
             for &i in &order {
@@ -63,6 +66,7 @@ impl PhotonMap {
             r2: radius * radius,
             mask,
             starts,
+            pos,
             photons,
             mis,
             stride,
@@ -98,11 +102,12 @@ impl PhotonMap {
                         self.starts[b as usize] as usize,
                         self.starts[b as usize + 1] as usize,
                     );
-                    for k in s..e {
-                        let ph = &self.photons[k];
-                        if (ph.pos - p).length_squared() <= self.r2 {
+                    let p4 = p.extend(0.0);
+                    for (k, q) in self.pos[s..e].iter().enumerate() {
+                        if (*q - p4).length_squared() <= self.r2 {
+                            let k = s + k;
                             found += 1;
-                            f(ph, &self.mis[k * self.stride..(k + 1) * self.stride]);
+                            f(&self.photons[k], &self.mis[k * self.stride..(k + 1) * self.stride]);
                         }
                     }
                 }
