@@ -26,6 +26,8 @@ pub struct Cli {
 pub enum Command {
     /// Render a scene headless; write an EXR and a JSON summary.
     Render(RenderArgs),
+    /// Run a pilot, fit the timing model and suggest NF and NB (uniform and per pixel).
+    Suggest(crate::suggest::SuggestArgs),
 }
 
 #[derive(Args, Clone, Debug)]
@@ -80,6 +82,12 @@ pub struct RenderArgs {
     pub out: Option<PathBuf>,
     #[arg(long)]
     pub summary: Option<PathBuf>,
+    /// Render with a per-pixel NB map (EXR channel `nb`, as `suggest --nb-map-out` writes).
+    #[arg(long)]
+    pub nb_map: Option<PathBuf>,
+    /// Write PNG figures (image, component map, predicted and measured sigma) into this folder.
+    #[arg(long)]
+    pub figures: Option<PathBuf>,
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
@@ -182,6 +190,10 @@ pub struct Summary {
     pub mean_rgb: [f64; 3],
     pub roi: [u32; 4],
     pub roi_stats: RegionStats,
+    /// The cost model fitted to this run's iterations (seconds).
+    pub timing_model: Option<crate::timing::TimingModel>,
+    /// What the optimiser suggests from this run (relative noise over the region).
+    pub suggestion: Option<crate::suggest::Suggestion>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -220,7 +232,7 @@ pub fn per_iteration(h: &[IterationStats]) -> (crate::render::PhaseSeconds, crat
 
 /// Check early that an output file can be created, so a long render never ends in an
 /// unwritable path. Leaves nothing behind.
-fn check_writable(path: &Path) -> Result<()> {
+pub fn check_writable(path: &Path) -> Result<()> {
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -278,8 +290,11 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         check_writable(p)?;
     }
     let scene = open_scene(&a.scene, a.width, a.height)?;
-    let settings = settings_for(&scene, a)?;
+    let mut settings = settings_for(&scene, a)?;
     let (w, h) = (scene.camera.width, scene.camera.height);
+    if let Some(p) = &a.nb_map {
+        settings.nb_map = Some(Arc::new(crate::suggest::read_nb_map(p, w, h)?));
+    }
     let roi = a.roi.unwrap_or([0, 0, w, h]);
     if roi[2] > w || roi[3] > h {
         bail!(
@@ -353,6 +368,14 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     let noise = pool.install(|| r.noise());
     let roi_stats = r.region(&noise, roi);
     let (spi, cpi) = per_iteration(&r.history);
+    let timing_model = crate::timing::fit(&r.history);
+    let suggestion = match (&timing_model, r.settings.stats) {
+        (Some(m), true) => pool
+            .install(|| crate::suggest::plan(&r, m, roi, false, 0.01, true))
+            .ok()
+            .map(|p| p.suggestion),
+        _ => None,
+    };
     let s = &r.settings;
     let summary = Summary {
         scene: r.scene.name.clone(),
@@ -374,12 +397,23 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         mean_rgb: r.mean_rgb(),
         roi,
         roi_stats,
+        timing_model,
+        suggestion,
     };
     if let Some(p) = &a.out {
         pool.install(|| crate::exr_io::write_exr(&r, p, seconds))?;
     }
     if let Some(p) = &a.summary {
         write_text(p, &serde_json::to_string_pretty(&summary)?)?;
+    }
+    if let Some(d) = &a.figures {
+        let scale = crate::figures::write_figures(d, w, h, &r.mean_image(), &noise)?;
+        if !a.quiet {
+            println!(
+                "wrote figures to {} (component map: full intensity = relative sigma {scale:.3})",
+                d.display()
+            );
+        }
     }
     Ok((r, summary))
 }
@@ -431,6 +465,20 @@ pub fn main() -> i32 {
     let _ = ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed));
     let args = match cli.command {
         Some(Command::Render(a)) => a,
+        Some(Command::Suggest(a)) => {
+            return match crate::suggest::run(&a) {
+                Ok(s) => {
+                    if !a.render.quiet {
+                        print!("{}", crate::suggest::report(&s));
+                    }
+                    0
+                }
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    1
+                }
+            };
+        }
         None => {
             // Until the viewer exists: render the embedded default scene for a few seconds.
             eprintln!("bdpm: rendering the embedded default scene for 5 s to bdpm-default.exr (see `bdpm --help`)");
@@ -454,6 +502,8 @@ pub fn main() -> i32 {
                 no_stats: false,
                 out: Some(PathBuf::from("bdpm-default.exr")),
                 summary: None,
+                nb_map: None,
+                figures: None,
                 quiet: false,
             }
         }

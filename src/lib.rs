@@ -4,13 +4,17 @@
 pub mod camera_pass;
 pub mod cli;
 pub mod exr_io;
+pub mod figures;
 pub mod geometry;
 pub mod light_paths;
 pub mod material;
 pub mod mis;
 pub mod noise;
+pub mod optimise;
 pub mod path_tracer;
 pub mod photon_map;
 pub mod render;
 pub mod rng;
 pub mod scene;
+pub mod suggest;
+pub mod timing;

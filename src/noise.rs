@@ -146,7 +146,12 @@ impl PixelGather {
     pub fn begin(&mut self, nf: u64, n: usize) {
         self.nf = nf;
         self.n = n;
-        for v in [&mut self.e, &mut self.am, &mut self.am_even_light, &mut self.qm] {
+        for v in [
+            &mut self.e,
+            &mut self.am,
+            &mut self.am_even_light,
+            &mut self.qm,
+        ] {
             v.clear();
             v.resize(n, 0.0);
         }

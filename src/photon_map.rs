@@ -107,7 +107,10 @@ impl PhotonMap {
                         if (*q - p4).length_squared() <= self.r2 {
                             let k = s + k;
                             found += 1;
-                            f(&self.photons[k], &self.mis[k * self.stride..(k + 1) * self.stride]);
+                            f(
+                                &self.photons[k],
+                                &self.mis[k * self.stride..(k + 1) * self.stride],
+                            );
                         }
                     }
                 }

@@ -1,0 +1,468 @@
+//! `bdpm suggest`: a pilot render, the timing model, the best counts, and (with
+//! `--validate`) the proof: equal-time renders at the current and the suggested counts.
+
+use crate::cli::{open_scene, settings_for, write_text, RenderArgs};
+use crate::optimise::{self, Bounds, Component};
+use crate::render::{Renderer, Settings, MEMORY_LIMIT};
+use crate::timing::{self, TimingModel};
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+#[derive(Args, Clone, Debug)]
+pub struct SuggestArgs {
+    #[command(flatten)]
+    pub render: RenderArgs,
+    /// Pilot iterations (cycled over NF and NB at 1x and 1/2x, to fit the timing model).
+    #[arg(long, default_value_t = 16)]
+    pub pilot_iters: u64,
+    /// Target relative rms of the region for the time-to-target estimate.
+    #[arg(long, default_value_t = 0.01)]
+    pub target_rms: f64,
+    /// Also suggest a per-pixel NB map (Neyman allocation).
+    #[arg(long)]
+    pub per_pixel: bool,
+    /// Write the per-pixel NB map (EXR channels `nb`, `starvation`).
+    #[arg(long)]
+    pub nb_map_out: Option<PathBuf>,
+    /// Weights 1 (absolute noise) instead of 1/L^2 (relative).
+    #[arg(long)]
+    pub absolute: bool,
+    /// Render this many seconds at the current and at the suggested counts and measure.
+    #[arg(long)]
+    pub validate: Option<f64>,
+}
+
+#[derive(Serialize, Clone, Debug)]
+pub struct Suggestion {
+    pub nf: u64,
+    pub nb: u32,
+    /// The optimum lies on the edge of the trusted range: apply it and suggest again.
+    pub at_trust_edge: bool,
+    pub predicted_speedup: f64,
+    pub nf_range: [u64; 2],
+    pub nb_range: [u32; 2],
+    pub seconds_to_target_current: f64,
+    pub seconds_to_target_suggested: f64,
+    /// Region mean of w sigma^2 for one iteration, predicted at the current and suggested counts.
+    pub variance_current: f64,
+    pub variance_suggested: f64,
+    /// Predicted seconds per iteration at the current and suggested counts.
+    pub seconds_per_iteration_current: f64,
+    pub seconds_per_iteration_suggested: f64,
+    pub per_pixel: Option<PerPixel>,
+}
+
+#[derive(Serialize, Clone, Debug)]
+pub struct PerPixel {
+    pub nf: u64,
+    pub nb_mean: f64,
+    pub predicted_speedup: f64,
+}
+
+#[derive(Serialize, Clone, Debug)]
+pub struct Validation {
+    pub seconds: f64,
+    pub current: Measured,
+    pub suggested: Measured,
+    pub per_pixel: Option<Measured>,
+    pub measured_speedup: f64,
+    pub measured_speedup_per_pixel: Option<f64>,
+}
+
+#[derive(Serialize, Clone, Debug)]
+pub struct Measured {
+    pub nf: u64,
+    pub nb: f64,
+    pub iterations: u64,
+    /// Mean over the region of Var(pixel mean) / L^2 (or without 1/L^2 if absolute).
+    pub final_variance: f64,
+    pub final_variance_se: f64,
+}
+
+#[derive(Serialize)]
+pub struct SuggestSummary {
+    pub scene: String,
+    pub nf: u64,
+    pub nb: u32,
+    pub roi: [u32; 4],
+    pub pilot_iterations: u64,
+    pub timing_model: TimingModel,
+    pub timing_fit: &'static str,
+    pub suggestion: Suggestion,
+    pub validation: Option<Validation>,
+}
+
+/// Largest relative standard error of a pixel's L for its relative noise to count: the
+/// weights are 1/L^2, and with L known no better than this, 1/L^2 is off by up to ~2x.
+pub const MAX_REL_SE_L: f64 = 0.2;
+
+/// Components of the region's pixels (with their pixel indices) from a renderer. With
+/// relative weights, pixels whose L is too uncertain (see MAX_REL_SE_L) are left out.
+pub fn components(r: &Renderer, roi: [u32; 4], absolute: bool) -> (Vec<Component>, Vec<usize>) {
+    let est = r.settings.estimator;
+    let mut c = Vec::new();
+    let mut idx = Vec::new();
+    for y in roi[1]..roi[3] {
+        for x in roi[0]..roi[2] {
+            let p = (y * r.width + x) as usize;
+            let m = r.accum[p].moments(est);
+            if m.l.is_nan() || m.l <= 0.0 {
+                continue;
+            }
+            let se = r.accum[p].s.std_error().unwrap_or(f64::INFINITY);
+            if !absolute && se > MAX_REL_SE_L * m.l {
+                continue;
+            }
+            if let Some(abp) = m.abp() {
+                let w = if absolute { 1.0 } else { 1.0 / (m.l * m.l) };
+                c.push(Component::new(w, abp));
+                idx.push(p);
+            }
+        }
+    }
+    (c, idx)
+}
+
+/// How far from the counts it was fitted at the timing model is trusted (its accuracy was
+/// checked up to 4x away); a suggestion at this edge says: run `suggest` again from there.
+pub const TRUST: f64 = 4.0;
+
+/// The search box: within TRUST of the current counts, NF, NB >= 2, photons under the memory cap.
+pub fn bounds_for(r: &Renderer) -> Bounds {
+    let s = &r.settings;
+    let per_photon = crate::render::photon_bytes(s.diffuse_depth, s.max_length)
+        * 2
+        * (s.max_length.saturating_sub(1)).min(8) as u64;
+    let nf_cap = (MEMORY_LIMIT / 2 / per_photon.max(1)).min(u32::MAX as u64);
+    let nb = match &s.nb_map {
+        Some(m) => m.iter().map(|&x| x as f64).sum::<f64>() / m.len().max(1) as f64,
+        None => s.nb as f64,
+    };
+    let nf = s.nf as f64;
+    Bounds {
+        nf_min: ((nf / TRUST).floor() as u64).max(2),
+        nf_max: ((nf * TRUST).ceil() as u64).clamp(2, nf_cap),
+        nb_min: ((nb / TRUST).floor() as u32).max(2),
+        nb_max: ((nb * TRUST).ceil() as u32).clamp(2, 1 << 24),
+    }
+}
+
+fn measure(
+    scene: Arc<crate::scene::Scene>,
+    s: Settings,
+    seconds: f64,
+    roi: [u32; 4],
+    weights: &[(usize, f64)],
+) -> Result<Measured> {
+    let mut r = Renderer::new(scene, s)?;
+    let start = Instant::now();
+    while start.elapsed().as_secs_f64() < seconds || r.iteration < 2 {
+        r.iterate();
+    }
+    let _ = roi;
+    let mut sum = 0.0;
+    let mut var = 0.0;
+    for &(p, w) in weights {
+        let a = &r.accum[p];
+        let n = a.s_meas.n;
+        let v = a.s_meas.variance().unwrap_or(0.0) / n;
+        sum += w * v;
+        // The variance of a sample variance of n near-normal values: 2 v^2 / (n - 1).
+        var += (w * v).powi(2) * 2.0 / (n - 1.0);
+    }
+    let k = weights.len().max(1) as f64;
+    let nb = match &r.settings.nb_map {
+        Some(m) => m.iter().map(|&x| x as f64).sum::<f64>() / m.len() as f64,
+        None => r.settings.nb as f64,
+    };
+    Ok(Measured {
+        nf: r.settings.nf,
+        nb,
+        iterations: r.iteration,
+        final_variance: sum / k,
+        final_variance_se: var.sqrt() / k,
+    })
+}
+
+/// Read a per-pixel NB map written by `suggest --nb-map-out` (EXR channel `nb`).
+pub fn read_nb_map(path: &Path, width: u32, height: u32) -> Result<Vec<u32>> {
+    let (w, h, chans, _) = crate::exr_io::read_exr(path)?;
+    if (w as u32, h as u32) != (width, height) {
+        bail!(
+            "{}: the NB map is {w}x{h} but the image is {width}x{height}",
+            path.display()
+        );
+    }
+    let nb = chans
+        .iter()
+        .find(|c| c.0 == "nb")
+        .with_context(|| format!("{}: no channel `nb`", path.display()))?;
+    nb.1.iter()
+        .map(|&x| {
+            if x.is_finite() && x >= 1.0 && x <= (1 << 24) as f32 {
+                Ok(x.round() as u32)
+            } else {
+                bail!(
+                    "{}: NB map value {x} is not a count in [1, 2^24]",
+                    path.display()
+                )
+            }
+        })
+        .collect()
+}
+
+/// What the optimiser says about a renderer's accumulated components.
+pub struct Plan {
+    pub suggestion: Suggestion,
+    pub comps: Vec<Component>,
+    pub idx: Vec<usize>,
+    /// Per-pixel (NF, NB map over the whole image, starvation map).
+    pub map: Option<(u64, Vec<u32>, Vec<f32>)>,
+}
+
+pub fn plan(
+    r: &Renderer,
+    model: &TimingModel,
+    roi: [u32; 4],
+    absolute: bool,
+    target_rms: f64,
+    want_map: bool,
+) -> Result<Plan> {
+    let base = &r.settings;
+    let (comps, idx) = components(r, roi, absolute);
+    if comps.is_empty() {
+        bail!(
+            "no pixel of the region has estimable components (is NB >= 2 and is the region lit?)"
+        );
+    }
+    let sums = optimise::sums(&comps);
+    let pixels = (r.width * r.height) as usize;
+    let bounds = bounds_for(r);
+    let best = optimise::optimise_uniform(model, &sums, pixels, &bounds);
+    let j_cur = match &base.nb_map {
+        Some(m) => {
+            let n: Vec<u32> = idx.iter().map(|&p| m[p]).collect();
+            let outside_paths: u64 =
+                m.iter().map(|&x| x as u64).sum::<u64>() - n.iter().map(|&x| x as u64).sum::<u64>();
+            let paths = (n.iter().map(|&x| x as f64).sum::<f64>() + outside_paths as f64).max(1.0);
+            let v: f64 = comps
+                .iter()
+                .zip(&n)
+                .map(|(c, &k)| c.w * c.variance(base.nf as f64, k as f64))
+                .sum();
+            model.seconds(base.nf as f64, paths) * v
+        }
+        None => optimise::j_uniform(model, &sums, pixels, base.nf as f64, base.nb as f64),
+    };
+    let tt = |nf: f64, nb: f64| optimise::time_to_target(model, &sums, pixels, nf, nb, target_rms);
+    let mut suggestion = Suggestion {
+        nf: best.nf,
+        nb: best.nb,
+        at_trust_edge: (best.nf == bounds.nf_min && bounds.nf_min > 2)
+            || best.nf == bounds.nf_max
+            || (best.nb == bounds.nb_min && bounds.nb_min > 2)
+            || best.nb == bounds.nb_max,
+        predicted_speedup: j_cur / best.j,
+        nf_range: best.nf_range,
+        nb_range: best.nb_range,
+        seconds_to_target_current: tt(base.nf as f64, base.nb as f64),
+        seconds_to_target_suggested: tt(best.nf as f64, best.nb as f64),
+        variance_current: (sums.a / (base.nf as f64 * base.nb as f64)
+            + sums.b / base.nb as f64
+            + sums.f / base.nf as f64)
+            / sums.pixels as f64,
+        variance_suggested: (sums.a / (best.nf as f64 * best.nb as f64)
+            + sums.b / best.nb as f64
+            + sums.f / best.nf as f64)
+            / sums.pixels as f64,
+        seconds_per_iteration_current: model
+            .seconds(base.nf as f64, base.nb as f64 * pixels as f64),
+        seconds_per_iteration_suggested: model
+            .seconds(best.nf as f64, best.nb as f64 * pixels as f64),
+        per_pixel: None,
+    };
+    let mut map = None;
+    if want_map {
+        let outside = pixels - comps.len();
+        let pp = optimise::optimise_per_pixel(model, &comps, outside, &bounds);
+        let mut full = vec![bounds.nb_min; pixels];
+        for (k, &p) in idx.iter().enumerate() {
+            full[p] = pp.nb[k];
+        }
+        suggestion.per_pixel = Some(PerPixel {
+            nf: pp.nf,
+            nb_mean: pp.nb_mean,
+            predicted_speedup: j_cur / pp.j,
+        });
+        let st = optimise::starvation(model, &comps, pixels, &best, &bounds);
+        let mut stf = vec![0.0f32; pixels];
+        for (k, &p) in idx.iter().enumerate() {
+            stf[p] = st[k];
+        }
+        map = Some((pp.nf, full, stf));
+    }
+    Ok(Plan {
+        suggestion,
+        comps,
+        idx,
+        map,
+    })
+}
+
+pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
+    if let Some(p) = &a.render.summary {
+        crate::cli::check_writable(p)?;
+    }
+    if let Some(p) = &a.nb_map_out {
+        crate::cli::check_writable(p)?;
+    }
+    if a.pilot_iters < 4 {
+        bail!("--pilot-iters must be at least 4 (the pilot cycles a 2x2 design of counts)");
+    }
+    if !(a.target_rms > 0.0) {
+        bail!("--target-rms must be positive");
+    }
+    let scene = Arc::new(open_scene(
+        &a.render.scene,
+        a.render.width,
+        a.render.height,
+    )?);
+    let base = settings_for(&scene, &a.render)?;
+    let (w, h) = (scene.camera.width, scene.camera.height);
+    let roi = a.render.roi.unwrap_or([0, 0, w, h]);
+    if roi[2] > w || roi[3] > h {
+        bail!("--roi lies outside the {w}x{h} image");
+    }
+    let threads = a
+        .render
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()?;
+    pool.install(|| {
+        let mut r = Renderer::new(scene.clone(), base.clone())?;
+        for k in 0..a.pilot_iters {
+            let mut s = base.clone();
+            if k % 2 == 1 {
+                s.nf = (base.nf / 2).max(2);
+            }
+            if (k / 2) % 2 == 1 {
+                s.nb = (base.nb / 2).max(1);
+            }
+            r.update(s)?;
+            r.iterate();
+        }
+        r.update(base.clone())?;
+        let model = timing::fit(&r.history).context("no iterations")?;
+        let want_map = a.per_pixel || a.nb_map_out.is_some();
+        let plan = plan(&r, &model, roi, a.absolute, a.target_rms, want_map)?;
+        let (suggestion, idx, comps) = (plan.suggestion, plan.idx, plan.comps);
+        let map = plan.map;
+        if let (Some(path), Some((_, full, st))) = (&a.nb_map_out, &map) {
+            let chans = vec![
+                ("nb".to_string(), full.iter().map(|&x| x as f32).collect()),
+                ("starvation".to_string(), st.clone()),
+            ];
+            crate::exr_io::write_channels(path, w, h, chans, &[])?;
+        }
+        let best = (suggestion.nf, suggestion.nb);
+        let validation = match a.validate {
+            None => None,
+            Some(secs) => {
+                let weights: Vec<(usize, f64)> =
+                    idx.iter().zip(&comps).map(|(&p, c)| (p, c.w)).collect();
+                let mut s = base.clone();
+                s.seed = base.seed.wrapping_add(1000);
+                let cur = measure(scene.clone(), s.clone(), secs, roi, &weights)?;
+                s.nf = best.0;
+                s.nb = best.1;
+                let sug = measure(scene.clone(), s.clone(), secs, roi, &weights)?;
+                let ppm = match &map {
+                    Some((nf, m, _)) => {
+                        s.nf = *nf;
+                        s.nb_map = Some(Arc::new(m.clone()));
+                        Some(measure(scene.clone(), s, secs, roi, &weights)?)
+                    }
+                    None => None,
+                };
+                Some(Validation {
+                    seconds: secs,
+                    measured_speedup: cur.final_variance / sug.final_variance,
+                    measured_speedup_per_pixel: ppm
+                        .as_ref()
+                        .map(|m| cur.final_variance / m.final_variance),
+                    current: cur,
+                    suggested: sug,
+                    per_pixel: ppm,
+                })
+            }
+        };
+        let summary = SuggestSummary {
+            scene: scene.name.clone(),
+            nf: base.nf,
+            nb: base.nb,
+            roi,
+            pilot_iterations: a.pilot_iters,
+            timing_model: model,
+            timing_fit: if model.from_design {
+                "design"
+            } else {
+                "phases"
+            },
+            suggestion,
+            validation,
+        };
+        if let Some(p) = &a.render.summary {
+            write_text(p, &serde_json::to_string_pretty(&summary)?)?;
+        }
+        Ok(summary)
+    })
+}
+
+pub fn report(s: &SuggestSummary) -> String {
+    let g = &s.suggestion;
+    let m = &s.timing_model;
+    let mut t = format!(
+        "timing model ({} fit): T = {:.3e} + {:.3e} NF + sum_p NB_p ({:.3e} + {:.3e} NF) s\n",
+        s.timing_fit, m.t0, m.t_light, m.t_camera, m.t_merge
+    );
+    t += &format!(
+        "current   NF = {:>9}  NB = {:>5}   seconds to rms target: {:.3e}\n",
+        s.nf, s.nb, g.seconds_to_target_current
+    );
+    t += &format!(
+        "suggested NF = {:>9}  NB = {:>5}   seconds to rms target: {:.3e}   predicted speed-up {:.2}x\n",
+        g.nf, g.nb, g.seconds_to_target_suggested, g.predicted_speedup
+    );
+    if g.at_trust_edge {
+        t += &format!("  (at the edge of the range the timing model is trusted in, {TRUST}x around the current counts: apply it and run suggest again)\n");
+    }
+    t += &format!(
+        "  within 10% of the best: NF in [{}, {}], NB in [{}, {}]\n",
+        g.nf_range[0], g.nf_range[1], g.nb_range[0], g.nb_range[1]
+    );
+    if let Some(p) = &g.per_pixel {
+        t += &format!(
+            "per-pixel NF = {:>9}  mean NB = {:.1}   predicted speed-up {:.2}x\n",
+            p.nf, p.nb_mean, p.predicted_speedup
+        );
+    }
+    if let Some(v) = &s.validation {
+        t += &format!(
+            "measured over {:.0} s each: current {} it, suggested {} it: measured speed-up {:.2}x (predicted {:.2}x)\n",
+            v.seconds, v.current.iterations, v.suggested.iterations, v.measured_speedup, g.predicted_speedup
+        );
+        if let (Some(m), Some(p)) = (v.measured_speedup_per_pixel, &g.per_pixel) {
+            t += &format!(
+                "  per-pixel NB: measured speed-up {:.2}x (predicted {:.2}x)\n",
+                m, p.predicted_speedup
+            );
+        }
+    }
+    t
+}
