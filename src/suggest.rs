@@ -323,7 +323,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     if a.pilot_iters < 4 {
         bail!("--pilot-iters must be at least 4 (the pilot cycles a 2x2 design of counts)");
     }
-    if !(a.target_rms > 0.0) {
+    if a.target_rms.is_nan() || a.target_rms <= 0.0 {
         bail!("--target-rms must be positive");
     }
     let scene = Arc::new(open_scene(
