@@ -28,6 +28,11 @@ pub enum Command {
     Render(RenderArgs),
     /// Run a pilot, fit the timing model and suggest NF and NB (uniform and per pixel).
     Suggest(crate::suggest::SuggestArgs),
+    /// Open the viewer on a scene (default: the embedded scene).
+    View {
+        /// Scene file (TOML), or `embedded:default`.
+        scene: Option<String>,
+    },
 }
 
 #[derive(Args, Clone, Debug)]
@@ -454,6 +459,17 @@ pub fn region_table(s: &Summary) -> String {
     t
 }
 
+fn view(scene: Option<String>) -> i32 {
+    match crate::viewer::run(scene) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            eprintln!("(no display? `bdpm render SCENE` renders headless)");
+            1
+        }
+    }
+}
+
 pub fn main() -> i32 {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
@@ -479,34 +495,8 @@ pub fn main() -> i32 {
                 }
             };
         }
-        None => {
-            // Until the viewer exists: render the embedded default scene for a few seconds.
-            eprintln!("bdpm: rendering the embedded default scene for 5 s to bdpm-default.exr (see `bdpm --help`)");
-            RenderArgs {
-                scene: "embedded:default".into(),
-                nf: None,
-                nb: None,
-                radius: None,
-                radius_rel: None,
-                diffuse_depth: None,
-                max_length: None,
-                iters: None,
-                seconds: Some(5.0),
-                seed: None,
-                threads: None,
-                width: None,
-                height: None,
-                integrator: Integrator::Bdpm,
-                estimator: Estimator::U,
-                roi: None,
-                no_stats: false,
-                out: Some(PathBuf::from("bdpm-default.exr")),
-                summary: None,
-                nb_map: None,
-                figures: None,
-                quiet: false,
-            }
-        }
+        Some(Command::View { scene }) => return view(scene),
+        None => return view(None),
     };
     match render(&args) {
         Ok((_, s)) => {

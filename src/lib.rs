@@ -18,3 +18,4 @@ pub mod rng;
 pub mod scene;
 pub mod suggest;
 pub mod timing;
+pub mod viewer;

@@ -282,41 +282,31 @@ pub fn optimise_per_pixel(
     }
 }
 
-/// Each pixel's own best NF:NB ratio relative to the uniform optimum's, as log2: > 0 where
-/// the pixel would rather have more light paths per camera path (light paths are its
-/// bottleneck), < 0 where camera paths are. The light-path cost is shared by all pixels.
-pub fn starvation(
-    m: &TimingModel,
-    c: &[Component],
-    image_pixels: usize,
-    best: &UniformSuggestion,
-    b: &Bounds,
-) -> Vec<f32> {
-    let grid = log_grid(b.nf_min as f64, b.nf_max as f64, 32);
-    let r_best = best.nf as f64 / best.nb as f64;
+/// Each pixel's own best NF:NB ratio relative to the image's, as log2: > 0 where the pixel
+/// would rather have more light paths per camera path (light paths are its bottleneck),
+/// < 0 where camera paths are.
+///
+/// A pixel does not pay for the light paths alone — all P pixels share them — so its own
+/// J_p = (cL NF / P + cC n) (beta_p / n + phi_p / NF + alpha_p / (NF n)) has no finite
+/// optimum, only a best direction: for large counts alpha drops out and the ratio
+///     r_p = NF / n = sqrt(P cC phi_p / (cL beta_p))
+/// minimises it, with cL = t0/NF + tL and cC = tC + tM NF priced at the suggested NF.
+/// The image's ratio is the same formula on the region's weighted sums. Clamped to +-16.
+pub fn starvation(m: &TimingModel, c: &[Component], image_pixels: usize, nf: f64) -> Vec<f32> {
+    let cost_l = (m.t0 / nf.max(1.0) + m.t_light).max(1e-30);
+    let cost_c = (m.t_camera + m.t_merge * nf).max(1e-30);
+    let s = sums(c);
+    let log_ratio = |phi: f64, beta: f64| {
+        0.5 * ((image_pixels as f64 * cost_c * phi.max(1e-300)) / (cost_l * beta.max(1e-300)))
+            .log2()
+    };
+    let image = log_ratio(s.f, s.b);
     c.iter()
         .map(|p| {
-            if p.alpha + p.beta + p.phi <= 0.0 {
+            if p.beta <= 0.0 && p.phi <= 0.0 {
                 return 0.0;
             }
-            let mut top = (f64::INFINITY, 1.0);
-            for &nf in &grid {
-                let a = (m.t0 + m.t_light * nf) / image_pixels as f64;
-                let cost = m.t_camera + m.t_merge * nf;
-                let s2 = p.alpha / nf + p.beta;
-                let g = p.phi / nf;
-                let n = if g > 0.0 {
-                    (a * s2 / (cost * g)).sqrt()
-                } else {
-                    b.nb_max as f64
-                };
-                let n = n.clamp(1.0, b.nb_max as f64);
-                let j = (a + n * cost) * (s2 / n + g);
-                if j < top.0 {
-                    top = (j, nf / n);
-                }
-            }
-            (top.1 / r_best).log2() as f32
+            (log_ratio(p.phi, p.beta) - image).clamp(-16.0, 16.0) as f32
         })
         .collect()
 }
@@ -434,9 +424,7 @@ mod tests {
         let light_heavy = Component::new(1.0, [1.0, 1e-4, 1e4]);
         let camera_heavy = Component::new(1.0, [1.0, 10.0, 1e-2]);
         let c = vec![light_heavy, camera_heavy];
-        let b = Bounds::default();
-        let best = optimise_uniform(&m, &sums(&c), 2, &b);
-        let st = starvation(&m, &c, 2, &best, &b);
+        let st = starvation(&m, &c, 2, 1e4);
         assert!(st[0] > 0.0 && st[1] < 0.0, "{st:?}");
     }
 

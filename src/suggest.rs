@@ -215,13 +215,17 @@ pub fn read_nb_map(path: &Path, width: u32, height: u32) -> Result<Vec<u32>> {
         .collect()
 }
 
+/// A per-pixel plan: NF, the NB map over the whole image, the starvation map (NaN where the
+/// pixel was not in the region's estimable set).
+pub type PixelPlan = (u64, Vec<u32>, Vec<f32>);
+
 /// What the optimiser says about a renderer's accumulated components.
 pub struct Plan {
     pub suggestion: Suggestion,
     pub comps: Vec<Component>,
     pub idx: Vec<usize>,
     /// Per-pixel (NF, NB map over the whole image, starvation map).
-    pub map: Option<(u64, Vec<u32>, Vec<f32>)>,
+    pub map: Option<PixelPlan>,
 }
 
 pub fn plan(
@@ -298,8 +302,8 @@ pub fn plan(
             nb_mean: pp.nb_mean,
             predicted_speedup: j_cur / pp.j,
         });
-        let st = optimise::starvation(model, &comps, pixels, &best, &bounds);
-        let mut stf = vec![0.0f32; pixels];
+        let st = optimise::starvation(model, &comps, pixels, best.nf as f64);
+        let mut stf = vec![f32::NAN; pixels];
         for (k, &p) in idx.iter().enumerate() {
             stf[p] = st[k];
         }

@@ -1,0 +1,1013 @@
+//! The viewer: panels emit intents, `App::apply` turns them into worker commands; the image
+//! view derives its texture from the latest snapshot only when the snapshot or the view
+//! changes. The UI never waits on the worker.
+
+use super::views::{self, ColourBar, ToneMap, ViewMode};
+use super::worker::{self, Command, Snapshot, WorkerHandle};
+use crate::noise::{Est, Estimator};
+use crate::render::Settings;
+use eframe::egui::{self, Color32, Pos2, Rect, Sense, Vec2};
+use egui_plot::{Heatmap, Legend, Line, Plot, PlotPoint, PlotPoints, Points};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// What a panel asks for; applied in one place.
+#[derive(Debug, Clone)]
+pub enum Intent {
+    Settings(Settings),
+    LoadScene(String),
+    Pause,
+    Resume,
+    Reset,
+    Region([u32; 4]),
+    Apply { per_pixel: bool },
+    SaveExr,
+    SavePng,
+    Target(f64),
+}
+
+pub struct App {
+    pub worker: WorkerHandle,
+    pub snapshot: Option<Arc<Snapshot>>,
+    texture: Option<egui::TextureHandle>,
+    texture_key: (u64, ViewMode, u32, ToneMap),
+    pub rgba: Vec<u8>,
+    pub bar: Option<ColourBar>,
+    pub component_scale: f32,
+    pub mode: ViewMode,
+    pub exposure: f32,
+    pub tone: ToneMap,
+    /// Zoom (screen pixels per image pixel); None: fit.
+    zoom: Option<f32>,
+    pan: Vec2,
+    drag_start: Option<Pos2>,
+    pub region_drag: Option<(Pos2, Pos2)>,
+    pub scene_path: String,
+    pub target_rms: f64,
+    pub show_charts: bool,
+    pub show_help: bool,
+    pub status: String,
+    pub error: Option<String>,
+    pub exr_dir: PathBuf,
+    pending: Vec<Intent>,
+    /// Image rectangle on screen at the last frame (for tests and the probe).
+    pub image_rect: Option<Rect>,
+}
+
+impl App {
+    pub fn new(ctx: &egui::Context, scene: Option<String>) -> App {
+        let repaint_ctx = ctx.clone();
+        let (sc, err) = match scene
+            .as_deref()
+            .map(|s| crate::cli::open_scene(s, None, None))
+        {
+            None => (crate::scene::default_scene().ok(), None),
+            Some(Ok(s)) => (Some(s), None),
+            Some(Err(e)) => (crate::scene::default_scene().ok(), Some(format!("{e:#}"))),
+        };
+        let name = sc.as_ref().map(|s| s.name.clone()).unwrap_or_default();
+        let worker = worker::spawn(sc.map(Arc::new), None, move || {
+            repaint_ctx.request_repaint()
+        });
+        if let Some(e) = &err {
+            if let Ok(mut s) = worker.shared.lock() {
+                s.error = Some(e.clone());
+            }
+        }
+        App {
+            worker,
+            snapshot: None,
+            texture: None,
+            texture_key: (u64::MAX, ViewMode::Image, 0, ToneMap::Filmic),
+            rgba: Vec::new(),
+            bar: None,
+            component_scale: 0.0,
+            mode: ViewMode::Image,
+            exposure: 0.0,
+            tone: ToneMap::Filmic,
+            zoom: None,
+            pan: Vec2::ZERO,
+            drag_start: None,
+            region_drag: None,
+            scene_path: name,
+            target_rms: 0.01,
+            show_charts: true,
+            show_help: false,
+            status: String::new(),
+            error: err,
+            exr_dir: std::env::current_dir().unwrap_or_else(|_| PathBuf::from(".")),
+            pending: Vec::new(),
+            image_rect: None,
+        }
+    }
+
+    pub fn push(&mut self, i: Intent) {
+        self.pending.push(i);
+    }
+
+    fn apply(&mut self) {
+        for i in std::mem::take(&mut self.pending) {
+            match i {
+                Intent::Settings(s) => self.worker.send(Command::Settings(s)),
+                Intent::LoadScene(p) => self.worker.send(Command::LoadScene(p)),
+                Intent::Pause => self.worker.send(Command::Pause),
+                Intent::Resume => self.worker.send(Command::Resume),
+                Intent::Reset => self.worker.send(Command::Reset),
+                Intent::Region(r) => self.worker.send(Command::Region(r)),
+                Intent::Apply { per_pixel } => {
+                    self.worker.send(Command::ApplySuggestion { per_pixel })
+                }
+                Intent::Target(t) => self.worker.send(Command::Target(t)),
+                Intent::SaveExr => {
+                    let n = self.snapshot.as_ref().map_or(0, |s| s.iteration);
+                    let path = self.exr_dir.join(format!("bdpm-snapshot-{n:05}.exr"));
+                    self.status = format!("saving {} ...", path.display());
+                    self.worker.send(Command::SaveExr(path));
+                }
+                Intent::SavePng => {
+                    if let Some(s) = &self.snapshot {
+                        let path = self
+                            .exr_dir
+                            .join(format!("bdpm-view-{:05}.png", s.iteration));
+                        let (w, h) = (s.width, s.height);
+                        let rgb: Vec<u8> = self
+                            .rgba
+                            .chunks(4)
+                            .flat_map(|c| [c[0], c[1], c[2]])
+                            .collect();
+                        let shared = self.worker.shared.clone();
+                        self.status = format!("saving {} ...", path.display());
+                        std::thread::spawn(move || {
+                            let r = crate::figures::write_png(&path, w, h, &rgb);
+                            if let Ok(mut sh) = shared.lock() {
+                                match r {
+                                    Ok(()) => {
+                                        sh.message = Some(format!("saved {}", path.display()))
+                                    }
+                                    Err(e) => sh.error = Some(format!("{e:#}")),
+                                }
+                            }
+                        });
+                    }
+                }
+            }
+        }
+    }
+
+    fn poll(&mut self) {
+        if let Ok(mut sh) = self.worker.shared.lock() {
+            if let Some(s) = &sh.latest {
+                if self
+                    .snapshot
+                    .as_ref()
+                    .is_none_or(|o| o.seq != s.seq || !Arc::ptr_eq(o, s))
+                {
+                    self.snapshot = Some(s.clone());
+                }
+            } else {
+                self.snapshot = None;
+            }
+            if let Some(m) = sh.message.take() {
+                self.status = m;
+            }
+            self.error = sh.error.clone();
+        }
+    }
+
+    fn update_texture(&mut self, ctx: &egui::Context) {
+        let Some(s) = &self.snapshot else { return };
+        let key = (s.seq, self.mode, self.exposure.to_bits(), self.tone);
+        if key == self.texture_key && self.texture.is_some() {
+            return;
+        }
+        let (rgba, bar, scale) = views::render(s, self.mode, self.exposure, self.tone);
+        let img =
+            egui::ColorImage::from_rgba_unmultiplied([s.width as usize, s.height as usize], &rgba);
+        match &mut self.texture {
+            Some(t) => t.set(img, egui::TextureOptions::NEAREST),
+            None => {
+                self.texture =
+                    Some(ctx.load_texture("bdpm-view", img, egui::TextureOptions::NEAREST))
+            }
+        }
+        self.rgba = rgba;
+        self.bar = bar;
+        self.component_scale = scale;
+        self.texture_key = key;
+    }
+
+    fn shortcuts(&mut self, ctx: &egui::Context) {
+        let paused = self.snapshot.as_ref().is_some_and(|s| s.paused);
+        let typing = ctx.egui_wants_keyboard_input();
+        ctx.input(|i| {
+            if i.modifiers.command && i.key_pressed(egui::Key::S) {
+                self.pending.push(Intent::SaveExr);
+            }
+            if i.modifiers.command && i.key_pressed(egui::Key::P) {
+                self.pending.push(Intent::SavePng);
+            }
+            if !i.modifiers.command && !typing {
+                if i.key_pressed(egui::Key::Space) {
+                    self.pending.push(if paused {
+                        Intent::Resume
+                    } else {
+                        Intent::Pause
+                    });
+                }
+                if i.key_pressed(egui::Key::R) {
+                    self.pending.push(Intent::Reset);
+                }
+                if i.key_pressed(egui::Key::F) {
+                    self.zoom = None;
+                    self.pan = Vec2::ZERO;
+                }
+                if i.key_pressed(egui::Key::Num1) && i.modifiers.shift {
+                    self.zoom = Some(1.0);
+                }
+                if i.key_pressed(egui::Key::H) || i.key_pressed(egui::Key::F1) {
+                    self.show_help = !self.show_help;
+                }
+                if i.key_pressed(egui::Key::C) {
+                    self.show_charts = !self.show_charts;
+                }
+                let keys = [
+                    egui::Key::Num0,
+                    egui::Key::Num1,
+                    egui::Key::Num2,
+                    egui::Key::Num3,
+                    egui::Key::Num4,
+                    egui::Key::Num5,
+                    egui::Key::Num6,
+                    egui::Key::Num7,
+                    egui::Key::Num8,
+                    egui::Key::Num9,
+                ];
+                if !i.modifiers.shift {
+                    for (k, key) in keys.iter().enumerate() {
+                        if i.key_pressed(*key) {
+                            self.mode = ViewMode::ALL[k];
+                        }
+                    }
+                }
+            }
+        });
+    }
+
+    fn controls(&mut self, ui: &mut egui::Ui) {
+        ui.heading("bdpm");
+        ui.label("Bidirectional photon mapping: where the noise comes from.");
+        ui.separator();
+        ui.label("Scene");
+        ui.horizontal(|ui| {
+            let l = ui.label("file");
+            ui.add(
+                egui::TextEdit::singleline(&mut self.scene_path)
+                    .desired_width(150.0)
+                    .hint_text("path/to/scene.toml"),
+            )
+            .labelled_by(l.id);
+            if ui.button("Load").clicked() {
+                self.pending
+                    .push(Intent::LoadScene(self.scene_path.clone()));
+            }
+        });
+        ui.horizontal(|ui| {
+            if ui.button("Default scene").clicked() {
+                self.scene_path = "embedded:default".into();
+                self.pending
+                    .push(Intent::LoadScene(self.scene_path.clone()));
+            }
+            egui::ComboBox::from_label("scenes")
+                .selected_text("assets/...")
+                .show_ui(ui, |ui| {
+                    for f in asset_scenes() {
+                        if ui.selectable_label(false, &f).clicked() {
+                            self.scene_path = f.clone();
+                            self.pending.push(Intent::LoadScene(f));
+                        }
+                    }
+                });
+        });
+        let Some(snap) = self.snapshot.clone() else {
+            ui.label("waiting for the first iteration ...");
+            return;
+        };
+        let mut s = snap.settings.clone();
+        let before = s.clone();
+        ui.separator();
+        ui.label("Ray counts (per iteration)");
+        egui::Grid::new("counts").num_columns(2).show(ui, |ui| {
+            let l = ui.label("NF light paths");
+            let sp = s.nf as f64 * 0.01;
+            ui.add(
+                egui::DragValue::new(&mut s.nf)
+                    .range(2..=20_000_000)
+                    .speed(sp),
+            )
+            .labelled_by(l.id);
+            ui.end_row();
+            let l = ui.label("NB camera paths");
+            let mut nb = s.nb;
+            if ui
+                .add(egui::DragValue::new(&mut nb).range(1..=4096))
+                .labelled_by(l.id)
+                .changed()
+            {
+                s.nb = nb;
+                s.nb_map = None;
+            }
+            ui.end_row();
+            let l = ui.label("radius");
+            let sp = s.radius as f64 * 0.01;
+            ui.add(
+                egui::DragValue::new(&mut s.radius)
+                    .range(1e-6..=1e3)
+                    .speed(sp)
+                    .max_decimals(6),
+            )
+            .labelled_by(l.id);
+            ui.end_row();
+            let l = ui.label("diffuse depth");
+            ui.add(egui::DragValue::new(&mut s.diffuse_depth).range(0..=9))
+                .labelled_by(l.id);
+            ui.end_row();
+            let l = ui.label("seed");
+            ui.add(egui::DragValue::new(&mut s.seed)).labelled_by(l.id);
+            ui.end_row();
+            ui.label("estimator");
+            ui.horizontal(|ui| {
+                ui.radio_value(&mut s.estimator, Estimator::U, "U-statistic");
+                ui.radio_value(&mut s.estimator, Estimator::Split, "split");
+            });
+            ui.end_row();
+        });
+        if s.nb_map.is_some() {
+            ui.label(format!(
+                "per-pixel NB map in use (mean {:.1})",
+                snap.nb.iter().map(|&x| x as f64).sum::<f64>() / snap.nb.len().max(1) as f64
+            ));
+        }
+        ui.small("Changing NF or NB keeps the noise components (they do not depend on the counts) and restarts the measured variance; radius, depth or seed reset everything.");
+        if s != before {
+            self.pending.push(Intent::Settings(s));
+        }
+        ui.horizontal(|ui| {
+            if snap.paused {
+                if ui.button("Resume (Space)").clicked() {
+                    self.pending.push(Intent::Resume);
+                }
+            } else if ui.button("Pause (Space)").clicked() {
+                self.pending.push(Intent::Pause);
+            }
+            if ui.button("Reset").clicked() {
+                self.pending.push(Intent::Reset);
+            }
+        });
+        ui.separator();
+        self.suggestions(ui, &snap);
+        ui.separator();
+        region_table(ui, &snap);
+        ui.separator();
+        ui.horizontal(|ui| {
+            if ui.button("Save EXR (Ctrl+S)").clicked() {
+                self.pending.push(Intent::SaveExr);
+            }
+            if ui.button("Save PNG").clicked() {
+                self.pending.push(Intent::SavePng);
+            }
+        });
+        ui.horizontal(|ui| {
+            ui.checkbox(&mut self.show_charts, "Charts (C)");
+            ui.checkbox(&mut self.show_help, "Help (H)");
+        });
+    }
+
+    fn suggestions(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
+        ui.label("Suggestions");
+        let Some(g) = &snap.suggestion else {
+            ui.small("(after a few iterations with NB >= 2)");
+            return;
+        };
+        egui::Grid::new("suggest").num_columns(3).show(ui, |ui| {
+            ui.label("");
+            ui.label("NF");
+            ui.label("NB");
+            ui.end_row();
+            ui.label("current");
+            ui.label(snap.settings.nf.to_string());
+            ui.label(if snap.settings.nb_map.is_some() {
+                "map".to_string()
+            } else {
+                snap.settings.nb.to_string()
+            });
+            ui.end_row();
+            ui.label("uniform");
+            ui.label(g.nf.to_string());
+            ui.label(g.nb.to_string());
+            ui.end_row();
+            if let Some(p) = &g.per_pixel {
+                ui.label("per pixel");
+                ui.label(p.nf.to_string());
+                ui.label(format!("{:.1} (mean)", p.nb_mean));
+                ui.end_row();
+            }
+        });
+        ui.label(format!(
+            "predicted speed-up: {:.2}x uniform{}",
+            g.predicted_speedup,
+            g.per_pixel.as_ref().map_or(String::new(), |p| format!(
+                ", {:.2}x per pixel",
+                p.predicted_speedup
+            ))
+        ));
+        ui.label(format!(
+            "within 10% of best: NF {}–{}, NB {}–{}",
+            g.nf_range[0], g.nf_range[1], g.nb_range[0], g.nb_range[1]
+        ));
+        if g.at_trust_edge {
+            ui.small("At the edge of the range the timing model is trusted in (4x): apply, then look again.");
+        }
+        ui.horizontal(|ui| {
+            let l = ui.label("target rms");
+            let mut t = self.target_rms;
+            if ui
+                .add(
+                    egui::DragValue::new(&mut t)
+                        .range(1e-4..=1.0)
+                        .speed(0.001)
+                        .max_decimals(4),
+                )
+                .labelled_by(l.id)
+                .changed()
+            {
+                self.target_rms = t;
+                self.pending.push(Intent::Target(t));
+            }
+        });
+        ui.label(format!(
+            "time to target: {} now, {} suggested",
+            fmt_secs(g.seconds_to_target_current),
+            fmt_secs(g.seconds_to_target_suggested)
+        ));
+        ui.horizontal(|ui| {
+            if ui.button("Apply").clicked() {
+                self.pending.push(Intent::Apply { per_pixel: false });
+            }
+            if g.per_pixel.is_some() && ui.button("Apply per-pixel NB").clicked() {
+                self.pending.push(Intent::Apply { per_pixel: true });
+            }
+        });
+    }
+
+    fn image_view(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            egui::ComboBox::from_label("view")
+                .selected_text(self.mode.label())
+                .show_ui(ui, |ui| {
+                    for m in ViewMode::ALL {
+                        ui.selectable_value(
+                            &mut self.mode,
+                            m,
+                            format!("{} {}", m.key(), m.label()),
+                        );
+                    }
+                });
+            if self.mode == ViewMode::Image {
+                ui.add(
+                    egui::Slider::new(&mut self.exposure, -8.0..=8.0)
+                        .suffix(" EV")
+                        .text("exposure"),
+                );
+                egui::ComboBox::from_label("tone map")
+                    .selected_text(format!("{:?}", self.tone))
+                    .show_ui(ui, |ui| {
+                        for t in [ToneMap::Filmic, ToneMap::Reinhard, ToneMap::Clamp] {
+                            ui.selectable_value(&mut self.tone, t, format!("{t:?}"));
+                        }
+                    });
+            }
+            if ui.button("Fit (F)").clicked() {
+                self.zoom = None;
+                self.pan = Vec2::ZERO;
+            }
+            if ui.button("1:1").clicked() {
+                self.zoom = Some(1.0);
+            }
+        });
+        let Some(snap) = self.snapshot.clone() else {
+            ui.centered_and_justified(|ui| ui.label("rendering the first iteration ..."));
+            return;
+        };
+        self.update_texture(ui.ctx());
+        let Some(tex) = &self.texture else { return };
+        let avail = ui.available_rect_before_wrap();
+        let bar_h = if self.bar.is_some() || self.mode == ViewMode::Components {
+            44.0
+        } else {
+            0.0
+        };
+        let area = Rect::from_min_max(avail.min, Pos2::new(avail.max.x, avail.max.y - bar_h));
+        let (w, h) = (snap.width as f32, snap.height as f32);
+        let fit = (area.width() / w).min(area.height() / h).max(0.01);
+        let zoom = self.zoom.unwrap_or(fit);
+        let size = Vec2::new(w, h) * zoom;
+        let rect = Rect::from_center_size(area.center() + self.pan, size);
+        let resp = ui.allocate_rect(area, Sense::click_and_drag());
+        let painter = ui.painter_at(area);
+        painter.rect_filled(area, 0.0, Color32::from_gray(24));
+        painter.image(
+            tex.id(),
+            rect,
+            Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
+            Color32::WHITE,
+        );
+        self.image_rect = Some(rect);
+        let to_px = |p: Pos2| ((p.x - rect.min.x) / zoom, (p.y - rect.min.y) / zoom);
+        let to_screen = |x: f32, y: f32| Pos2::new(rect.min.x + x * zoom, rect.min.y + y * zoom);
+        // Zoom with the wheel about the cursor; pan with the right or middle button.
+        if resp.hovered() {
+            let scroll = ui.input(|i| i.smooth_scroll_delta.y);
+            if scroll != 0.0 {
+                let f = (scroll * 0.002).exp();
+                let new = (zoom * f).clamp(0.05, 64.0);
+                if let Some(c) = resp.hover_pos() {
+                    let rel = c - area.center() - self.pan;
+                    self.pan += rel - rel * (new / zoom);
+                }
+                self.zoom = Some(new);
+            }
+        }
+        if resp.dragged_by(egui::PointerButton::Secondary)
+            || resp.dragged_by(egui::PointerButton::Middle)
+        {
+            self.pan += resp.drag_delta();
+        }
+        // Region: drag with the left button.
+        if resp.drag_started_by(egui::PointerButton::Primary) {
+            self.drag_start = resp.interact_pointer_pos();
+        }
+        if let (Some(a), Some(b)) = (self.drag_start, resp.interact_pointer_pos()) {
+            if resp.dragged_by(egui::PointerButton::Primary) {
+                self.region_drag = Some((a, b));
+            }
+        }
+        if resp.drag_stopped() {
+            if let Some((a, b)) = self.region_drag.take() {
+                let (ax, ay) = to_px(a);
+                let (bx, by) = to_px(b);
+                let clampx = |v: f32| v.clamp(0.0, w) as u32;
+                let clampy = |v: f32| v.clamp(0.0, h) as u32;
+                let r = [
+                    clampx(ax.min(bx)),
+                    clampy(ay.min(by)),
+                    clampx(ax.max(bx).ceil()),
+                    clampy(ay.max(by).ceil()),
+                ];
+                if r[2] > r[0] && r[3] > r[1] {
+                    self.pending.push(Intent::Region(r));
+                }
+            }
+            self.drag_start = None;
+        }
+        if resp.double_clicked() {
+            self.pending
+                .push(Intent::Region([0, 0, snap.width, snap.height]));
+        }
+        // The region, like the paper's red rectangle.
+        let reg = snap.region;
+        let rr = Rect::from_min_max(
+            to_screen(reg[0] as f32, reg[1] as f32),
+            to_screen(reg[2] as f32, reg[3] as f32),
+        );
+        if reg != [0, 0, snap.width, snap.height] {
+            painter.rect_stroke(
+                rr,
+                0.0,
+                egui::Stroke::new(2.0, Color32::RED),
+                egui::StrokeKind::Outside,
+            );
+        }
+        if let Some((a, b)) = self.region_drag {
+            painter.rect_stroke(
+                Rect::from_two_pos(a, b),
+                0.0,
+                egui::Stroke::new(1.5, Color32::YELLOW),
+                egui::StrokeKind::Outside,
+            );
+        }
+        // Pixel probe.
+        if let Some(p) = resp.hover_pos() {
+            let (x, y) = to_px(p);
+            if x >= 0.0 && y >= 0.0 && x < w && y < h && self.region_drag.is_none() {
+                let i = (y as u32 * snap.width + x as u32) as usize;
+                resp.on_hover_ui_at_pointer(|ui| probe(ui, &snap, x as u32, y as u32, i));
+            }
+        }
+        // Colour bar / legend.
+        let legend = Rect::from_min_max(Pos2::new(avail.min.x, avail.max.y - bar_h), avail.max);
+        if self.mode == ViewMode::Components {
+            let p = ui.painter_at(legend);
+            let y = legend.min.y + 6.0;
+            let mut x = legend.min.x + 8.0;
+            for (c, t) in [
+                (Color32::RED, "interaction"),
+                (Color32::GREEN, "camera-path"),
+                (Color32::from_rgb(60, 90, 255), "light-path"),
+            ] {
+                p.rect_filled(
+                    Rect::from_min_size(Pos2::new(x, y), Vec2::new(14.0, 14.0)),
+                    2.0,
+                    c,
+                );
+                p.text(
+                    Pos2::new(x + 18.0, y),
+                    egui::Align2::LEFT_TOP,
+                    t,
+                    egui::FontId::proportional(13.0),
+                    Color32::LIGHT_GRAY,
+                );
+                x += 120.0;
+            }
+            p.text(
+                Pos2::new(x + 10.0, y),
+                egui::Align2::LEFT_TOP,
+                format!(
+                    "full intensity = relative sigma {:.3} (one iteration)",
+                    self.component_scale
+                ),
+                egui::FontId::proportional(13.0),
+                Color32::LIGHT_GRAY,
+            );
+        } else if let Some(bar) = self.bar {
+            colour_bar(ui, legend, &bar);
+        }
+    }
+
+    fn status_bar(&self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            if let Some(s) = &self.snapshot {
+                let last = s.history.last();
+                let spi = last.map_or(0.0, |h| h.seconds.total);
+                let paths = last.map_or(0, |h| h.counts.camera_paths);
+                ui.label(format!(
+                    "{} | iteration {} | {:.1} s | {:.3} s/it | {:.2} M camera paths/s | {:.2} M photons | ~{:.0} MB{}",
+                    s.scene,
+                    s.iteration,
+                    s.elapsed,
+                    spi,
+                    paths as f64 / spi.max(1e-9) / 1e6,
+                    last.map_or(0, |h| h.counts.photons) as f64 / 1e6,
+                    s.memory_bytes as f64 / 1e6,
+                    if s.paused { " | paused" } else { "" }
+                ));
+            } else {
+                ui.label("starting ...");
+            }
+            if !self.status.is_empty() {
+                ui.separator();
+                ui.label(&self.status);
+            }
+        });
+    }
+}
+
+fn fmt_secs(s: f64) -> String {
+    if !s.is_finite() {
+        "-".into()
+    } else if s < 120.0 {
+        format!("{s:.1} s")
+    } else if s < 7200.0 {
+        format!("{:.1} min", s / 60.0)
+    } else {
+        format!("{:.1} h", s / 3600.0)
+    }
+}
+
+fn fmt_est(e: &Est) -> String {
+    match (e.value, e.se) {
+        (Some(v), Some(s)) => format!("{v:.4} ± {s:.4}"),
+        (Some(v), None) => format!("{v:.4}"),
+        _ => "n/a".into(),
+    }
+}
+
+fn region_table(ui: &mut egui::Ui, s: &Snapshot) {
+    let r = &s.region_stats;
+    let g = s.region;
+    ui.label(format!(
+        "Region [{}, {}) x [{}, {}) — drag on the image; double-click resets",
+        g[0], g[2], g[1], g[3]
+    ));
+    egui::Grid::new("region")
+        .num_columns(2)
+        .striped(true)
+        .show(ui, |ui| {
+            for (name, e) in [
+                ("interaction", &r.term_interaction),
+                ("camera", &r.term_camera),
+                ("light", &r.term_light),
+                ("predicted rms", &r.sigma_predicted),
+                ("measured rms", &r.sigma_measured),
+                ("L", &r.l),
+            ] {
+                ui.label(name);
+                ui.label(fmt_est(e));
+                ui.end_row();
+            }
+        });
+    ui.small("relative noise of one iteration, as in the paper's Fig. 3");
+}
+
+fn probe(ui: &mut egui::Ui, s: &Snapshot, x: u32, y: u32, i: usize) {
+    let c = s.image[i];
+    let n = &s.noise[i];
+    ui.label(format!("pixel ({x}, {y})"));
+    ui.label(format!("RGB {:.4} {:.4} {:.4}", c[0], c[1], c[2]));
+    ui.label(format!("L {:.5}   NB {}", n.l, s.nb[i]));
+    let root =
+        |v: Option<f64>| v.map_or("n/a".to_string(), |x| format!("{:.4}", x.max(0.0).sqrt()));
+    if let Some(t) = n.terms {
+        ui.label(format!(
+            "terms: interaction {}  camera {}  light {}",
+            root(Some(t[0])),
+            root(Some(t[1])),
+            root(Some(t[2]))
+        ));
+    } else {
+        ui.label("terms: not estimable yet");
+    }
+    ui.label(format!(
+        "sigma predicted {}  measured {}",
+        root(n.var_predicted),
+        root(n.var_measured)
+    ));
+}
+
+fn colour_bar(ui: &mut egui::Ui, r: Rect, bar: &ColourBar) {
+    let p = ui.painter_at(r);
+    let strip = Rect::from_min_max(
+        Pos2::new(r.min.x + 60.0, r.min.y + 6.0),
+        Pos2::new(r.max.x - 60.0, r.min.y + 20.0),
+    );
+    let n = 64;
+    for k in 0..n {
+        let t = (k as f32 + 0.5) / n as f32;
+        let c = if bar.diverging {
+            views::diverging(t)
+        } else {
+            views::sequential(t)
+        };
+        let x0 = strip.min.x + strip.width() * k as f32 / n as f32;
+        let x1 = strip.min.x + strip.width() * (k + 1) as f32 / n as f32;
+        p.rect_filled(
+            Rect::from_min_max(Pos2::new(x0, strip.min.y), Pos2::new(x1 + 1.0, strip.max.y)),
+            0.0,
+            Color32::from_rgb(c[0], c[1], c[2]),
+        );
+    }
+    let font = egui::FontId::proportional(12.0);
+    let (lo, hi) = if bar.log2 {
+        (1.0 / bar.hi, bar.hi)
+    } else {
+        (bar.lo, bar.hi)
+    };
+    p.text(
+        Pos2::new(strip.min.x - 4.0, strip.center().y),
+        egui::Align2::RIGHT_CENTER,
+        format!("{lo:.3}"),
+        font.clone(),
+        Color32::LIGHT_GRAY,
+    );
+    p.text(
+        Pos2::new(strip.max.x + 4.0, strip.center().y),
+        egui::Align2::LEFT_CENTER,
+        format!("{hi:.3}"),
+        font.clone(),
+        Color32::LIGHT_GRAY,
+    );
+    p.text(
+        Pos2::new(strip.center().x, strip.max.y + 2.0),
+        egui::Align2::CENTER_TOP,
+        bar.unit,
+        font,
+        Color32::LIGHT_GRAY,
+    );
+}
+
+fn asset_scenes() -> Vec<String> {
+    let mut v = vec!["embedded:default".to_string()];
+    for dir in ["assets", "."] {
+        if let Ok(rd) = std::fs::read_dir(dir) {
+            let mut found: Vec<String> = rd
+                .filter_map(|e| e.ok())
+                .map(|e| e.path())
+                .filter(|p| {
+                    p.extension().is_some_and(|x| x == "toml")
+                        && p.file_name().is_some_and(|n| n != "Cargo.toml")
+                })
+                .map(|p| p.to_string_lossy().to_string())
+                .collect();
+            found.sort();
+            v.extend(found);
+        }
+    }
+    v
+}
+
+/// The charts: speed against accuracy and the efficiency landscape.
+fn charts(ui: &mut egui::Ui, s: &Snapshot) {
+    ui.columns(2, |cols| {
+        cols[0].label("Region rms of the image against wall time (log-log)");
+        let meas: PlotPoints = s
+            .rms_track
+            .iter()
+            .filter(|p| p.seconds > 0.0 && p.measured > 0.0)
+            .map(|p| [p.seconds.log10(), p.measured.log10()])
+            .collect();
+        let pred: PlotPoints = s
+            .rms_track
+            .iter()
+            .filter(|p| p.seconds > 0.0 && p.predicted > 0.0)
+            .map(|p| [p.seconds.log10(), p.predicted.log10()])
+            .collect();
+        Plot::new("rms_time")
+            .height(170.0)
+            .legend(Legend::default())
+            .x_axis_label("log10 seconds")
+            .y_axis_label("log10 relative rms")
+            .show(&mut cols[0], |p| {
+                p.line(Line::new("measured", meas));
+                p.line(Line::new("predicted", pred));
+            });
+        cols[0].label("Region sigma of one iteration: predicted and measured");
+        let a: PlotPoints = s
+            .sigma_track
+            .iter()
+            .map(|p| [p.iteration as f64, p.predicted])
+            .collect();
+        let b: PlotPoints = s
+            .sigma_track
+            .iter()
+            .map(|p| [p.iteration as f64, p.measured])
+            .collect();
+        Plot::new("sigma_iter")
+            .height(150.0)
+            .legend(Legend::default())
+            .x_axis_label("iteration")
+            .show(&mut cols[0], |p| {
+                p.line(Line::new("predicted", a));
+                p.line(Line::new("measured", b));
+            });
+        cols[1].label("Efficiency landscape log10 J(NF, NB) (lower is better)");
+        landscape(&mut cols[1], s);
+        cols[1].label("Seconds per iteration by phase");
+        let phase = |f: fn(&crate::render::IterationStats) -> f64| -> PlotPoints {
+            s.history
+                .iter()
+                .map(|h| [h.iteration as f64, f(h)])
+                .collect()
+        };
+        Plot::new("phases")
+            .height(150.0)
+            .legend(Legend::default())
+            .x_axis_label("iteration")
+            .show(&mut cols[1], |p| {
+                p.line(Line::new("light", phase(|h| h.seconds.light)));
+                p.line(Line::new("build", phase(|h| h.seconds.build)));
+                p.line(Line::new("camera", phase(|h| h.seconds.camera)));
+                p.line(Line::new("merge", phase(|h| h.seconds.merge)));
+                p.line(Line::new("total", phase(|h| h.seconds.total)));
+            });
+    });
+}
+
+fn landscape(ui: &mut egui::Ui, s: &Snapshot) {
+    let (Some(m), Some(g)) = (&s.model, &s.suggestion) else {
+        ui.small("(needs the timing model and a suggestion)");
+        return;
+    };
+    // Components of the region from the snapshot's moments.
+    let w = s.width;
+    let mut comps = Vec::new();
+    for y in s.region[1]..s.region[3] {
+        for x in s.region[0]..s.region[2] {
+            let mo = &s.moments[(y * w + x) as usize];
+            if mo.l > 0.0 {
+                if let Some(abp) = mo.abp() {
+                    comps.push(crate::optimise::Component::new(1.0 / (mo.l * mo.l), abp));
+                }
+            }
+        }
+    }
+    let sums = crate::optimise::sums(&comps);
+    let pixels = s.image.len();
+    let (nf0, nb0) = (s.settings.nf as f64, s.settings.nb as f64);
+    let cols = 32;
+    let rows = 32;
+    let (lf0, lf1) = (
+        (nf0.min(g.nf as f64) / 16.0).max(2.0).log10(),
+        (nf0.max(g.nf as f64) * 16.0).log10(),
+    );
+    let (lb0, lb1) = (
+        (nb0.min(g.nb as f64) / 16.0).max(1.0).log10(),
+        (nb0.max(g.nb as f64) * 16.0).log10(),
+    );
+    let mut vals = Vec::with_capacity(cols * rows);
+    for r in 0..rows {
+        let lb = lb0 + (lb1 - lb0) * (r as f64 + 0.5) / rows as f64;
+        for c in 0..cols {
+            let lf = lf0 + (lf1 - lf0) * (c as f64 + 0.5) / cols as f64;
+            let j = crate::optimise::j_uniform(m, &sums, pixels, 10f64.powf(lf), 10f64.powf(lb));
+            vals.push(j.max(1e-300).log10());
+        }
+    }
+    let (dx, dy) = ((lf1 - lf0) / cols as f64, (lb1 - lb0) / rows as f64);
+    Plot::new("landscape")
+        .height(170.0)
+        .legend(Legend::default())
+        .x_axis_label("log10 NF")
+        .y_axis_label("log10 NB")
+        .show(ui, |p| {
+            p.heatmap(
+                Heatmap::new(vals, cols)
+                    .at(PlotPoint::new(lf0, lb0))
+                    .tile_size(dx as f32, dy as f32)
+                    .show_labels(false),
+            );
+            p.points(
+                Points::new("current", vec![[nf0.log10(), nb0.log10()]])
+                    .radius(5.0)
+                    .color(Color32::WHITE),
+            );
+            p.points(
+                Points::new(
+                    "optimum",
+                    vec![[(g.nf as f64).log10(), (g.nb as f64).log10()]],
+                )
+                .radius(5.0)
+                .color(Color32::RED),
+            );
+        });
+}
+
+const HELP: &str = "Reading the component map (view 1): each pixel's noise of one iteration splits into three terms \
+— red: interaction (Cm - L²)/(NF·NB), falls with either count; green: camera-path (B - L²)/NB, falls only with more \
+camera paths per pixel; blue: light-path (F - L²)/NF, falls only with more light paths. Green regions want a larger NB, \
+blue regions a larger NF; red regions are helped by either. The suggestions weigh this against the measured cost of \
+each ray kind. Keys: 0-9 view modes, Space pause, R reset, F fit, Shift+1 1:1, C charts, H help, Ctrl+S save EXR, \
+Ctrl+P save PNG. Mouse: left-drag a region, wheel zoom, right-drag pan, double-click whole image.";
+
+impl eframe::App for App {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let ctx = ui.ctx().clone();
+        self.poll();
+        self.shortcuts(&ctx);
+        egui::Panel::bottom("status").show(ui, |ui| self.status_bar(ui));
+        if let Some(e) = self.error.clone() {
+            egui::Panel::top("error").show(ui, |ui| {
+                ui.colored_label(Color32::from_rgb(255, 120, 100), format!("Error: {e}"));
+            });
+        }
+        egui::Panel::left("controls")
+            .resizable(true)
+            .default_size(300.0)
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical().show(ui, |ui| self.controls(ui));
+            });
+        if self.show_charts {
+            if let Some(s) = self.snapshot.clone() {
+                egui::Panel::bottom("charts")
+                    .resizable(true)
+                    .default_size(380.0)
+                    .show(ui, |ui| charts(ui, &s));
+            }
+        }
+        if self.show_help {
+            egui::Panel::right("help")
+                .default_size(260.0)
+                .show(ui, |ui| {
+                    ui.heading("Reading the map");
+                    ui.label(HELP);
+                });
+        }
+        egui::CentralPanel::default().show(ui, |ui| self.image_view(ui));
+        self.apply();
+    }
+}
+
+/// Open the viewer window (blocks until it is closed).
+pub fn run(scene: Option<String>) -> anyhow::Result<()> {
+    let options = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_inner_size([1500.0, 950.0])
+            .with_title("bdpm"),
+        renderer: eframe::Renderer::Wgpu,
+        ..Default::default()
+    };
+    eframe::run_native(
+        "bdpm",
+        options,
+        Box::new(move |cc| Ok(Box::new(App::new(&cc.egui_ctx, scene)))),
+    )
+    .map_err(|e| anyhow::anyhow!("cannot open the viewer window: {e}"))
+}

@@ -1,0 +1,8 @@
+//! The desktop viewer (eframe + wgpu): live image, noise-component maps, suggestions,
+//! charts and EXR snapshots over a render worker thread.
+
+pub mod app;
+pub mod views;
+pub mod worker;
+
+pub use app::{run, App};

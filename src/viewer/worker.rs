@@ -1,0 +1,496 @@
+//! The render worker: owns the renderer and its accumulators on its own thread (with its
+//! rayon pool inside), takes commands over a channel, and after each iteration publishes an
+//! immutable snapshot (at most ~10 per second) into a slot the UI reads without waiting.
+//! A panic in an iteration or a bad scene becomes an error message; the worker lives on.
+
+use crate::noise::{PixelNoise, RawMoments, RegionStats};
+use crate::render::{IterationStats, Renderer, Settings};
+use crate::scene::Scene;
+use crate::suggest::{self, Suggestion};
+use crate::timing::{self, TimingModel};
+use std::panic::AssertUnwindSafe;
+use std::path::PathBuf;
+use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+pub enum Command {
+    /// New settings; the renderer keeps or resets its accumulators as the change requires.
+    Settings(Settings),
+    /// Load a scene file (or `embedded:default`); resets everything.
+    LoadScene(String),
+    Pause,
+    Resume,
+    Reset,
+    Region([u32; 4]),
+    /// Apply the current suggestion: uniform counts, or the per-pixel NB map.
+    ApplySuggestion {
+        per_pixel: bool,
+    },
+    /// Target relative rms for the time-to-target estimate.
+    Target(f64),
+    SaveExr(PathBuf),
+    Shutdown,
+}
+
+/// Region rms of the final image at a moment of the render: measured from the per-pixel
+/// sample variances, predicted from the components.
+#[derive(Clone, Copy, Debug)]
+pub struct RmsPoint {
+    pub seconds: f64,
+    pub measured: f64,
+    pub predicted: f64,
+}
+
+/// One iteration's region rms (relative, one iteration): predicted and measured.
+#[derive(Clone, Copy, Debug)]
+pub struct SigmaPoint {
+    pub iteration: u64,
+    pub predicted: f64,
+    pub measured: f64,
+}
+
+pub struct Snapshot {
+    pub seq: u64,
+    pub scene: String,
+    pub width: u32,
+    pub height: u32,
+    pub iteration: u64,
+    pub elapsed: f64,
+    pub settings: Settings,
+    pub image: Vec<[f32; 3]>,
+    pub noise: Vec<PixelNoise>,
+    pub moments: Vec<RawMoments>,
+    pub nb: Vec<u32>,
+    pub history: Vec<IterationStats>,
+    pub model: Option<TimingModel>,
+    pub suggestion: Option<Suggestion>,
+    pub starvation: Option<Vec<f32>>,
+    pub region: [u32; 4],
+    pub region_stats: RegionStats,
+    pub rms_track: Vec<RmsPoint>,
+    pub sigma_track: Vec<SigmaPoint>,
+    pub memory_bytes: u64,
+    pub paused: bool,
+}
+
+#[derive(Default)]
+pub struct Shared {
+    pub latest: Option<Arc<Snapshot>>,
+    /// The last error (bad scene, failed save, panic); cleared by a successful load.
+    pub error: Option<String>,
+    /// Informational messages (e.g. where an EXR was saved).
+    pub message: Option<String>,
+}
+
+pub struct WorkerHandle {
+    pub tx: Sender<Command>,
+    pub shared: Arc<Mutex<Shared>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl WorkerHandle {
+    pub fn send(&self, c: Command) {
+        let _ = self.tx.send(c);
+    }
+
+    /// The latest snapshot; the lock is held only to clone an Arc.
+    pub fn latest(&self) -> Option<Arc<Snapshot>> {
+        self.shared.lock().ok().and_then(|s| s.latest.clone())
+    }
+}
+
+impl Drop for WorkerHandle {
+    fn drop(&mut self) {
+        let _ = self.tx.send(Command::Shutdown);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Start the worker on `scene`; `repaint` is called after each publication.
+pub fn spawn(
+    scene: Option<Arc<Scene>>,
+    settings: Option<Settings>,
+    repaint: impl Fn() + Send + 'static,
+) -> WorkerHandle {
+    let (tx, rx) = channel();
+    let shared = Arc::new(Mutex::new(Shared::default()));
+    let sh = shared.clone();
+    let thread = std::thread::Builder::new()
+        .name("bdpm-worker".into())
+        .spawn(move || {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .build()
+                .expect("worker thread pool");
+            pool.install(|| Worker::new(sh, scene, settings, Box::new(repaint)).run(rx));
+        })
+        .expect("spawn the render worker");
+    WorkerHandle {
+        tx,
+        shared,
+        thread: Some(thread),
+    }
+}
+
+struct Worker {
+    shared: Arc<Mutex<Shared>>,
+    renderer: Option<Renderer>,
+    paused: bool,
+    region: Option<[u32; 4]>,
+    target: f64,
+    repaint: Box<dyn Fn() + Send>,
+    seq: u64,
+    started: Instant,
+    last_publish: Instant,
+    last_plan: Instant,
+    plan: Option<(Suggestion, Option<suggest::PixelPlan>)>,
+    rms_track: Vec<RmsPoint>,
+    sigma_track: Vec<SigmaPoint>,
+}
+
+fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into())
+}
+
+impl Worker {
+    fn new(
+        shared: Arc<Mutex<Shared>>,
+        scene: Option<Arc<Scene>>,
+        settings: Option<Settings>,
+        repaint: Box<dyn Fn() + Send>,
+    ) -> Self {
+        let now = Instant::now();
+        let mut w = Worker {
+            shared,
+            renderer: None,
+            paused: false,
+            region: None,
+            target: 0.01,
+            repaint,
+            seq: 0,
+            started: now,
+            last_publish: now - Duration::from_secs(1),
+            last_plan: now - Duration::from_secs(10),
+            plan: None,
+            rms_track: Vec::new(),
+            sigma_track: Vec::new(),
+        };
+        if let Some(scene) = scene {
+            let s = settings.unwrap_or_else(|| default_settings(&scene));
+            match Renderer::new(scene, s) {
+                Ok(r) => w.renderer = Some(r),
+                Err(e) => w.error(format!("{e:#}")),
+            }
+        }
+        w
+    }
+
+    fn error(&self, e: String) {
+        if let Ok(mut s) = self.shared.lock() {
+            s.error = Some(e);
+        }
+        (self.repaint)();
+    }
+
+    fn message(&self, m: String) {
+        if let Ok(mut s) = self.shared.lock() {
+            s.message = Some(m);
+        }
+        (self.repaint)();
+    }
+
+    fn restart_tracks(&mut self) {
+        self.rms_track.clear();
+        self.sigma_track.clear();
+        self.started = Instant::now();
+        self.plan = None;
+        self.last_plan = Instant::now() - Duration::from_secs(10);
+    }
+
+    /// Apply one command; returns false on shutdown.
+    fn apply(&mut self, c: Command) -> bool {
+        match c {
+            Command::Shutdown => return false,
+            Command::Pause => self.paused = true,
+            Command::Resume => self.paused = false,
+            Command::Target(t) => self.target = t,
+            Command::Reset => {
+                if let Some(r) = &mut self.renderer {
+                    r.reset();
+                }
+                self.restart_tracks();
+            }
+            Command::Region(roi) => {
+                self.region = Some(roi);
+                self.plan = None;
+                self.last_plan = Instant::now() - Duration::from_secs(10);
+            }
+            Command::Settings(s) => {
+                if let Some(r) = &mut self.renderer {
+                    let resets = s.radius != r.settings.radius
+                        || s.diffuse_depth != r.settings.diffuse_depth
+                        || s.seed != r.settings.seed
+                        || s.max_length != r.settings.max_length
+                        || s.integrator != r.settings.integrator;
+                    match r.update(s) {
+                        Ok(()) => {
+                            if resets {
+                                self.restart_tracks();
+                            }
+                        }
+                        Err(e) => self.error(format!("{e:#}")),
+                    }
+                }
+            }
+            Command::ApplySuggestion { per_pixel } => {
+                if let (Some(r), Some((sug, map))) = (&mut self.renderer, &self.plan) {
+                    let mut s = r.settings.clone();
+                    match (per_pixel, map) {
+                        (true, Some((nf, nb, _))) => {
+                            s.nf = *nf;
+                            s.nb_map = Some(Arc::new(nb.clone()));
+                        }
+                        _ => {
+                            s.nf = sug.nf;
+                            s.nb = sug.nb;
+                            s.nb_map = None;
+                        }
+                    }
+                    if let Err(e) = r.update(s) {
+                        self.error(format!("{e:#}"));
+                    }
+                }
+            }
+            Command::LoadScene(name) => match crate::cli::open_scene(&name, None, None) {
+                Ok(scene) => {
+                    let scene = Arc::new(scene);
+                    let s = default_settings(&scene);
+                    match Renderer::new(scene, s) {
+                        Ok(r) => {
+                            self.renderer = Some(r);
+                            self.region = None;
+                            self.restart_tracks();
+                            if let Ok(mut sh) = self.shared.lock() {
+                                sh.error = None;
+                                sh.latest = None;
+                            }
+                        }
+                        Err(e) => self.error(format!("{name}: {e:#}")),
+                    }
+                }
+                Err(e) => self.error(format!("{e:#}")),
+            },
+            Command::SaveExr(path) => match &self.renderer {
+                Some(r) => {
+                    match crate::exr_io::write_exr(r, &path, self.started.elapsed().as_secs_f64()) {
+                        Ok(()) => self.message(format!("saved {}", path.display())),
+                        Err(e) => self.error(format!("{e:#}")),
+                    }
+                }
+                None => self.error("nothing to save: no scene is loaded".into()),
+            },
+        }
+        true
+    }
+
+    fn run(mut self, rx: Receiver<Command>) {
+        loop {
+            // Commands: wait while idle, never while rendering.
+            let idle = self.paused || self.renderer.is_none();
+            let first = if idle {
+                match rx.recv_timeout(Duration::from_millis(200)) {
+                    Ok(c) => Some(c),
+                    Err(RecvTimeoutError::Timeout) => None,
+                    Err(RecvTimeoutError::Disconnected) => return,
+                }
+            } else {
+                rx.try_recv().ok()
+            };
+            let mut changed = false;
+            if let Some(c) = first {
+                changed = true;
+                if !self.apply(c) {
+                    return;
+                }
+                while let Ok(c) = rx.try_recv() {
+                    if !self.apply(c) {
+                        return;
+                    }
+                }
+            }
+            let mut iterated = false;
+            if !self.paused {
+                if let Some(r) = &mut self.renderer {
+                    match std::panic::catch_unwind(AssertUnwindSafe(|| r.iterate())) {
+                        Ok(_) => iterated = true,
+                        Err(p) => {
+                            let msg = format!(
+                                "the renderer failed: {}; load a scene to go on",
+                                panic_text(&*p)
+                            );
+                            self.renderer = None;
+                            self.error(msg);
+                        }
+                    }
+                }
+            }
+            if (iterated && self.last_publish.elapsed() >= Duration::from_millis(100)) || changed {
+                self.publish();
+            }
+        }
+    }
+
+    fn publish(&mut self) {
+        let Some(r) = &self.renderer else { return };
+        let (w, h) = (r.width, r.height);
+        let region = self.region.unwrap_or([0, 0, w, h]);
+        let noise = r.noise();
+        let region_stats = r.region(&noise, region);
+        let moments: Vec<RawMoments> = r
+            .accum
+            .iter()
+            .map(|a| a.moments(r.settings.estimator))
+            .collect();
+        let model = timing::fit(&r.history[r.history.len().saturating_sub(64)..]);
+        if r.settings.stats
+            && self.last_plan.elapsed() >= Duration::from_secs(1)
+            && r.iteration >= 2
+        {
+            if let Some(m) = &model {
+                self.plan = suggest::plan(r, m, region, false, self.target, true)
+                    .ok()
+                    .map(|p| (p.suggestion, p.map));
+            }
+            self.last_plan = Instant::now();
+        }
+        let elapsed = self.started.elapsed().as_secs_f64();
+        // Final-image rms so far: measured from Var(S)/NI, predicted from sigma^2 / NI.
+        let mut meas = (0.0, 0usize);
+        let mut pred = (0.0, 0usize);
+        for y in region[1]..region[3] {
+            for x in region[0]..region[2] {
+                let p = &noise[(y * w + x) as usize];
+                if p.l > 0.0 && p.iterations >= 2.0 {
+                    let l2 = p.l * p.l;
+                    if let Some(v) = r.accum[(y * w + x) as usize].s.variance() {
+                        meas.0 += v / p.iterations / l2;
+                        meas.1 += 1;
+                    }
+                    if let Some(v) = p.var_predicted {
+                        pred.0 += v.max(0.0) / p.iterations / l2;
+                        pred.1 += 1;
+                    }
+                }
+            }
+        }
+        if meas.1 > 0 && pred.1 > 0 {
+            self.rms_track.push(RmsPoint {
+                seconds: elapsed,
+                measured: (meas.0 / meas.1 as f64).sqrt(),
+                predicted: (pred.0 / pred.1 as f64).sqrt(),
+            });
+        }
+        if let (Some(p), Some(m)) = (
+            region_stats.sigma_predicted.value,
+            region_stats.sigma_measured.value,
+        ) {
+            self.sigma_track.push(SigmaPoint {
+                iteration: r.iteration,
+                predicted: p,
+                measured: m,
+            });
+        }
+        for t in [
+            &mut self.rms_track as &mut dyn TrackTrim,
+            &mut self.sigma_track,
+        ] {
+            t.trim(2000);
+        }
+        let nb: Vec<u32> = (0..r.accum.len()).map(|p| r.nb_at(p)).collect();
+        let memory = crate::render::memory_estimate(
+            r.settings.nf,
+            w,
+            h,
+            r.settings.diffuse_depth,
+            r.settings.max_length,
+        );
+        self.seq += 1;
+        let snap = Snapshot {
+            seq: self.seq,
+            scene: r.scene.name.clone(),
+            width: w,
+            height: h,
+            iteration: r.iteration,
+            elapsed,
+            settings: r.settings.clone(),
+            image: r.mean_image(),
+            noise,
+            moments,
+            nb,
+            history: r.history[r.history.len().saturating_sub(200)..].to_vec(),
+            model,
+            suggestion: self.plan.as_ref().map(|p| p.0.clone()),
+            starvation: self
+                .plan
+                .as_ref()
+                .and_then(|p| p.1.as_ref().map(|m| m.2.clone())),
+            region,
+            region_stats,
+            rms_track: self.rms_track.clone(),
+            sigma_track: self.sigma_track.clone(),
+            memory_bytes: memory,
+            paused: self.paused,
+        };
+        if let Ok(mut s) = self.shared.lock() {
+            s.latest = Some(Arc::new(snap));
+        }
+        self.last_publish = Instant::now();
+        (self.repaint)();
+    }
+}
+
+trait TrackTrim {
+    fn trim(&mut self, max: usize);
+}
+
+impl<T> TrackTrim for Vec<T> {
+    fn trim(&mut self, max: usize) {
+        if self.len() > max {
+            // Keep every other point of the older half: the log-time charts stay readable.
+            let keep: Vec<usize> = (0..self.len())
+                .filter(|&i| i >= self.len() / 2 || i % 2 == 0)
+                .collect();
+            let mut k = 0;
+            self.retain(|_| {
+                let r = keep.binary_search(&k).is_ok();
+                k += 1;
+                r
+            });
+        }
+    }
+}
+
+/// Settings from a scene's defaults (the same rules as the command line).
+pub fn default_settings(scene: &Scene) -> Settings {
+    let d = &scene.defaults;
+    let radius = d
+        .radius
+        .unwrap_or_else(|| d.radius_rel.unwrap_or(0.008333) * scene.size() as f64);
+    Settings {
+        nf: d.nf.unwrap_or(100_000),
+        nb: d.nb.map(|x| x.min(1 << 24) as u32).unwrap_or(4),
+        nb_map: None,
+        radius: radius as f32,
+        diffuse_depth: d.diffuse_depth.unwrap_or(1),
+        max_length: d.max_length.unwrap_or(10),
+        seed: d.seed.unwrap_or(1),
+        integrator: crate::render::Integrator::Bdpm,
+        estimator: crate::noise::Estimator::U,
+        stats: true,
+    }
+}

@@ -1,0 +1,214 @@
+//! The viewer, driven through egui_kittest with the real worker on a tiny scene.
+
+use bdpm::viewer::app::Intent;
+use bdpm::viewer::views::ViewMode;
+use bdpm::viewer::App;
+use egui_kittest::kittest::Queryable;
+use egui_kittest::Harness;
+use std::time::{Duration, Instant};
+
+const TINY: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tiny.toml");
+
+fn harness() -> Harness<'static, App> {
+    Harness::builder()
+        .with_size(egui::Vec2::new(1400.0, 900.0))
+        .wgpu()
+        .build_eframe(|cc| App::new(&cc.egui_ctx, Some(TINY.to_string())))
+}
+
+/// Step the UI until `cond` holds (the worker runs on its own thread meanwhile).
+fn wait(h: &mut Harness<'static, App>, what: &str, cond: impl Fn(&App) -> bool) {
+    let start = Instant::now();
+    while !cond(h.state()) {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "timed out waiting for {what}"
+        );
+        h.step();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn iteration(a: &App) -> u64 {
+    a.snapshot.as_ref().map_or(0, |s| s.iteration)
+}
+
+#[test]
+fn starts_and_an_image_appears() {
+    let mut h = harness();
+    wait(&mut h, "the first snapshot", |a| {
+        iteration(a) >= 2 && !a.rgba.is_empty()
+    });
+    let a = h.state();
+    let s = a.snapshot.as_ref().unwrap();
+    assert_eq!((s.width, s.height), (32, 32));
+    let lit = s.image.iter().filter(|c| c[1] > 0.0).count();
+    assert!(lit > 500, "only {lit} pixels lit");
+    assert!(a.error.is_none(), "{:?}", a.error);
+}
+
+#[test]
+fn changing_nb_reaches_the_worker_and_components_keep_accumulating() {
+    let mut h = harness();
+    wait(&mut h, "a few iterations", |a| iteration(a) >= 3);
+    let p = 16 * 32 + 16;
+    let before = h.state().snapshot.as_ref().unwrap().noise[p].iterations;
+    let mut s = h.state().snapshot.as_ref().unwrap().settings.clone();
+    s.nb = 6;
+    h.state_mut().push(Intent::Settings(s));
+    wait(&mut h, "NB = 6 in a snapshot", |a| {
+        a.snapshot
+            .as_ref()
+            .is_some_and(|s| s.settings.nb == 6 && s.nb[p] == 6)
+    });
+    wait(&mut h, "more iterations", |a| {
+        a.snapshot.as_ref().unwrap().noise[p].iterations > before + 2.0
+    });
+    let s = h.state().snapshot.as_ref().unwrap();
+    assert!(s.noise[p].iterations > before, "components restarted");
+    assert!(s.noise[p].terms.is_some());
+}
+
+#[test]
+fn a_dragged_region_updates_the_statistics() {
+    let mut h = harness();
+    wait(&mut h, "the image", |a| {
+        iteration(a) >= 2 && a.image_rect.is_some()
+    });
+    let r = h.state().image_rect.unwrap();
+    let at =
+        |fx: f32, fy: f32| egui::Pos2::new(r.min.x + r.width() * fx, r.min.y + r.height() * fy);
+    h.hover_at(at(0.25, 0.25));
+    h.step();
+    h.drag_at(at(0.25, 0.25));
+    h.step();
+    for k in 1..=10 {
+        let t = 0.25 + 0.025 * k as f32;
+        h.hover_at(at(t, t));
+        h.step();
+    }
+    h.drop_at(at(0.5, 0.5));
+    h.step();
+    wait(&mut h, "the region in a snapshot", |a| {
+        a.snapshot
+            .as_ref()
+            .is_some_and(|s| s.region != [0, 0, 32, 32])
+    });
+    let s = h.state().snapshot.as_ref().unwrap();
+    let g = s.region;
+    assert!(
+        g[0] >= 7 && g[0] <= 9 && g[2] >= 15 && g[2] <= 17,
+        "region {g:?}"
+    );
+    assert!(s.region_stats.pixels <= ((g[2] - g[0]) * (g[3] - g[1])) as usize);
+    assert!(s.region_stats.pixels > 0);
+}
+
+#[test]
+fn save_exr_writes_a_file_with_its_layers() {
+    let mut h = harness();
+    let dir = std::env::temp_dir().join(format!("bdpm-viewer-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    h.state_mut().exr_dir = dir.clone();
+    wait(&mut h, "a few iterations", |a| iteration(a) >= 2);
+    h.get_by_label("Save EXR (Ctrl+S)").click();
+    h.step();
+    wait(&mut h, "the saved message", |a| {
+        a.status.starts_with("saved")
+    });
+    let file = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|x| x == "exr"))
+        .expect("an EXR");
+    let (w, hh, chans, _) = bdpm::exr_io::read_exr(&file).unwrap();
+    assert_eq!((w, hh), (32, 32));
+    for name in ["R", "G", "B", "terms.camera", "sigma.predicted", "raw.F"] {
+        assert!(chans.iter().any(|c| c.0 == name), "{name} missing");
+    }
+}
+
+#[test]
+fn apply_sets_the_suggested_counts() {
+    let mut h = harness();
+    wait(&mut h, "a suggestion", |a| {
+        a.snapshot.as_ref().is_some_and(|s| s.suggestion.is_some())
+    });
+    let g = h
+        .state()
+        .snapshot
+        .as_ref()
+        .unwrap()
+        .suggestion
+        .clone()
+        .unwrap();
+    h.get_by_label("Apply").click();
+    h.step();
+    wait(&mut h, "the suggested counts", |a| {
+        a.snapshot
+            .as_ref()
+            .is_some_and(|s| s.settings.nf == g.nf && s.settings.nb == g.nb)
+    });
+}
+
+#[test]
+fn a_bad_scene_shows_an_error_and_the_app_survives() {
+    let mut h = harness();
+    wait(&mut h, "a few iterations", |a| iteration(a) >= 2);
+    h.state_mut().scene_path = "/nonexistent/scene.toml".into();
+    h.get_by_label("Load").click();
+    h.step();
+    wait(&mut h, "the error", |a| {
+        a.error
+            .as_deref()
+            .is_some_and(|e| e.contains("/nonexistent/scene.toml"))
+    });
+    let it = iteration(h.state());
+    wait(&mut h, "rendering to go on", |a| iteration(a) > it + 1);
+    // And another scene still loads.
+    h.state_mut().push(Intent::LoadScene(TINY.into()));
+    wait(&mut h, "the error cleared", |a| a.error.is_none());
+}
+
+#[test]
+fn offscreen_snapshots_of_the_main_views() {
+    let mut h = harness();
+    wait(&mut h, "a suggestion", |a| {
+        a.snapshot
+            .as_ref()
+            .is_some_and(|s| s.suggestion.is_some() && s.iteration >= 6)
+    });
+    h.state_mut().push(Intent::Pause);
+    let out = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("viewer-snapshots");
+    std::fs::create_dir_all(&out).unwrap();
+    for mode in [
+        ViewMode::Image,
+        ViewMode::Components,
+        ViewMode::SigmaPredicted,
+        ViewMode::Starvation,
+    ] {
+        h.state_mut().mode = mode;
+        h.run_steps(3);
+        let img = h
+            .render()
+            .expect("offscreen render (a wgpu adapter, e.g. Mesa's lavapipe)");
+        img.save(out.join(format!("{:?}.png", mode))).unwrap();
+        // The view area holds more than one colour.
+        let r = h.state().image_rect.unwrap();
+        let px = |fx: f32, fy: f32| {
+            *img.get_pixel(
+                (r.min.x + r.width() * fx) as u32,
+                (r.min.y + r.height() * fy) as u32,
+            )
+        };
+        let samples: Vec<_> = [(0.2, 0.2), (0.5, 0.5), (0.8, 0.7), (0.3, 0.9), (0.9, 0.1)]
+            .iter()
+            .map(|&(x, y)| px(x, y))
+            .collect();
+        assert!(
+            samples.iter().any(|p| *p != samples[0]),
+            "{mode:?} view is uniform"
+        );
+    }
+}
