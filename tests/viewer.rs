@@ -177,7 +177,7 @@ fn offscreen_snapshots_of_the_main_views() {
     wait(&mut h, "a suggestion", |a| {
         a.snapshot
             .as_ref()
-            .is_some_and(|s| s.suggestion.is_some() && s.iteration >= 6)
+            .is_some_and(|s| s.suggestion.is_some() && s.iteration >= 40)
     });
     h.state_mut().push(Intent::Pause);
     let out = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("viewer-snapshots");
@@ -202,13 +202,12 @@ fn offscreen_snapshots_of_the_main_views() {
                 (r.min.y + r.height() * fy) as u32,
             )
         };
-        let samples: Vec<_> = [(0.2, 0.2), (0.5, 0.5), (0.8, 0.7), (0.3, 0.9), (0.9, 0.1)]
-            .iter()
-            .map(|&(x, y)| px(x, y))
+        let mut colours: Vec<_> = (0..16)
+            .flat_map(|i| (0..16).map(move |j| ((i as f32 + 0.5) / 16.0, (j as f32 + 0.5) / 16.0)))
+            .map(|(x, y)| px(x, y))
             .collect();
-        assert!(
-            samples.iter().any(|p| *p != samples[0]),
-            "{mode:?} view is uniform"
-        );
+        colours.sort_by_key(|p| p.0);
+        colours.dedup();
+        assert!(colours.len() >= 2, "{mode:?} view is uniform");
     }
 }
