@@ -16,8 +16,8 @@ use std::time::Instant;
 pub struct SuggestArgs {
     #[command(flatten)]
     pub render: RenderArgs,
-    /// Pilot iterations (cycled over NF and NB at 1x and 1/2x, to fit the timing model).
-    #[arg(long, default_value_t = 16)]
+    /// Pilot iterations (cycled over NF at 1/2, 1, 2x and NB at 1/2, 1x, to fit the timing model).
+    #[arg(long, default_value_t = 24)]
     pub pilot_iters: u64,
     /// Target relative rms of the region for the time-to-target estimate.
     #[arg(long, default_value_t = 0.01)]
@@ -96,14 +96,39 @@ pub struct SuggestSummary {
     pub validation: Option<Validation>,
 }
 
-/// Largest relative standard error of a pixel's L for its relative noise to count: the
-/// weights are 1/L^2, and with L known no better than this, 1/L^2 is off by up to ~2x.
-pub const MAX_REL_SE_L: f64 = 0.2;
+/// Half-width of the box over which L is averaged for the relative weights 1/L^2.
+pub const WEIGHT_SMOOTHING: i32 = 2;
 
-/// Components of the region's pixels (with their pixel indices) from a renderer. With
-/// relative weights, pixels whose L is too uncertain (see MAX_REL_SE_L) are left out.
+/// Components of the region's pixels (with their pixel indices) from a renderer.
+///
+/// Relative weights use L averaged over a 5x5 box of lit pixels, not the pixel's own L: a
+/// pixel whose L came out low in the pilot also tends to have come out quiet, so 1/L^2 from
+/// its own estimate would favour exactly the pixels whose noise was underestimated and bias
+/// the prediction low (seen as a 2-3x underestimate of the variance on a 32-iteration pilot).
 pub fn components(r: &Renderer, roi: [u32; 4], absolute: bool) -> (Vec<Component>, Vec<usize>) {
     let est = r.settings.estimator;
+    let (w, h) = (r.width as i32, r.height as i32);
+    let l: Vec<f64> = r.accum.iter().map(|a| a.s.mean().unwrap_or(0.0)).collect();
+    let smooth = |x: i32, y: i32| {
+        let (mut s, mut n) = (0.0, 0.0);
+        for dy in -WEIGHT_SMOOTHING..=WEIGHT_SMOOTHING {
+            for dx in -WEIGHT_SMOOTHING..=WEIGHT_SMOOTHING {
+                let (u, v) = (x + dx, y + dy);
+                if u >= 0 && v >= 0 && u < w && v < h {
+                    let q = l[(v * w + u) as usize];
+                    if q > 0.0 {
+                        s += q;
+                        n += 1.0;
+                    }
+                }
+            }
+        }
+        if n > 0.0 {
+            s / n
+        } else {
+            0.0
+        }
+    };
     let mut c = Vec::new();
     let mut idx = Vec::new();
     for y in roi[1]..roi[3] {
@@ -113,13 +138,10 @@ pub fn components(r: &Renderer, roi: [u32; 4], absolute: bool) -> (Vec<Component
             if m.l.is_nan() || m.l <= 0.0 {
                 continue;
             }
-            let se = r.accum[p].s.std_error().unwrap_or(f64::INFINITY);
-            if !absolute && se > MAX_REL_SE_L * m.l {
-                continue;
-            }
             if let Some(abp) = m.abp() {
-                let w = if absolute { 1.0 } else { 1.0 / (m.l * m.l) };
-                c.push(Component::new(w, abp));
+                let ls = smooth(x as i32, y as i32);
+                let wt = if absolute { 1.0 } else { 1.0 / (ls * ls) };
+                c.push(Component::new(wt, abp));
                 idx.push(p);
             }
         }
@@ -127,9 +149,11 @@ pub fn components(r: &Renderer, roi: [u32; 4], absolute: bool) -> (Vec<Component
     (c, idx)
 }
 
-/// How far from the counts it was fitted at the timing model is trusted (its accuracy was
-/// checked up to 4x away); a suggestion at this edge says: run `suggest` again from there.
-pub const TRUST: f64 = 4.0;
+/// How far from the current counts a suggestion may move: the span the pilot measured (NF
+/// from 1/2 to 2 times), so the timing model interpolates rather than extrapolates (it was
+/// seen to miss by 40% at 4x NF, where the photon map outgrew the caches). A suggestion at
+/// this edge says: apply it and run `suggest` again from there.
+pub const TRUST: f64 = 2.0;
 
 /// The search box: within TRUST of the current counts, NF, NB >= 2, photons under the memory cap.
 pub fn bounds_for(r: &Renderer) -> Bounds {
@@ -324,8 +348,8 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     if let Some(p) = &a.nb_map_out {
         crate::cli::check_writable(p)?;
     }
-    if a.pilot_iters < 4 {
-        bail!("--pilot-iters must be at least 4 (the pilot cycles a 2x2 design of counts)");
+    if a.pilot_iters < 6 {
+        bail!("--pilot-iters must be at least 6 (the pilot cycles a 3x2 design of counts)");
     }
     if a.target_rms.is_nan() || a.target_rms <= 0.0 {
         bail!("--target-rms must be positive");
@@ -351,11 +375,11 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     pool.install(|| {
         let mut r = Renderer::new(scene.clone(), base.clone())?;
         for k in 0..a.pilot_iters {
+            // The pilot spans the box the suggestion may move in: NF at 1/2, 1 and 2 times,
+            // NB at 1/2 and 1 times the current counts.
             let mut s = base.clone();
-            if k % 2 == 1 {
-                s.nf = (base.nf / 2).max(2);
-            }
-            if (k / 2) % 2 == 1 {
+            s.nf = ((base.nf as f64 * [1.0, 0.5, 2.0][(k % 3) as usize]).round() as u64).max(2);
+            if (k / 3) % 2 == 1 {
                 s.nb = (base.nb / 2).max(1);
             }
             r.update(s)?;

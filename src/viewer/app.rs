@@ -425,7 +425,7 @@ impl App {
             g.nf_range[0], g.nf_range[1], g.nb_range[0], g.nb_range[1]
         ));
         if g.at_trust_edge {
-            ui.small("At the edge of the range the timing model is trusted in (4x): apply, then look again.");
+            ui.small("At the edge of the range the timing model is trusted in (2x): apply, then look again.");
         }
         ui.horizontal(|ui| {
             let l = ui.label("target rms");
