@@ -222,7 +222,9 @@ fn ui_benchmark() {
     let mut h = Harness::builder()
         .with_size(egui::Vec2::new(1500.0, 950.0))
         .build_eframe(|cc| App::new(&cc.egui_ctx, Some(scene.to_string())));
-    wait(&mut h, "a suggestion", |a| a.snapshot.as_ref().is_some_and(|s| s.suggestion.is_some()));
+    wait(&mut h, "a suggestion", |a| {
+        a.snapshot.as_ref().is_some_and(|s| s.suggestion.is_some())
+    });
     let mut frames = Vec::new();
     let start = Instant::now();
     while start.elapsed() < Duration::from_secs(10) {
@@ -240,7 +242,15 @@ fn ui_benchmark() {
         s.nb = nb;
         let t = Instant::now();
         h.state_mut().push(Intent::Settings(s));
-        wait(&mut h, "the new NB", |a| a.snapshot.as_ref().is_some_and(|s| s.settings.nb == nb && s.iteration > 0 && s.history.last().is_some_and(|x| x.counts.camera_paths == nb as u64 * 160 * 160)));
+        wait(&mut h, "the new NB", |a| {
+            a.snapshot.as_ref().is_some_and(|s| {
+                s.settings.nb == nb
+                    && s.iteration > 0
+                    && s.history
+                        .last()
+                        .is_some_and(|x| x.counts.camera_paths == nb as u64 * 160 * 160)
+            })
+        });
         lat.push(t.elapsed().as_secs_f64() * 1e3);
     }
     lat.sort_by(|a, b| a.total_cmp(b));
