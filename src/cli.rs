@@ -266,22 +266,7 @@ pub fn check_writable(path: &Path) -> Result<()> {
 
 /// Atomic text write (temp file and rename).
 pub fn write_text(path: &Path, text: &str) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let tmp = dir.join(format!(
-        ".{}.tmp{}",
-        path.file_name()
-            .map(|n| n.to_string_lossy().to_string())
-            .unwrap_or_default(),
-        std::process::id()
-    ));
-    std::fs::write(&tmp, text).with_context(|| format!("{}: cannot write", path.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        anyhow::anyhow!("{}: cannot write: {e}", path.display())
-    })
+    crate::atomic::write_atomic(path, "file", |tmp| Ok(std::fs::write(tmp, text)?))
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);

@@ -5,7 +5,7 @@
 
 use crate::noise::Estimator;
 use crate::render::Renderer;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use exr::prelude::*;
 use std::path::Path;
 
@@ -144,29 +144,11 @@ pub fn write_channels(
         AnyChannels::sort(list),
     );
     let image = Image::from_layer(layer);
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .with_context(|| format!("{}: not a file path", path.display()))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let res = image
-        .write()
-        .to_file(&tmp)
-        .map_err(|e| anyhow::anyhow!("{e}"));
-    if let Err(e) = res {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(e).with_context(|| format!("{}: cannot write the EXR", path.display()));
-    }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        anyhow::anyhow!("{}: cannot write the EXR: {e}", path.display())
+    crate::atomic::write_atomic(path, "EXR", |tmp| {
+        image
+            .write()
+            .to_file(tmp)
+            .map_err(|e| anyhow::anyhow!("{e}"))
     })
 }
 

@@ -7,20 +7,8 @@ use anyhow::{Context, Result};
 use std::path::Path;
 
 pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .with_context(|| format!("{}: not a file path", path.display()))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let res = (|| -> Result<()> {
-        let file = std::fs::File::create(&tmp)?;
+    crate::atomic::write_atomic(path, "PNG", |tmp| {
+        let file = std::fs::File::create(tmp)?;
         let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
@@ -28,12 +16,7 @@ pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()>
         w.write_image_data(rgb)?;
         w.finish()?;
         Ok(())
-    })();
-    if let Err(e) = res {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(e).with_context(|| format!("{}: cannot write the PNG", path.display()));
-    }
-    std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write the PNG", path.display()))
+    })
 }
 
 /// Linear to sRGB-encoded 8 bit.
