@@ -211,8 +211,8 @@ pub fn render_pixel(
     for v in &scr.verts {
         let budget = s.max_length - v.segments;
         let gather = &mut scr.gather;
-        found += map.query(v.pos, |ph, partial| {
-            if ph.segments > budget || ph.wi.dot(v.n) <= 0.0 {
+        found += map.query(v.pos, budget, |ph, partial| {
+            if ph.wi.dot(v.n) <= 0.0 {
                 return;
             }
             let w = 1.0 / (1.0 + mis::light_sum(partial, v.m, s.diffuse_depth) + v.cam_sum);

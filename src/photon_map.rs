@@ -12,6 +12,9 @@ pub struct PhotonMap {
     mask: u32,
     /// Bucket b holds photons[starts[b]..starts[b + 1]].
     starts: Vec<u32>,
+    /// One bit per bucket: occupied. Small enough for the cache, it spares the query the
+    /// memory read of an empty bucket (most of the 8 for photons on a wall).
+    occupied: Vec<u64>,
     /// Positions alone, 16-byte aligned, for the distance test (the hot loop of merging).
     pos: Vec<glam::Vec4>,
     pub photons: Vec<Photon>,
@@ -44,6 +47,10 @@ impl PhotonMap {
         for i in 0..size as usize {
             starts[i + 1] += starts[i];
         }
+        let mut occupied = vec![0u64; (size as usize).div_ceil(64)];
+        for &b in &buckets {
+            occupied[(b >> 6) as usize] |= 1u64 << (b & 63);
+        }
         let mut fill = starts.clone();
         let stride = paths.stride;
         let mut order = vec![0u32; n];
@@ -52,7 +59,10 @@ impl PhotonMap {
             fill[b as usize] += 1;
         }
         let photons: Vec<Photon> = order.iter().map(|&i| paths.photons[i as usize]).collect();
-        let pos = photons.iter().map(|p| p.pos.extend(0.0)).collect();
+        let pos = photons
+            .iter()
+            .map(|p| p.pos.extend(f32::from_bits(p.segments)))
+            .collect();
         let mut mis = Vec::with_capacity(n * stride);
         if stride > 0 {
             for &i in &order {
@@ -66,6 +76,7 @@ impl PhotonMap {
             r2: radius * radius,
             mask,
             starts,
+            occupied,
             pos,
             photons,
             mis,
@@ -77,10 +88,10 @@ impl PhotonMap {
         self.radius
     }
 
-    /// Call `f(photon, mis partial sums, squared distance)` for every photon within r of `p`.
-    /// Returns the number of photons found.
+    /// Call `f(photon, mis partial sums)` for every photon within r of `p` whose light path
+    /// has at most `budget` segments. Returns the number of photons found.
     #[inline]
-    pub fn query(&self, p: Vec3, mut f: impl FnMut(&Photon, &[f32])) -> u32 {
+    pub fn query(&self, p: Vec3, budget: u32, mut f: impl FnMut(&Photon, &[f32])) -> u32 {
         if self.photons.is_empty() {
             return 0;
         }
@@ -93,7 +104,9 @@ impl PhotonMap {
             for dy in 0..2 {
                 for dx in 0..2 {
                     let b = hash(x0 + dx, y0 + dy, z0 + dz) & self.mask;
-                    if seen[..nseen].contains(&b) {
+                    if self.occupied[(b >> 6) as usize] & (1u64 << (b & 63)) == 0
+                        || seen[..nseen].contains(&b)
+                    {
                         continue;
                     }
                     seen[nseen] = b;
@@ -102,9 +115,9 @@ impl PhotonMap {
                         self.starts[b as usize] as usize,
                         self.starts[b as usize + 1] as usize,
                     );
-                    let p4 = p.extend(0.0);
                     for (k, q) in self.pos[s..e].iter().enumerate() {
-                        if (*q - p4).length_squared() <= self.r2 {
+                        if (q.truncate() - p).length_squared() <= self.r2 && q.w.to_bits() <= budget
+                        {
                             let k = s + k;
                             found += 1;
                             f(
@@ -150,7 +163,7 @@ mod tests {
         for _ in 0..500 {
             let q = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform() * 0.1);
             let mut got: Vec<u32> = Vec::new();
-            map.query(q, |ph, _| got.push(ph.path));
+            map.query(q, u32::MAX, |ph, _| got.push(ph.path));
             got.sort();
             let mut want: Vec<u32> = brute
                 .iter()
