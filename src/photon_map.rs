@@ -97,9 +97,10 @@ impl PhotonMap {
         }
         let lo = ((p - Vec3::splat(self.radius)) * self.inv_cell).floor();
         let (x0, y0, z0) = (lo.x as i32, lo.y as i32, lo.z as i32);
+        // First the (independent) bucket ranges, so their memory reads overlap; then the scans.
         let mut seen = [u32::MAX; 8];
+        let mut ranges = [(0usize, 0usize); 8];
         let mut nseen = 0;
-        let mut found = 0;
         for dz in 0..2 {
             for dy in 0..2 {
                 for dx in 0..2 {
@@ -110,22 +111,24 @@ impl PhotonMap {
                         continue;
                     }
                     seen[nseen] = b;
-                    nseen += 1;
-                    let (s, e) = (
+                    ranges[nseen] = (
                         self.starts[b as usize] as usize,
                         self.starts[b as usize + 1] as usize,
                     );
-                    for (k, q) in self.pos[s..e].iter().enumerate() {
-                        if (q.truncate() - p).length_squared() <= self.r2 && q.w.to_bits() <= budget
-                        {
-                            let k = s + k;
-                            found += 1;
-                            f(
-                                &self.photons[k],
-                                &self.mis[k * self.stride..(k + 1) * self.stride],
-                            );
-                        }
-                    }
+                    nseen += 1;
+                }
+            }
+        }
+        let mut found = 0;
+        for &(s, e) in &ranges[..nseen] {
+            for (k, q) in self.pos[s..e].iter().enumerate() {
+                if (q.truncate() - p).length_squared() <= self.r2 && q.w.to_bits() <= budget {
+                    let k = s + k;
+                    found += 1;
+                    f(
+                        &self.photons[k],
+                        &self.mis[k * self.stride..(k + 1) * self.stride],
+                    );
                 }
             }
         }
