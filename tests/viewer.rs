@@ -256,3 +256,25 @@ fn ui_benchmark() {
     lat.sort_by(|a, b| a.total_cmp(b));
     println!("NB change -> first snapshot rendered with it: median {:.0} ms (min {:.0}, max {:.0}) over {} changes", lat[lat.len() / 2], lat[0], lat[lat.len() - 1], lat.len());
 }
+
+#[test]
+fn the_file_browser_opens_a_scene() {
+    let mut h = harness();
+    wait(&mut h, "a few iterations", |a| iteration(a) >= 1);
+    h.get_by_label("Open…").click();
+    h.step();
+    assert!(h.state().browser.is_some(), "the browser opened");
+    h.state_mut().browser = Some(std::path::PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets"
+    )));
+    h.run_steps(2);
+    h.get_by_label("cornell_color.toml").click();
+    h.step();
+    wait(&mut h, "the coloured box", |a| {
+        a.snapshot
+            .as_ref()
+            .is_some_and(|s| s.scene.ends_with("cornell_color.toml"))
+    });
+    assert!(h.state().browser.is_none(), "the browser closed");
+}

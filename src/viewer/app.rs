@@ -50,6 +50,8 @@ pub struct App {
     pub error: Option<String>,
     pub exr_dir: PathBuf,
     pending: Vec<Intent>,
+    /// The scene file browser: open, and the folder it shows.
+    pub browser: Option<PathBuf>,
     /// Image rectangle on screen at the last frame (for tests and the probe).
     pub image_rect: Option<Rect>,
 }
@@ -97,6 +99,7 @@ impl App {
             error: err,
             exr_dir: std::env::current_dir().unwrap_or_else(|_| PathBuf::from(".")),
             pending: Vec::new(),
+            browser: None,
             image_rect: None,
         }
     }
@@ -272,6 +275,9 @@ impl App {
             }
         });
         ui.horizontal(|ui| {
+            if ui.button("Open…").clicked() {
+                self.browser = Some(std::env::current_dir().unwrap_or_else(|_| PathBuf::from(".")));
+            }
             if ui.button("Default scene").clicked() {
                 self.scene_path = "embedded:default".into();
                 self.pending
@@ -671,6 +677,58 @@ impl App {
     }
 }
 
+/// A small scene-file browser (folders and .toml files), so no system dialog is needed.
+fn browser(ctx: &egui::Context, dir: &mut Option<PathBuf>) -> Option<String> {
+    let mut chosen = None;
+    let mut open = dir.is_some();
+    let Some(d) = dir.clone() else { return None };
+    egui::Window::new("Open a scene")
+        .open(&mut open)
+        .default_size([420.0, 360.0])
+        .show(ctx, |ui| {
+            ui.label(d.display().to_string());
+            if let Some(parent) = d.parent() {
+                if ui.button("Up (..)").clicked() {
+                    *dir = Some(parent.to_path_buf());
+                }
+            }
+            egui::ScrollArea::vertical()
+                .max_height(300.0)
+                .show(ui, |ui| {
+                    let mut entries: Vec<PathBuf> = std::fs::read_dir(&d)
+                        .map(|rd| rd.filter_map(|e| e.ok()).map(|e| e.path()).collect())
+                        .unwrap_or_default();
+                    entries.sort();
+                    for p in entries {
+                        let name = p
+                            .file_name()
+                            .map(|n| n.to_string_lossy().to_string())
+                            .unwrap_or_default();
+                        if name.starts_with('.') {
+                            continue;
+                        }
+                        if p.is_dir() {
+                            if ui
+                                .selectable_label(false, format!("[folder] {name}/"))
+                                .clicked()
+                            {
+                                *dir = Some(p.clone());
+                            }
+                        } else if p.extension().is_some_and(|x| x == "toml")
+                            && name != "Cargo.toml"
+                            && ui.selectable_label(false, &name).clicked()
+                        {
+                            chosen = Some(p.to_string_lossy().to_string());
+                        }
+                    }
+                });
+        });
+    if !open || chosen.is_some() {
+        *dir = None;
+    }
+    chosen
+}
+
 fn fmt_secs(s: f64) -> String {
     if !s.is_finite() {
         "-".into()
@@ -991,6 +1049,10 @@ impl eframe::App for App {
                 });
         }
         egui::CentralPanel::default().show(ui, |ui| self.image_view(ui));
+        if let Some(path) = browser(&ctx, &mut self.browser) {
+            self.scene_path = path.clone();
+            self.pending.push(Intent::LoadScene(path));
+        }
         self.apply();
     }
 }
