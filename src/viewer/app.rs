@@ -681,7 +681,7 @@ impl App {
 fn browser(ctx: &egui::Context, dir: &mut Option<PathBuf>) -> Option<String> {
     let mut chosen = None;
     let mut open = dir.is_some();
-    let Some(d) = dir.clone() else { return None };
+    let d = dir.clone()?;
     egui::Window::new("Open a scene")
         .open(&mut open)
         .default_size([420.0, 360.0])
