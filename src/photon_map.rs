@@ -2,24 +2,8 @@
 //! the 2x2x2 cells that a sphere of radius r can touch (as SmallVCM's hashgrid does, but
 //! visiting each hash bucket once, so a bucket two cells share is not counted twice).
 
-use crate::light_paths::LightPaths;
+use crate::light_paths::{LightPaths, Photon};
 use glam::Vec3;
-
-/// A photon as the merge loop reads it: 48 bytes, 16-aligned, position first, so the distance
-/// test and everything a merge then needs share one or two cache lines.
-#[derive(Clone, Copy, Debug)]
-#[repr(C, align(16))]
-pub struct MapPhoton {
-    pub pos: Vec3,
-    /// Segments of the light path up to this photon.
-    pub segments: u32,
-    /// Direction towards the previous vertex of the light path.
-    pub wi: Vec3,
-    /// Index of the light path in this iteration.
-    pub path: u32,
-    /// Flux carried by one light path (not divided by NF).
-    pub power: Vec3,
-}
 
 pub struct PhotonMap {
     inv_cell: f32,
@@ -31,7 +15,9 @@ pub struct PhotonMap {
     /// One bit per bucket: occupied. Small enough for the cache, it spares the query the
     /// memory read of an empty bucket (most of the 8 for photons on a wall).
     occupied: Vec<u64>,
-    photons: Vec<MapPhoton>,
+    /// Positions alone, 16-byte aligned, for the distance test (the hot loop of merging).
+    pos: Vec<glam::Vec4>,
+    pub photons: Vec<Photon>,
     pub mis: Vec<f32>,
     pub stride: usize,
 }
@@ -72,18 +58,10 @@ impl PhotonMap {
             order[fill[b as usize] as usize] = i as u32;
             fill[b as usize] += 1;
         }
-        let photons: Vec<MapPhoton> = order
+        let photons: Vec<Photon> = order.iter().map(|&i| paths.photons[i as usize]).collect();
+        let pos = photons
             .iter()
-            .map(|&i| {
-                let p = &paths.photons[i as usize];
-                MapPhoton {
-                    pos: p.pos,
-                    segments: p.segments,
-                    wi: p.wi,
-                    path: p.path,
-                    power: p.power,
-                }
-            })
+            .map(|p| p.pos.extend(f32::from_bits(p.segments)))
             .collect();
         let mut mis = Vec::with_capacity(n * stride);
         if stride > 0 {
@@ -99,6 +77,7 @@ impl PhotonMap {
             mask,
             starts,
             occupied,
+            pos,
             photons,
             mis,
             stride,
@@ -112,7 +91,7 @@ impl PhotonMap {
     /// Call `f(photon, mis partial sums)` for every photon within r of `p` whose light path
     /// has at most `budget` segments. Returns the number of photons found.
     #[inline]
-    pub fn query(&self, p: Vec3, budget: u32, mut f: impl FnMut(&MapPhoton, &[f32])) -> u32 {
+    pub fn query(&self, p: Vec3, budget: u32, mut f: impl FnMut(&Photon, &[f32])) -> u32 {
         if self.photons.is_empty() {
             return 0;
         }
@@ -142,11 +121,14 @@ impl PhotonMap {
         }
         let mut found = 0;
         for &(s, e) in &ranges[..nseen] {
-            for (k, ph) in self.photons[s..e].iter().enumerate() {
-                if (ph.pos - p).length_squared() <= self.r2 && ph.segments <= budget {
+            for (k, q) in self.pos[s..e].iter().enumerate() {
+                if (q.truncate() - p).length_squared() <= self.r2 && q.w.to_bits() <= budget {
                     let k = s + k;
                     found += 1;
-                    f(ph, &self.mis[k * self.stride..(k + 1) * self.stride]);
+                    f(
+                        &self.photons[k],
+                        &self.mis[k * self.stride..(k + 1) * self.stride],
+                    );
                 }
             }
         }
@@ -162,8 +144,8 @@ mod tests {
     #[test]
     fn query_finds_exactly_the_photons_within_the_radius() {
         let mut rng = Rng::new(9, 0, Purpose::LightPath, 0);
-        let photons: Vec<crate::light_paths::Photon> = (0..5000)
-            .map(|i| crate::light_paths::Photon {
+        let photons: Vec<Photon> = (0..5000)
+            .map(|i| Photon {
                 pos: Vec3::new(rng.uniform(), rng.uniform(), rng.uniform() * 0.1),
                 path: i,
                 wi: Vec3::Z,
