@@ -2,14 +2,13 @@
 //!     T = t0 + tL NF + sum_p NB_p (tC + tM NF)
 //! fitted online from the iterations' timed phases and counts.
 //!
-//! Two fits, the better one the data allows:
-//! - with iterations at four or more distinct (NF, sum NB) points spanning both counts, a
-//!   least-squares fit of T on [1, NF, P, P NF] (P = sum_p NB_p) to the per-point medians
-//!   (medians make it robust to a noisy machine; one point, one vote);
-//! - otherwise, from the phases at the counts seen: tL from light tracing and the photon-map
-//!   build (per light path), tC from camera tracing and merging (per camera path), tM = 0,
-//!   t0 the rest. This is exact at the counts measured and says nothing about how merging
-//!   grows with NF, so `suggest` runs its pilot on a 2 x 2 design of counts to get the full fit.
+//! The fit is phase by phase, each phase on the counts that drive it (see `fit`): light
+//! tracing and the photon-map build on NF, camera tracing on camera paths, merging on merge
+//! queries and photons found (found per query grows with NF: that is what makes tM). Rows are
+//! the medians of each distinct count setting, so a stalled iteration cannot pull the fit, and
+//! each regression is non-negative least squares that keeps no term the data does not support.
+//! Where NF never varied, merging cannot be split into its per-query and per-photon parts and
+//! `from_design` is false; `suggest` therefore runs its pilot over a design of counts.
 
 use crate::render::IterationStats;
 use serde::Serialize;
@@ -20,7 +19,7 @@ pub struct TimingModel {
     pub t_light: f64,
     pub t_camera: f64,
     pub t_merge: f64,
-    /// Which fit produced it: "design" (least squares over distinct counts) or "phases".
+    /// True when the iterations varied NF, so the NF-dependence of merging was measured.
     #[serde(skip)]
     pub from_design: bool,
 }
