@@ -63,13 +63,16 @@ pub struct RenderArgs {
     /// Render for this many seconds (whole iterations).
     #[arg(long)]
     pub seconds: Option<f64>,
+    /// Random seed: the same seed gives the same image at any thread count.
     #[arg(long)]
     pub seed: Option<u64>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Image width (overrides the scene's camera).
     #[arg(long)]
     pub width: Option<u32>,
+    /// Image height (overrides the scene's camera).
     #[arg(long)]
     pub height: Option<u32>,
     #[arg(long, value_enum, default_value = "bdpm")]
@@ -83,8 +86,10 @@ pub struct RenderArgs {
     /// Switch off the noise-component accumulation (to measure its cost).
     #[arg(long)]
     pub no_stats: bool,
+    /// Write the EXR snapshot (image, noise layers) here (render only).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Write the JSON summary here.
     #[arg(long)]
     pub summary: Option<PathBuf>,
     /// Render with a per-pixel NB map (EXR channel `nb`, as `suggest --nb-map-out` writes).
