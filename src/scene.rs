@@ -558,7 +558,6 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
     };
     for model in &models {
         let mesh = &model.mesh;
-        let nv = mesh.positions.len() / 3;
         if mesh.positions.iter().any(|x| !x.is_finite()) {
             return Err(err(
                 &shown,
@@ -570,7 +569,6 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
         }
         let has_normals =
             !mesh.normal_indices.is_empty() && mesh.normal_indices.len() == mesh.indices.len();
-        let nn = mesh.normals.len() / 3;
         if has_normals && mesh.normals.iter().any(|x| !x.is_finite()) {
             return Err(err(
                 &shown,
@@ -588,51 +586,35 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
                     format!("object \"{}\": face with fewer than 3 vertices", model.name),
                 ));
             }
-            let mut v = [Vec3::ZERO; 3];
-            for k in 0..3 {
-                let idx = tri[k] as usize;
-                if idx >= nv {
-                    return Err(err(
-                        &shown,
-                        format!(
-                            "object \"{}\": face {} uses vertex {} but there are only {} vertices",
-                            model.name,
-                            f + 1,
-                            idx + 1,
-                            nv
-                        ),
-                    ));
-                }
-                v[k] = Vec3::new(
-                    mesh.positions[3 * idx],
-                    mesh.positions[3 * idx + 1],
-                    mesh.positions[3 * idx + 2],
-                );
-            }
-            let normals = if has_normals {
-                let mut n = [Vec3::ZERO; 3];
-                for k in 0..3 {
-                    let idx = mesh.normal_indices[3 * f + k] as usize;
-                    if idx >= nn {
-                        return Err(err(
-                            &shown,
-                            format!(
-                                "object \"{}\": face {} uses normal {} but there are only {}",
+            // The three corners of face f from `data` (x, y, z triples), or an error naming it.
+            let corners =
+                |idx: [u32; 3], data: &[f32], what: &str| -> Result<[Vec3; 3], SceneError> {
+                    let count = data.len() / 3;
+                    let mut c = [Vec3::ZERO; 3];
+                    for k in 0..3 {
+                        let i = idx[k] as usize;
+                        if i >= count {
+                            return Err(err(
+                                &shown,
+                                format!(
+                                "object \"{}\": face {} uses {what} {} but there are only {count}",
                                 model.name,
                                 f + 1,
-                                idx + 1,
-                                nn
+                                i + 1
                             ),
-                        ));
+                            ));
+                        }
+                        c[k] = Vec3::new(data[3 * i], data[3 * i + 1], data[3 * i + 2]);
                     }
-                    n[k] = Vec3::new(
-                        mesh.normals[3 * idx],
-                        mesh.normals[3 * idx + 1],
-                        mesh.normals[3 * idx + 2],
-                    )
-                    .normalize_or_zero();
-                }
-                Some(n)
+                    Ok(c)
+                };
+            let v = corners([tri[0], tri[1], tri[2]], &mesh.positions, "vertex")?;
+            let normals = if has_normals {
+                let ni = &mesh.normal_indices[3 * f..3 * f + 3];
+                Some(
+                    corners([ni[0], ni[1], ni[2]], &mesh.normals, "normal")?
+                        .map(Vec3::normalize_or_zero),
+                )
             } else {
                 None
             };
