@@ -35,6 +35,8 @@ pub struct PassCounters {
     pub camera_paths: u64,
     pub merge_queries: u64,
     pub photons_found: u64,
+    /// Seconds in camera tracing and in merging, summed over the timed (every 8th) pixels:
+    /// only their ratio is used, to split the wall time of the phase.
     pub camera_seconds: f64,
     pub merge_seconds: f64,
 }
@@ -185,14 +187,17 @@ pub fn render_pixel(
     counters: &mut PassCounters,
 ) -> PixelSample {
     let pixel = y as u64 * scene.camera.width as u64 + x as u64;
-    let t0 = Instant::now();
+    // Every 8th pixel is timed: the camera/merge split of the phase is a ratio, and the clock
+    // read costs as much as a merge query.
+    let timed = x % 8 == 0;
+    let t0 = timed.then(Instant::now);
     scr.verts.clear();
     scr.emission.clear();
     for j in 0..n {
         let e = trace_camera_path(scene, s, x, y, j, pixel, &mut scr.verts, &mut scr.chain);
         scr.emission.push(e);
     }
-    let t1 = Instant::now();
+    let t1 = timed.then(Instant::now);
     let inv_area = 1.0 / (PI * map.radius() * map.radius());
     let mut rgb_e = Vec3::ZERO.as_dvec3();
     let mut rgb_m = Vec3::ZERO.as_dvec3();
@@ -224,12 +229,14 @@ pub fn render_pixel(
         }) as u64;
     }
     let estimates = s.stats.then(|| scr.gather.finish());
-    let t2 = Instant::now();
     counters.camera_paths += n as u64;
     counters.merge_queries += scr.verts.len() as u64;
     counters.photons_found += found;
-    counters.camera_seconds += (t1 - t0).as_secs_f64();
-    counters.merge_seconds += (t2 - t1).as_secs_f64();
+    if let (Some(t0), Some(t1)) = (t0, t1) {
+        let t2 = Instant::now();
+        counters.camera_seconds += (t1 - t0).as_secs_f64();
+        counters.merge_seconds += (t2 - t1).as_secs_f64();
+    }
     let rgb = rgb_e / n as f64 + rgb_m / (s.nf as f64 * n as f64);
     PixelSample {
         rgb: rgb.to_array(),
