@@ -189,7 +189,7 @@ pub fn render_pixel(
     let pixel = y as u64 * scene.camera.width as u64 + x as u64;
     // Every 8th pixel is timed: the camera/merge split of the phase is a ratio, and the clock
     // read costs as much as a merge query.
-    let timed = x % 8 == 0;
+    let timed = x.is_multiple_of(8);
     let t0 = timed.then(Instant::now);
     scr.verts.clear();
     scr.emission.clear();
