@@ -149,32 +149,25 @@ pub fn open_scene(name: &str, width: Option<u32>, height: Option<u32>) -> Result
 
 /// Settings from the scene's defaults and the command line.
 pub fn settings_for(scene: &Scene, a: &RenderArgs) -> Result<Settings> {
-    let d = &scene.defaults;
-    let radius = match (a.radius, a.radius_rel, d.radius, d.radius_rel) {
-        (Some(r), _, _, _) => r,
-        (None, Some(f), _, _) => f * scene.size() as f64,
-        (None, None, Some(r), _) => r,
-        (None, None, None, Some(f)) => f * scene.size() as f64,
-        _ => 0.008333 * scene.size() as f64,
+    let mut s = Settings::from_scene(scene);
+    let radius = match (a.radius, a.radius_rel) {
+        (Some(r), _) => r,
+        (None, Some(f)) => f * scene.size() as f64,
+        (None, None) => s.radius as f64,
     };
     if !(radius > 0.0 && radius.is_finite()) {
         bail!("the merge radius must be positive (got {radius})");
     }
-    let nb =
-        a.nb.or(d.nb.map(|x| x.min(u32::MAX as u64) as u32))
-            .unwrap_or(4);
-    Ok(Settings {
-        nf: a.nf.or(d.nf).unwrap_or(100_000),
-        nb,
-        nb_map: None,
-        radius: radius as f32,
-        diffuse_depth: a.diffuse_depth.or(d.diffuse_depth).unwrap_or(1),
-        max_length: a.max_length.or(d.max_length).unwrap_or(10),
-        seed: a.seed.or(d.seed).unwrap_or(1),
-        integrator: a.integrator,
-        estimator: a.estimator,
-        stats: !a.no_stats && a.integrator == Integrator::Bdpm,
-    })
+    s.radius = radius as f32;
+    s.nf = a.nf.unwrap_or(s.nf);
+    s.nb = a.nb.unwrap_or(s.nb);
+    s.diffuse_depth = a.diffuse_depth.unwrap_or(s.diffuse_depth);
+    s.max_length = a.max_length.unwrap_or(s.max_length);
+    s.seed = a.seed.unwrap_or(s.seed);
+    s.integrator = a.integrator;
+    s.estimator = a.estimator;
+    s.stats = !a.no_stats && a.integrator == Integrator::Bdpm;
+    Ok(s)
 }
 
 #[derive(Serialize)]

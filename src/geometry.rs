@@ -38,6 +38,14 @@ pub struct Geometry {
     pub bounds_max: Vec3,
 }
 
+pub(crate) fn to_triangle(t: &[Vec3; 3]) -> Triangle {
+    Triangle {
+        v0: t[0].into(),
+        v1: t[1].into(),
+        v2: t[2].into(),
+    }
+}
+
 #[inline]
 fn intersect(tri: &Triangle, ray: &Ray) -> Option<(f32, f32, f32)> {
     let e1 = tri.v1 - tri.v0;
@@ -70,14 +78,7 @@ impl Geometry {
     /// Build over `tris`. `pad_bounds` adds the degenerate triangle that keeps the
     /// CWBVH builder from producing a degenerate tree (on by default; off only in tests).
     pub fn build(input: &[[Vec3; 3]], pad_bounds: bool) -> Geometry {
-        let mut tris: Vec<Triangle> = input
-            .iter()
-            .map(|t| Triangle {
-                v0: t[0].into(),
-                v1: t[1].into(),
-                v2: t[2].into(),
-            })
-            .collect();
+        let mut tris: Vec<Triangle> = input.iter().map(to_triangle).collect();
         let mut lo = Vec3::splat(f32::INFINITY);
         let mut hi = Vec3::splat(f32::NEG_INFINITY);
         for t in input {
@@ -278,14 +279,7 @@ mod brute_force {
     fn closest_hit_matches_brute_force_on_the_cornell_box() {
         let scene = crate::scene::default_scene().unwrap();
         let tris = &scene.tri_vertices;
-        let input: Vec<Triangle> = tris
-            .iter()
-            .map(|t| Triangle {
-                v0: t[0].into(),
-                v1: t[1].into(),
-                v2: t[2].into(),
-            })
-            .collect();
+        let input: Vec<Triangle> = tris.iter().map(to_triangle).collect();
         let geo = &scene.geometry;
         let mut rng = Rng::new(8, 0, Purpose::PathTracer, 0);
         let lo = geo.bounds_min;

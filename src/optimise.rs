@@ -103,12 +103,20 @@ pub fn optimise_uniform(
 ) -> UniformSuggestion {
     let nfs = log_grid(b.nf_min as f64, b.nf_max as f64, 160);
     let nbs = log_grid(b.nb_min as f64, b.nb_max as f64, 160);
+    // J on the grid, row per NF; computed once for the search and the flatness profiles.
+    let grid: Vec<Vec<f64>> = nfs
+        .iter()
+        .map(|&nf| {
+            nbs.iter()
+                .map(|&nb| j_uniform(m, s, image_pixels, nf.round(), nb.round()))
+                .collect()
+        })
+        .collect();
     let mut best = (f64::INFINITY, b.nf_min as f64, b.nb_min as f64);
-    for &nf in &nfs {
-        for &nb in &nbs {
-            let j = j_uniform(m, s, image_pixels, nf.round(), nb.round());
+    for (a, row) in grid.iter().enumerate() {
+        for (c, &j) in row.iter().enumerate() {
             if j < best.0 {
-                best = (j, nf.round(), nb.round());
+                best = (j, nfs[a].round(), nbs[c].round());
             }
         }
     }
@@ -136,29 +144,15 @@ pub fn optimise_uniform(
             step *= 0.5;
         }
     }
-    // Flatness: the profile of min J along each axis.
+    // Flatness: the profile of min J along each axis, from the grid.
     let within = |x: f64| x <= 1.1 * j;
-    let nf_ok: Vec<f64> = nfs
-        .iter()
-        .copied()
-        .filter(|&f| {
-            within(
-                nbs.iter()
-                    .map(|&n| j_uniform(m, s, image_pixels, f.round(), n.round()))
-                    .fold(f64::INFINITY, f64::min),
-            )
-        })
+    let nf_ok: Vec<f64> = (0..nfs.len())
+        .filter(|&a| within(grid[a].iter().copied().fold(f64::INFINITY, f64::min)))
+        .map(|a| nfs[a])
         .collect();
-    let nb_ok: Vec<f64> = nbs
-        .iter()
-        .copied()
-        .filter(|&n| {
-            within(
-                nfs.iter()
-                    .map(|&f| j_uniform(m, s, image_pixels, f.round(), n.round()))
-                    .fold(f64::INFINITY, f64::min),
-            )
-        })
+    let nb_ok: Vec<f64> = (0..nbs.len())
+        .filter(|&c| within(grid.iter().map(|row| row[c]).fold(f64::INFINITY, f64::min)))
+        .map(|c| nbs[c])
         .collect();
     let range = |v: &[f64], x: f64| {
         [

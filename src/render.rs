@@ -38,6 +38,28 @@ pub struct Settings {
     pub stats: bool,
 }
 
+impl Settings {
+    /// The scene file's `[render]` defaults, and bdpm's where the scene is silent.
+    pub fn from_scene(scene: &Scene) -> Settings {
+        let d = &scene.defaults;
+        let radius = d
+            .radius
+            .unwrap_or_else(|| d.radius_rel.unwrap_or(0.008333) * scene.size() as f64);
+        Settings {
+            nf: d.nf.unwrap_or(100_000),
+            nb: d.nb.map(|x| x.min(u32::MAX as u64) as u32).unwrap_or(4),
+            nb_map: None,
+            radius: radius as f32,
+            diffuse_depth: d.diffuse_depth.unwrap_or(1),
+            max_length: d.max_length.unwrap_or(10),
+            seed: d.seed.unwrap_or(1),
+            integrator: Integrator::Bdpm,
+            estimator: Estimator::U,
+            stats: true,
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct PhaseSeconds {
     pub total: f64,

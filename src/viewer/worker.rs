@@ -181,7 +181,7 @@ impl Worker {
             sigma_track: Vec::new(),
         };
         if let Some(scene) = scene {
-            let s = settings.unwrap_or_else(|| default_settings(&scene));
+            let s = settings.unwrap_or_else(|| Settings::from_scene(&scene));
             match Renderer::new(scene, s) {
                 Ok(r) => w.renderer = Some(r),
                 Err(e) => w.error(format!("{e:#}")),
@@ -269,7 +269,7 @@ impl Worker {
             Command::LoadScene(name) => match crate::cli::open_scene(&name, None, None) {
                 Ok(scene) => {
                     let scene = Arc::new(scene);
-                    let s = default_settings(&scene);
+                    let s = Settings::from_scene(&scene);
                     match Renderer::new(scene, s) {
                         Ok(r) => {
                             self.renderer = Some(r);
@@ -472,25 +472,5 @@ impl<T> TrackTrim for Vec<T> {
                 r
             });
         }
-    }
-}
-
-/// Settings from a scene's defaults (the same rules as the command line).
-pub fn default_settings(scene: &Scene) -> Settings {
-    let d = &scene.defaults;
-    let radius = d
-        .radius
-        .unwrap_or_else(|| d.radius_rel.unwrap_or(0.008333) * scene.size() as f64);
-    Settings {
-        nf: d.nf.unwrap_or(100_000),
-        nb: d.nb.map(|x| x.min(1 << 24) as u32).unwrap_or(4),
-        nb_map: None,
-        radius: radius as f32,
-        diffuse_depth: d.diffuse_depth.unwrap_or(1),
-        max_length: d.max_length.unwrap_or(10),
-        seed: d.seed.unwrap_or(1),
-        integrator: crate::render::Integrator::Bdpm,
-        estimator: crate::noise::Estimator::U,
-        stats: true,
     }
 }
