@@ -7,7 +7,7 @@ use crate::light_paths::RAY_EPS_REL;
 use crate::material::{continue_probability, lambert, sample, Transport};
 use crate::mis;
 use crate::noise::{IterEstimates, PixelGather};
-use crate::photon_map::PhotonMap;
+use crate::photon_map::{GatherScratch, PhotonMap};
 use crate::rng::{Purpose, Rng};
 use crate::scene::{luminance, Material, Scene};
 use glam::Vec3;
@@ -68,7 +68,12 @@ pub struct Scratch {
     verts: Vec<CameraVertex>,
     emission: Vec<Vec3>,
     chain: Vec<(bool, f32)>,
+    queries: Vec<(Vec3, u32, u32)>,
+    found: GatherScratch,
 }
+
+/// Merge queries gathered together, so that their memory reads overlap (`PhotonMap::gather`).
+const QUERY_BATCH: usize = 32;
 
 /// The result of one pixel in one iteration.
 pub struct PixelSample {
@@ -213,20 +218,29 @@ pub fn render_pixel(
         }
     }
     let mut found = 0u64;
-    for v in &scr.verts {
-        let budget = s.max_length - v.segments;
-        let gather = &mut scr.gather;
-        found += map.query(v.pos, budget, |ph, partial| {
+    for verts in scr.verts.chunks(QUERY_BATCH) {
+        scr.queries.clear();
+        scr.queries.extend(verts.iter().map(|v| {
+            let slot = mis::light_slot(v.m, s.diffuse_depth, map.stride());
+            (v.pos, s.max_length - v.segments, slot)
+        }));
+        map.gather(&scr.queries, &mut scr.found);
+        found += scr.found.hits.len() as u64;
+        for &(q, k) in &scr.found.hits {
+            let v = &verts[q as usize];
+            let ph = map.record(k);
             if ph.wi.dot(v.n) <= 0.0 {
-                return;
+                continue;
             }
-            let w = 1.0 / (1.0 + mis::light_sum(partial, v.m, s.diffuse_depth) + v.cam_sum);
+            let light = map.light_sum(k, scr.queries[q as usize].2);
+            let w = 1.0 / (1.0 + light + v.cam_sum);
             let c = v.tp_f * ph.power * (w * inv_area);
             rgb_m += c.as_dvec3();
             if s.stats {
-                gather.merge(v.path as usize, ph.path, luminance(c) as f64);
+                scr.gather
+                    .merge(v.path as usize, ph.path, luminance(c) as f64);
             }
-        }) as u64;
+        }
     }
     let estimates = s.stats.then(|| scr.gather.finish());
     counters.camera_paths += n as u64;

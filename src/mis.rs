@@ -69,11 +69,18 @@ pub fn light_partial_sums(
     }
 }
 
+/// Which of a photon's `stride` partial sums a camera merge at diffuse index m (1-based)
+/// with depth D uses: the sum of the first `slot` (0: none, the light side has no other
+/// technique).
+#[inline]
+pub fn light_slot(m: u32, diffuse_depth: u32, stride: usize) -> u32 {
+    ((diffuse_depth + 1).saturating_sub(m) as usize).min(stride) as u32
+}
+
 /// The light-side sum for a camera merge at diffuse index m (1-based) with depth D.
 #[inline]
 pub fn light_sum(partial: &[f32], m: u32, diffuse_depth: u32) -> f32 {
-    let avail = (diffuse_depth + 1).saturating_sub(m) as usize;
-    let k = avail.min(partial.len());
+    let k = light_slot(m, diffuse_depth, partial.len()) as usize;
     if k == 0 {
         0.0
     } else {

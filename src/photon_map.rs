@@ -2,7 +2,7 @@
 //! the 2x2x2 cells that a sphere of radius r can touch (as SmallVCM's hashgrid does, but
 //! visiting each hash bucket once, so a bucket two cells share is not counted twice).
 
-use crate::light_paths::{LightPaths, Photon};
+use crate::light_paths::LightPaths;
 use glam::Vec3;
 
 pub struct PhotonMap {
@@ -15,11 +15,28 @@ pub struct PhotonMap {
     /// One bit per bucket: occupied. Small enough for the cache, it spares the query the
     /// memory read of an empty bucket (most of the 8 for photons on a wall).
     occupied: Vec<u64>,
-    /// Positions alone, 16-byte aligned, for the distance test (the hot loop of merging).
+    /// Positions alone, 16-byte aligned, with the light path's segments in `w`: all the
+    /// distance and budget tests read (the hot loop of merging).
     pos: Vec<glam::Vec4>,
-    pub photons: Vec<Photon>,
-    pub mis: Vec<f32>,
-    pub stride: usize,
+    /// What a merge reads of a photon that passed them: one 32-byte record, half a line.
+    recs: Vec<MergeRecord>,
+    /// The MIS partial sums but the last (which is in the record), `stride - 1` per photon.
+    mis_rest: Vec<f32>,
+    stride: usize,
+}
+
+/// A photon as merging reads it.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+pub struct MergeRecord {
+    /// Direction towards the previous vertex of the light path.
+    pub wi: Vec3,
+    /// Index of the light path in this iteration.
+    pub path: u32,
+    /// Flux carried by the light path (not divided by NF), W per channel.
+    pub power: Vec3,
+    /// The last MIS partial sum: the one every first diffuse camera vertex uses.
+    pub mis_last: f32,
 }
 
 #[inline]
@@ -36,8 +53,8 @@ impl PhotonMap {
         let mask = size - 1;
         let inv_cell = 1.0 / (2.0 * radius);
         let cell_of = |p: Vec3| {
-            let c = (p * inv_cell).floor();
-            hash(c.x as i32, c.y as i32, c.z as i32) & mask
+            let c = p * inv_cell;
+            hash(floor_i32(c.x), floor_i32(c.y), floor_i32(c.z)) & mask
         };
         let buckets: Vec<u32> = paths.photons.iter().map(|p| cell_of(p.pos)).collect();
         let mut starts = vec![0u32; size as usize + 1];
@@ -58,17 +75,30 @@ impl PhotonMap {
             order[fill[b as usize] as usize] = i as u32;
             fill[b as usize] += 1;
         }
-        let photons: Vec<Photon> = order.iter().map(|&i| paths.photons[i as usize]).collect();
-        let pos = photons
-            .iter()
-            .map(|p| p.pos.extend(f32::from_bits(p.segments)))
-            .collect();
-        let mut mis = Vec::with_capacity(n * stride);
-        if stride > 0 {
-            for &i in &order {
-                let i = i as usize;
-                mis.extend_from_slice(&paths.mis[i * stride..(i + 1) * stride]);
+        let rest = stride.saturating_sub(1);
+        let mut pos = Vec::with_capacity(n);
+        let mut recs = Vec::with_capacity(n);
+        let mut mis_rest = Vec::with_capacity(n * rest);
+        // A random gather: the reads are prefetched a few photons ahead.
+        const AHEAD: usize = 16;
+        for (o, &i) in order.iter().enumerate() {
+            if let Some(&a) = order.get(o + AHEAD) {
+                prefetch(&paths.photons[a as usize]);
+                if stride > 0 {
+                    prefetch(&paths.mis[a as usize * stride]);
+                }
             }
+            let i = i as usize;
+            let p = &paths.photons[i];
+            pos.push(p.pos.extend(f32::from_bits(p.segments)));
+            let mis = &paths.mis[i * stride..(i + 1) * stride];
+            recs.push(MergeRecord {
+                wi: p.wi,
+                path: p.path,
+                power: p.power,
+                mis_last: mis.last().copied().unwrap_or(0.0),
+            });
+            mis_rest.extend_from_slice(&mis[..rest]);
         }
         PhotonMap {
             inv_cell,
@@ -78,8 +108,8 @@ impl PhotonMap {
             starts,
             occupied,
             pos,
-            photons,
-            mis,
+            recs,
+            mis_rest,
             stride,
         }
     }
@@ -88,18 +118,37 @@ impl PhotonMap {
         self.radius
     }
 
-    /// Call `f(photon, mis partial sums)` for every photon within r of `p` whose light path
-    /// has at most `budget` segments. Returns the number of photons found.
+    /// Number of MIS partial sums per photon (`mis::light_slot` indexes them).
+    pub fn stride(&self) -> usize {
+        self.stride
+    }
+
+    /// The photon with map index `k`.
     #[inline]
-    pub fn query(&self, p: Vec3, budget: u32, mut f: impl FnMut(&Photon, &[f32])) -> u32 {
-        if self.photons.is_empty() {
-            return 0;
+    pub fn record(&self, k: u32) -> &MergeRecord {
+        &self.recs[k as usize]
+    }
+
+    /// Light-side MIS sum of photon `k` for `slot` = `mis::light_slot(..)`.
+    #[inline]
+    pub fn light_sum(&self, k: u32, slot: u32) -> f32 {
+        let (k, slot) = (k as usize, slot as usize);
+        if slot == 0 {
+            0.0
+        } else if slot >= self.stride {
+            self.recs[k].mis_last
+        } else {
+            self.mis_rest[k * (self.stride - 1) + slot - 1]
         }
-        let lo = ((p - Vec3::splat(self.radius)) * self.inv_cell).floor();
-        let (x0, y0, z0) = (lo.x as i32, lo.y as i32, lo.z as i32);
-        // First the (independent) bucket ranges, so their memory reads overlap; then the scans.
+    }
+
+    /// The occupied buckets a sphere of radius r around `p` can touch, each once, pushed
+    /// onto `out` tagged with `tag` (their bucket starts prefetched).
+    #[inline]
+    fn push_buckets(&self, p: Vec3, tag: u32, out: &mut Vec<(u32, u32)>) {
+        let lo = (p - Vec3::splat(self.radius)) * self.inv_cell;
+        let (x0, y0, z0) = (floor_i32(lo.x), floor_i32(lo.y), floor_i32(lo.z));
         let mut seen = [u32::MAX; 8];
-        let mut ranges = [(0usize, 0usize); 8];
         let mut nseen = 0;
         for dz in 0..2 {
             for dy in 0..2 {
@@ -111,34 +160,106 @@ impl PhotonMap {
                         continue;
                     }
                     seen[nseen] = b;
-                    ranges[nseen] = (
-                        self.starts[b as usize] as usize,
-                        self.starts[b as usize + 1] as usize,
-                    );
                     nseen += 1;
+                    prefetch(&self.starts[b as usize]);
+                    out.push((tag, b));
                 }
             }
         }
-        let mut found = 0;
-        for &(s, e) in &ranges[..nseen] {
-            for (k, q) in self.pos[s..e].iter().enumerate() {
-                if (q.truncate() - p).length_squared() <= self.r2 && q.w.to_bits() <= budget {
-                    let k = s + k;
-                    found += 1;
-                    f(
-                        &self.photons[k],
-                        &self.mis[k * self.stride..(k + 1) * self.stride],
-                    );
-                }
-            }
-        }
-        found
     }
+
+    /// For every query (point, path-length budget, MIS slot), the photons within r whose light path
+    /// has at most `budget` segments, as (query index, photon index) in `hits`: in order of
+    /// query, then bucket, then photon — the order a query-at-a-time loop visits them.
+    ///
+    /// Merging is bound by memory latency, so the work goes in passes over all queries:
+    /// first every bucket range (independent reads that overlap), then every distance
+    /// test (prefetching each hit's photon record and MIS sums), and the caller's pass over
+    /// the hits finds those in cache.
+    pub fn gather(&self, queries: &[(Vec3, u32, u32)], scratch: &mut GatherScratch) {
+        scratch.hits.clear();
+        if self.recs.is_empty() {
+            return;
+        }
+        scratch.buckets.clear();
+        for (q, &(p, _, _)) in queries.iter().enumerate() {
+            self.push_buckets(p, q as u32, &mut scratch.buckets);
+        }
+        scratch.ranges.clear();
+        for &(q, b) in &scratch.buckets {
+            let (s, e) = (self.starts[b as usize], self.starts[b as usize + 1]);
+            prefetch(&self.pos[s as usize]);
+            scratch.ranges.push((q, s, e));
+        }
+        for &(q, s, e) in &scratch.ranges {
+            let (p, budget, slot) = queries[q as usize];
+            let rest = (slot > 0 && (slot as usize) < self.stride).then_some(slot as usize - 1);
+            for k in s..e {
+                let c = self.pos[k as usize];
+                if (c.truncate() - p).length_squared() <= self.r2 && c.w.to_bits() <= budget {
+                    prefetch(&self.recs[k as usize]);
+                    if let Some(r) = rest {
+                        prefetch(&self.mis_rest[k as usize * (self.stride - 1) + r]);
+                    }
+                    scratch.hits.push((q, k));
+                }
+            }
+        }
+    }
+
+    /// Call `f(photon, its MIS sum for slot)` for every photon within r of `p` whose light
+    /// path has at most `budget` segments. Returns the number of photons found.
+    pub fn query(
+        &self,
+        p: Vec3,
+        budget: u32,
+        slot: u32,
+        mut f: impl FnMut(&MergeRecord, f32),
+    ) -> u32 {
+        let mut scratch = GatherScratch::default();
+        self.gather(&[(p, budget, slot)], &mut scratch);
+        for &(_, k) in &scratch.hits {
+            f(self.record(k), self.light_sum(k, slot));
+        }
+        scratch.hits.len() as u32
+    }
+}
+
+/// Reusable buffers of `PhotonMap::gather`.
+#[derive(Default)]
+pub struct GatherScratch {
+    buckets: Vec<(u32, u32)>,
+    ranges: Vec<(u32, u32, u32)>,
+    /// (query index, photon index) of every photon found.
+    pub hits: Vec<(u32, u32)>,
+}
+
+/// floor(x) as an integer without a call to libm (x86-64's baseline has no rounding
+/// instruction); exact for |x| < 2^31, which scene coordinates over 2r always are.
+#[inline(always)]
+fn floor_i32(x: f32) -> i32 {
+    let i = x as i32;
+    i - (x < i as f32) as i32
+}
+
+/// A hint that `x` will be read soon (no effect on results).
+#[inline(always)]
+fn prefetch<T>(x: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: prefetching is a hint; it never faults and `x` is a valid reference.
+    unsafe {
+        core::arch::x86_64::_mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>(
+            x as *const T as *const i8,
+        );
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = x;
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::light_paths::Photon;
     use crate::rng::{Purpose, Rng};
 
     #[test]
@@ -163,10 +284,26 @@ mod tests {
             },
             0.03,
         );
-        for _ in 0..500 {
-            let q = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform() * 0.1);
+        let queries: Vec<(Vec3, u32, u32)> = (0..500)
+            .map(|_| {
+                let q = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform() * 0.1);
+                (q, u32::MAX, 0)
+            })
+            .collect();
+        // One batch finds what the queries one at a time find, in the same order.
+        let mut batch = GatherScratch::default();
+        map.gather(&queries, &mut batch);
+        let mut single = GatherScratch::default();
+        let mut expected = Vec::new();
+        for (i, q) in queries.iter().enumerate() {
+            map.gather(std::slice::from_ref(q), &mut single);
+            expected.extend(single.hits.iter().map(|&(_, k)| (i as u32, k)));
+        }
+        assert!(expected.len() > 1000);
+        assert_eq!(batch.hits, expected);
+        for &(q, _, _) in &queries {
             let mut got: Vec<u32> = Vec::new();
-            map.query(q, u32::MAX, |ph, _| got.push(ph.path));
+            map.query(q, u32::MAX, 0, |ph, _| got.push(ph.path));
             got.sort();
             let mut want: Vec<u32> = brute
                 .iter()
@@ -176,5 +313,64 @@ mod tests {
             want.sort();
             assert_eq!(got, want);
         }
+    }
+
+    #[test]
+    fn floor_matches_the_library_floor() {
+        let mut rng = Rng::new(3, 0, Purpose::LightPath, 1);
+        for k in -300..300 {
+            for x in [
+                k as f32,
+                k as f32 + 0.5,
+                k as f32 - 1e-3,
+                (rng.uniform() - 0.5) * 4e4,
+            ] {
+                assert_eq!(floor_i32(x), x.floor() as i32, "x = {x}");
+            }
+        }
+        assert_eq!(floor_i32(-0.0), 0);
+    }
+
+    #[test]
+    fn every_mis_slot_reads_the_photons_own_partial_sum() {
+        let mut rng = Rng::new(5, 0, Purpose::LightPath, 2);
+        let stride = 3;
+        let n = 2000;
+        let photons: Vec<Photon> = (0..n)
+            .map(|i| Photon {
+                pos: Vec3::new(rng.uniform(), rng.uniform(), rng.uniform()),
+                path: i,
+                wi: Vec3::Z,
+                segments: 1 + i % 4,
+                power: Vec3::ONE,
+            })
+            .collect();
+        let mis: Vec<f32> = (0..n as usize * stride).map(|_| rng.uniform()).collect();
+        let map = PhotonMap::build(
+            LightPaths {
+                photons,
+                mis: mis.clone(),
+                stride,
+                paths: n as u64,
+            },
+            0.05,
+        );
+        assert_eq!(map.stride(), stride);
+        let mut checked = 0;
+        for k in 0..n {
+            let i = map.record(k).path as usize;
+            let partial = &mis[i * stride..(i + 1) * stride];
+            for depth in 0..5 {
+                for m in 1..=depth + 1 {
+                    let slot = crate::mis::light_slot(m, depth, stride);
+                    assert_eq!(
+                        map.light_sum(k, slot),
+                        crate::mis::light_sum(partial, m, depth)
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert_eq!(checked, n * 15);
     }
 }
