@@ -70,6 +70,7 @@ pub struct Scratch {
     chain: Vec<(bool, f32)>,
     queries: Vec<(Vec3, u32, u32)>,
     found: GatherScratch,
+    merges: Vec<(u32, u32, f64)>,
 }
 
 /// Merge queries gathered together, so that their memory reads overlap (`PhotonMap::gather`).
@@ -237,10 +238,13 @@ pub fn render_pixel(
             let c = v.tp_f * ph.power * (w * inv_area);
             rgb_m += c.as_dvec3();
             if s.stats {
-                scr.gather
-                    .merge(v.path as usize, ph.path, luminance(c) as f64);
+                scr.merges.push((v.path, ph.path, luminance(c) as f64));
             }
         }
+        // The light-path bookkeeping in a pass of its own: its dependent lookups no longer
+        // hold up the photon reads above.
+        scr.gather.merges(&scr.merges);
+        scr.merges.clear();
     }
     let estimates = s.stats.then(|| scr.gather.finish());
     counters.camera_paths += n as u64;

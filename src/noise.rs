@@ -92,8 +92,9 @@ pub fn estimates_dense(c: &[Vec<f64>]) -> IterEstimates {
 ///
 /// Camera paths must be fed in order j = 0, 1, ..; within path j, merges with any light
 /// path in any order. Work is O(merges) plus O(n), never O(NF): each light path met in the
-/// pixel gets one compact entry, found through a small open-addressing index (u32 slots,
-/// load at most 1/2) that stays in the first-level cache; only used slots are cleared.
+/// pixel gets one entry, found through a small open-addressing index (load at most 1/2)
+/// whose slots hold the key and the entry together, so a probe reads one word; only used
+/// slots are cleared.
 #[derive(Default)]
 pub struct PixelGather {
     nf: u64,
@@ -102,39 +103,30 @@ pub struct PixelGather {
     am: Vec<f64>,
     am_even_light: Vec<f64>,
     qm: Vec<f64>,
-    entries: Vec<Entry>,
-    index: Vec<u32>,
+    /// Per entry: the camera path whose merges with the light path are being summed in
+    /// `cur` (its M_ij, complete once a later camera path meets the light path).
+    cur_j: Vec<u32>,
+    /// Per entry: [M_ij being summed, sum_j M_ij, sum_j M_ij^2, sum over even j of M_ij].
+    sums: Vec<[f64; 4]>,
+    /// (light path << 32) | entry, or EMPTY.
+    index: Vec<u64>,
+    /// Per entry: its slot in `index`, to clear it.
+    slots: Vec<u32>,
     shift: u32,
 }
 
-const EMPTY: u32 = u32::MAX;
+const EMPTY: u64 = u64::MAX;
+/// Slots of the index of an empty pixel.
+const MIN_INDEX: usize = 1024;
 
-/// One light path i met in the pixel.
-#[derive(Clone, Copy)]
-struct Entry {
-    key: u32,
-    slot: u32,
-    /// The camera path whose merges with i are being summed into `cur`.
-    cur_j: u32,
-    cur: f64,
-    /// sum_j M_ij, sum_j M_ij^2, sum over even j of M_ij
-    m: f64,
-    r: f64,
-    m_even: f64,
-}
-
-impl Entry {
-    /// Close the (i, cur_j) element: M_ij is complete.
-    #[inline]
-    fn flush(&mut self, qm: &mut [f64]) {
-        let v = self.cur;
-        self.m += v;
-        self.r += v * v;
-        if self.cur_j.is_multiple_of(2) {
-            self.m_even += v;
-        }
-        qm[self.cur_j as usize] += v * v;
-    }
+/// Close the element (i, j) of an entry: add the complete M_ij to the light path's sums.
+#[inline]
+fn flush(sums: &mut [f64; 4], j: u32, qm: &mut [f64]) {
+    let v = sums[0];
+    sums[1] += v;
+    sums[2] += v * v;
+    sums[3] += if j.is_multiple_of(2) { v } else { 0.0 };
+    qm[j as usize] += v * v;
 }
 
 impl PixelGather {
@@ -144,6 +136,7 @@ impl PixelGather {
 
     /// Start a pixel with NF light paths and n camera paths.
     pub fn begin(&mut self, nf: u64, n: usize) {
+        assert!(nf < u32::MAX as u64, "light path indices must fit 32 bits");
         self.nf = nf;
         self.n = n;
         for v in [
@@ -156,10 +149,12 @@ impl PixelGather {
             v.resize(n, 0.0);
         }
         if self.index.is_empty() {
-            self.index = vec![EMPTY; 1024];
-            self.shift = 32 - 10;
+            self.index = vec![EMPTY; MIN_INDEX];
+            self.shift = 32 - MIN_INDEX.trailing_zeros();
         }
-        self.entries.clear();
+        self.cur_j.clear();
+        self.sums.clear();
+        self.slots.clear();
     }
 
     /// Light-path-independent contribution of camera path j (emission seen directly).
@@ -171,38 +166,60 @@ impl PixelGather {
     /// A merge of light path `i` with camera path `j`, luminance `y` (already MIS-weighted).
     #[inline]
     pub fn merge(&mut self, j: usize, i: u32, y: f64) {
-        self.am[j] += y;
-        if i.is_multiple_of(2) {
-            self.am_even_light[j] += y;
+        self.merges(&[(j as u32, i, y)]);
+    }
+
+    /// Merges (camera path j, light path i, luminance y), in order of j. Per camera path
+    /// sums are kept in registers while j stays the same (a memory round trip per merge
+    /// would chain every merge to the one before).
+    pub fn merges(&mut self, merges: &[(u32, u32, f64)]) {
+        let Some(&(mut cj, _, _)) = merges.first() else {
+            return;
+        };
+        let (mut a, mut a_even) = (0.0, 0.0);
+        for &(j, i, y) in merges {
+            if j != cj {
+                self.am[cj as usize] += a;
+                self.am_even_light[cj as usize] += a_even;
+                (a, a_even, cj) = (0.0, 0.0, j);
+            }
+            a += y;
+            a_even += if i.is_multiple_of(2) { y } else { 0.0 };
+            self.add(j, i, y);
         }
+        self.am[cj as usize] += a;
+        self.am_even_light[cj as usize] += a_even;
+    }
+
+    /// Add y to M_ij in the light path's entry.
+    #[inline(always)]
+    fn add(&mut self, j: u32, i: u32, y: f64) {
         let mask = self.index.len() - 1;
         let mut h = (i.wrapping_mul(0x9E37_79B1) >> self.shift) as usize;
         loop {
-            let e = self.index[h];
-            if e == EMPTY {
-                self.index[h] = self.entries.len() as u32;
-                self.entries.push(Entry {
-                    key: i,
-                    slot: h as u32,
-                    cur_j: j as u32,
-                    cur: y,
-                    m: 0.0,
-                    r: 0.0,
-                    m_even: 0.0,
-                });
-                if self.entries.len() * 2 > self.index.len() {
-                    self.grow();
+            let slot = self.index[h];
+            if (slot >> 32) as u32 == i {
+                let e = slot as u32 as usize;
+                let sums = &mut self.sums[e];
+                let cj = self.cur_j[e];
+                if cj != j {
+                    flush(sums, cj, &mut self.qm);
+                    self.cur_j[e] = j;
+                    sums[0] = y;
+                } else {
+                    sums[0] += y;
                 }
                 return;
             }
-            let en = &mut self.entries[e as usize];
-            if en.key == i {
-                if en.cur_j as usize != j {
-                    en.flush(&mut self.qm);
-                    en.cur_j = j as u32;
-                    en.cur = 0.0;
+            if slot == EMPTY {
+                let e = self.sums.len();
+                self.index[h] = ((i as u64) << 32) | e as u64;
+                self.sums.push([y, 0.0, 0.0, 0.0]);
+                self.cur_j.push(j);
+                self.slots.push(h as u32);
+                if self.sums.len() * 2 > self.index.len() {
+                    self.grow();
                 }
-                en.cur += y;
                 return;
             }
             h = (h + 1) & mask;
@@ -211,17 +228,19 @@ impl PixelGather {
 
     fn grow(&mut self) {
         let size = self.index.len() * 2;
+        let old: Vec<u64> = self.slots.iter().map(|&s| self.index[s as usize]).collect();
         self.index.clear();
         self.index.resize(size, EMPTY);
         self.shift -= 1;
         let mask = size - 1;
-        for (k, en) in self.entries.iter_mut().enumerate() {
-            let mut h = (en.key.wrapping_mul(0x9E37_79B1) >> self.shift) as usize;
+        for (k, &slot) in old.iter().enumerate() {
+            let key = (slot >> 32) as u32;
+            let mut h = (key.wrapping_mul(0x9E37_79B1) >> self.shift) as usize;
             while self.index[h] != EMPTY {
                 h = (h + 1) & mask;
             }
-            self.index[h] = k as u32;
-            en.slot = h as u32;
+            self.index[h] = slot;
+            self.slots[k] = h as u32;
         }
     }
 
@@ -229,12 +248,19 @@ impl PixelGather {
     pub fn finish(&mut self) -> IterEstimates {
         // sm2 = sum_i M_i^2, sr = sum_ij M_ij^2, sm12 = sum_i M_i^even M_i^odd (camera halves)
         let (mut sm2, mut sr, mut sm12) = (0.0f64, 0.0f64, 0.0f64);
-        for en in self.entries.iter_mut() {
-            en.flush(&mut self.qm);
-            sm2 += en.m * en.m;
-            sr += en.r;
-            sm12 += en.m_even * (en.m - en.m_even);
-            self.index[en.slot as usize] = EMPTY;
+        for ((sums, &j), &slot) in self.sums.iter_mut().zip(&self.cur_j).zip(&self.slots) {
+            flush(sums, j, &mut self.qm);
+            let [_, m, r, m_even] = *sums;
+            sm2 += m * m;
+            sr += r;
+            sm12 += m_even * (m - m_even);
+            self.index[slot as usize] = EMPTY;
+        }
+        // One bright pixel can grow the index a hundredfold; do not make the pixels after
+        // it probe a table that no longer fits the cache.
+        if self.index.len() > 4 * MIN_INDEX && self.index.len() > 8 * self.sums.len() {
+            self.index = vec![EMPTY; MIN_INDEX];
+            self.shift = 32 - MIN_INDEX.trailing_zeros();
         }
         let n = self.n;
         let nf = self.nf as f64;

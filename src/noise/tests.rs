@@ -87,9 +87,21 @@ fn law(m: (f64, f64, f64, f64), nf: f64, n: f64) -> f64 {
 fn sparse_gather_equals_the_dense_definitions() {
     let mut rng = Rng::new(11, 0, Purpose::LightPath, 0);
     let mut g = PixelGather::new();
-    for (nf, n) in [(7usize, 5usize), (2, 2), (1, 3), (6, 1), (300, 9)] {
+    // A big pixel between small ones: its index grows, the next pixel's finish shrinks it.
+    let cases = [
+        (7usize, 5usize),
+        (2, 2),
+        (1, 3),
+        (6, 1),
+        (6000, 400),
+        (300, 9),
+        (7, 5),
+    ];
+    for (nf, n) in cases {
+        let per_path = if nf > 1000 { 60.0 } else { 6.0 };
         let mut c = vec![vec![0.0f64; n]; nf];
         g.begin(nf as u64, n);
+        let mut batch = Vec::new();
         for j in 0..n {
             let e = if rng.uniform() < 0.5 {
                 rng.uniform() as f64
@@ -101,11 +113,21 @@ fn sparse_gather_equals_the_dense_definitions() {
                 row[j] += e;
             }
             // a few merges, some repeated for the same (i, j)
-            for _ in 0..(rng.uniform() * 6.0) as usize {
+            for _ in 0..(rng.uniform() * per_path) as usize {
                 let i = (rng.uniform() * nf as f32) as usize % nf;
                 let y = rng.uniform() as f64 * 3.0;
-                g.merge(j, i as u32, y);
+                // camera paths 0-1, 4-5, .. in batches of two paths, the others one merge
+                // at a time
+                if (j / 2) % 2 == 1 {
+                    g.merge(j, i as u32, y);
+                } else {
+                    batch.push((j as u32, i as u32, y));
+                }
                 c[i][j] += y;
+            }
+            if j % 2 == 1 || j + 1 == n {
+                g.merges(&batch);
+                batch.clear();
             }
         }
         let sparse = g.finish();
@@ -364,4 +386,56 @@ fn standard_errors_are_calibrated_even_with_heavy_tails() {
             "heavy={heavy}: spread {spread} vs reported se {reported} (tol {tol})"
         );
     }
+}
+
+/// A merge stream shaped like the paper scene's at NB = 100 (per camera path: 16 merges
+/// with a pool of 60 light paths near the pixel, 16 with light paths anywhere of 300000).
+fn paper_like_stream(rng: &mut Rng, n: usize) -> Vec<(u32, u32, f64)> {
+    let pool: Vec<u32> = (0..60)
+        .map(|_| (rng.uniform() * 300_000.0) as u32)
+        .collect();
+    let mut out = Vec::new();
+    for j in 0..n as u32 {
+        for _ in 0..16 {
+            out.push((
+                j,
+                pool[(rng.uniform() * 60.0) as usize],
+                rng.uniform() as f64,
+            ));
+        }
+        for _ in 0..16 {
+            out.push((j, (rng.uniform() * 300_000.0) as u32, rng.uniform() as f64));
+        }
+    }
+    out
+}
+
+/// Speed of the per-merge bookkeeping, replayed (no rendering, no memory noise):
+/// `cargo test --release --lib gather_replay_speed -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn gather_replay_speed() {
+    let mut rng = Rng::new(1, 0, Purpose::LightPath, 0);
+    let pixels: Vec<_> = (0..8).map(|_| paper_like_stream(&mut rng, 100)).collect();
+    let merges: usize = pixels.iter().map(|p| p.len()).sum();
+    let mut g = PixelGather::new();
+    let mut times = Vec::new();
+    let mut check = 0.0;
+    for _ in 0..15 {
+        let t = std::time::Instant::now();
+        for p in pixels.iter().cycle().take(80) {
+            g.begin(300_000, 100);
+            // in batches, as the renderer feeds them
+            for batch in p.chunks(512) {
+                g.merges(batch);
+            }
+            check += g.finish().f_u.unwrap();
+        }
+        times.push(t.elapsed().as_secs_f64() * 1e9 / (10 * merges) as f64);
+    }
+    times.sort_by(f64::total_cmp);
+    println!(
+        "PixelGather: {:.2} ns per merge (median of 15; check {check:.6e})",
+        times[7]
+    );
 }
