@@ -27,12 +27,35 @@ pub struct Photon {
     pub power: Vec3,
 }
 
+/// One iteration's light paths: their photons in parts (one per chunk of 4096 paths, in
+/// path order), each part with `stride` MIS partial sums per photon
+/// (see `mis::light_partial_sums`). The parts keep their memory from iteration to
+/// iteration.
+#[derive(Default)]
 pub struct LightPaths {
-    pub photons: Vec<Photon>,
-    /// `stride` MIS partial sums per photon (see `mis::light_partial_sums`).
-    pub mis: Vec<f32>,
+    pub parts: Vec<(Vec<Photon>, Vec<f32>)>,
     pub stride: usize,
     pub paths: u64,
+}
+
+impl LightPaths {
+    /// One part holding all photons (tests build photon sets by hand).
+    pub fn from_photons(photons: Vec<Photon>, mis: Vec<f32>, stride: usize, paths: u64) -> Self {
+        LightPaths {
+            parts: vec![(photons, mis)],
+            stride,
+            paths,
+        }
+    }
+
+    /// Number of photons.
+    pub fn len(&self) -> usize {
+        self.parts.iter().map(|p| p.0.len()).sum()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
 }
 
 /// Per-vertex record while tracing, for the MIS partial sums.
@@ -53,34 +76,31 @@ pub struct LightSettings {
 /// Trace all light paths of one iteration. Deterministic: path i always uses stream i and
 /// the photons come out in path order whatever the thread count.
 pub fn trace_light_paths(scene: &Scene, s: &LightSettings) -> LightPaths {
+    let mut out = LightPaths::default();
+    trace_light_paths_into(scene, s, &mut out);
+    out
+}
+
+/// `trace_light_paths` into `out`, reusing its memory.
+pub fn trace_light_paths_into(scene: &Scene, s: &LightSettings, out: &mut LightPaths) {
     let stride = s.diffuse_depth.min(s.max_length) as usize;
     let chunk = 4096u64;
-    let chunks = s.nf.div_ceil(chunk);
-    let parts: Vec<(Vec<Photon>, Vec<f32>)> = (0..chunks)
-        .into_par_iter()
-        .map(|c| {
-            let mut photons = Vec::new();
-            let mut mis = Vec::new();
+    let chunks = s.nf.div_ceil(chunk) as usize;
+    out.parts.resize_with(chunks, Default::default);
+    out.parts
+        .par_iter_mut()
+        .enumerate()
+        .for_each(|(c, (photons, mis))| {
+            photons.clear();
+            mis.clear();
+            let c = c as u64;
             let mut verts = Vec::with_capacity(s.max_length as usize + 1);
             for i in c * chunk..((c + 1) * chunk).min(s.nf) {
-                trace_one(scene, s, i, stride, &mut verts, &mut photons, &mut mis);
+                trace_one(scene, s, i, stride, &mut verts, photons, mis);
             }
-            (photons, mis)
-        })
-        .collect();
-    let total: usize = parts.iter().map(|p| p.0.len()).sum();
-    let mut photons = Vec::with_capacity(total);
-    let mut mis = Vec::with_capacity(total * stride);
-    for (p, m) in parts {
-        photons.extend_from_slice(&p);
-        mis.extend_from_slice(&m);
-    }
-    LightPaths {
-        photons,
-        mis,
-        stride,
-        paths: s.nf,
-    }
+        });
+    out.stride = stride;
+    out.paths = s.nf;
 }
 
 fn trace_one(

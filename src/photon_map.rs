@@ -5,6 +5,7 @@
 use crate::light_paths::LightPaths;
 use glam::Vec3;
 
+#[derive(Default)]
 pub struct PhotonMap {
     inv_cell: f32,
     radius: f32,
@@ -23,10 +24,15 @@ pub struct PhotonMap {
     /// The MIS partial sums but the last (which is in the record), `stride - 1` per photon.
     mis_rest: Vec<f32>,
     stride: usize,
+    /// Build scratch, kept for the next build: each photon's bucket, the fill pointers,
+    /// and the photons in bucket order.
+    buckets: Vec<u32>,
+    fill: Vec<u32>,
+    order: Vec<u64>,
 }
 
 /// A photon as merging reads it.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 #[repr(C, align(32))]
 pub struct MergeRecord {
     /// Direction towards the previous vertex of the light path.
@@ -47,8 +53,16 @@ fn hash(x: i32, y: i32, z: i32) -> u32 {
 }
 
 impl PhotonMap {
-    pub fn build(paths: LightPaths, radius: f32) -> PhotonMap {
-        let n = paths.photons.len();
+    pub fn build(paths: &LightPaths, radius: f32) -> PhotonMap {
+        let mut map = PhotonMap::default();
+        map.rebuild(paths, radius);
+        map
+    }
+
+    /// Build anew from `paths`, reusing this map's memory (an iteration's map is tens of
+    /// megabytes: fresh pages would cost their faults and zeroing every iteration).
+    pub fn rebuild(&mut self, paths: &LightPaths, radius: f32) {
+        let n = paths.len();
         let size = n.max(1).next_power_of_two() as u32;
         let mask = size - 1;
         let inv_cell = 1.0 / (2.0 * radius);
@@ -56,42 +70,68 @@ impl PhotonMap {
             let c = p * inv_cell;
             hash(floor_i32(c.x), floor_i32(c.y), floor_i32(c.z)) & mask
         };
-        let buckets: Vec<u32> = paths.photons.iter().map(|p| cell_of(p.pos)).collect();
-        let mut starts = vec![0u32; size as usize + 1];
-        for &b in &buckets {
+        let buckets = &mut self.buckets;
+        buckets.clear();
+        buckets.extend(
+            paths
+                .parts
+                .iter()
+                .flat_map(|part| part.0.iter().map(|p| cell_of(p.pos))),
+        );
+        let starts = &mut self.starts;
+        starts.clear();
+        starts.resize(size as usize + 1, 0);
+        for &b in buckets.iter() {
             starts[b as usize + 1] += 1;
         }
         for i in 0..size as usize {
             starts[i + 1] += starts[i];
         }
-        let mut occupied = vec![0u64; (size as usize).div_ceil(64)];
-        for &b in &buckets {
+        let occupied = &mut self.occupied;
+        occupied.clear();
+        occupied.resize((size as usize).div_ceil(64), 0);
+        for &b in buckets.iter() {
             occupied[(b >> 6) as usize] |= 1u64 << (b & 63);
         }
-        let mut fill = starts.clone();
+        let fill = &mut self.fill;
+        fill.clear();
+        fill.extend_from_slice(&starts[..size as usize]);
         let stride = paths.stride;
-        let mut order = vec![0u32; n];
-        for (i, &b) in buckets.iter().enumerate() {
-            order[fill[b as usize] as usize] = i as u32;
+        // Photons in bucket order, each as (part << 32) | index in the part.
+        let order = &mut self.order;
+        order.clear();
+        order.resize(n, 0);
+        let ids =
+            paths.parts.iter().enumerate().flat_map(|(k, part)| {
+                (0..part.0.len() as u64).map(move |i| ((k as u64) << 32) | i)
+            });
+        for (id, &b) in ids.zip(buckets.iter()) {
+            order[fill[b as usize] as usize] = id;
             fill[b as usize] += 1;
         }
         let rest = stride.saturating_sub(1);
-        let mut pos = Vec::with_capacity(n);
-        let mut recs = Vec::with_capacity(n);
-        let mut mis_rest = Vec::with_capacity(n * rest);
+        let (pos, recs, mis_rest) = (&mut self.pos, &mut self.recs, &mut self.mis_rest);
+        pos.clear();
+        recs.clear();
+        mis_rest.clear();
         // A random gather: the reads are prefetched a few photons ahead.
         const AHEAD: usize = 16;
-        for (o, &i) in order.iter().enumerate() {
+        let part = |id: u64| {
+            let (photons, mis) = &paths.parts[(id >> 32) as usize];
+            (photons, mis, (id & 0xffff_ffff) as usize)
+        };
+        for (o, &id) in order.iter().enumerate() {
             if let Some(&a) = order.get(o + AHEAD) {
-                prefetch(&paths.photons[a as usize]);
+                let (photons, mis, i) = part(a);
+                prefetch(&photons[i]);
                 if stride > 0 {
-                    prefetch(&paths.mis[a as usize * stride]);
+                    prefetch(&mis[i * stride]);
                 }
             }
-            let i = i as usize;
-            let p = &paths.photons[i];
+            let (photons, mis, i) = part(id);
+            let p = &photons[i];
             pos.push(p.pos.extend(f32::from_bits(p.segments)));
-            let mis = &paths.mis[i * stride..(i + 1) * stride];
+            let mis = &mis[i * stride..(i + 1) * stride];
             recs.push(MergeRecord {
                 wi: p.wi,
                 path: p.path,
@@ -100,18 +140,11 @@ impl PhotonMap {
             });
             mis_rest.extend_from_slice(&mis[..rest]);
         }
-        PhotonMap {
-            inv_cell,
-            radius,
-            r2: radius * radius,
-            mask,
-            starts,
-            occupied,
-            pos,
-            recs,
-            mis_rest,
-            stride,
-        }
+        self.inv_cell = inv_cell;
+        self.radius = radius;
+        self.r2 = radius * radius;
+        self.mask = mask;
+        self.stride = stride;
     }
 
     pub fn radius(&self) -> f32 {
@@ -276,12 +309,7 @@ mod tests {
             .collect();
         let brute = photons.clone();
         let map = PhotonMap::build(
-            LightPaths {
-                photons,
-                mis: Vec::new(),
-                stride: 0,
-                paths: 5000,
-            },
+            &LightPaths::from_photons(photons, Vec::new(), 0, 5000),
             0.03,
         );
         let queries: Vec<(Vec3, u32, u32)> = (0..500)
@@ -347,12 +375,7 @@ mod tests {
             .collect();
         let mis: Vec<f32> = (0..n as usize * stride).map(|_| rng.uniform()).collect();
         let map = PhotonMap::build(
-            LightPaths {
-                photons,
-                mis: mis.clone(),
-                stride,
-                paths: n as u64,
-            },
+            &LightPaths::from_photons(photons, mis.clone(), stride, n as u64),
             0.05,
         );
         assert_eq!(map.stride(), stride);

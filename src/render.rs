@@ -2,10 +2,10 @@
 //! the four timed phases (light tracing, photon-map build, camera tracing, merging).
 
 use crate::camera_pass::{render_pixel, CameraSettings, PassCounters, Scratch};
-use crate::light_paths::{trace_light_paths, LightSettings, Photon};
+use crate::light_paths::{trace_light_paths_into, LightPaths, LightSettings, Photon};
 use crate::noise::{Estimator, PixelAccum, PixelNoise, RegionStats};
 use crate::path_tracer;
-use crate::photon_map::PhotonMap;
+use crate::photon_map::{MergeRecord, PhotonMap};
 use crate::scene::{luminance, Scene};
 use anyhow::{bail, Result};
 use rayon::prelude::*;
@@ -86,9 +86,13 @@ pub struct IterationStats {
     pub counts: Counts,
 }
 
-/// Bytes per photon, including its MIS partial sums.
+/// Bytes the renderer holds per photon: the traced photon with its MIS partial sums, and
+/// its photon-map copy (position, merge record, the other partial sums, build scratch).
 pub fn photon_bytes(diffuse_depth: u32, max_length: u32) -> u64 {
-    std::mem::size_of::<Photon>() as u64 + 4 * diffuse_depth.min(max_length) as u64
+    let stride = diffuse_depth.min(max_length) as u64;
+    let traced = std::mem::size_of::<Photon>() as u64 + 4 * stride;
+    let map = 16 + std::mem::size_of::<MergeRecord>() as u64 + 4 * stride.saturating_sub(1) + 12;
+    traced + map
 }
 
 /// Memory the renderer needs at most (photons at their expected worst, accumulators).
@@ -99,11 +103,11 @@ pub fn memory_estimate(
     diffuse_depth: u32,
     max_length: u32,
 ) -> u64 {
-    // Photons: at most max_length - 1 per path; the sorted copy doubles them.
+    // Photons: at most max_length - 1 per path.
     let per_path = (max_length.saturating_sub(1)).min(8) as u64;
     let photons = nf
         .saturating_mul(per_path)
-        .saturating_mul(2 * photon_bytes(diffuse_depth, max_length));
+        .saturating_mul(photon_bytes(diffuse_depth, max_length));
     let pixels = width as u64 * height as u64;
     photons.saturating_add(pixels.saturating_mul(std::mem::size_of::<PixelAccum>() as u64 + 8))
 }
@@ -118,6 +122,15 @@ pub struct Renderer {
     pub accum: Vec<PixelAccum>,
     pub iteration: u64,
     pub history: Vec<IterationStats>,
+    /// The light paths and photon map of the last iteration, kept so that the next one
+    /// reuses their memory.
+    buffers: Buffers,
+}
+
+#[derive(Default)]
+struct Buffers {
+    paths: LightPaths,
+    map: PhotonMap,
 }
 
 impl Renderer {
@@ -132,6 +145,7 @@ impl Renderer {
             height,
             iteration: 0,
             history: Vec::new(),
+            buffers: Buffers::default(),
         })
     }
 
@@ -188,7 +202,8 @@ impl Renderer {
         match s.integrator {
             Integrator::Bdpm => {
                 let t0 = Instant::now();
-                let paths = trace_light_paths(
+                let buf = &mut self.buffers;
+                trace_light_paths_into(
                     &scene,
                     &LightSettings {
                         nf: s.nf,
@@ -197,11 +212,13 @@ impl Renderer {
                         seed: s.seed,
                         iteration: self.iteration,
                     },
+                    &mut buf.paths,
                 );
                 let t1 = Instant::now();
-                st.counts.light_paths = paths.paths;
-                st.counts.photons = paths.photons.len() as u64;
-                let map = PhotonMap::build(paths, s.radius);
+                st.counts.light_paths = buf.paths.paths;
+                st.counts.photons = buf.paths.len() as u64;
+                buf.map.rebuild(&buf.paths, s.radius);
+                let map = &buf.map;
                 let t2 = Instant::now();
                 let cs = CameraSettings {
                     nf: s.nf,
@@ -221,7 +238,7 @@ impl Renderer {
                             let p = y * w as usize + x;
                             let n = nb_of(p);
                             let px =
-                                render_pixel(&scene, &map, &cs, x as u32, y as u32, n, scr, &mut c);
+                                render_pixel(&scene, map, &cs, x as u32, y as u32, n, scr, &mut c);
                             match &px.estimates {
                                 Some(e) => acc.add(px.rgb, e),
                                 None => acc.add_image_only(px.rgb, lum3(px.rgb)),
@@ -231,7 +248,6 @@ impl Renderer {
                     })
                     .reduce(PassCounters::default, PassCounters::merged);
                 let t3 = Instant::now();
-                drop(map);
                 let wall = (t3 - t2).as_secs_f64();
                 let cpu = counters.camera_seconds + counters.merge_seconds;
                 let frac = if cpu > 0.0 {

@@ -159,7 +159,6 @@ pub const TRUST: f64 = 2.0;
 pub fn bounds_for(r: &Renderer) -> Bounds {
     let s = &r.settings;
     let per_photon = crate::render::photon_bytes(s.diffuse_depth, s.max_length)
-        * 2
         * (s.max_length.saturating_sub(1)).min(8) as u64;
     let nf_cap = (MEMORY_LIMIT / 2 / per_photon.max(1)).min(u32::MAX as u64);
     let nb = match &s.nb_map {
