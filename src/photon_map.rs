@@ -219,24 +219,56 @@ impl PhotonMap {
             self.push_buckets(p, q as u32, &mut scratch.buckets);
         }
         scratch.ranges.clear();
+        let mut candidates = 0;
         for &(q, b) in &scratch.buckets {
             let (s, e) = (self.starts[b as usize], self.starts[b as usize + 1]);
             prefetch(&self.pos[s as usize]);
             scratch.ranges.push((q, s, e));
+            candidates += (e - s) as usize;
         }
-        for &(q, s, e) in &scratch.ranges {
-            let (p, budget, slot) = queries[q as usize];
-            let rest = (slot > 0 && (slot as usize) < self.stride).then_some(slot as usize - 1);
-            for k in s..e {
-                let c = self.pos[k as usize];
-                if (c.truncate() - p).length_squared() <= self.r2 && c.w.to_bits() <= budget {
-                    prefetch(&self.recs[k as usize]);
-                    if let Some(r) = rest {
-                        prefetch(&self.mis_rest[k as usize * (self.stride - 1) + r]);
-                    }
-                    scratch.hits.push((q, k));
+        let hits = &mut scratch.hits;
+        if candidates > DENSE * queries.len() {
+            // Many candidates per query (a fifth of them hits): a branch on the distance
+            // test would be mispredicted every few photons, so test without one — write
+            // every candidate, advance over those that pass — and prefetch after.
+            hits.resize(candidates, (0, 0));
+            let mut len = 0;
+            for &(q, s, e) in &scratch.ranges {
+                let (p, budget, _) = queries[q as usize];
+                for k in s..e {
+                    let c = self.pos[k as usize];
+                    let pass = ((c.truncate() - p).length_squared() <= self.r2)
+                        & (c.w.to_bits() <= budget);
+                    hits[len] = (q, k);
+                    len += pass as usize;
                 }
             }
+            hits.truncate(len);
+            for &(q, k) in hits.iter() {
+                self.prefetch_hit(k, queries[q as usize].2);
+            }
+        } else {
+            // Few: the branch predicts well (mostly misses); prefetch as hits come.
+            for &(q, s, e) in &scratch.ranges {
+                let (p, budget, slot) = queries[q as usize];
+                for k in s..e {
+                    let c = self.pos[k as usize];
+                    if (c.truncate() - p).length_squared() <= self.r2 && c.w.to_bits() <= budget {
+                        self.prefetch_hit(k, slot);
+                        hits.push((q, k));
+                    }
+                }
+            }
+        }
+    }
+
+    /// Prefetch what merging reads of photon `k` found by a query with MIS `slot`.
+    #[inline(always)]
+    fn prefetch_hit(&self, k: u32, slot: u32) {
+        prefetch(&self.recs[k as usize]);
+        let slot = slot as usize;
+        if slot > 0 && slot < self.stride {
+            prefetch(&self.mis_rest[k as usize * (self.stride - 1) + slot - 1]);
         }
     }
 
@@ -257,6 +289,9 @@ impl PhotonMap {
         scratch.hits.len() as u32
     }
 }
+
+/// Candidates per query above which `gather` tests distances without a branch.
+const DENSE: usize = 48;
 
 /// Reusable buffers of `PhotonMap::gather`.
 #[derive(Default)]
@@ -297,49 +332,59 @@ mod tests {
 
     #[test]
     fn query_finds_exactly_the_photons_within_the_radius() {
-        let mut rng = Rng::new(9, 0, Purpose::LightPath, 0);
-        let photons: Vec<Photon> = (0..5000)
-            .map(|i| Photon {
-                pos: Vec3::new(rng.uniform(), rng.uniform(), rng.uniform() * 0.1),
-                path: i,
-                wi: Vec3::Z,
-                segments: 1,
-                power: Vec3::ONE,
-            })
-            .collect();
-        let brute = photons.clone();
-        let map = PhotonMap::build(
-            &LightPaths::from_photons(photons, Vec::new(), 0, 5000),
-            0.03,
-        );
-        let queries: Vec<(Vec3, u32, u32)> = (0..500)
-            .map(|_| {
-                let q = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform() * 0.1);
-                (q, u32::MAX, 0)
-            })
-            .collect();
-        // One batch finds what the queries one at a time find, in the same order.
-        let mut batch = GatherScratch::default();
-        map.gather(&queries, &mut batch);
-        let mut single = GatherScratch::default();
-        let mut expected = Vec::new();
-        for (i, q) in queries.iter().enumerate() {
-            map.gather(std::slice::from_ref(q), &mut single);
-            expected.extend(single.hits.iter().map(|&(_, k)| (i as u32, k)));
-        }
-        assert!(expected.len() > 1000);
-        assert_eq!(batch.hits, expected);
-        for &(q, _, _) in &queries {
-            let mut got: Vec<u32> = Vec::new();
-            map.query(q, u32::MAX, 0, |ph, _| got.push(ph.path));
-            got.sort();
-            let mut want: Vec<u32> = brute
-                .iter()
-                .filter(|p| (p.pos - q).length_squared() <= 0.03 * 0.03)
-                .map(|p| p.path)
+        // r = 0.03: ~86 candidates per query (the branch-free scan); r = 0.01: ~3 (the
+        // branchy one). Path lengths 1..4 against budgets 1..4.
+        for (radius, min_hits) in [(0.03f32, 1000), (0.01, 20)] {
+            let mut rng = Rng::new(9, 0, Purpose::LightPath, 0);
+            let photons: Vec<Photon> = (0..5000)
+                .map(|i| Photon {
+                    pos: Vec3::new(rng.uniform(), rng.uniform(), rng.uniform() * 0.1),
+                    path: i,
+                    wi: Vec3::Z,
+                    segments: 1 + i % 4,
+                    power: Vec3::ONE,
+                })
                 .collect();
-            want.sort();
-            assert_eq!(got, want);
+            let brute = photons.clone();
+            let map = PhotonMap::build(
+                &LightPaths::from_photons(photons, Vec::new(), 0, 5000),
+                radius,
+            );
+            let queries: Vec<(Vec3, u32, u32)> = (0..500)
+                .map(|i| {
+                    let q = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform() * 0.1);
+                    (q, 1 + i % 4, 0)
+                })
+                .collect();
+            // One batch finds what the queries one at a time find, in the same order.
+            let mut batch = GatherScratch::default();
+            map.gather(&queries, &mut batch);
+            let mut single = GatherScratch::default();
+            let mut expected = Vec::new();
+            for (i, q) in queries.iter().enumerate() {
+                map.gather(std::slice::from_ref(q), &mut single);
+                expected.extend(single.hits.iter().map(|&(_, k)| (i as u32, k)));
+            }
+            assert!(
+                expected.len() > min_hits,
+                "r = {radius}: {}",
+                expected.len()
+            );
+            assert_eq!(batch.hits, expected);
+            for &(q, budget, _) in &queries {
+                let mut got: Vec<u32> = Vec::new();
+                map.query(q, budget, 0, |ph, _| got.push(ph.path));
+                got.sort();
+                let mut want: Vec<u32> = brute
+                    .iter()
+                    .filter(|p| {
+                        (p.pos - q).length_squared() <= radius * radius && p.segments <= budget
+                    })
+                    .map(|p| p.path)
+                    .collect();
+                want.sort();
+                assert_eq!(got, want, "r = {radius}");
+            }
         }
     }
 
