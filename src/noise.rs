@@ -103,31 +103,42 @@ pub struct PixelGather {
     am: Vec<f64>,
     am_even_light: Vec<f64>,
     qm: Vec<f64>,
-    /// Per entry: the camera path whose merges with the light path are being summed in
-    /// `cur` (its M_ij, complete once a later camera path meets the light path).
-    cur_j: Vec<u32>,
-    /// Per entry: [M_ij being summed, sum_j M_ij, sum_j M_ij^2, sum over even j of M_ij].
-    sums: Vec<[f64; 4]>,
+    /// One per light path met in the pixel.
+    entries: Vec<Entry>,
     /// (light path << 32) | entry, or EMPTY.
     index: Vec<u64>,
-    /// Per entry: its slot in `index`, to clear it.
-    slots: Vec<u32>,
     shift: u32,
+}
+
+/// A light path i met in the pixel: 32 bytes, half a cache line. (sum_j M_ij^2 needs no
+/// entry: it is sum_j q_j.)
+#[derive(Clone, Copy)]
+struct Entry {
+    /// M_ij of the camera path j = `cur_j` being summed (complete once a later camera path
+    /// meets the light path).
+    cur: f64,
+    /// sum_j M_ij and the sum over even j, of the complete elements.
+    m: f64,
+    m_even: f64,
+    cur_j: u32,
+    /// Its slot in `index`, to clear it.
+    slot: u32,
+}
+
+impl Entry {
+    /// Close the element (i, cur_j): add the complete M_ij to the light path's sums.
+    #[inline]
+    fn flush(&mut self, qm: &mut [f64]) {
+        let v = self.cur;
+        self.m += v;
+        self.m_even += if self.cur_j.is_multiple_of(2) { v } else { 0.0 };
+        qm[self.cur_j as usize] += v * v;
+    }
 }
 
 const EMPTY: u64 = u64::MAX;
 /// Slots of the index of an empty pixel.
 const MIN_INDEX: usize = 1024;
-
-/// Close the element (i, j) of an entry: add the complete M_ij to the light path's sums.
-#[inline]
-fn flush(sums: &mut [f64; 4], j: u32, qm: &mut [f64]) {
-    let v = sums[0];
-    sums[1] += v;
-    sums[2] += v * v;
-    sums[3] += if j.is_multiple_of(2) { v } else { 0.0 };
-    qm[j as usize] += v * v;
-}
 
 impl PixelGather {
     pub fn new() -> Self {
@@ -152,9 +163,7 @@ impl PixelGather {
             self.index = vec![EMPTY; MIN_INDEX];
             self.shift = 32 - MIN_INDEX.trailing_zeros();
         }
-        self.cur_j.clear();
-        self.sums.clear();
-        self.slots.clear();
+        self.entries.clear();
     }
 
     /// Light-path-independent contribution of camera path j (emission seen directly).
@@ -199,25 +208,26 @@ impl PixelGather {
         loop {
             let slot = self.index[h];
             if (slot >> 32) as u32 == i {
-                let e = slot as u32 as usize;
-                let sums = &mut self.sums[e];
-                let cj = self.cur_j[e];
-                if cj != j {
-                    flush(sums, cj, &mut self.qm);
-                    self.cur_j[e] = j;
-                    sums[0] = y;
+                let en = &mut self.entries[slot as u32 as usize];
+                if en.cur_j != j {
+                    en.flush(&mut self.qm);
+                    en.cur_j = j;
+                    en.cur = y;
                 } else {
-                    sums[0] += y;
+                    en.cur += y;
                 }
                 return;
             }
             if slot == EMPTY {
-                let e = self.sums.len();
-                self.index[h] = ((i as u64) << 32) | e as u64;
-                self.sums.push([y, 0.0, 0.0, 0.0]);
-                self.cur_j.push(j);
-                self.slots.push(h as u32);
-                if self.sums.len() * 2 > self.index.len() {
+                self.index[h] = ((i as u64) << 32) | self.entries.len() as u64;
+                self.entries.push(Entry {
+                    cur: y,
+                    m: 0.0,
+                    m_even: 0.0,
+                    cur_j: j,
+                    slot: h as u32,
+                });
+                if self.entries.len() * 2 > self.index.len() {
                     self.grow();
                 }
                 return;
@@ -228,37 +238,35 @@ impl PixelGather {
 
     fn grow(&mut self) {
         let size = self.index.len() * 2;
-        let old: Vec<u64> = self.slots.iter().map(|&s| self.index[s as usize]).collect();
-        self.index.clear();
-        self.index.resize(size, EMPTY);
+        let old = std::mem::replace(&mut self.index, vec![EMPTY; size]);
         self.shift -= 1;
         let mask = size - 1;
-        for (k, &slot) in old.iter().enumerate() {
-            let key = (slot >> 32) as u32;
+        for en in self.entries.iter_mut() {
+            let word = old[en.slot as usize];
+            let key = (word >> 32) as u32;
             let mut h = (key.wrapping_mul(0x9E37_79B1) >> self.shift) as usize;
             while self.index[h] != EMPTY {
                 h = (h + 1) & mask;
             }
-            self.index[h] = slot;
-            self.slots[k] = h as u32;
+            self.index[h] = word;
+            en.slot = h as u32;
         }
     }
 
     /// Finish the pixel: the iteration's estimates (noise-model.md §3, sparse form).
     pub fn finish(&mut self) -> IterEstimates {
         // sm2 = sum_i M_i^2, sr = sum_ij M_ij^2, sm12 = sum_i M_i^even M_i^odd (camera halves)
-        let (mut sm2, mut sr, mut sm12) = (0.0f64, 0.0f64, 0.0f64);
-        for ((sums, &j), &slot) in self.sums.iter_mut().zip(&self.cur_j).zip(&self.slots) {
-            flush(sums, j, &mut self.qm);
-            let [_, m, r, m_even] = *sums;
-            sm2 += m * m;
-            sr += r;
-            sm12 += m_even * (m - m_even);
-            self.index[slot as usize] = EMPTY;
+        let (mut sm2, mut sm12) = (0.0f64, 0.0f64);
+        for en in self.entries.iter_mut() {
+            en.flush(&mut self.qm);
+            sm2 += en.m * en.m;
+            sm12 += en.m_even * (en.m - en.m_even);
+            self.index[en.slot as usize] = EMPTY;
         }
+        let sr: f64 = self.qm.iter().sum();
         // One bright pixel can grow the index a hundredfold; do not make the pixels after
         // it probe a table that no longer fits the cache.
-        if self.index.len() > 4 * MIN_INDEX && self.index.len() > 8 * self.sums.len() {
+        if self.index.len() > 4 * MIN_INDEX && self.index.len() > 8 * self.entries.len() {
             self.index = vec![EMPTY; MIN_INDEX];
             self.shift = 32 - MIN_INDEX.trailing_zeros();
         }
