@@ -208,14 +208,16 @@ impl PixelGather {
         loop {
             let slot = self.index[h];
             if (slot >> 32) as u32 == i {
+                // Without a branch (whether j is new to the entry is as likely as not):
+                // flush a zero when it is not.
                 let en = &mut self.entries[slot as u32 as usize];
-                if en.cur_j != j {
-                    en.flush(&mut self.qm);
-                    en.cur_j = j;
-                    en.cur = y;
-                } else {
-                    en.cur += y;
-                }
+                let t = (en.cur_j != j) as u32 as f64;
+                let v = en.cur * t;
+                en.m += v;
+                en.m_even += v * (1 - en.cur_j % 2) as f64;
+                self.qm[en.cur_j as usize] += v * v;
+                en.cur = en.cur * (1.0 - t) + y;
+                en.cur_j = j;
                 return;
             }
             if slot == EMPTY {
