@@ -231,7 +231,11 @@ impl PhotonMap {
             // Many candidates per query (a fifth of them hits): a branch on the distance
             // test would be mispredicted every few photons, so test without one — write
             // every candidate, advance over those that pass — and prefetch after.
-            hits.resize(candidates, (0, 0));
+            // (into a buffer that only grows: zeroing it per batch cost more than the copy)
+            let buf = &mut scratch.dense;
+            if buf.len() < candidates {
+                buf.resize(candidates, (0, 0));
+            }
             let mut len = 0;
             for &(q, s, e) in &scratch.ranges {
                 let (p, budget, _) = queries[q as usize];
@@ -239,11 +243,11 @@ impl PhotonMap {
                     let c = self.pos[k as usize];
                     let pass = ((c.truncate() - p).length_squared() <= self.r2)
                         & (c.w.to_bits() <= budget);
-                    hits[len] = (q, k);
+                    buf[len] = (q, k);
                     len += pass as usize;
                 }
             }
-            hits.truncate(len);
+            hits.extend_from_slice(&buf[..len]);
             for &(q, k) in hits.iter() {
                 self.prefetch_hit(k, queries[q as usize].2);
             }
@@ -297,6 +301,7 @@ const DENSE: usize = 48;
 #[derive(Default)]
 pub struct GatherScratch {
     buckets: Vec<(u32, u32)>,
+    dense: Vec<(u32, u32)>,
     ranges: Vec<(u32, u32, u32)>,
     /// (query index, photon index) of every photon found.
     pub hits: Vec<(u32, u32)>,
