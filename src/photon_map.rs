@@ -4,6 +4,7 @@
 
 use crate::light_paths::LightPaths;
 use glam::Vec3;
+use rayon::prelude::*;
 
 #[derive(Default)]
 pub struct PhotonMap {
@@ -70,14 +71,25 @@ impl PhotonMap {
             let c = p * inv_cell;
             hash(floor_i32(c.x), floor_i32(c.y), floor_i32(c.z)) & mask
         };
+        // Each photon's bucket, part by part in parallel. (Buffers are resized, not cleared:
+        // every element is overwritten, and only growth is zero-filled.)
         let buckets = &mut self.buckets;
-        buckets.clear();
-        buckets.extend(
-            paths
-                .parts
-                .iter()
-                .flat_map(|part| part.0.iter().map(|p| cell_of(p.pos))),
-        );
+        buckets.resize(n, 0);
+        let mut slices = Vec::with_capacity(paths.parts.len());
+        let mut tail = &mut buckets[..];
+        for part in &paths.parts {
+            let (head, rest) = tail.split_at_mut(part.0.len());
+            slices.push(head);
+            tail = rest;
+        }
+        slices
+            .into_par_iter()
+            .zip(paths.parts.par_iter())
+            .for_each(|(out, part)| {
+                for (o, p) in out.iter_mut().zip(&part.0) {
+                    *o = cell_of(p.pos);
+                }
+            });
         let starts = &mut self.starts;
         starts.clear();
         starts.resize(size as usize + 1, 0);
@@ -109,36 +121,54 @@ impl PhotonMap {
             order[fill[b as usize] as usize] = id;
             fill[b as usize] += 1;
         }
+        // The photons' data in bucket order: a random gather, in parallel chunks, its reads
+        // prefetched a few photons ahead.
         let rest = stride.saturating_sub(1);
         let (pos, recs, mis_rest) = (&mut self.pos, &mut self.recs, &mut self.mis_rest);
-        pos.clear();
-        recs.clear();
-        mis_rest.clear();
-        // A random gather: the reads are prefetched a few photons ahead.
+        pos.resize(n, glam::Vec4::ZERO);
+        recs.resize(n, MergeRecord::default());
+        mis_rest.resize(n * rest, 0.0);
+        const CHUNK: usize = 8192;
         const AHEAD: usize = 16;
         let part = |id: u64| {
             let (photons, mis) = &paths.parts[(id >> 32) as usize];
             (photons, mis, (id & 0xffff_ffff) as usize)
         };
-        for (o, &id) in order.iter().enumerate() {
-            if let Some(&a) = order.get(o + AHEAD) {
-                let (photons, mis, i) = part(a);
-                prefetch(&photons[i]);
-                if stride > 0 {
-                    prefetch(&mis[i * stride]);
+        let order = &self.order[..];
+        let fill_chunk =
+            |c: usize, pos: &mut [glam::Vec4], recs: &mut [MergeRecord], out: &mut [f32]| {
+                let ids = &order[c * CHUNK..c * CHUNK + pos.len()];
+                for (o, &id) in ids.iter().enumerate() {
+                    if let Some(&a) = ids.get(o + AHEAD) {
+                        let (photons, mis, i) = part(a);
+                        prefetch(&photons[i]);
+                        if stride > 0 {
+                            prefetch(&mis[i * stride]);
+                        }
+                    }
+                    let (photons, mis, i) = part(id);
+                    let p = &photons[i];
+                    pos[o] = p.pos.extend(f32::from_bits(p.segments));
+                    let mis = &mis[i * stride..(i + 1) * stride];
+                    recs[o] = MergeRecord {
+                        wi: p.wi,
+                        path: p.path,
+                        power: p.power,
+                        mis_last: mis.last().copied().unwrap_or(0.0),
+                    };
+                    out[o * rest..(o + 1) * rest].copy_from_slice(&mis[..rest]);
                 }
-            }
-            let (photons, mis, i) = part(id);
-            let p = &photons[i];
-            pos.push(p.pos.extend(f32::from_bits(p.segments)));
-            let mis = &mis[i * stride..(i + 1) * stride];
-            recs.push(MergeRecord {
-                wi: p.wi,
-                path: p.path,
-                power: p.power,
-                mis_last: mis.last().copied().unwrap_or(0.0),
-            });
-            mis_rest.extend_from_slice(&mis[..rest]);
+            };
+        let chunks = pos.par_chunks_mut(CHUNK).zip(recs.par_chunks_mut(CHUNK));
+        if rest > 0 {
+            chunks
+                .zip(mis_rest.par_chunks_mut(CHUNK * rest))
+                .enumerate()
+                .for_each(|(c, ((p, r), m))| fill_chunk(c, p, r, m));
+        } else {
+            chunks
+                .enumerate()
+                .for_each(|(c, (p, r))| fill_chunk(c, p, r, &mut []));
         }
         self.inv_cell = inv_cell;
         self.radius = radius;
