@@ -73,15 +73,9 @@ pub struct LightSettings {
     pub iteration: u64,
 }
 
-/// Trace all light paths of one iteration. Deterministic: path i always uses stream i and
-/// the photons come out in path order whatever the thread count.
-pub fn trace_light_paths(scene: &Scene, s: &LightSettings) -> LightPaths {
-    let mut out = LightPaths::default();
-    trace_light_paths_into(scene, s, &mut out);
-    out
-}
-
-/// `trace_light_paths` into `out`, reusing its memory.
+/// Trace all light paths of one iteration into `out`, reusing its memory. Deterministic:
+/// path i always uses stream i and the photons come out in path order whatever the thread
+/// count.
 pub fn trace_light_paths_into(scene: &Scene, s: &LightSettings, out: &mut LightPaths) {
     let stride = s.diffuse_depth.min(s.max_length) as usize;
     let chunk = 4096u64;

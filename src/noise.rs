@@ -126,12 +126,14 @@ struct Entry {
 }
 
 impl Entry {
-    /// Close the element (i, cur_j): add the complete M_ij to the light path's sums.
-    #[inline]
-    fn flush(&mut self, qm: &mut [f64]) {
-        let v = self.cur;
+    /// Close the element (i, cur_j) when `t` = 1 (add the complete M_ij to the light
+    /// path's sums); add zeros when `t` = 0. A factor, not a branch: in the merge loop
+    /// whether a camera path is new to the entry is as likely as not.
+    #[inline(always)]
+    fn close(&mut self, t: f64, qm: &mut [f64]) {
+        let v = self.cur * t;
         self.m += v;
-        self.m_even += if self.cur_j.is_multiple_of(2) { v } else { 0.0 };
+        self.m_even += v * (1 - self.cur_j % 2) as f64;
         qm[self.cur_j as usize] += v * v;
     }
 }
@@ -208,14 +210,9 @@ impl PixelGather {
         loop {
             let slot = self.index[h];
             if (slot >> 32) as u32 == i {
-                // Without a branch (whether j is new to the entry is as likely as not):
-                // flush a zero when it is not.
                 let en = &mut self.entries[slot as u32 as usize];
                 let t = (en.cur_j != j) as u32 as f64;
-                let v = en.cur * t;
-                en.m += v;
-                en.m_even += v * (1 - en.cur_j % 2) as f64;
-                self.qm[en.cur_j as usize] += v * v;
+                en.close(t, &mut self.qm);
                 en.cur = en.cur * (1.0 - t) + y;
                 en.cur_j = j;
                 return;
@@ -260,7 +257,7 @@ impl PixelGather {
         // sm2 = sum_i M_i^2, sr = sum_ij M_ij^2, sm12 = sum_i M_i^even M_i^odd (camera halves)
         let (mut sm2, mut sm12) = (0.0f64, 0.0f64);
         for en in self.entries.iter_mut() {
-            en.flush(&mut self.qm);
+            en.close(1.0, &mut self.qm);
             sm2 += en.m * en.m;
             sm12 += en.m_even * (en.m - en.m_even);
             self.index[en.slot as usize] = EMPTY;

@@ -54,12 +54,6 @@ fn hash(x: i32, y: i32, z: i32) -> u32 {
 }
 
 impl PhotonMap {
-    pub fn build(paths: &LightPaths, radius: f32) -> PhotonMap {
-        let mut map = PhotonMap::default();
-        map.rebuild(paths, radius);
-        map
-    }
-
     /// Build anew from `paths`, reusing this map's memory (an iteration's map is tens of
     /// megabytes: fresh pages would cost their faults and zeroing every iteration).
     pub fn rebuild(&mut self, paths: &LightPaths, radius: f32) {
@@ -111,7 +105,6 @@ impl PhotonMap {
         let stride = paths.stride;
         // Photons in bucket order, each as (part << 32) | index in the part.
         let order = &mut self.order;
-        order.clear();
         order.resize(n, 0);
         let ids =
             paths.parts.iter().enumerate().flat_map(|(k, part)| {
@@ -305,23 +298,6 @@ impl PhotonMap {
             prefetch(&self.mis_rest[k as usize * (self.stride - 1) + slot - 1]);
         }
     }
-
-    /// Call `f(photon, its MIS sum for slot)` for every photon within r of `p` whose light
-    /// path has at most `budget` segments. Returns the number of photons found.
-    pub fn query(
-        &self,
-        p: Vec3,
-        budget: u32,
-        slot: u32,
-        mut f: impl FnMut(&MergeRecord, f32),
-    ) -> u32 {
-        let mut scratch = GatherScratch::default();
-        self.gather(&[(p, budget, slot)], &mut scratch);
-        for &(_, k) in &scratch.hits {
-            f(self.record(k), self.light_sum(k, slot));
-        }
-        scratch.hits.len() as u32
-    }
 }
 
 /// Candidates per query above which `gather` tests distances without a branch.
@@ -365,6 +341,24 @@ mod tests {
     use crate::light_paths::Photon;
     use crate::rng::{Purpose, Rng};
 
+    fn build(paths: &LightPaths, radius: f32) -> PhotonMap {
+        let mut map = PhotonMap::default();
+        map.rebuild(paths, radius);
+        map
+    }
+
+    /// The light paths of every photon within r of `p` whose path has at most `budget`
+    /// segments, one query at a time.
+    fn query(map: &PhotonMap, p: Vec3, budget: u32) -> Vec<u32> {
+        let mut scratch = GatherScratch::default();
+        map.gather(&[(p, budget, 0)], &mut scratch);
+        scratch
+            .hits
+            .iter()
+            .map(|&(_, k)| map.record(k).path)
+            .collect()
+    }
+
     #[test]
     fn query_finds_exactly_the_photons_within_the_radius() {
         // r = 0.03: ~86 candidates per query (the branch-free scan); r = 0.01: ~3 (the
@@ -381,7 +375,7 @@ mod tests {
                 })
                 .collect();
             let brute = photons.clone();
-            let map = PhotonMap::build(
+            let map = build(
                 &LightPaths::from_photons(photons, Vec::new(), 0, 5000),
                 radius,
             );
@@ -407,8 +401,7 @@ mod tests {
             );
             assert_eq!(batch.hits, expected);
             for &(q, budget, _) in &queries {
-                let mut got: Vec<u32> = Vec::new();
-                map.query(q, budget, 0, |ph, _| got.push(ph.path));
+                let mut got = query(&map, q, budget);
                 got.sort();
                 let mut want: Vec<u32> = brute
                     .iter()
@@ -454,7 +447,7 @@ mod tests {
             })
             .collect();
         let mis: Vec<f32> = (0..n as usize * stride).map(|_| rng.uniform()).collect();
-        let map = PhotonMap::build(
+        let map = build(
             &LightPaths::from_photons(photons, mis.clone(), stride, n as u64),
             0.05,
         );

@@ -88,11 +88,17 @@ pub struct IterationStats {
 
 /// Bytes the renderer holds per photon: the traced photon with its MIS partial sums, and
 /// its photon-map copy (position, merge record, the other partial sums, build scratch).
-pub fn photon_bytes(diffuse_depth: u32, max_length: u32) -> u64 {
+fn photon_bytes(diffuse_depth: u32, max_length: u32) -> u64 {
     let stride = diffuse_depth.min(max_length) as u64;
     let traced = std::mem::size_of::<Photon>() as u64 + 4 * stride;
     let map = 16 + std::mem::size_of::<MergeRecord>() as u64 + 4 * stride.saturating_sub(1) + 12;
     traced + map
+}
+
+/// Bytes the renderer holds per light path at the expected worst: max_length - 1 photons
+/// (at most 8; Russian roulette ends longer paths).
+pub fn path_bytes(diffuse_depth: u32, max_length: u32) -> u64 {
+    photon_bytes(diffuse_depth, max_length) * (max_length.saturating_sub(1)).min(8) as u64
 }
 
 /// Memory the renderer needs at most (photons at their expected worst, accumulators).
@@ -103,11 +109,7 @@ pub fn memory_estimate(
     diffuse_depth: u32,
     max_length: u32,
 ) -> u64 {
-    // Photons: at most max_length - 1 per path.
-    let per_path = (max_length.saturating_sub(1)).min(8) as u64;
-    let photons = nf
-        .saturating_mul(per_path)
-        .saturating_mul(photon_bytes(diffuse_depth, max_length));
+    let photons = nf.saturating_mul(path_bytes(diffuse_depth, max_length));
     let pixels = width as u64 * height as u64;
     photons.saturating_add(pixels.saturating_mul(std::mem::size_of::<PixelAccum>() as u64 + 8))
 }

@@ -158,9 +158,8 @@ pub const TRUST: f64 = 2.0;
 /// The search box: within TRUST of the current counts, NF, NB >= 2, photons under the memory cap.
 pub fn bounds_for(r: &Renderer) -> Bounds {
     let s = &r.settings;
-    let per_photon = crate::render::photon_bytes(s.diffuse_depth, s.max_length)
-        * (s.max_length.saturating_sub(1)).min(8) as u64;
-    let nf_cap = (MEMORY_LIMIT / 2 / per_photon.max(1)).min(u32::MAX as u64);
+    let per_path = crate::render::path_bytes(s.diffuse_depth, s.max_length);
+    let nf_cap = (MEMORY_LIMIT / 2 / per_path.max(1)).min(u32::MAX as u64);
     let nb = match &s.nb_map {
         Some(m) => m.iter().map(|&x| x as f64).sum::<f64>() / m.len().max(1) as f64,
         None => s.nb as f64,
