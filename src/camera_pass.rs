@@ -10,7 +10,7 @@ use crate::noise::{IterEstimates, PixelGather};
 use crate::photon_map::{GatherScratch, PhotonMap};
 use crate::rng::{Purpose, Rng};
 use crate::scene::{luminance, Material, Scene};
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 use std::f32::consts::PI;
 use std::time::Instant;
 
@@ -70,7 +70,6 @@ pub struct Scratch {
     chain: Vec<(bool, f32)>,
     queries: Vec<(Vec3, u32, u32)>,
     found: GatherScratch,
-    merges: Vec<(u32, u32, f64)>,
 }
 
 /// Merge queries gathered together, so that their memory reads overlap (`PhotonMap::gather`).
@@ -181,6 +180,42 @@ fn trace_camera_path(
     emission
 }
 
+/// The merges of one batch of queries: their sum, and (STATS) each handed to the pixel's
+/// gather. Its own function, its sums local: in the loop of `render_pixel`, whose calls they
+/// would live across, the compiler keeps them in memory.
+#[inline(never)]
+fn merge_batch<const STATS: bool>(
+    map: &PhotonMap,
+    verts: &[CameraVertex],
+    queries: &[(Vec3, u32, u32)],
+    hits: &[(u32, u32)],
+    inv_area: f32,
+    gather: &mut PixelGather,
+) -> DVec3 {
+    let mut sum = DVec3::ZERO;
+    let mut sink = gather.sink(if STATS { hits.len() } else { 0 });
+    for &(q, k) in hits {
+        let v = &verts[q as usize];
+        let ph = map.record(k);
+        if ph.wi.dot(v.n) <= 0.0 {
+            continue;
+        }
+        let light = map.light_sum(k, queries[q as usize].2);
+        let w = 1.0 / (1.0 + light + v.cam_sum);
+        let c = v.tp_f * ph.power * (w * inv_area);
+        sum += c.as_dvec3();
+        if STATS {
+            let y = luminance(c);
+            if v.m == 1 {
+                sink.first(v.path, ph.path, y);
+            } else {
+                sink.scattered(v.path, ph.path, y);
+            }
+        }
+    }
+    sum
+}
+
 /// Render one pixel of one iteration with `n` camera paths.
 pub fn render_pixel(
     scene: &Scene,
@@ -227,24 +262,12 @@ pub fn render_pixel(
         }));
         map.gather(&scr.queries, &mut scr.found);
         found += scr.found.hits.len() as u64;
-        for &(q, k) in &scr.found.hits {
-            let v = &verts[q as usize];
-            let ph = map.record(k);
-            if ph.wi.dot(v.n) <= 0.0 {
-                continue;
-            }
-            let light = map.light_sum(k, scr.queries[q as usize].2);
-            let w = 1.0 / (1.0 + light + v.cam_sum);
-            let c = v.tp_f * ph.power * (w * inv_area);
-            rgb_m += c.as_dvec3();
-            if s.stats {
-                scr.merges.push((v.path, ph.path, luminance(c) as f64));
-            }
-        }
-        // The light-path bookkeeping in a pass of its own: its dependent lookups no longer
-        // hold up the photon reads above.
-        scr.gather.merges(&scr.merges);
-        scr.merges.clear();
+        let (hits, queries) = (&scr.found.hits, &scr.queries);
+        rgb_m += if s.stats {
+            merge_batch::<true>(map, verts, queries, hits, inv_area, &mut scr.gather)
+        } else {
+            merge_batch::<false>(map, verts, queries, hits, inv_area, &mut scr.gather)
+        };
     }
     let estimates = s.stats.then(|| scr.gather.finish());
     counters.camera_paths += n as u64;

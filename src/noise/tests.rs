@@ -68,7 +68,7 @@ impl Toy {
             g.emission(j, Self::e(y));
             for (i, &x) in xs.iter().enumerate() {
                 if (x - y).abs() < self.h {
-                    g.merge(j, i as u32, (1.0 + x) / (2.0 * self.h));
+                    g.merge(j, i as u32, ((1.0 + x) / (2.0 * self.h)) as f32);
                 }
             }
         }
@@ -101,7 +101,6 @@ fn sparse_gather_equals_the_dense_definitions() {
         let per_path = if nf > 1000 { 60.0 } else { 6.0 };
         let mut c = vec![vec![0.0f64; n]; nf];
         g.begin(nf as u64, n);
-        let mut batch = Vec::new();
         for j in 0..n {
             let e = if rng.uniform() < 0.5 {
                 rng.uniform() as f64
@@ -112,22 +111,17 @@ fn sparse_gather_equals_the_dense_definitions() {
             for row in c.iter_mut() {
                 row[j] += e;
             }
-            // a few merges, some repeated for the same (i, j)
+            // a few merges, some repeated for the same (i, j), each to either list: the
+            // same light path and camera path in both lists, repeats within each
             for _ in 0..(rng.uniform() * per_path) as usize {
                 let i = (rng.uniform() * nf as f32) as usize % nf;
-                let y = rng.uniform() as f64 * 3.0;
-                // camera paths 0-1, 4-5, .. in batches of two paths, the others one merge
-                // at a time
-                if (j / 2) % 2 == 1 {
-                    g.merge(j, i as u32, y);
+                let y = rng.uniform() * 3.0;
+                if rng.uniform() < 0.5 {
+                    g.first(j as u32, i as u32, y);
                 } else {
-                    batch.push((j as u32, i as u32, y));
+                    g.scattered(j as u32, i as u32, y);
                 }
-                c[i][j] += y;
-            }
-            if j % 2 == 1 || j + 1 == n {
-                g.merges(&batch);
-                batch.clear();
+                c[i][j] += y as f64;
             }
         }
         let sparse = g.finish();
@@ -388,23 +382,25 @@ fn standard_errors_are_calibrated_even_with_heavy_tails() {
     }
 }
 
-/// A merge stream shaped like the paper scene's at NB = 100 (per camera path: 16 merges
-/// with a pool of 60 light paths near the pixel, 16 with light paths anywhere of 300000).
-fn paper_like_stream(rng: &mut Rng, n: usize) -> Vec<(u32, u32, f64)> {
-    let pool: Vec<u32> = (0..60)
+/// A merge stream shaped like the paper scene's at NB = 100 (per camera path: 12 merges at
+/// its first vertex with a pool of 33 light paths near the pixel, 12 after a bounce with
+/// light paths anywhere of 300000): (j, i, y, scattered).
+fn paper_like_stream(rng: &mut Rng, n: usize) -> Vec<(u32, u32, f32, bool)> {
+    let pool: Vec<u32> = (0..33)
         .map(|_| (rng.uniform() * 300_000.0) as u32)
         .collect();
     let mut out = Vec::new();
     for j in 0..n as u32 {
-        for _ in 0..16 {
+        for _ in 0..12 {
             out.push((
                 j,
-                pool[(rng.uniform() * 60.0) as usize],
-                rng.uniform() as f64,
+                pool[(rng.uniform() * 33.0) as usize],
+                rng.uniform(),
+                false,
             ));
         }
-        for _ in 0..16 {
-            out.push((j, (rng.uniform() * 300_000.0) as u32, rng.uniform() as f64));
+        for _ in 0..12 {
+            out.push((j, (rng.uniform() * 300_000.0) as u32, rng.uniform(), true));
         }
     }
     out
@@ -425,10 +421,15 @@ fn gather_replay_speed() {
         let t = std::time::Instant::now();
         for p in pixels.iter().cycle().take(80) {
             g.begin(300_000, 100);
-            // in batches, as the renderer feeds them
-            for batch in p.chunks(512) {
-                g.merges(batch);
+            let mut sink = g.sink(p.len());
+            for &(j, i, y, scattered) in p {
+                if scattered {
+                    sink.scattered(j, i, y);
+                } else {
+                    sink.first(j, i, y);
+                }
             }
+            drop(sink);
             check += g.finish().f_u.unwrap();
         }
         times.push(t.elapsed().as_secs_f64() * 1e9 / (10 * merges) as f64);
