@@ -210,8 +210,11 @@ fn sort_out(scattered: &[Merge], seen: &mut [u64], repeated: &mut [Merge]) -> (u
         let y = m.y as f64;
         s += keep_if(y * y, once);
         seen[w] = word & !b;
-        repeated[n] = *m;
-        n += !once as usize;
+        // most are once: a predictable branch beats a store per merge
+        if !once {
+            repeated[n] = *m;
+            n += 1;
+        }
     }
     (n, s)
 }
@@ -260,6 +263,8 @@ impl Drop for MergeSink<'_> {
 /// Per-camera-path sums over a run of merges in order of j, kept in registers.
 struct RunSums {
     j: u32,
+    /// All ones if j is even, else zero: selects y for the even camera half.
+    j_even: u64,
     a: f64,
     a_even: f64,
 }
@@ -268,6 +273,7 @@ impl RunSums {
     fn new() -> Self {
         RunSums {
             j: 0,
+            j_even: u64::MAX,
             a: 0.0,
             a_even: 0.0,
         }
@@ -277,6 +283,7 @@ impl RunSums {
         if m.j != self.j {
             self.flush(am, am_even);
             self.j = m.j;
+            self.j_even = ((m.j & 1) as u64).wrapping_sub(1);
         }
         let y = m.y as f64;
         self.a += y;
@@ -464,7 +471,7 @@ impl PixelGather {
             let cur = if en.cur_j == m.j { en.cur } else { 0.0 };
             s += y * (y + 2.0 * cur);
             en.m += y;
-            en.m_even += keep_if(y, m.j.is_multiple_of(2));
+            en.m_even += f64::from_bits(y.to_bits() & r.j_even);
             en.cur = cur + y;
             en.cur_j = m.j;
         }
@@ -590,7 +597,7 @@ impl PixelGather {
             if self.nf >= 2 {
                 let a1 = nf1 * e + self.am_even_light[j];
                 let a2 = nf2 * e + (am - self.am_even_light[j]);
-                bs += (a1 / nf1) * (a2 / nf2);
+                bs += a1 * a2;
             }
             e_tot += e;
             e2 += e * e;
@@ -609,7 +616,7 @@ impl PixelGather {
         };
         if self.nf >= 2 {
             out.b_u = Some(bu_num / (nn * nf * (nf - 1.0)));
-            out.b_split = Some(bs / nn);
+            out.b_split = Some(bs / (nf1 * nf2 * nn));
         }
         if n >= 2 {
             let sb2 = nf * e_tot * e_tot + 2.0 * e_tot * sm + sm2;
