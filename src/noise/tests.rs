@@ -112,15 +112,34 @@ fn sparse_gather_equals_the_dense_definitions() {
                 row[j] += e;
             }
             // a few merges, some repeated for the same (i, j), each to either list: the
-            // same light path and camera path in both lists, repeats within each
-            for _ in 0..(rng.uniform() * per_path) as usize {
-                let i = (rng.uniform() * nf as f32) as usize % nf;
-                let y = rng.uniform() * 3.0;
-                if rng.uniform() < 0.5 {
-                    g.first(j as u32, i as u32, y);
-                } else {
-                    g.scattered(j as u32, i as u32, y);
+            // same light path and camera path in both lists, repeats within each; camera
+            // paths 0-1, 4-5, .. through one sink (as the camera pass feeds them, with room
+            // to spare), the others one merge at a time
+            let merges: Vec<(usize, f32, bool)> = (0..(rng.uniform() * per_path) as usize)
+                .map(|_| {
+                    let i = (rng.uniform() * nf as f32) as usize % nf;
+                    (i, rng.uniform() * 3.0, rng.uniform() < 0.5)
+                })
+                .collect();
+            if (j / 2) % 2 == 0 {
+                let mut sink = g.sink(merges.len() + 3);
+                for &(i, y, scattered) in &merges {
+                    if scattered {
+                        sink.scattered(j as u32, i as u32, y);
+                    } else {
+                        sink.first(j as u32, i as u32, y);
+                    }
                 }
+            } else {
+                for &(i, y, scattered) in &merges {
+                    if scattered {
+                        g.scattered(j as u32, i as u32, y);
+                    } else {
+                        g.first(j as u32, i as u32, y);
+                    }
+                }
+            }
+            for &(i, y, _) in &merges {
                 c[i][j] += y as f64;
             }
         }
