@@ -120,6 +120,26 @@ fn changing_counts_keeps_components_and_restarts_the_measured_variance() {
     );
 }
 
+#[test]
+fn the_components_do_not_change_the_image() {
+    let scene = paper_scene(24, 24);
+    let radius = 0.008333 * scene.size();
+    let mut s = settings(20_000, 8, radius, Integrator::Bdpm);
+    let mut with = Renderer::new(scene.clone(), s.clone()).unwrap();
+    s.stats = false;
+    let mut without = Renderer::new(scene, s).unwrap();
+    for _ in 0..2 {
+        with.iterate();
+        without.iterate();
+    }
+    // The image bit for bit (its luminance S agrees only to f32 rounding: with the components
+    // it is summed from each merge's luminance).
+    for (a, b) in with.accum.iter().zip(&without.accum) {
+        assert_eq!(a.mean_rgb(), b.mean_rgb());
+    }
+    assert!(with.accum.iter().any(|a| a.cm.n > 0.0) && without.accum.iter().all(|a| a.cm.n == 0.0));
+}
+
 /// The cost of the noise components, in one process: the paper's scene at its counts
 /// (NF 300000, NB 100), one iteration with the components and one without per round, the
 /// order alternating; prints the median per-round ratio of the camera + merge phase (the
