@@ -136,7 +136,7 @@ pub struct PixelGather {
 
 /// A merge of light path `i` with camera path `j`, luminance `y` (MIS-weighted).
 #[derive(Clone, Copy, Debug, Default)]
-pub struct Merge {
+struct Merge {
     j: u32,
     i: u32,
     y: f32,
@@ -155,6 +155,17 @@ struct Entry {
     slot: u32,
 }
 
+impl Entry {
+    /// Add y to M_ij, whose value so far is `cur`; `j_even` = `even_mask(j)`.
+    #[inline(always)]
+    fn add(&mut self, j: u32, y: f64, cur: f64, j_even: u64) {
+        self.m += y;
+        self.m_even += f64::from_bits(y.to_bits() & j_even);
+        self.cur = cur + y;
+        self.cur_j = j;
+    }
+}
+
 const EMPTY: u64 = u64::MAX;
 /// Slots of the index of an empty pixel.
 const MIN_INDEX: usize = 1024;
@@ -165,6 +176,18 @@ const HAS_FIRST: u32 = 1 << 31;
 #[inline(always)]
 fn keep_if(y: f64, keep: bool) -> f64 {
     f64::from_bits(y.to_bits() & (keep as u64).wrapping_neg())
+}
+
+/// Light path i's home slot in an index of 2^(32 - shift) slots.
+#[inline(always)]
+fn home(i: u32, shift: u32) -> usize {
+    (i.wrapping_mul(0x9E37_79B1) >> shift) as usize
+}
+
+/// All ones if camera path j is even, else zero: selects y for the even camera half.
+#[inline(always)]
+fn even_mask(j: u32) -> u64 {
+    ((j & 1) as u64).wrapping_sub(1)
 }
 
 /// Word and mask of light path i's bit.
@@ -263,7 +286,7 @@ impl Drop for MergeSink<'_> {
 /// Per-camera-path sums over a run of merges in order of j, kept in registers.
 struct RunSums {
     j: u32,
-    /// All ones if j is even, else zero: selects y for the even camera half.
+    /// `even_mask(j)`.
     j_even: u64,
     a: f64,
     a_even: f64,
@@ -283,7 +306,7 @@ impl RunSums {
         if m.j != self.j {
             self.flush(am, am_even);
             self.j = m.j;
-            self.j_even = ((m.j & 1) as u64).wrapping_sub(1);
+            self.j_even = even_mask(m.j);
         }
         let y = m.y as f64;
         self.a += y;
@@ -310,7 +333,7 @@ impl Tables<'_> {
     #[inline(always)]
     fn probe(&self, i: u32) -> Result<usize, usize> {
         let mask = self.index.len() - 1;
-        let mut h = (i.wrapping_mul(0x9E37_79B1) >> self.shift) as usize;
+        let mut h = home(i, self.shift);
         loop {
             let slot = self.index[h];
             if (slot >> 32) as u32 == i {
@@ -357,9 +380,7 @@ impl PixelGather {
             v.resize(n.max(1), 0.0);
         }
         if self.index.is_empty() {
-            self.index = vec![EMPTY; MIN_INDEX];
-            self.shift = 32 - MIN_INDEX.trailing_zeros();
-            room(&mut self.entries, MIN_INDEX / 2);
+            self.reset_index();
         }
         self.n_first = 0;
         self.n_scattered = 0;
@@ -398,11 +419,6 @@ impl PixelGather {
         self.sink(1).scattered(j, i, y);
     }
 
-    /// A merge, for callers with no hint (`first`).
-    pub fn merge(&mut self, j: usize, i: u32, y: f32) {
-        self.first(j as u32, i, y);
-    }
-
     #[inline(always)]
     fn tables(&mut self) -> Tables<'_> {
         Tables {
@@ -411,6 +427,13 @@ impl PixelGather {
             entries: &mut self.entries,
             n_entries: self.n_entries,
         }
+    }
+
+    /// An empty index of MIN_INDEX slots (and room for its entries).
+    fn reset_index(&mut self) {
+        self.index = vec![EMPTY; MIN_INDEX];
+        self.shift = 32 - MIN_INDEX.trailing_zeros();
+        room(&mut self.entries, MIN_INDEX / 2);
     }
 
     /// Double the index (and the room for entries).
@@ -423,7 +446,7 @@ impl PixelGather {
         for en in &mut self.entries[..self.n_entries] {
             let word = old[(en.slot & !HAS_FIRST) as usize];
             let key = (word >> 32) as u32;
-            let mut h = (key.wrapping_mul(0x9E37_79B1) >> self.shift) as usize;
+            let mut h = home(key, self.shift);
             while self.index[h] != EMPTY {
                 h = (h + 1) & mask;
             }
@@ -470,10 +493,7 @@ impl PixelGather {
             let y = m.y as f64;
             let cur = if en.cur_j == m.j { en.cur } else { 0.0 };
             s += y * (y + 2.0 * cur);
-            en.m += y;
-            en.m_even += f64::from_bits(y.to_bits() & r.j_even);
-            en.cur = cur + y;
-            en.cur_j = m.j;
+            en.add(m.j, y, cur, r.j_even);
         }
         self.n_entries = t.n_entries;
         (*sr, *run) = (s, r);
@@ -509,11 +529,7 @@ impl PixelGather {
         };
         let y = m.y as f64;
         *sr += 2.0 * cur * y;
-        let en = &mut self.entries[k];
-        en.m += y;
-        en.m_even += keep_if(y, m.j.is_multiple_of(2));
-        en.cur = cur + y;
-        en.cur_j = m.j;
+        self.entries[k].add(m.j, y, cur, even_mask(m.j));
     }
 
     /// Finish the pixel: the iteration's estimates (noise-model.md §3, sparse form).
@@ -576,8 +592,7 @@ impl PixelGather {
         // One bright pixel can grow the index a hundredfold; do not make the pixels after
         // it probe a table that no longer fits the cache.
         if self.index.len() > 4 * MIN_INDEX && self.index.len() > 8 * self.n_entries {
-            self.index = vec![EMPTY; MIN_INDEX];
-            self.shift = 32 - MIN_INDEX.trailing_zeros();
+            self.reset_index();
         }
         let n = self.n;
         let nf = self.nf as f64;

@@ -68,7 +68,7 @@ impl Toy {
             g.emission(j, Self::e(y));
             for (i, &x) in xs.iter().enumerate() {
                 if (x - y).abs() < self.h {
-                    g.merge(j, i as u32, ((1.0 + x) / (2.0 * self.h)) as f32);
+                    g.first(j as u32, i as u32, ((1.0 + x) / (2.0 * self.h)) as f32);
                 }
             }
         }
