@@ -475,11 +475,11 @@ impl PixelGather {
         let room = t.index.len() / 2;
         let (mut s, mut r) = (*sr, std::mem::replace(run, RunSums::new()));
         let mut done = self.n_first;
-        for (p, m) in self.first[..self.n_first].iter().enumerate().skip(start) {
+        for (p, m) in self.first[start..self.n_first].iter().enumerate() {
             let k = match t.probe(m.i) {
                 Ok(k) => k,
                 Err(_) if t.n_entries == room => {
-                    done = p;
+                    done = start + p;
                     break;
                 }
                 Err(h) => {
