@@ -3,7 +3,7 @@
 //! visiting each hash bucket once, so a bucket two cells share is not counted twice).
 
 use crate::light_paths::LightPaths;
-use glam::Vec3;
+use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
 #[derive(Default)]
@@ -17,9 +17,10 @@ pub struct PhotonMap {
     /// One bit per bucket: occupied. Small enough for the cache, it spares the query the
     /// memory read of an empty bucket (most of the 8 for photons on a wall).
     occupied: Vec<u64>,
-    /// Positions alone, 16-byte aligned, with the light path's segments in `w`: all the
-    /// distance and budget tests read (the hot loop of merging).
-    pos: Vec<glam::Vec4>,
+    /// Positions and the light path's segments alone, four photons to a 64-byte block
+    /// (`PosBlock`): all the distance and budget tests read (the hot loop of merging), four
+    /// photons at a time.
+    pos: Vec<PosBlock>,
     /// What a merge reads of a photon that passed them: one 32-byte record, half a line.
     recs: Vec<MergeRecord>,
     /// The MIS partial sums but the last (which is in the record), `stride - 1` per photon.
@@ -30,6 +31,43 @@ pub struct PhotonMap {
     buckets: Vec<u32>,
     fill: Vec<u32>,
     order: Vec<u64>,
+}
+
+/// Four consecutive photons (in bucket order) as the distance tests read them: one lane
+/// each, a cache line in all. Lanes past the last photon are never used (masked).
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(64))]
+struct PosBlock {
+    x: Vec4,
+    y: Vec4,
+    z: Vec4,
+    /// Segments of the photon's light path, as f32 (exact: they are small integers).
+    segments: Vec4,
+}
+
+impl PosBlock {
+    /// Bit l set if photon l of the block is within r (r2 = r^2) of (px, py, pz) and its
+    /// light path has at most `budget` segments. The same arithmetic as
+    /// `(pos - p).length_squared() <= r2` photon by photon, lane by lane.
+    #[inline(always)]
+    fn pass(&self, px: Vec4, py: Vec4, pz: Vec4, r2: Vec4, budget: Vec4) -> u32 {
+        let (dx, dy, dz) = (self.x - px, self.y - py, self.z - pz);
+        let d2 = dx * dx + dy * dy + dz * dz;
+        (d2.cmple(r2) & self.segments.cmple(budget)).bitmask()
+    }
+}
+
+/// The blocks holding photons [s, e) (s < e): first and last, and the masks of the lanes
+/// inside the range in the first and in the last.
+#[inline(always)]
+fn blocks_of(s: u32, e: u32) -> (u32, u32, u32, u32) {
+    let (first, last) = (s / 4, (e - 1) / 4);
+    (
+        first,
+        last,
+        (0xF << (s % 4)) & 0xF,
+        (1 << (e - 4 * last)) - 1,
+    )
 }
 
 /// A photon as merging reads it.
@@ -118,7 +156,7 @@ impl PhotonMap {
         // prefetched a few photons ahead.
         let rest = stride.saturating_sub(1);
         let (pos, recs, mis_rest) = (&mut self.pos, &mut self.recs, &mut self.mis_rest);
-        pos.resize(n, glam::Vec4::ZERO);
+        pos.resize(n.div_ceil(4), PosBlock::default());
         recs.resize(n, MergeRecord::default());
         mis_rest.resize(n * rest, 0.0);
         const CHUNK: usize = 8192;
@@ -129,8 +167,8 @@ impl PhotonMap {
         };
         let order = &self.order[..];
         let fill_chunk =
-            |c: usize, pos: &mut [glam::Vec4], recs: &mut [MergeRecord], out: &mut [f32]| {
-                let ids = &order[c * CHUNK..c * CHUNK + pos.len()];
+            |c: usize, pos: &mut [PosBlock], recs: &mut [MergeRecord], out: &mut [f32]| {
+                let ids = &order[c * CHUNK..c * CHUNK + recs.len()];
                 for (o, &id) in ids.iter().enumerate() {
                     if let Some(&a) = ids.get(o + AHEAD) {
                         let (photons, mis, i) = part(a);
@@ -141,7 +179,10 @@ impl PhotonMap {
                     }
                     let (photons, mis, i) = part(id);
                     let p = &photons[i];
-                    pos[o] = p.pos.extend(f32::from_bits(p.segments));
+                    let b = &mut pos[o / 4];
+                    let l = o % 4;
+                    (b.x[l], b.y[l], b.z[l]) = (p.pos.x, p.pos.y, p.pos.z);
+                    b.segments[l] = p.segments as f32;
                     let mis = &mis[i * stride..(i + 1) * stride];
                     recs[o] = MergeRecord {
                         wi: p.wi,
@@ -152,7 +193,9 @@ impl PhotonMap {
                     out[o * rest..(o + 1) * rest].copy_from_slice(&mis[..rest]);
                 }
             };
-        let chunks = pos.par_chunks_mut(CHUNK).zip(recs.par_chunks_mut(CHUNK));
+        let chunks = pos
+            .par_chunks_mut(CHUNK / 4)
+            .zip(recs.par_chunks_mut(CHUNK));
         if rest > 0 {
             chunks
                 .zip(mis_rest.par_chunks_mut(CHUNK * rest))
@@ -242,51 +285,79 @@ impl PhotonMap {
             self.push_buckets(p, q as u32, &mut scratch.buckets);
         }
         scratch.ranges.clear();
-        let mut candidates = 0;
+        // lanes scanned: whole blocks of four, those outside a range masked
+        let mut lanes_scanned = 0;
         for &(q, b) in &scratch.buckets {
             let (s, e) = (self.starts[b as usize], self.starts[b as usize + 1]);
-            prefetch(&self.pos[s as usize]);
+            prefetch(&self.pos[s as usize / 4]);
             scratch.ranges.push((q, s, e));
-            candidates += (e - s) as usize;
+            lanes_scanned += 4 * ((e as usize).div_ceil(4) - s as usize / 4);
         }
-        let hits = &mut scratch.hits;
-        if candidates > DENSE * queries.len() {
-            // Many candidates per query (a fifth of them hits): a branch on the distance
-            // test would be mispredicted every few photons, so test without one — write
-            // every candidate, advance over those that pass — and prefetch after.
-            // (into a buffer that only grows: zeroing it per batch cost more than the copy)
-            let buf = &mut scratch.dense;
-            if buf.len() < candidates {
-                buf.resize(candidates, (0, 0));
-            }
-            let mut len = 0;
+        if scratch.dense.len() < lanes_scanned {
+            scratch.dense.resize(lanes_scanned, 0);
+        }
+        // a slice, not the Vec: its pointer and length then stay in registers
+        let buf = &mut scratch.dense[..lanes_scanned];
+        let mut len = 0;
+        let r2 = Vec4::splat(self.r2);
+        if lanes_scanned > DENSE * queries.len() {
+            // Many candidates per query (a fifth of them hits): a branch on the tests would
+            // be mispredicted every few blocks, so write every lane, advance over those that
+            // pass — and prefetch after.
             for &(q, s, e) in &scratch.ranges {
                 let (p, budget, _) = queries[q as usize];
-                for k in s..e {
-                    let c = self.pos[k as usize];
-                    let pass = ((c.truncate() - p).length_squared() <= self.r2)
-                        & (c.w.to_bits() <= budget);
-                    buf[len] = (q, k);
-                    len += pass as usize;
+                let (px, py, pz) = (Vec4::splat(p.x), Vec4::splat(p.y), Vec4::splat(p.z));
+                let budget = Vec4::splat(budget as f32);
+                let (first, last, mut allow, tail) = blocks_of(s, e);
+                for blk in first..=last {
+                    if blk == last {
+                        allow &= tail;
+                    }
+                    let t = 4 * blk;
+                    let m = self.pos[blk as usize].pass(px, py, pz, r2, budget) & allow;
+                    allow = 0xF;
+                    // one bounds check for the four (each index below is provably < 4)
+                    let w: &mut [u64; 4] = (&mut buf[len..len + 4]).try_into().unwrap();
+                    let (b0, b1, b2) = (m & 1, (m >> 1) & 1, (m >> 2) & 1);
+                    let hit = ((t as u64) << 32) | q as u64;
+                    w[0] = hit;
+                    w[b0 as usize] = hit + (1 << 32);
+                    w[(b0 + b1) as usize] = hit + (2 << 32);
+                    w[(b0 + b1 + b2) as usize] = hit + (3 << 32);
+                    len += (b0 + b1 + b2 + (m >> 3)) as usize; // no popcnt in the baseline
                 }
             }
-            hits.extend_from_slice(&buf[..len]);
-            for &(q, k) in hits.iter() {
-                self.prefetch_hit(k, queries[q as usize].2);
+            for &h in &buf[..len] {
+                self.prefetch_hit((h >> 32) as u32, queries[h as u32 as usize].2);
             }
         } else {
-            // Few: the branch predicts well (mostly misses); prefetch as hits come.
+            // Few: a branch on the block's mask predicts well (mostly none pass); prefetch
+            // as hits come.
             for &(q, s, e) in &scratch.ranges {
                 let (p, budget, slot) = queries[q as usize];
-                for k in s..e {
-                    let c = self.pos[k as usize];
-                    if (c.truncate() - p).length_squared() <= self.r2 && c.w.to_bits() <= budget {
+                let (px, py, pz) = (Vec4::splat(p.x), Vec4::splat(p.y), Vec4::splat(p.z));
+                let budget = Vec4::splat(budget as f32);
+                let (first, last, mut allow, tail) = blocks_of(s, e);
+                for blk in first..=last {
+                    if blk == last {
+                        allow &= tail;
+                    }
+                    let t = 4 * blk;
+                    let mut m = self.pos[blk as usize].pass(px, py, pz, r2, budget) & allow;
+                    allow = 0xF;
+                    while m != 0 {
+                        let k = t + m.trailing_zeros();
                         self.prefetch_hit(k, slot);
-                        hits.push((q, k));
+                        buf[len] = ((k as u64) << 32) | q as u64;
+                        len += 1;
+                        m &= m - 1;
                     }
                 }
             }
         }
+        scratch
+            .hits
+            .extend(buf[..len].iter().map(|&h| (h as u32, (h >> 32) as u32)));
     }
 
     /// Prefetch what merging reads of photon `k` found by a query with MIS `slot`.
@@ -307,7 +378,8 @@ const DENSE: usize = 48;
 #[derive(Default)]
 pub struct GatherScratch {
     buckets: Vec<(u32, u32)>,
-    dense: Vec<(u32, u32)>,
+    /// Hits as photon << 32 | query (one store each), then copied to `hits`.
+    dense: Vec<u64>,
     ranges: Vec<(u32, u32, u32)>,
     /// (query index, photon index) of every photon found.
     pub hits: Vec<(u32, u32)>,
@@ -365,7 +437,8 @@ mod tests {
         // branchy one). Path lengths 1..4 against budgets 1..4.
         for (radius, min_hits) in [(0.03f32, 1000), (0.01, 20)] {
             let mut rng = Rng::new(9, 0, Purpose::LightPath, 0);
-            let photons: Vec<Photon> = (0..5000)
+            // 4999: not a multiple of the four photons of a position block
+            let photons: Vec<Photon> = (0..4999)
                 .map(|i| Photon {
                     pos: Vec3::new(rng.uniform(), rng.uniform(), rng.uniform() * 0.1),
                     path: i,
@@ -412,6 +485,39 @@ mod tests {
                     .collect();
                 want.sort();
                 assert_eq!(got, want, "r = {radius}");
+            }
+        }
+    }
+
+    #[test]
+    fn photons_around_a_cell_corner_are_each_found_once() {
+        // Every photon within r of the query, spread over the eight cells (buckets) that
+        // meet at a corner, in bucket ranges of all lengths mod 4: a lane of a position
+        // block read outside its range would be a photon found twice.
+        let radius = 0.05f32;
+        let corner = Vec3::new(10.0, 6.0, 4.0) * (2.0 * radius);
+        let mut rng = Rng::new(11, 0, Purpose::LightPath, 3);
+        for n in [1usize, 5, 13, 37, 101] {
+            let photons: Vec<Photon> = (0..n as u32)
+                .map(|i| {
+                    let d = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform()) - 0.5;
+                    Photon {
+                        pos: corner + d * radius,
+                        path: i,
+                        wi: Vec3::Z,
+                        segments: 1,
+                        power: Vec3::ONE,
+                    }
+                })
+                .collect();
+            let map = build(
+                &LightPaths::from_photons(photons, Vec::new(), 0, n as u64),
+                radius,
+            );
+            for q in [corner, corner + Vec3::splat(0.1 * radius)] {
+                let mut got = query(&map, q, 1);
+                got.sort();
+                assert_eq!(got, (0..n as u32).collect::<Vec<_>>(), "{n} photons");
             }
         }
     }
