@@ -299,23 +299,13 @@ impl PhotonMap {
         // a slice, not the Vec: its pointer and length then stay in registers
         let buf = &mut scratch.dense[..lanes_scanned];
         let mut len = 0;
-        let r2 = Vec4::splat(self.r2);
         if lanes_scanned > DENSE * queries.len() {
             // Many candidates per query (a fifth of them hits): a branch on the tests would
             // be mispredicted every few blocks, so write every lane, advance over those that
             // pass — and prefetch after.
             for &(q, s, e) in &scratch.ranges {
                 let (p, budget, _) = queries[q as usize];
-                let (px, py, pz) = (Vec4::splat(p.x), Vec4::splat(p.y), Vec4::splat(p.z));
-                let budget = Vec4::splat(budget as f32);
-                let (first, last, mut allow, tail) = blocks_of(s, e);
-                for blk in first..=last {
-                    if blk == last {
-                        allow &= tail;
-                    }
-                    let t = 4 * blk;
-                    let m = self.pos[blk as usize].pass(px, py, pz, r2, budget) & allow;
-                    allow = 0xF;
+                self.scan(p, budget, s, e, |t, m| {
                     // one bounds check for the four (each index below is provably < 4)
                     let w: &mut [u64; 4] = (&mut buf[len..len + 4]).try_into().unwrap();
                     let (b0, b1, b2) = (m & 1, (m >> 1) & 1, (m >> 2) & 1);
@@ -325,7 +315,7 @@ impl PhotonMap {
                     w[(b0 + b1) as usize] = hit + (2 << 32);
                     w[(b0 + b1 + b2) as usize] = hit + (3 << 32);
                     len += (b0 + b1 + b2 + (m >> 3)) as usize; // no popcnt in the baseline
-                }
+                });
             }
             for &h in &buf[..len] {
                 self.prefetch_hit((h >> 32) as u32, queries[h as u32 as usize].2);
@@ -335,16 +325,7 @@ impl PhotonMap {
             // as hits come.
             for &(q, s, e) in &scratch.ranges {
                 let (p, budget, slot) = queries[q as usize];
-                let (px, py, pz) = (Vec4::splat(p.x), Vec4::splat(p.y), Vec4::splat(p.z));
-                let budget = Vec4::splat(budget as f32);
-                let (first, last, mut allow, tail) = blocks_of(s, e);
-                for blk in first..=last {
-                    if blk == last {
-                        allow &= tail;
-                    }
-                    let t = 4 * blk;
-                    let mut m = self.pos[blk as usize].pass(px, py, pz, r2, budget) & allow;
-                    allow = 0xF;
+                self.scan(p, budget, s, e, |t, mut m| {
                     while m != 0 {
                         let k = t + m.trailing_zeros();
                         self.prefetch_hit(k, slot);
@@ -352,12 +333,32 @@ impl PhotonMap {
                         len += 1;
                         m &= m - 1;
                     }
-                }
+                });
             }
         }
         scratch
             .hits
             .extend(buf[..len].iter().map(|&h| (h as u32, (h >> 32) as u32)));
+    }
+
+    /// Test photons [s, e) against a query at p with a path-length budget, a block of four
+    /// at a time: `f(t, m)` for the block starting at photon t, bit l of m set if photon
+    /// t + l is in the range and passes.
+    #[inline(always)]
+    fn scan(&self, p: Vec3, budget: u32, s: u32, e: u32, mut f: impl FnMut(u32, u32)) {
+        let (px, py, pz) = (Vec4::splat(p.x), Vec4::splat(p.y), Vec4::splat(p.z));
+        let (r2, budget) = (Vec4::splat(self.r2), Vec4::splat(budget as f32));
+        let (first, last, mut allow, tail) = blocks_of(s, e);
+        for blk in first..=last {
+            if blk == last {
+                allow &= tail;
+            }
+            f(
+                4 * blk,
+                self.pos[blk as usize].pass(px, py, pz, r2, budget) & allow,
+            );
+            allow = 0xF;
+        }
     }
 
     /// Prefetch what merging reads of photon `k` found by a query with MIS `slot`.
