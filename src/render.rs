@@ -10,7 +10,7 @@ use crate::scene::{luminance, Scene};
 use anyhow::{bail, Result};
 use rayon::prelude::*;
 use serde::Serialize;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
@@ -133,6 +133,9 @@ pub struct Renderer {
 struct Buffers {
     paths: LightPaths,
     map: PhotonMap,
+    /// One camera-pass scratch per worker thread, kept from row to row and iteration to
+    /// iteration (each thread locks only its own).
+    scratch: Vec<Mutex<Scratch>>,
 }
 
 impl Renderer {
@@ -230,11 +233,23 @@ impl Renderer {
                     iteration: self.iteration,
                     stats: s.stats,
                 };
+                // One row per job: rayon then balances the threads to the last row (a
+                // scratch per job, as map_init gives, split the image into ~10 jobs on two
+                // threads, and the last left a thread idle for up to a tenth of the image).
+                let threads = rayon::current_num_threads();
+                if buf.scratch.len() < threads {
+                    buf.scratch.resize_with(threads, Default::default);
+                }
+                let scratch = &buf.scratch;
                 let counters = self
                     .accum
                     .par_chunks_mut(w as usize)
+                    .with_max_len(1)
                     .enumerate()
-                    .map_init(Scratch::default, |scr, (y, row)| {
+                    .map(|(y, row)| {
+                        let worker = rayon::current_thread_index().unwrap_or(0) % scratch.len();
+                        let mut guard = scratch[worker].lock().unwrap_or_else(|e| e.into_inner());
+                        let scr = &mut *guard;
                         let mut c = PassCounters::default();
                         for (x, acc) in row.iter_mut().enumerate() {
                             let p = y * w as usize + x;
