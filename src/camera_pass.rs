@@ -7,7 +7,7 @@ use crate::light_paths::RAY_EPS_REL;
 use crate::material::{continue_probability, lambert, sample, Transport};
 use crate::mis;
 use crate::noise::{IterEstimates, PixelGather};
-use crate::photon_map::{GatherScratch, PhotonMap};
+use crate::photon_map::{GatherScratch, Hit, PhotonMap};
 use crate::rng::{Purpose, Rng};
 use crate::scene::{luminance, Material, Scene};
 use glam::{DVec3, Vec3};
@@ -188,13 +188,14 @@ fn merge_batch<const STATS: bool>(
     map: &PhotonMap,
     verts: &[CameraVertex],
     queries: &[(Vec3, u32, u32)],
-    hits: &[(u32, u32)],
+    hits: &[Hit],
     inv_area: f32,
     gather: &mut PixelGather,
 ) -> DVec3 {
     let mut sum = DVec3::ZERO;
     let mut sink = gather.sink(if STATS { hits.len() } else { 0 });
-    for &(q, k) in hits {
+    for h in hits {
+        let (q, k) = (h.query(), h.photon());
         let v = &verts[q as usize];
         let ph = map.record(k);
         if ph.wi.dot(v.n) <= 0.0 {
@@ -261,8 +262,8 @@ pub fn render_pixel(
             (v.pos, s.max_length - v.segments, slot)
         }));
         map.gather(&scr.queries, &mut scr.found);
-        found += scr.found.hits.len() as u64;
-        let (hits, queries) = (&scr.found.hits, &scr.queries);
+        let (hits, queries) = (scr.found.hits(), &scr.queries);
+        found += hits.len() as u64;
         rgb_m += if s.stats {
             merge_batch::<true>(map, verts, queries, hits, inv_area, &mut scr.gather)
         } else {

@@ -268,15 +268,15 @@ impl PhotonMap {
     }
 
     /// For every query (point, path-length budget, MIS slot), the photons within r whose light path
-    /// has at most `budget` segments, as (query index, photon index) in `hits`: in order of
-    /// query, then bucket, then photon — the order a query-at-a-time loop visits them.
+    /// has at most `budget` segments, as `scratch.hits()`: in order of query, then bucket,
+    /// then photon — the order a query-at-a-time loop visits them.
     ///
     /// Merging is bound by memory latency, so the work goes in passes over all queries:
     /// first every bucket range (independent reads that overlap), then every distance
     /// test (prefetching each hit's photon record and MIS sums), and the caller's pass over
     /// the hits finds those in cache.
     pub fn gather(&self, queries: &[(Vec3, u32, u32)], scratch: &mut GatherScratch) {
-        scratch.hits.clear();
+        scratch.n_hits = 0;
         if self.recs.is_empty() {
             return;
         }
@@ -293,11 +293,11 @@ impl PhotonMap {
             scratch.ranges.push((q, s, e));
             lanes_scanned += 4 * ((e as usize).div_ceil(4) - s as usize / 4);
         }
-        if scratch.dense.len() < lanes_scanned {
-            scratch.dense.resize(lanes_scanned, 0);
+        if scratch.hits.len() < lanes_scanned {
+            scratch.hits.resize(lanes_scanned, Hit(0));
         }
         // a slice, not the Vec: its pointer and length then stay in registers
-        let buf = &mut scratch.dense[..lanes_scanned];
+        let buf = &mut scratch.hits[..lanes_scanned];
         let mut len = 0;
         if lanes_scanned > DENSE * queries.len() {
             // Many candidates per query (a fifth of them hits): a branch on the tests would
@@ -307,18 +307,18 @@ impl PhotonMap {
                 let (p, budget, _) = queries[q as usize];
                 self.scan(p, budget, s, e, |t, m| {
                     // one bounds check for the four (each index below is provably < 4)
-                    let w: &mut [u64; 4] = (&mut buf[len..len + 4]).try_into().unwrap();
+                    let w: &mut [Hit; 4] = (&mut buf[len..len + 4]).try_into().unwrap();
                     let (b0, b1, b2) = (m & 1, (m >> 1) & 1, (m >> 2) & 1);
-                    let hit = ((t as u64) << 32) | q as u64;
-                    w[0] = hit;
-                    w[b0 as usize] = hit + (1 << 32);
-                    w[(b0 + b1) as usize] = hit + (2 << 32);
-                    w[(b0 + b1 + b2) as usize] = hit + (3 << 32);
+                    let hit = Hit::new(q, t).0;
+                    w[0] = Hit(hit);
+                    w[b0 as usize] = Hit(hit + (1 << 32));
+                    w[(b0 + b1) as usize] = Hit(hit + (2 << 32));
+                    w[(b0 + b1 + b2) as usize] = Hit(hit + (3 << 32));
                     len += (b0 + b1 + b2 + (m >> 3)) as usize; // no popcnt in the baseline
                 });
             }
-            for &h in &buf[..len] {
-                self.prefetch_hit((h >> 32) as u32, queries[h as u32 as usize].2);
+            for h in &buf[..len] {
+                self.prefetch_hit(h.photon(), queries[h.query() as usize].2);
             }
         } else {
             // Few: a branch on the block's mask predicts well (mostly none pass); prefetch
@@ -329,16 +329,14 @@ impl PhotonMap {
                     while m != 0 {
                         let k = t + m.trailing_zeros();
                         self.prefetch_hit(k, slot);
-                        buf[len] = ((k as u64) << 32) | q as u64;
+                        buf[len] = Hit::new(q, k);
                         len += 1;
                         m &= m - 1;
                     }
                 });
             }
         }
-        scratch
-            .hits
-            .extend(buf[..len].iter().map(|&h| (h as u32, (h >> 32) as u32)));
+        scratch.n_hits = len;
     }
 
     /// Test photons [s, e) against a query at p with a path-length budget, a block of four
@@ -375,15 +373,42 @@ impl PhotonMap {
 /// Candidates per query above which `gather` tests distances without a branch.
 const DENSE: usize = 48;
 
+/// A photon found by a query: photon << 32 | query, written with one store.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Hit(u64);
+
+impl Hit {
+    #[inline(always)]
+    fn new(query: u32, photon: u32) -> Hit {
+        Hit(((photon as u64) << 32) | query as u64)
+    }
+    /// Index of the query in the batch.
+    #[inline(always)]
+    pub fn query(self) -> u32 {
+        self.0 as u32
+    }
+    /// Index of the photon in the map (`PhotonMap::record`).
+    #[inline(always)]
+    pub fn photon(self) -> u32 {
+        (self.0 >> 32) as u32
+    }
+}
+
 /// Reusable buffers of `PhotonMap::gather`.
 #[derive(Default)]
 pub struct GatherScratch {
     buckets: Vec<(u32, u32)>,
-    /// Hits as photon << 32 | query (one store each), then copied to `hits`.
-    dense: Vec<u64>,
     ranges: Vec<(u32, u32, u32)>,
-    /// (query index, photon index) of every photon found.
-    pub hits: Vec<(u32, u32)>,
+    /// Every photon found in `hits[..n_hits]`; the rest is room for the branch-free writes.
+    hits: Vec<Hit>,
+    n_hits: usize,
+}
+
+impl GatherScratch {
+    /// The photons the last `gather` found.
+    pub fn hits(&self) -> &[Hit] {
+        &self.hits[..self.n_hits]
+    }
 }
 
 /// floor(x) as an integer without a call to libm (x86-64's baseline has no rounding
@@ -426,9 +451,9 @@ mod tests {
         let mut scratch = GatherScratch::default();
         map.gather(&[(p, budget, 0)], &mut scratch);
         scratch
-            .hits
+            .hits()
             .iter()
-            .map(|&(_, k)| map.record(k).path)
+            .map(|h| map.record(h.photon()).path)
             .collect()
     }
 
@@ -466,14 +491,14 @@ mod tests {
             let mut expected = Vec::new();
             for (i, q) in queries.iter().enumerate() {
                 map.gather(std::slice::from_ref(q), &mut single);
-                expected.extend(single.hits.iter().map(|&(_, k)| (i as u32, k)));
+                expected.extend(single.hits().iter().map(|h| Hit::new(i as u32, h.photon())));
             }
             assert!(
                 expected.len() > min_hits,
                 "r = {radius}: {}",
                 expected.len()
             );
-            assert_eq!(batch.hits, expected);
+            assert_eq!(batch.hits(), expected);
             for &(q, budget, _) in &queries {
                 let mut got = query(&map, q, budget);
                 got.sort();

@@ -229,7 +229,7 @@ impl Scene {
     }
 
     /// Shading normal at barycentrics (b1, b2), or the geometric one.
-    #[inline]
+    #[inline(always)]
     pub fn shading_normal(&self, tri: u32, b1: f32, b2: f32) -> Vec3 {
         match &self.tri_normals[tri as usize] {
             Some(n) => {
