@@ -370,7 +370,8 @@ impl PhotonMap {
     }
 }
 
-/// Candidates per query above which `gather` tests distances without a branch.
+/// Lanes scanned per query (candidates, rounded out to whole blocks of four) above which
+/// `gather` writes its hits without a branch.
 const DENSE: usize = 48;
 
 /// A photon found by a query: photon << 32 | query, written with one store.
