@@ -354,7 +354,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     bar.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();
     let noise = pool.install(|| r.noise());
-    let roi_stats = r.region(&noise, roi);
+    let roi_stats = pool.install(|| r.region(roi));
     let (spi, cpi) = per_iteration(&r.history);
     let timing_model = crate::timing::fit(&r.history);
     let suggestion = match (&timing_model, r.settings.stats) {
@@ -407,10 +407,23 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
 }
 
 fn fmt_est(e: &crate::noise::Est) -> String {
-    match (e.value, e.se) {
+    let v = match (e.value, e.se) {
         (Some(v), Some(s)) => format!("{v:.4} ± {s:.4}"),
         (Some(v), None) => format!("{v:.4} ± ?"),
-        _ => "not estimable".into(),
+        _ => return "not estimable".into(),
+    };
+    format!("{v:<18} {}", tail_note(e))
+}
+
+/// The tail diagnosis of an estimate, as the region table and the viewer show it.
+pub fn tail_note(e: &crate::noise::Est) -> String {
+    match (e.khat, e.reliable) {
+        (Some(k), true) => format!("khat {k:.2}"),
+        (Some(k), false) => {
+            format!("khat {k:.2}  UNRELIABLE: heavy tail, the error bar understates")
+        }
+        (None, true) => String::new(),
+        (None, false) => "tail not yet diagnosable (too few draws)".into(),
     }
 }
 

@@ -1,5 +1,5 @@
 //! EXR export: linear float scanlines; the image as R, G, B, then named layers
-//! (`count.nb`, `raw.*`, `terms.*`, `sigma.*`, `count.iterations`) and header attributes
+//! (`count.nb`, `raw.*`, `terms.*`, `sigma.*`, `tail.*`, `count.iterations`) and header attributes
 //! with the settings. Written to a temporary file and renamed, so a failed write never
 //! leaves a half-written file behind.
 
@@ -23,7 +23,7 @@ pub fn channels(r: &Renderer) -> Vec<(String, Vec<f32>)> {
         ),
         (
             "count.iterations".into(),
-            r.accum.iter().map(|a| a.s.n as f32).collect(),
+            r.accum.iter().map(|a| a.iterations() as f32).collect(),
         ),
     ];
     let est = r.settings.estimator;
@@ -69,6 +69,13 @@ pub fn channels(r: &Renderer) -> Vec<(String, Vec<f32>)> {
         "sigma.measured".into(),
         noise.iter().map(|p| root(p.var_measured)).collect(),
     ));
+    let tails = r.tail_map();
+    for (k, name) in ["tail.interaction", "tail.camera", "tail.light"]
+        .iter()
+        .enumerate()
+    {
+        out.push((name.to_string(), tails.iter().map(|t| t[k]).collect()));
+    }
     out
 }
 

@@ -31,6 +31,10 @@ pub struct IterEstimates {
     pub l2_u: Option<f64>,
     pub b_split: Option<f64>,
     pub f_split: Option<f64>,
+    /// The largest per-camera-path summands of B_U (its tail; empty where NF < 2), of
+    /// `camera_paths`.
+    pub camera_top: tail::Top,
+    pub camera_paths: u32,
 }
 
 /// Estimates computed directly from a dense matrix `c[i][j]` (NF rows, n columns):
@@ -50,10 +54,14 @@ pub fn estimates_dense(c: &[Vec<f64>]) -> IterEstimates {
     let mut e = IterEstimates {
         s: sa / (nff * nn),
         cm: sq / (nff * nn),
+        camera_paths: n as u32,
         ..Default::default()
     };
     if nf >= 2 {
         e.b_u = Some((0..n).map(|j| a[j] * a[j] - q[j]).sum::<f64>() / (nn * nff * (nff - 1.0)));
+        for j in 0..n {
+            e.camera_top.add((a[j] * a[j] - q[j]) / (nff * (nff - 1.0)));
+        }
         let (nf1, nf2) = (nf.div_ceil(2) as f64, (nf / 2) as f64);
         e.b_split = Some(
             (0..n)
@@ -116,6 +124,8 @@ pub struct PixelGather {
     e: Vec<f64>,
     am: Vec<f64>,
     am_even_light: Vec<f64>,
+    /// Per camera path: the merge part of q_j = sum_i C_ij^2.
+    qm: Vec<f64>,
     first: Vec<Merge>,
     n_first: usize,
     scattered: Vec<Merge>,
@@ -205,19 +215,21 @@ fn mark(
     again: &mut [u32],
     am: &mut [f64],
     am_even: &mut [f64],
+    qm: &mut [f64],
 ) -> (usize, f64) {
     let (mut n, mut s, mut run) = (0, 0.0, RunSums::new());
     for m in scattered {
-        run.add(m, am, am_even);
+        run.add(m, am, am_even, qm);
         let y = m.y as f64;
         s += y * y;
+        run.q += y * y;
         let (w, b) = bit_of(m.i);
         let word = seen[w];
         again[n] = m.i;
         n += (word & b != 0) as usize;
         seen[w] = word | b;
     }
-    run.flush(am, am_even);
+    run.flush(am, am_even, qm);
     (n, s)
 }
 
@@ -290,6 +302,8 @@ struct RunSums {
     j_even: u64,
     a: f64,
     a_even: f64,
+    /// This run's part of q_j = sum_i C_ij^2 (merge parts only).
+    q: f64,
 }
 
 impl RunSums {
@@ -299,12 +313,13 @@ impl RunSums {
             j_even: u64::MAX,
             a: 0.0,
             a_even: 0.0,
+            q: 0.0,
         }
     }
     #[inline(always)]
-    fn add(&mut self, m: &Merge, am: &mut [f64], am_even: &mut [f64]) {
+    fn add(&mut self, m: &Merge, am: &mut [f64], am_even: &mut [f64], qm: &mut [f64]) {
         if m.j != self.j {
-            self.flush(am, am_even);
+            self.flush(am, am_even, qm);
             self.j = m.j;
             self.j_even = even_mask(m.j);
         }
@@ -313,10 +328,11 @@ impl RunSums {
         self.a_even += keep_if(y, m.i.is_multiple_of(2));
     }
     #[inline(always)]
-    fn flush(&mut self, am: &mut [f64], am_even: &mut [f64]) {
+    fn flush(&mut self, am: &mut [f64], am_even: &mut [f64], qm: &mut [f64]) {
         am[self.j as usize] += self.a;
         am_even[self.j as usize] += self.a_even;
-        (self.a, self.a_even) = (0.0, 0.0);
+        qm[self.j as usize] += self.q;
+        (self.a, self.a_even, self.q) = (0.0, 0.0, 0.0);
     }
 }
 
@@ -375,7 +391,12 @@ impl PixelGather {
         );
         self.nf = nf;
         self.n = n;
-        for v in [&mut self.e, &mut self.am, &mut self.am_even_light] {
+        for v in [
+            &mut self.e,
+            &mut self.am,
+            &mut self.am_even_light,
+            &mut self.qm,
+        ] {
             v.clear();
             v.resize(n.max(1), 0.0);
         }
@@ -467,10 +488,11 @@ impl PixelGather {
             entries: &mut self.entries,
             n_entries: self.n_entries,
         };
-        let (seen, am, am_even) = (
+        let (seen, am, am_even, qm) = (
             &mut self.seen[..],
             &mut self.am[..],
             &mut self.am_even_light[..],
+            &mut self.qm[..],
         );
         let room = t.index.len() / 2;
         let (mut s, mut r) = (*sr, std::mem::replace(run, RunSums::new()));
@@ -488,11 +510,13 @@ impl PixelGather {
                     t.insert(m.i, h, HAS_FIRST)
                 }
             };
-            r.add(m, am, am_even);
+            r.add(m, am, am_even, qm);
             let en = &mut t.entries[k];
             let y = m.y as f64;
             let cur = if en.cur_j == m.j { en.cur } else { 0.0 };
-            s += y * (y + 2.0 * cur);
+            let d = y * (y + 2.0 * cur);
+            s += d;
+            r.q += d;
             en.add(m.j, y, cur, r.j_even);
         }
         self.n_entries = t.n_entries;
@@ -529,6 +553,7 @@ impl PixelGather {
         };
         let y = m.y as f64;
         *sr += 2.0 * cur * y;
+        self.qm[m.j as usize] += 2.0 * cur * y;
         self.entries[k].add(m.j, y, cur, even_mask(m.j));
     }
 
@@ -548,7 +573,7 @@ impl PixelGather {
             }
             self.grow();
         }
-        run.flush(&mut self.am, &mut self.am_even_light);
+        run.flush(&mut self.am, &mut self.am_even_light, &mut self.qm);
         // Scattered merges: mark their light paths; those marked already are met again.
         let ns = self.n_scattered;
         room(&mut self.again, ns);
@@ -560,6 +585,7 @@ impl PixelGather {
             &mut self.again,
             &mut self.am,
             &mut self.am_even_light,
+            &mut self.qm,
         );
         sr += s;
         // Unmark the light paths met again: a scattered merge still marked is then its
@@ -603,12 +629,17 @@ impl PixelGather {
             (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         let nf1 = self.nf.div_ceil(2) as f64;
         let nf2 = (self.nf / 2) as f64;
+        let mut camera = tail::Top::default();
+        let per_pair = 1.0 / (nf * (nf - 1.0));
         for j in 0..n {
             let (e, am) = (self.e[j], self.am[j]);
             let a = nf * e + am;
-            sq += nf * e * e + 2.0 * e * am;
+            let qe = nf * e * e + 2.0 * e * am;
+            sq += qe;
             sa += a;
             sa2 += a * a;
+            // Camera path j's summand of B_U, (a_j^2 - q_j) / (NF (NF - 1)).
+            camera.add((a * a - (qe + self.qm[j])) * per_pair);
             if self.nf >= 2 {
                 let a1 = nf1 * e + self.am_even_light[j];
                 let a2 = nf2 * e + (am - self.am_even_light[j]);
@@ -627,9 +658,11 @@ impl PixelGather {
         let mut out = IterEstimates {
             s: sa / (nf * nn),
             cm: sq / (nf * nn),
+            camera_paths: n as u32,
             ..Default::default()
         };
         if self.nf >= 2 {
+            out.camera_top = camera;
             out.b_u = Some(bu_num / (nn * nf * (nf - 1.0)));
             out.b_split = Some(bs / (nf1 * nf2 * nn));
         }
@@ -679,166 +712,289 @@ impl Moments {
     }
 }
 
-/// Mean and covariance of per-iteration (alpha, beta, phi), for standard errors of any
-/// linear combination (each term, the predicted variance).
+/// Sums of one block of iterations (or of several): counts and sums of the per-iteration
+/// estimates. Counts: all iterations (the image), those with estimates, those where B, F
+/// and L^2 were estimable, and those since the counts last changed (the measured variance).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Cov3 {
-    pub n: f64,
-    pub sum: [f64; 3],
-    /// xx, yy, zz, xy, xz, yz
-    pub prod: [f64; 6],
+pub struct Sums {
+    pub n: [f64; 6],
+    pub x: [f64; 9],
 }
 
-impl Cov3 {
-    #[inline]
-    pub fn add(&mut self, v: [f64; 3]) {
-        self.n += 1.0;
-        for k in 0..3 {
-            self.sum[k] += v[k];
-        }
-        self.prod[0] += v[0] * v[0];
-        self.prod[1] += v[1] * v[1];
-        self.prod[2] += v[2] * v[2];
-        self.prod[3] += v[0] * v[1];
-        self.prod[4] += v[0] * v[2];
-        self.prod[5] += v[1] * v[2];
-    }
-
-    /// Standard error of the mean of c . v.
-    pub fn std_error(&self, c: [f64; 3]) -> Option<f64> {
-        if self.n < 2.0 {
-            return None;
-        }
-        let n = self.n;
-        let m = [self.sum[0] / n, self.sum[1] / n, self.sum[2] / n];
-        let cov = |a: usize, b: usize, p: usize| (self.prod[p] - n * m[a] * m[b]) / (n - 1.0);
-        let s = [
-            [cov(0, 0, 0), cov(0, 1, 3), cov(0, 2, 4)],
-            [cov(0, 1, 3), cov(1, 1, 1), cov(1, 2, 5)],
-            [cov(0, 2, 4), cov(1, 2, 5), cov(2, 2, 2)],
-        ];
-        let mut var = 0.0;
-        for a in 0..3 {
-            for b in 0..3 {
-                var += c[a] * s[a][b] * c[b];
-            }
-        }
-        Some((var.max(0.0) / n).sqrt())
-    }
+/// Index into `Sums::n`.
+pub mod count {
+    pub const ALL: usize = 0;
+    pub const EST: usize = 1;
+    pub const B: usize = 2;
+    pub const F: usize = 3;
+    pub const L2: usize = 4;
+    pub const MEAS: usize = 5;
 }
 
-/// Everything accumulated for one pixel over iterations (f64). 49 f64 = 392 bytes.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct PixelAccum {
-    pub rgb: [f64; 3],
-    /// S over all iterations (the image; L and the L^2 fallback).
-    pub s: Moments,
-    /// S since the counts last changed (the measured variance).
-    pub s_meas: Moments,
-    pub cm: Moments,
-    pub l2: Moments,
-    pub b_u: Moments,
-    pub f_u: Moments,
-    pub b_split: Moments,
-    pub f_split: Moments,
-    /// (alpha, beta, phi) per iteration where all were estimable, per estimator.
-    pub abp_u: Cov3,
-    pub abp_split: Cov3,
+/// Index into `Sums::x`.
+pub mod sum {
+    pub const S: usize = 0;
+    pub const CM: usize = 1;
+    pub const L2: usize = 2;
+    pub const B_U: usize = 3;
+    pub const F_U: usize = 4;
+    pub const B_SPLIT: usize = 5;
+    pub const F_SPLIT: usize = 6;
+    /// S and S^2 since the counts last changed.
+    pub const S_MEAS: usize = 7;
+    pub const S2_MEAS: usize = 8;
 }
 
-impl PixelAccum {
-    pub fn add(&mut self, rgb: [f64; 3], e: &IterEstimates) {
-        for k in 0..3 {
-            self.rgb[k] += rgb[k];
+impl Sums {
+    pub fn add(&mut self, o: &Sums) {
+        for k in 0..6 {
+            self.n[k] += o.n[k];
         }
-        self.s.add(e.s);
-        self.s_meas.add(e.s);
-        self.cm.add(e.cm);
-        if let Some(x) = e.l2_u {
-            self.l2.add(x);
-        }
-        for (acc, x) in [
-            (&mut self.b_u, e.b_u),
-            (&mut self.f_u, e.f_u),
-            (&mut self.b_split, e.b_split),
-            (&mut self.f_split, e.f_split),
-        ] {
-            if let Some(x) = x {
-                acc.add(x);
-            }
-        }
-        if let Some(l2) = e.l2_u {
-            if let (Some(b), Some(f)) = (e.b_u, e.f_u) {
-                self.abp_u.add([e.cm - b - f + l2, b - l2, f - l2]);
-            }
-            if let (Some(b), Some(f)) = (e.b_split, e.f_split) {
-                self.abp_split.add([e.cm - b - f + l2, b - l2, f - l2]);
-            }
+        for k in 0..9 {
+            self.x[k] += o.x[k];
         }
     }
-
-    /// Add the image only (the reference path tracer, or stats switched off).
-    pub fn add_image_only(&mut self, rgb: [f64; 3], s: f64) {
-        for k in 0..3 {
-            self.rgb[k] += rgb[k];
+    pub fn minus(&self, o: &Sums) -> Sums {
+        let mut r = *self;
+        for k in 0..6 {
+            r.n[k] -= o.n[k];
         }
-        self.s.add(s);
-        self.s_meas.add(s);
+        for k in 0..9 {
+            r.x[k] -= o.x[k];
+        }
+        r
     }
-
-    pub fn mean_rgb(&self) -> [f64; 3] {
-        let n = self.s.n.max(1.0);
-        [self.rgb[0] / n, self.rgb[1] / n, self.rgb[2] / n]
+    fn mean(&self, x: usize, n: usize) -> Option<f64> {
+        (self.n[n] > 0.0).then(|| self.x[x] / self.n[n])
     }
-
+    /// Mean S over all iterations (L).
+    pub fn l(&self) -> f64 {
+        self.mean(sum::S, count::ALL).unwrap_or(0.0)
+    }
+    /// Sample variance of S since the counts last changed (the measured variance).
+    pub fn var_measured(&self) -> Option<f64> {
+        let n = self.n[count::MEAS];
+        (n >= 2.0).then(|| {
+            let s = self.x[sum::S_MEAS];
+            ((self.x[sum::S2_MEAS] - s * s / n) / (n - 1.0)).max(0.0)
+        })
+    }
     /// The count-independent moments: L, Cm, B, F, L^2.
     pub fn moments(&self, est: Estimator) -> RawMoments {
-        let l = self.s.mean().unwrap_or(0.0);
-        let l2 = self.l2.mean().unwrap_or_else(|| {
+        let l = self.l();
+        let l2 = self.mean(sum::L2, count::L2).unwrap_or_else(|| {
             // No iteration had n >= 2 and NF >= 2: (mean S)^2 less its bias var(S)/NI.
-            let v = self.s.variance().map_or(0.0, |v| v / self.s.n);
+            let v = self.var_measured().map_or(0.0, |v| v / self.n[count::ALL]);
             l * l - v
         });
         let (b, f) = match est {
-            Estimator::U => (self.b_u.mean(), self.f_u.mean()),
-            Estimator::Split => (self.b_split.mean(), self.f_split.mean()),
+            Estimator::U => (self.mean(sum::B_U, count::B), self.mean(sum::F_U, count::F)),
+            Estimator::Split => (
+                self.mean(sum::B_SPLIT, count::B),
+                self.mean(sum::F_SPLIT, count::F),
+            ),
         };
         RawMoments {
             l,
-            cm: self.cm.mean().unwrap_or(0.0),
+            cm: self.mean(sum::CM, count::EST).unwrap_or(0.0),
             b,
             f,
             l2,
         }
     }
+}
 
-    /// Derived quantities at the counts (nf, n) of the current iteration.
+/// One block's sums, stored compactly: u32 counts, f64 sums (96 bytes).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Block {
+    pub n: [u32; 6],
+    pub x: [f64; 9],
+}
+
+impl Block {
+    pub fn sums(&self) -> Sums {
+        Sums {
+            n: self.n.map(|c| c as f64),
+            x: self.x,
+        }
+    }
+}
+
+/// The largest draws of what each term averages, since the counts last changed (their
+/// scale depends on the counts). Light and interaction values can be negative: both tails.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Tails {
+    /// Per-camera-path summands of B_U (the camera term's draws).
+    pub camera: tail::Top,
+    /// Per-iteration F - L^2 (light) and Cm - L^2 (interaction): [upper, lower (negated)].
+    pub light: [tail::Top; 2],
+    pub interaction: [tail::Top; 2],
+    /// Per-iteration S.
+    pub s: tail::Top,
+    /// Draws of the camera series, of the light and interaction series, of S.
+    pub camera_draws: u32,
+    pub pair_draws: u32,
+    pub s_draws: u32,
+}
+
+/// Everything accumulated for one pixel: the image, per-iteration estimates summed in
+/// [`BLOCKS`] interleaved blocks (block = iteration mod BLOCKS), and the tails.
+/// 24 + 16 x 96 + 216 = 1776 bytes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PixelAccum {
+    pub rgb: [f64; 3],
+    pub blocks: [Block; BLOCKS],
+    pub tails: Tails,
+}
+
+impl Default for PixelAccum {
+    fn default() -> Self {
+        PixelAccum {
+            rgb: [0.0; 3],
+            blocks: [Block::default(); BLOCKS],
+            tails: Tails::default(),
+        }
+    }
+}
+
+impl PixelAccum {
+    /// Add iteration `iteration`'s estimates.
+    pub fn add(&mut self, iteration: u64, rgb: [f64; 3], e: &IterEstimates) {
+        self.add_image_only(iteration, rgb, e.s);
+        let b = &mut self.blocks[(iteration % BLOCKS as u64) as usize];
+        b.n[count::EST] += 1;
+        b.x[sum::CM] += e.cm;
+        if let Some(x) = e.l2_u {
+            b.n[count::L2] += 1;
+            b.x[sum::L2] += x;
+        }
+        if let (Some(u), Some(sp)) = (e.b_u, e.b_split) {
+            b.n[count::B] += 1;
+            b.x[sum::B_U] += u;
+            b.x[sum::B_SPLIT] += sp;
+            self.tails.camera.merge(&e.camera_top);
+        }
+        if let (Some(u), Some(sp)) = (e.f_u, e.f_split) {
+            b.n[count::F] += 1;
+            b.x[sum::F_U] += u;
+            b.x[sum::F_SPLIT] += sp;
+        }
+        let t = &mut self.tails;
+        if e.b_u.is_some() {
+            t.camera_draws = t.camera_draws.saturating_add(e.camera_paths);
+        }
+        if let (Some(l2), Some(f)) = (e.l2_u, e.f_u) {
+            let (light, inter) = (f - l2, e.cm - l2);
+            t.light[0].add(light);
+            t.light[1].add(-light);
+            t.interaction[0].add(inter);
+            t.interaction[1].add(-inter);
+            t.pair_draws = t.pair_draws.saturating_add(1);
+        }
+    }
+
+    /// Add the image only (the reference path tracer, or stats switched off).
+    pub fn add_image_only(&mut self, iteration: u64, rgb: [f64; 3], s: f64) {
+        for k in 0..3 {
+            self.rgb[k] += rgb[k];
+        }
+        let b = &mut self.blocks[(iteration % BLOCKS as u64) as usize];
+        b.n[count::ALL] += 1;
+        b.n[count::MEAS] += 1;
+        b.x[sum::S] += s;
+        b.x[sum::S_MEAS] += s;
+        b.x[sum::S2_MEAS] += s * s;
+        self.tails.s.add(s);
+        self.tails.s_draws = self.tails.s_draws.saturating_add(1);
+    }
+
+    /// Forget what depends on the counts: the measured variance and the tails.
+    pub fn restart_measured(&mut self) {
+        for b in &mut self.blocks {
+            b.n[count::MEAS] = 0;
+            b.x[sum::S_MEAS] = 0.0;
+            b.x[sum::S2_MEAS] = 0.0;
+        }
+        self.tails = Tails::default();
+    }
+
+    /// All blocks summed.
+    pub fn totals(&self) -> Sums {
+        let mut t = Sums::default();
+        for b in &self.blocks {
+            t.add(&b.sums());
+        }
+        t
+    }
+
+    pub fn iterations(&self) -> f64 {
+        self.blocks.iter().map(|b| b.n[count::ALL] as f64).sum()
+    }
+
+    pub fn mean_rgb(&self) -> [f64; 3] {
+        let n = self.iterations().max(1.0);
+        [self.rgb[0] / n, self.rgb[1] / n, self.rgb[2] / n]
+    }
+
+    /// The count-independent moments: L, Cm, B, F, L^2.
+    pub fn moments(&self, est: Estimator) -> RawMoments {
+        self.totals().moments(est)
+    }
+
+    /// Derived quantities at the counts (nf, n), with delete-one-block jackknife standard
+    /// errors (jackknife.rs).
     pub fn derive(&self, est: Estimator, nf: f64, n: f64) -> PixelNoise {
-        let m = self.moments(est);
-        let cov = match est {
-            Estimator::U => &self.abp_u,
-            Estimator::Split => &self.abp_split,
-        };
+        let t = self.totals();
+        let m = t.moments(est);
         let terms = m.terms(nf, n);
-        let se = |c: [f64; 3]| cov.std_error(c);
-        let interaction_se = se([1.0 / (nf * n), 1.0 / (nf * n), 1.0 / (nf * n)]);
-        let camera_se = se([0.0, (1.0 - 1.0 / nf) / n, 0.0]);
-        let light_se = if n <= 1.0 {
-            Some(0.0)
-        } else {
-            se([0.0, 0.0, (1.0 - 1.0 / n) / nf])
+        let measured = t.var_measured();
+        // [interaction, camera, light, predicted, measured] from a set of sums.
+        let theta = |s: &Sums| -> [Option<f64>; 5] {
+            let tm = s.moments(est).terms(nf, n);
+            [
+                tm.map(|t| t[0]),
+                tm.map(|t| t[1]),
+                tm.map(|t| t[2]),
+                tm.map(|t| t.iter().sum()),
+                s.var_measured(),
+            ]
         };
-        let var_se = se([1.0 / (nf * n), 1.0 / n, 1.0 / nf]);
-        let measured = self.s_meas.variance();
+        let full = theta(&t);
+        let minus: Vec<(f64, f64, [Option<f64>; 5])> = self
+            .blocks
+            .iter()
+            .map(|b| {
+                (
+                    b.n[count::ALL] as f64,
+                    b.n[count::MEAS] as f64,
+                    theta(&t.minus(&b.sums())),
+                )
+            })
+            .collect();
+        let se = |k: usize| -> Option<f64> {
+            let f = full[k]?;
+            let reps: Option<Vec<(f64, f64)>> = minus
+                .iter()
+                .map(|(m, mm, v)| {
+                    let m = if k == 4 { *mm } else { *m };
+                    if m == 0.0 {
+                        Some((0.0, 0.0))
+                    } else {
+                        v[k].map(|x| (m, x))
+                    }
+                })
+                .collect();
+            jackknife::jackknife(f, &reps?).map(|j| j.se)
+        };
         PixelNoise {
             l: m.l,
             terms,
-            terms_se: [interaction_se, camera_se, light_se],
+            terms_se: [se(0), se(1), if n <= 1.0 { Some(0.0) } else { se(2) }],
             var_predicted: terms.map(|t| t.iter().sum()),
-            var_predicted_se: var_se,
+            var_predicted_se: se(3),
             var_measured: measured,
-            var_measured_se: measured.map(|v| v * (2.0 / (self.s_meas.n - 1.0)).sqrt()),
-            iterations: self.s.n,
+            var_measured_se: se(4),
+            iterations: t.n[count::ALL],
         }
     }
 }
@@ -907,104 +1063,12 @@ impl PixelNoise {
     }
 }
 
-/// A value with its standard error (None: not estimable).
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
-pub struct Est {
-    pub value: Option<f64>,
-    pub se: Option<f64>,
-}
+pub mod jackknife;
+pub mod region;
+pub mod tail;
 
-/// Region statistics, relative and per iteration, as in the paper's red rectangle: each
-/// term is sqrt(mean over the region's pixels of term / L^2), so the three combine in
-/// quadrature into the region's relative rms. Pixels with L <= 0 are left out.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
-pub struct RegionStats {
-    pub pixels: usize,
-    #[serde(rename = "L")]
-    pub l: Est,
-    pub term_interaction: Est,
-    pub term_camera: Est,
-    pub term_light: Est,
-    pub sigma_predicted: Est,
-    pub sigma_measured: Est,
-}
-
-/// Accumulates the mean of x_p / L_p^2 over pixels with its standard error, treating
-/// pixels as independent (they share light paths, so this is an approximation).
-#[derive(Default, Clone, Copy)]
-struct RelMean {
-    n: f64,
-    sum: f64,
-    var: f64,
-    missing: bool,
-}
-
-impl RelMean {
-    fn add(&mut self, x: Option<f64>, se: Option<f64>, l2: f64) {
-        match x {
-            Some(x) => {
-                self.n += 1.0;
-                self.sum += x / l2;
-                match se {
-                    Some(s) => self.var += (s / l2) * (s / l2),
-                    None => self.missing = true,
-                }
-            }
-            None => self.missing = true,
-        }
-    }
-    /// sqrt of the mean (clamped at 0), with the delta-method standard error.
-    fn root(&self) -> Est {
-        if self.n == 0.0 {
-            return Est::default();
-        }
-        let mean = self.sum / self.n;
-        let v = mean.max(0.0).sqrt();
-        let se = if self.missing {
-            None
-        } else {
-            let se_mean = self.var.sqrt() / self.n;
-            Some(if v > 0.0 {
-                se_mean / (2.0 * v)
-            } else {
-                se_mean.sqrt()
-            })
-        };
-        Est { value: Some(v), se }
-    }
-}
-
-/// Region statistics over pixels given as (noise, count-of-missing-values flag).
-pub fn region_stats<'a>(pixels: impl Iterator<Item = &'a PixelNoise>) -> RegionStats {
-    let mut acc = [RelMean::default(); 5];
-    let mut l = Moments::default();
-    let mut count = 0;
-    for p in pixels {
-        if p.l.is_nan() || p.l <= 0.0 {
-            continue;
-        }
-        count += 1;
-        l.add(p.l);
-        let l2 = p.l * p.l;
-        for k in 0..3 {
-            acc[k].add(p.terms.map(|t| t[k]), p.terms_se[k], l2);
-        }
-        acc[3].add(p.var_predicted, p.var_predicted_se, l2);
-        acc[4].add(p.var_measured, p.var_measured_se, l2);
-    }
-    RegionStats {
-        pixels: count,
-        l: Est {
-            value: l.mean(),
-            se: l.std_error(),
-        },
-        term_interaction: acc[0].root(),
-        term_camera: acc[1].root(),
-        term_light: acc[2].root(),
-        sigma_predicted: acc[3].root(),
-        sigma_measured: acc[4].root(),
-    }
-}
+pub use jackknife::BLOCKS;
+pub use region::{region_stats, Est, RegionStats};
 
 #[cfg(test)]
 mod tests;

@@ -116,6 +116,9 @@ pub fn memory_estimate(
 
 pub const MEMORY_LIMIT: u64 = 16 << 30;
 
+/// Side of the tiles over which the per-pixel tail map pools its draws.
+pub const TAIL_TILE: u32 = 8;
+
 pub struct Renderer {
     pub scene: Arc<Scene>,
     pub settings: Settings,
@@ -168,7 +171,7 @@ impl Renderer {
             self.reset();
         } else if counts_changed {
             for a in &mut self.accum {
-                a.s_meas = Default::default();
+                a.restart_measured();
             }
         }
         self.settings = s;
@@ -197,6 +200,7 @@ impl Renderer {
         let s = self.settings.clone();
         let scene = self.scene.clone();
         let w = self.width;
+        let it = self.iteration;
         let nb_map = s.nb_map.clone();
         let nb_of = move |p: usize| nb_map.as_ref().map_or(s.nb, |m| m[p]);
         let mut st = IterationStats {
@@ -257,8 +261,8 @@ impl Renderer {
                             let px =
                                 render_pixel(&scene, map, &cs, x as u32, y as u32, n, scr, &mut c);
                             match &px.estimates {
-                                Some(e) => acc.add(px.rgb, e),
-                                None => acc.add_image_only(px.rgb, lum3(px.rgb)),
+                                Some(e) => acc.add(it, px.rgb, e),
+                                None => acc.add_image_only(it, px.rgb, lum3(px.rgb)),
                             }
                         }
                         c
@@ -282,7 +286,6 @@ impl Renderer {
             }
             Integrator::Path => {
                 let t0 = Instant::now();
-                let it = self.iteration;
                 let paths: u64 = self
                     .accum
                     .par_chunks_mut(w as usize)
@@ -302,7 +305,7 @@ impl Renderer {
                             )
                             .as_dvec3()
                             .to_array();
-                            acc.add_image_only(c, lum3(c));
+                            acc.add_image_only(it, c, lum3(c));
                             paths += n as u64;
                         }
                         paths
@@ -345,14 +348,36 @@ impl Renderer {
             .collect()
     }
 
-    /// Region statistics over [x0, x1) x [y0, y1).
-    pub fn region(&self, noise: &[PixelNoise], roi: [u32; 4]) -> RegionStats {
+    /// The pixel indices of [x0, x1) x [y0, y1).
+    pub fn roi_pixels(&self, roi: [u32; 4]) -> impl Iterator<Item = usize> {
         let [x0, y0, x1, y1] = roi;
         let w = self.width;
+        (y0..y1).flat_map(move |y| (x0..x1).map(move |x| (y * w + x) as usize))
+    }
+
+    /// Region statistics over [x0, x1) x [y0, y1) at the current counts.
+    pub fn region(&self, roi: [u32; 4]) -> RegionStats {
+        self.region_at(roi, self.settings.nf, |p| self.nb_at(p))
+    }
+
+    /// Region statistics predicted at other counts (NF, NB per pixel).
+    pub fn region_at(&self, roi: [u32; 4], nf: u64, nb: impl Fn(usize) -> u32) -> RegionStats {
         crate::noise::region_stats(
-            (y0..y1)
-                .flat_map(|y| (x0..x1).map(move |x| (y * w + x) as usize))
-                .map(|p| &noise[p]),
+            self.roi_pixels(roi).map(|p| (&self.accum[p], nb(p) as f64)),
+            self.settings.estimator,
+            nf as f64,
+        )
+    }
+
+    /// Per-pixel tail shapes [interaction, camera, light], pooled over 8x8 tiles.
+    pub fn tail_map(&self) -> Vec<[f32; 3]> {
+        crate::noise::region::tail_map(
+            &self.accum,
+            self.width,
+            self.height,
+            TAIL_TILE,
+            self.settings.nf as f64,
+            |p| self.nb_at(p),
         )
     }
 }

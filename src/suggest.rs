@@ -2,6 +2,8 @@
 //! `--validate`) the proof: equal-time renders at the current and the suggested counts.
 
 use crate::cli::{open_scene, settings_for, write_text, RenderArgs};
+use crate::noise::region::rel_weight;
+use crate::noise::Sums;
 use crate::optimise::{self, Bounds, Component};
 use crate::render::{Renderer, Settings, MEMORY_LIMIT};
 use crate::timing::{self, TimingModel};
@@ -43,6 +45,13 @@ pub struct Suggestion {
     /// The optimum lies on the edge of the trusted range: apply it and suggest again.
     pub at_trust_edge: bool,
     pub predicted_speedup: f64,
+    /// predicted_speedup +- 2 jackknife standard errors over the iteration blocks (None:
+    /// fewer than two blocks).
+    pub predicted_speedup_range: Option<[f64; 2]>,
+    /// Every term of the region passed its tail diagnosis.
+    pub reliable: bool,
+    /// Reliable, and the whole range lies above 1: only then is a change worth making.
+    pub change_recommended: bool,
     pub nf_range: [u64; 2],
     pub nb_range: [u32; 2],
     pub seconds_to_target_current: f64,
@@ -54,6 +63,11 @@ pub struct Suggestion {
     pub seconds_per_iteration_current: f64,
     pub seconds_per_iteration_suggested: f64,
     pub per_pixel: Option<PerPixel>,
+    /// The region's weighted sums and the search box the suggestion was made from.
+    #[serde(skip)]
+    pub sums: optimise::Sums,
+    #[serde(skip)]
+    pub bounds: Bounds,
 }
 
 #[derive(Serialize, Clone, Debug)]
@@ -61,6 +75,9 @@ pub struct PerPixel {
     pub nf: u64,
     pub nb_mean: f64,
     pub predicted_speedup: f64,
+    /// Half-width of the box the per-pixel components were smoothed over, chosen by
+    /// cross-validation between odd and even blocks (null: the region's mean).
+    pub smoothing: Option<u32>,
 }
 
 #[derive(Serialize, Clone, Debug)]
@@ -96,57 +113,171 @@ pub struct SuggestSummary {
     pub validation: Option<Validation>,
 }
 
-/// Half-width of the box over which L is averaged for the relative weights 1/L^2.
-pub const WEIGHT_SMOOTHING: i32 = 2;
+/// The region's pixels with estimable components, their weights 1/L^2 (1 if `absolute`) and
+/// their components regularised for the per-pixel allocation (premultiplied by the weight:
+/// `Component::w` is 1).
+pub struct PixelComponents {
+    pub idx: Vec<usize>,
+    pub weights: Vec<f64>,
+    pub comps: Vec<Component>,
+    /// Half-width of the box the components were smoothed over (None: the region's mean).
+    pub smoothing: Option<u32>,
+}
 
-/// Components of the region's pixels (with their pixel indices) from a renderer.
-///
-/// Relative weights use L averaged over a 5x5 box of lit pixels, not the pixel's own L: a
-/// pixel whose L came out low in the pilot also tends to have come out quiet, so 1/L^2 from
-/// its own estimate would favour exactly the pixels whose noise was underestimated and bias
-/// the prediction low (seen as a 2-3x underestimate of the variance on a 32-iteration pilot).
-pub fn components(r: &Renderer, roi: [u32; 4], absolute: bool) -> (Vec<Component>, Vec<usize>) {
-    let est = r.settings.estimator;
-    let (w, h) = (r.width as i32, r.height as i32);
-    let l: Vec<f64> = r.accum.iter().map(|a| a.s.mean().unwrap_or(0.0)).collect();
-    let smooth = |x: i32, y: i32| {
-        let (mut s, mut n) = (0.0, 0.0);
-        for dy in -WEIGHT_SMOOTHING..=WEIGHT_SMOOTHING {
-            for dx in -WEIGHT_SMOOTHING..=WEIGHT_SMOOTHING {
-                let (u, v) = (x + dx, y + dy);
-                if u >= 0 && v >= 0 && u < w && v < h {
-                    let q = l[(v * w + u) as usize];
-                    if q > 0.0 {
-                        s += q;
-                        n += 1.0;
-                    }
-                }
-            }
-        }
-        if n > 0.0 {
-            s / n
-        } else {
-            0.0
-        }
+/// Candidate half-widths of the smoothing box; None is the whole region (uniform).
+const SMOOTHING: [Option<u32>; 7] = [Some(0), Some(1), Some(2), Some(4), Some(8), Some(16), None];
+
+/// Box-smooth `v` (NaN: no value) over a w x h grid with half-width `r` (None: global mean).
+fn smooth(v: &[f64], w: usize, h: usize, r: Option<u32>) -> Vec<f64> {
+    let Some(r) = r else {
+        let (s, n) = v
+            .iter()
+            .filter(|x| !x.is_nan())
+            .fold((0.0, 0.0), |a, &x| (a.0 + x, a.1 + 1.0));
+        let m = if n > 0.0 { s / n } else { f64::NAN };
+        return v
+            .iter()
+            .map(|x| if x.is_nan() { f64::NAN } else { m })
+            .collect();
     };
-    let mut c = Vec::new();
-    let mut idx = Vec::new();
-    for y in roi[1]..roi[3] {
-        for x in roi[0]..roi[2] {
-            let p = (y * r.width + x) as usize;
-            let m = r.accum[p].moments(est);
-            if m.l.is_nan() || m.l <= 0.0 {
+    // Summed-area tables of values and of counts.
+    let mut sv = vec![0.0; (w + 1) * (h + 1)];
+    let mut sn = vec![0.0; (w + 1) * (h + 1)];
+    for y in 0..h {
+        for x in 0..w {
+            let q = v[y * w + x];
+            let (a, c) = if q.is_nan() { (0.0, 0.0) } else { (q, 1.0) };
+            let i = (y + 1) * (w + 1) + x + 1;
+            sv[i] = a + sv[i - 1] + sv[i - (w + 1)] - sv[i - w - 2];
+            sn[i] = c + sn[i - 1] + sn[i - (w + 1)] - sn[i - w - 2];
+        }
+    }
+    let r = r as usize;
+    let mut out = vec![f64::NAN; v.len()];
+    for y in 0..h {
+        for x in 0..w {
+            if v[y * w + x].is_nan() {
                 continue;
             }
-            if let Some(abp) = m.abp() {
-                let ls = smooth(x as i32, y as i32);
-                let wt = if absolute { 1.0 } else { 1.0 / (ls * ls) };
-                c.push(Component::new(wt, abp));
-                idx.push(p);
+            let (x0, x1) = (x.saturating_sub(r), (x + r + 1).min(w));
+            let (y0, y1) = (y.saturating_sub(r), (y + r + 1).min(h));
+            let rect = |t: &[f64]| {
+                t[y1 * (w + 1) + x1] - t[y0 * (w + 1) + x1] - t[y1 * (w + 1) + x0]
+                    + t[y0 * (w + 1) + x0]
+            };
+            out[y * w + x] = rect(&sv) / rect(&sn);
+        }
+    }
+    out
+}
+
+/// The smoothing whose estimate from one half of the blocks best predicts the other half
+/// (squared error of the Neyman score w (alpha/NF + beta), both ways round): the data
+/// choose how much spatial structure they support. None (uniform) without two halves.
+pub fn choose_smoothing(odd: &[f64], even: &[f64], w: usize, h: usize) -> Option<u32> {
+    let mut best = (f64::INFINITY, None);
+    for r in SMOOTHING {
+        let (so, se) = (smooth(odd, w, h, r), smooth(even, w, h, r));
+        let mut e = 0.0;
+        let mut any = false;
+        for p in 0..odd.len() {
+            if !odd[p].is_nan() && !even[p].is_nan() {
+                e += (so[p] - even[p]).powi(2) + (se[p] - odd[p]).powi(2);
+                any = true;
+            }
+        }
+        if any && e < best.0 {
+            best = (e, r);
+        }
+    }
+    best.1
+}
+
+/// Components of the region's pixels, regularised (see `PixelComponents`), scaled so that
+/// their sums are the jackknife-corrected region sums `target` [alpha, beta, phi].
+pub fn components(
+    r: &Renderer,
+    roi: [u32; 4],
+    absolute: bool,
+    target: [f64; 3],
+    lbar: f64,
+) -> PixelComponents {
+    let est = r.settings.estimator;
+    let nf = r.settings.nf as f64;
+    let (w, h) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
+    let nan3 = [f64::NAN; 3];
+    // w abp from a set of sums, NaN where not estimable.
+    let wabp = |s: &Sums| -> [f64; 3] {
+        let l = s.l();
+        match s.moments(est).abp() {
+            Some(abp) if l > 0.0 => {
+                let wt = if absolute { 1.0 } else { rel_weight(l, lbar) };
+                abp.map(|x| wt * x)
+            }
+            _ => nan3,
+        }
+    };
+    let score = |c: [f64; 3]| c[0] / nf + c[1];
+    let mut full = Vec::with_capacity(w * h);
+    let (mut odd, mut even) = (Vec::with_capacity(w * h), Vec::with_capacity(w * h));
+    let mut halves = [false; 2];
+    for p in r.roi_pixels(roi) {
+        let a = &r.accum[p];
+        let mut hs = [Sums::default(); 2];
+        for (g, b) in a.blocks.iter().enumerate() {
+            hs[g % 2].add(&b.sums());
+        }
+        for k in 0..2 {
+            halves[k] |= hs[k].n[crate::noise::count::ALL] > 0.0;
+        }
+        full.push(wabp(&a.totals()));
+        odd.push(score(wabp(&hs[1])));
+        even.push(score(wabp(&hs[0])));
+    }
+    let smoothing = if halves[0] && halves[1] {
+        choose_smoothing(&odd, &even, w, h)
+    } else {
+        None
+    };
+    let fields: Vec<Vec<f64>> = (0..3)
+        .map(|k| {
+            let v: Vec<f64> = full.iter().map(|c| c[k]).collect();
+            smooth(&v, w, h, smoothing)
+        })
+        .collect();
+    let mut out = PixelComponents {
+        idx: Vec::new(),
+        weights: Vec::new(),
+        comps: Vec::new(),
+        smoothing,
+    };
+    for (q, p) in r.roi_pixels(roi).enumerate() {
+        if full[q][0].is_nan() {
+            continue;
+        }
+        let l = r.accum[p].totals().l();
+        out.idx.push(p);
+        out.weights
+            .push(if absolute { 1.0 } else { rel_weight(l, lbar) });
+        out.comps.push(Component::new(
+            1.0,
+            [fields[0][q], fields[1][q], fields[2][q]],
+        ));
+    }
+    // Scale to the corrected sums (smoothing and clamping move them a little).
+    let s = optimise::sums(&out.comps);
+    let f = [s.a, s.b, s.f];
+    for c in &mut out.comps {
+        for (k, x) in [&mut c.alpha, &mut c.beta, &mut c.phi]
+            .into_iter()
+            .enumerate()
+        {
+            if f[k] > 0.0 {
+                *x *= target[k] / f[k];
             }
         }
     }
-    (c, idx)
+    out
 }
 
 /// How far from the current counts a suggestion may move: the span the pilot measured (NF
@@ -189,9 +320,9 @@ fn measure(
     let mut sum = 0.0;
     let mut var = 0.0;
     for &(p, w) in weights {
-        let a = &r.accum[p];
-        let n = a.s_meas.n;
-        let v = a.s_meas.variance().unwrap_or(0.0) / n;
+        let t = r.accum[p].totals();
+        let n = t.n[crate::noise::count::MEAS];
+        let v = t.var_measured().unwrap_or(0.0) / n;
         sum += w * v;
         // The variance of a sample variance of n near-normal values: 2 v^2 / (n - 1).
         var += (w * v).powi(2) * 2.0 / (n - 1.0);
@@ -246,6 +377,8 @@ pub struct Plan {
     pub suggestion: Suggestion,
     pub comps: Vec<Component>,
     pub idx: Vec<usize>,
+    /// The weight of each pixel of `idx` (1/L^2 from the pilot, or 1).
+    pub weights: Vec<f64>,
     /// Per-pixel (NF, NB map over the whole image, starvation map).
     pub map: Option<PixelPlan>,
 }
@@ -259,32 +392,64 @@ pub fn plan(
     want_map: bool,
 ) -> Result<Plan> {
     let base = &r.settings;
-    let (comps, idx) = components(r, roi, absolute);
-    if comps.is_empty() {
+    let ws = crate::noise::region::weighted_sums(
+        r.roi_pixels(roi).map(|p| &r.accum[p]),
+        base.estimator,
+        absolute,
+    );
+    if ws.pixels == 0 {
         bail!(
             "no pixel of the region has estimable components (is NB >= 2 and is the region lit?)"
         );
     }
-    let sums = optimise::sums(&comps);
+    let to_sums = |x: [f64; 3]| optimise::Sums {
+        a: x[0],
+        b: x[1],
+        f: x[2],
+        pixels: ws.pixels,
+    };
+    let sums = to_sums(ws.corrected);
+    let pc = components(r, roi, absolute, ws.corrected, ws.lbar);
     let pixels = (r.width * r.height) as usize;
     let bounds = bounds_for(r);
     let best = optimise::optimise_uniform(model, &sums, pixels, &bounds);
-    let j_cur = match &base.nb_map {
+    let (nf, nb) = (base.nf as f64, base.nb as f64);
+    // J at the current counts, for region sums `s` (a per-pixel map: the regularised
+    // components, scaled to `s`).
+    let j_cur = |s: &optimise::Sums| match &base.nb_map {
         Some(m) => {
-            let n: Vec<u32> = idx.iter().map(|&p| m[p]).collect();
-            let outside_paths: u64 =
-                m.iter().map(|&x| x as u64).sum::<u64>() - n.iter().map(|&x| x as u64).sum::<u64>();
-            let paths = (n.iter().map(|&x| x as f64).sum::<f64>() + outside_paths as f64).max(1.0);
-            let v: f64 = comps
+            let ratio = |x: f64, y: f64| if y > 0.0 { x / y } else { 0.0 };
+            let k = [ratio(s.a, sums.a), ratio(s.b, sums.b), ratio(s.f, sums.f)];
+            let paths = m.iter().map(|&x| x as f64).sum::<f64>().max(1.0);
+            let v: f64 = pc
+                .comps
                 .iter()
-                .zip(&n)
-                .map(|(c, &k)| c.w * c.variance(base.nf as f64, k as f64))
+                .zip(&pc.idx)
+                .map(|(c, &p)| {
+                    let n = m[p] as f64;
+                    k[0] * c.alpha / (nf * n) + k[1] * c.beta / n + k[2] * c.phi / nf
+                })
                 .sum();
-            model.seconds(base.nf as f64, paths) * v
+            model.seconds(nf, paths) * v
         }
-        None => optimise::j_uniform(model, &sums, pixels, base.nf as f64, base.nb as f64),
+        None => optimise::j_uniform(model, s, pixels, nf, nb),
     };
+    let speedup = |s: &optimise::Sums| {
+        j_cur(s) / optimise::j_uniform(model, s, pixels, best.nf as f64, best.nb as f64)
+    };
+    let predicted = speedup(&sums);
+    let reps: Vec<(f64, f64)> = ws
+        .minus
+        .iter()
+        .map(|&(m, x)| (m, speedup(&to_sums(x))))
+        .collect();
+    let range = crate::noise::jackknife::jackknife(speedup(&to_sums(ws.full)), &reps)
+        .map(|j| [predicted - 2.0 * j.se, predicted + 2.0 * j.se]);
+    let stats = r.region(roi);
+    let reliable = stats.terms_reliable();
     let tt = |nf: f64, nb: f64| optimise::time_to_target(model, &sums, pixels, nf, nb, target_rms);
+    let var_at =
+        |nf: f64, nb: f64| (sums.a / (nf * nb) + sums.b / nb + sums.f / nf) / sums.pixels as f64;
     let mut suggestion = Suggestion {
         nf: best.nf,
         nb: best.nb,
@@ -292,49 +457,49 @@ pub fn plan(
             || best.nf == bounds.nf_max
             || (best.nb == bounds.nb_min && bounds.nb_min > 2)
             || best.nb == bounds.nb_max,
-        predicted_speedup: j_cur / best.j,
+        predicted_speedup: predicted,
+        predicted_speedup_range: range,
+        reliable,
+        change_recommended: reliable && range.is_some_and(|r| r[0] > 1.0),
         nf_range: best.nf_range,
         nb_range: best.nb_range,
-        seconds_to_target_current: tt(base.nf as f64, base.nb as f64),
+        seconds_to_target_current: tt(nf, nb),
         seconds_to_target_suggested: tt(best.nf as f64, best.nb as f64),
-        variance_current: (sums.a / (base.nf as f64 * base.nb as f64)
-            + sums.b / base.nb as f64
-            + sums.f / base.nf as f64)
-            / sums.pixels as f64,
-        variance_suggested: (sums.a / (best.nf as f64 * best.nb as f64)
-            + sums.b / best.nb as f64
-            + sums.f / best.nf as f64)
-            / sums.pixels as f64,
-        seconds_per_iteration_current: model
-            .seconds(base.nf as f64, base.nb as f64 * pixels as f64),
+        variance_current: var_at(nf, nb),
+        variance_suggested: var_at(best.nf as f64, best.nb as f64),
+        seconds_per_iteration_current: model.seconds(nf, nb * pixels as f64),
         seconds_per_iteration_suggested: model
             .seconds(best.nf as f64, best.nb as f64 * pixels as f64),
         per_pixel: None,
+        sums,
+        bounds,
     };
     let mut map = None;
     if want_map {
-        let outside = pixels - comps.len();
-        let pp = optimise::optimise_per_pixel(model, &comps, outside, &bounds);
+        let outside = pixels - pc.comps.len();
+        let pp = optimise::optimise_per_pixel(model, &pc.comps, outside, &bounds);
         let mut full = vec![bounds.nb_min; pixels];
-        for (k, &p) in idx.iter().enumerate() {
+        for (k, &p) in pc.idx.iter().enumerate() {
             full[p] = pp.nb[k];
         }
         suggestion.per_pixel = Some(PerPixel {
             nf: pp.nf,
             nb_mean: pp.nb_mean,
-            predicted_speedup: j_cur / pp.j,
+            predicted_speedup: j_cur(&sums) / pp.j,
+            smoothing: pc.smoothing,
         });
-        let st = optimise::starvation(model, &comps, pixels, best.nf as f64);
+        let st = optimise::starvation(model, &pc.comps, pixels, best.nf as f64);
         let mut stf = vec![f32::NAN; pixels];
-        for (k, &p) in idx.iter().enumerate() {
+        for (k, &p) in pc.idx.iter().enumerate() {
             stf[p] = st[k];
         }
         map = Some((pp.nf, full, stf));
     }
     Ok(Plan {
         suggestion,
-        comps,
-        idx,
+        comps: pc.comps,
+        idx: pc.idx,
+        weights: pc.weights,
         map,
     })
 }
@@ -387,7 +552,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         let model = timing::fit(&r.history).context("no iterations")?;
         let want_map = a.per_pixel || a.nb_map_out.is_some();
         let plan = plan(&r, &model, roi, a.absolute, a.target_rms, want_map)?;
-        let (suggestion, idx, comps) = (plan.suggestion, plan.idx, plan.comps);
+        let (suggestion, idx, weights) = (plan.suggestion, plan.idx, plan.weights);
         let map = plan.map;
         if let (Some(path), Some((_, full, st))) = (&a.nb_map_out, &map) {
             let chans = vec![
@@ -401,7 +566,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
             None => None,
             Some(secs) => {
                 let weights: Vec<(usize, f64)> =
-                    idx.iter().zip(&comps).map(|(&p, c)| (p, c.w)).collect();
+                    idx.iter().copied().zip(weights.iter().copied()).collect();
                 let mut s = base.clone();
                 s.seed = base.seed.wrapping_add(1000);
                 let cur = measure(scene.clone(), s.clone(), secs, roi, &weights)?;

@@ -2,7 +2,7 @@
 //! lowered as `tests/data/paper_low_light.toml` explains.
 
 mod common;
-use bdpm::noise::{Est, RegionStats};
+use bdpm::noise::{count, sum, Est, RegionStats};
 use bdpm::render::{Integrator, Renderer};
 use common::*;
 
@@ -23,8 +23,7 @@ fn run(nf: u64, nb: u32, iters: usize) -> (Renderer, RegionStats) {
     for _ in 0..iters {
         r.iterate();
     }
-    let noise = r.noise();
-    let stats = r.region(&noise, ROI);
+    let stats = r.region(ROI);
     (r, stats)
 }
 
@@ -80,12 +79,7 @@ fn moments_measured_at_one_count_predict_the_noise_at_another() {
     let (a, _) = run(10_000, 2, 120);
     // What-if: predict the region's relative rms at (NF, NB) = (40000, 6) from the moments
     // of the (10000, 2) render, then measure it there.
-    let noise_at: Vec<_> = a
-        .accum
-        .iter()
-        .map(|p| p.derive(a.settings.estimator, 40_000.0, 6.0))
-        .collect();
-    let predicted = a.region(&noise_at, ROI);
+    let predicted = a.region_at(ROI, 40_000, |_| 6);
     let (_, b) = run(40_000, 6, 120);
     let (p, sp) = v(&predicted.sigma_predicted);
     let (m, sm) = v(&b.sigma_measured);
@@ -103,18 +97,21 @@ fn changing_counts_keeps_components_and_restarts_the_measured_variance() {
     s.nb = 4;
     r.update(s.clone()).unwrap();
     let after = r.accum[(20 * RES + 20) as usize];
-    assert_eq!(after.cm, before.cm, "components kept");
-    assert_eq!(after.s_meas.n, 0.0, "measured variance restarted");
+    let (tb, ta) = (before.totals(), after.totals());
+    assert_eq!(ta.x[sum::CM], tb.x[sum::CM], "components kept");
+    assert_eq!(ta.n[count::EST], tb.n[count::EST], "components kept");
+    assert_eq!(ta.n[count::MEAS], 0.0, "measured variance restarted");
+    assert_eq!(after.tails.pair_draws, 0, "tails restarted");
     r.iterate();
     assert_eq!(
-        r.accum[(20 * RES + 20) as usize].cm.n,
-        before.cm.n + 1.0,
+        r.accum[(20 * RES + 20) as usize].totals().n[count::EST],
+        tb.n[count::EST] + 1.0,
         "components keep accumulating"
     );
     s.radius *= 0.5;
     r.update(s).unwrap();
     assert_eq!(
-        r.accum[(20 * RES + 20) as usize].cm.n,
+        r.accum[(20 * RES + 20) as usize].totals().n[count::EST],
         0.0,
         "a radius change resets everything"
     );
@@ -137,7 +134,8 @@ fn the_components_do_not_change_the_image() {
     for (a, b) in with.accum.iter().zip(&without.accum) {
         assert_eq!(a.mean_rgb(), b.mean_rgb());
     }
-    assert!(with.accum.iter().any(|a| a.cm.n > 0.0) && without.accum.iter().all(|a| a.cm.n == 0.0));
+    let est = |a: &bdpm::noise::PixelAccum| a.totals().n[count::EST];
+    assert!(with.accum.iter().any(|a| est(a) > 0.0) && without.accum.iter().all(|a| est(a) == 0.0));
 }
 
 /// The cost of the noise components, in one process: the paper's scene at its counts

@@ -278,3 +278,47 @@ fn the_file_browser_opens_a_scene() {
     });
     assert!(h.state().browser.is_none(), "the browser closed");
 }
+
+/// The efficiency landscape comes from exactly the suggestion's sums and timing model, its
+/// marker is the best cell inside the suggestion's search box, and that cell is no worse
+/// than the cell of the current counts.
+#[test]
+fn the_landscape_marker_is_its_minimum_inside_the_search_box() {
+    let mut h = harness();
+    wait(&mut h, "a suggestion", |a| {
+        a.snapshot
+            .as_ref()
+            .is_some_and(|s| s.suggestion.is_some() && s.model.is_some())
+    });
+    let s = h.state().snapshot.clone().unwrap();
+    let (m, g) = (s.model.unwrap(), s.suggestion.clone().unwrap());
+    let (nf0, nb0) = (s.settings.nf as f64, s.settings.nb as f64);
+    let ls = bdpm::viewer::app::landscape_grid(&m, &g, nf0, nb0, s.image.len());
+    let centre = |c: usize, r: usize| {
+        [
+            ls.lf[0] + (ls.lf[1] - ls.lf[0]) * (c as f64 + 0.5) / ls.cols as f64,
+            ls.lb[0] + (ls.lb[1] - ls.lb[0]) * (r as f64 + 0.5) / ls.rows as f64,
+        ]
+    };
+    let (mut best, mut inside) = (f64::INFINITY, 0);
+    let mut at_marker = None;
+    for r in 0..ls.rows {
+        for c in 0..ls.cols {
+            let [x, y] = centre(c, r);
+            let v = ls.vals[r * ls.cols + c];
+            // The map is J of the suggestion's own sums.
+            let j =
+                bdpm::optimise::j_uniform(&m, &g.sums, s.image.len(), 10f64.powf(x), 10f64.powf(y));
+            assert!((v - j.max(1e-300).log10()).abs() < 1e-9);
+            if x >= ls.bbox[0] && x <= ls.bbox[1] && y >= ls.bbox[2] && y <= ls.bbox[3] {
+                inside += 1;
+                best = best.min(v);
+            }
+            if [x, y] == ls.marker {
+                at_marker = Some(v);
+            }
+        }
+    }
+    assert!(inside > 0, "the box holds grid cells");
+    assert_eq!(at_marker, Some(best), "the marker is the box's best cell");
+}

@@ -164,6 +164,16 @@ fn sparse_gather_equals_the_dense_definitions() {
             opt(sparse.b_split, dense.b_split) && opt(sparse.f_split, dense.f_split),
             "{nf}x{n}"
         );
+        // The camera term's draws: each camera path's summand of B_U, the largest kept.
+        let (st, dt) = (sparse.camera_top.values(), dense.camera_top.values());
+        assert_eq!(st.len(), dt.len(), "{nf}x{n}");
+        assert_eq!(sparse.camera_paths, n as u32);
+        for (a, b) in st.iter().zip(dt) {
+            assert!(
+                (a - b).abs() <= 1e-5 * (1.0 + a.abs().max(b.abs())),
+                "{nf}x{n}: camera summands {st:?} vs {dt:?}"
+            );
+        }
     }
 }
 
@@ -187,10 +197,37 @@ fn estimators_match_exact_moments_and_the_law_matches_the_variance() {
         let mut rng = Rng::new(42, k as u64, Purpose::CameraPath, 0);
         let mut acc = PixelAccum::default();
         let mut s4 = Moments::default();
-        for _ in 0..iters {
+        // L, Cm, B_U, F_U, B_split, F_split, L2_U
+        let mut ms = [Moments::default(); 7];
+        for it in 0..iters {
             let e = toy.iterate(&mut g, &mut rng, nf, n);
-            acc.add([e.s; 3], &e);
+            acc.add(it as u64, [e.s; 3], &e);
             s4.add((e.s - l).powi(2));
+            for (m, x) in ms.iter_mut().zip([
+                Some(e.s),
+                Some(e.cm),
+                e.b_u,
+                e.f_u,
+                e.b_split,
+                e.f_split,
+                e.l2_u,
+            ]) {
+                m.add(x.unwrap());
+            }
+        }
+        // The blocks hold the same sums.
+        let (mu, msplit) = (acc.moments(Estimator::U), acc.moments(Estimator::Split));
+        for (got, m) in [
+            (mu.l, &ms[0]),
+            (mu.cm, &ms[1]),
+            (mu.b.unwrap(), &ms[2]),
+            (mu.f.unwrap(), &ms[3]),
+            (msplit.b.unwrap(), &ms[4]),
+            (msplit.f.unwrap(), &ms[5]),
+            (mu.l2, &ms[6]),
+        ] {
+            let want = m.mean().unwrap();
+            assert!((got - want).abs() <= 1e-9 * want.abs().max(1e-300));
         }
         let check = |name: &str, m: &Moments, want: f64| {
             let got = m.mean().unwrap();
@@ -200,16 +237,16 @@ fn estimators_match_exact_moments_and_the_law_matches_the_variance() {
                 "({nf},{n}) {name}: {got} vs exact {want} (se {se})"
             );
         };
-        check("L", &acc.s, l);
-        check("Cm", &acc.cm, cm);
-        check("B_U", &acc.b_u, b);
-        check("F_U", &acc.f_u, f);
-        check("B_split", &acc.b_split, b);
-        check("F_split", &acc.f_split, f);
-        check("L2_U", &acc.l2, l * l);
+        check("L", &ms[0], l);
+        check("Cm", &ms[1], cm);
+        check("B_U", &ms[2], b);
+        check("F_U", &ms[3], f);
+        check("B_split", &ms[4], b);
+        check("F_split", &ms[5], f);
+        check("L2_U", &ms[6], l * l);
         // The law against the sample variance of S; the variance's standard error comes
         // from the spread of (S - L)^2.
-        let var_meas = acc.s_meas.variance().unwrap();
+        let var_meas = acc.totals().var_measured().unwrap();
         let se_var = s4.std_error().unwrap();
         let var_law = law(exact, nf as f64, n as f64);
         assert!(
@@ -253,10 +290,10 @@ fn a_single_camera_path_leaves_f_unestimable_but_sigma_predictable() {
     let mut g = PixelGather::new();
     let mut rng = Rng::new(6, 0, Purpose::CameraPath, 0);
     let mut acc = PixelAccum::default();
-    for _ in 0..3000 {
+    for it in 0..3000 {
         let e = toy.iterate(&mut g, &mut rng, 300, 1);
         assert!(e.f_u.is_none() && e.f_split.is_none() && e.l2_u.is_none());
-        acc.add([e.s; 3], &e);
+        acc.add(it, [e.s; 3], &e);
     }
     let noise = acc.derive(Estimator::U, 300.0, 1.0);
     let t = noise.terms.expect("terms at n = 1 need no F");
@@ -286,11 +323,11 @@ fn a_single_light_path_leaves_b_unestimable() {
     let mut g = PixelGather::new();
     let mut rng = Rng::new(7, 0, Purpose::CameraPath, 0);
     let mut acc = PixelAccum::default();
-    for _ in 0..50 {
+    for it in 0..50 {
         let e = toy.iterate(&mut g, &mut rng, 1, 8);
         assert!(e.b_u.is_none() && e.b_split.is_none() && e.l2_u.is_none());
         assert!(e.f_u.is_some());
-        acc.add([e.s; 3], &e);
+        acc.add(it, [e.s; 3], &e);
     }
     let noise = acc.derive(Estimator::U, 1.0, 8.0);
     let t = noise.terms.expect("camera term vanishes at NF = 1");
@@ -306,7 +343,7 @@ fn unreached_pixels_and_single_iterations_give_no_nan() {
     assert_eq!(e.s, 0.0);
     assert_eq!(e.b_u, Some(0.0));
     let mut acc = PixelAccum::default();
-    acc.add([0.0; 3], &e);
+    acc.add(0, [0.0; 3], &e);
     let noise = acc.derive(Estimator::U, 1000.0, 10.0);
     assert!(
         noise.var_measured.is_none(),
@@ -318,7 +355,7 @@ fn unreached_pixels_and_single_iterations_give_no_nan() {
     );
     assert!(noise.terms.unwrap().iter().all(|x| *x == 0.0));
     // Region statistics leave the L = 0 pixel out.
-    let r = region_stats([noise].iter());
+    let r = region_stats([(&acc, 10.0)].into_iter(), Estimator::U, 1000.0);
     assert_eq!(r.pixels, 0);
     assert!(r.term_camera.value.is_none());
 }
@@ -335,15 +372,16 @@ fn negative_estimates_are_kept_raw_and_clamped_only_under_roots() {
         l2_u: Some(1.0),
         b_split: Some(0.9),
         f_split: Some(1.2),
+        ..Default::default()
     };
-    acc.add([1.0; 3], &e);
-    acc.add([1.0; 3], &IterEstimates { s: 1.02, ..e });
+    acc.add(0, [1.0; 3], &e);
+    acc.add(1, [1.0; 3], &IterEstimates { s: 1.02, ..e });
     let m = acc.moments(Estimator::U);
     let abp = m.abp().unwrap();
     assert!(abp[1] < 0.0, "raw beta stays negative: {abp:?}");
     let noise = acc.derive(Estimator::U, 10.0, 4.0);
     assert!(noise.terms.unwrap()[1] < 0.0);
-    let r = region_stats([noise].iter());
+    let r = region_stats([(&acc, 4.0)].into_iter(), Estimator::U, 10.0);
     assert_eq!(
         r.term_camera.value,
         Some(0.0),
@@ -373,16 +411,18 @@ fn standard_errors_are_calibrated_even_with_heavy_tails() {
                 0,
             );
             let mut acc = PixelAccum::default();
-            for _ in 0..iters {
+            for it in 0..iters {
                 let mut e = toy.iterate(&mut g, &mut rng, nf, n);
                 if heavy && rng.uniform() < 0.02 {
                     // A firefly: one extra element 200x the kernel height in B's estimate.
                     e.b_u = Some(e.b_u.unwrap() + 200.0 / (2.0 * toy.h));
                 }
-                acc.add([e.s; 3], &e);
+                acc.add(it as u64, [e.s; 3], &e);
             }
-            means.push(acc.b_u.mean().unwrap());
-            se2 += acc.b_u.std_error().unwrap().powi(2);
+            // The camera term and its jackknife standard error over the blocks.
+            let noise = acc.derive(Estimator::U, nf as f64, n as f64);
+            means.push(noise.terms.unwrap()[1]);
+            se2 += noise.terms_se[1].unwrap().powi(2);
         }
         let r = replicas as f64;
         let mu = means.iter().sum::<f64>() / r;

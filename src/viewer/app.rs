@@ -6,6 +6,8 @@ use super::views::{self, ColourBar, ToneMap, ViewMode};
 use super::worker::{self, Command, Snapshot, WorkerHandle};
 use crate::noise::{Est, Estimator};
 use crate::render::Settings;
+use crate::suggest::Suggestion;
+use crate::timing::TimingModel;
 use eframe::egui::{self, Color32, Pos2, Rect, Sense, Vec2};
 use egui_plot::{Heatmap, Legend, Line, Plot, PlotPoint, PlotPoints, Points};
 use std::path::PathBuf;
@@ -353,7 +355,7 @@ impl App {
                 snap.nb.iter().map(|&x| x as f64).sum::<f64>() / snap.nb.len().max(1) as f64
             ));
         }
-        ui.small("Changing NF or NB keeps the noise components (they do not depend on the counts) and restarts the measured variance; radius, depth or seed reset everything.");
+        ui.small("Changing NF or NB keeps the accumulated moments (they do not depend on the counts) and recomputes the terms for the new counts; the measured variance and the tails restart. Radius, depth or seed reset everything.");
         if s != before {
             self.pending.push(Intent::Settings(s));
         }
@@ -369,11 +371,7 @@ impl App {
                 self.pending.push(Intent::Reset);
             }
         });
-        ui.separator();
-        self.suggestions(ui, &snap);
-        ui.separator();
-        region_table(ui, &snap);
-        ui.separator();
+        // Saving and the charts first: they stay in view on a small window.
         ui.horizontal(|ui| {
             if ui.button("Save EXR (Ctrl+S)").clicked() {
                 self.pending.push(Intent::SaveExr);
@@ -386,6 +384,10 @@ impl App {
             ui.checkbox(&mut self.show_charts, "Charts (C)");
             ui.checkbox(&mut self.show_help, "Help (H)");
         });
+        ui.separator();
+        self.suggestions(ui, &snap);
+        ui.separator();
+        region_table(ui, &snap);
     }
 
     fn suggestions(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
@@ -419,13 +421,16 @@ impl App {
             }
         });
         ui.label(format!(
-            "predicted speed-up: {:.2}x uniform{}",
+            "predicted speed-up: {:.2}x uniform{}{}",
             g.predicted_speedup,
+            g.predicted_speedup_range
+                .map_or(String::new(), |r| format!(" [{:.2}, {:.2}]", r[0], r[1])),
             g.per_pixel.as_ref().map_or(String::new(), |p| format!(
                 ", {:.2}x per pixel",
                 p.predicted_speedup
             ))
         ));
+        ui.label(recommendation(g));
         ui.label(format!(
             "within 10% of best: NF {}–{}, NB {}–{}",
             g.nf_range[0], g.nf_range[1], g.nb_range[0], g.nb_range[1]
@@ -451,9 +456,14 @@ impl App {
             }
         });
         ui.label(format!(
-            "time to target: {} now, {} suggested",
+            "time to target: {} now, {} suggested{}",
             fmt_secs(g.seconds_to_target_current),
-            fmt_secs(g.seconds_to_target_suggested)
+            fmt_secs(g.seconds_to_target_suggested),
+            if g.reliable {
+                ""
+            } else {
+                " (a heavy-tailed term: may still rise)"
+            }
         ));
         ui.horizontal(|ui| {
             if ui.button("Apply").clicked() {
@@ -749,6 +759,29 @@ fn fmt_est(e: &Est) -> String {
     }
 }
 
+/// The tail shape of an estimate, and a warning where it is unreliable.
+fn tail_cell(ui: &mut egui::Ui, e: &Est) {
+    match (e.khat, e.reliable) {
+        (Some(k), true) => {
+            ui.label(format!("k {k:.2}"));
+        }
+        (Some(k), false) => {
+            ui.colored_label(Color32::from_rgb(255, 140, 60), format!("(!) k {k:.2}"))
+                .on_hover_text(
+                    "Heavy tail: a few paths dominate this estimate, and its error bar \
+                     understates the error. Run longer, lower the light, or change D.",
+                );
+        }
+        (None, true) => {
+            ui.label("");
+        }
+        (None, false) => {
+            ui.label("k ?")
+                .on_hover_text("Not yet diagnosable: too few draws.");
+        }
+    }
+}
+
 fn region_table(ui: &mut egui::Ui, s: &Snapshot) {
     let r = &s.region_stats;
     let g = s.region;
@@ -757,7 +790,7 @@ fn region_table(ui: &mut egui::Ui, s: &Snapshot) {
         g[0], g[2], g[1], g[3]
     ));
     egui::Grid::new("region")
-        .num_columns(2)
+        .num_columns(3)
         .striped(true)
         .show(ui, |ui| {
             for (name, e) in [
@@ -770,10 +803,17 @@ fn region_table(ui: &mut egui::Ui, s: &Snapshot) {
             ] {
                 ui.label(name);
                 ui.label(fmt_est(e));
+                tail_cell(ui, e);
                 ui.end_row();
             }
         });
-    ui.small("relative noise of one iteration, as in the paper's Fig. 3");
+    ui.small("relative noise of one iteration, as in the paper's Fig. 3; ± one jackknife standard error; k: tail shape");
+    if !r.terms_reliable() {
+        ui.colored_label(
+            Color32::from_rgb(255, 140, 60),
+            "(!) A term is not yet trustworthy: the measured sigma and the time to target may still rise.",
+        );
+    }
 }
 
 fn probe(ui: &mut egui::Ui, s: &Snapshot, x: u32, y: u32, i: usize) {
@@ -939,47 +979,100 @@ fn charts(ui: &mut egui::Ui, s: &Snapshot) {
     });
 }
 
+/// What the suggestion recommends: a change only when it is reliable and its whole
+/// speed-up range lies above 1 (so it does not flip between the edges of its box).
+pub fn recommendation(g: &Suggestion) -> String {
+    if g.change_recommended {
+        format!("recommended: NF {}, NB {}", g.nf, g.nb)
+    } else if !g.reliable {
+        "keep the current counts: a term is heavy-tailed, the estimate is not trustworthy yet"
+            .into()
+    } else {
+        "keep the current counts: the speed-up range includes 1".into()
+    }
+}
+
+/// The efficiency landscape log10 J(NF, NB) on a log grid around the current counts, from
+/// exactly the region sums and timing model the suggestion used, with the suggestion's
+/// search box and the grid's best cell inside it.
+pub struct Landscape {
+    pub cols: usize,
+    pub rows: usize,
+    /// log10 NF and log10 NB of the grid's corners.
+    pub lf: [f64; 2],
+    pub lb: [f64; 2],
+    /// Row-major (row = NB), log10 J.
+    pub vals: Vec<f64>,
+    /// The search box, log10 [NF lo, NF hi, NB lo, NB hi].
+    pub bbox: [f64; 4],
+    /// The best cell centre inside the box (log10 NF, log10 NB).
+    pub marker: [f64; 2],
+}
+
+pub fn landscape_grid(
+    m: &TimingModel,
+    g: &Suggestion,
+    nf0: f64,
+    nb0: f64,
+    pixels: usize,
+) -> Landscape {
+    let (cols, rows) = (32, 32);
+    let b = &g.bounds;
+    let lf = [
+        (nf0.min(b.nf_min as f64) / 4.0).max(2.0).log10(),
+        (nf0.max(b.nf_max as f64) * 4.0).log10(),
+    ];
+    let lb = [
+        (nb0.min(b.nb_min as f64) / 4.0).max(1.0).log10(),
+        (nb0.max(b.nb_max as f64) * 4.0).log10(),
+    ];
+    let bbox = [
+        (b.nf_min as f64).log10(),
+        (b.nf_max as f64).log10(),
+        (b.nb_min as f64).log10(),
+        (b.nb_max as f64).log10(),
+    ];
+    let mut vals = Vec::with_capacity(cols * rows);
+    let mut best = (f64::INFINITY, [nf0.log10(), nb0.log10()]);
+    for r in 0..rows {
+        let y = lb[0] + (lb[1] - lb[0]) * (r as f64 + 0.5) / rows as f64;
+        for c in 0..cols {
+            let x = lf[0] + (lf[1] - lf[0]) * (c as f64 + 0.5) / cols as f64;
+            let j = crate::optimise::j_uniform(m, &g.sums, pixels, 10f64.powf(x), 10f64.powf(y))
+                .max(1e-300)
+                .log10();
+            vals.push(j);
+            let inside = x >= bbox[0] && x <= bbox[1] && y >= bbox[2] && y <= bbox[3];
+            if inside && j < best.0 {
+                best = (j, [x, y]);
+            }
+        }
+    }
+    Landscape {
+        cols,
+        rows,
+        lf,
+        lb,
+        vals,
+        bbox,
+        marker: best.1,
+    }
+}
+
 fn landscape(ui: &mut egui::Ui, s: &Snapshot) {
     let (Some(m), Some(g)) = (&s.model, &s.suggestion) else {
         ui.small("(needs the timing model and a suggestion)");
         return;
     };
-    // Components of the region from the snapshot's moments.
-    let w = s.width;
-    let mut comps = Vec::new();
-    for y in s.region[1]..s.region[3] {
-        for x in s.region[0]..s.region[2] {
-            let mo = &s.moments[(y * w + x) as usize];
-            if mo.l > 0.0 {
-                if let Some(abp) = mo.abp() {
-                    comps.push(crate::optimise::Component::new(1.0 / (mo.l * mo.l), abp));
-                }
-            }
-        }
-    }
-    let sums = crate::optimise::sums(&comps);
-    let pixels = s.image.len();
     let (nf0, nb0) = (s.settings.nf as f64, s.settings.nb as f64);
-    let cols = 32;
-    let rows = 32;
-    let (lf0, lf1) = (
-        (nf0.min(g.nf as f64) / 16.0).max(2.0).log10(),
-        (nf0.max(g.nf as f64) * 16.0).log10(),
+    let ls = landscape_grid(m, g, nf0, nb0, s.image.len());
+    let (cols, rows, vals) = (ls.cols, ls.rows, ls.vals.clone());
+    let (lf0, lb0) = (ls.lf[0], ls.lb[0]);
+    let (dx, dy) = (
+        (ls.lf[1] - lf0) / cols as f64,
+        (ls.lb[1] - lb0) / rows as f64,
     );
-    let (lb0, lb1) = (
-        (nb0.min(g.nb as f64) / 16.0).max(1.0).log10(),
-        (nb0.max(g.nb as f64) * 16.0).log10(),
-    );
-    let mut vals = Vec::with_capacity(cols * rows);
-    for r in 0..rows {
-        let lb = lb0 + (lb1 - lb0) * (r as f64 + 0.5) / rows as f64;
-        for c in 0..cols {
-            let lf = lf0 + (lf1 - lf0) * (c as f64 + 0.5) / cols as f64;
-            let j = crate::optimise::j_uniform(m, &sums, pixels, 10f64.powf(lf), 10f64.powf(lb));
-            vals.push(j.max(1e-300).log10());
-        }
-    }
-    let (dx, dy) = ((lf1 - lf0) / cols as f64, (lb1 - lb0) / rows as f64);
+    let bb = ls.bbox;
     Plot::new("landscape")
         .height(170.0)
         .legend(Legend::default())
@@ -997,13 +1090,23 @@ fn landscape(ui: &mut egui::Ui, s: &Snapshot) {
                     .radius(5.0)
                     .color(Color32::WHITE),
             );
-            p.points(
-                Points::new(
-                    "optimum",
-                    vec![[(g.nf as f64).log10(), (g.nb as f64).log10()]],
+            p.line(
+                Line::new(
+                    "search box (2x)",
+                    vec![
+                        [bb[0], bb[2]],
+                        [bb[1], bb[2]],
+                        [bb[1], bb[3]],
+                        [bb[0], bb[3]],
+                        [bb[0], bb[2]],
+                    ],
                 )
-                .radius(5.0)
-                .color(Color32::RED),
+                .color(Color32::WHITE),
+            );
+            p.points(
+                Points::new("best in box", vec![ls.marker])
+                    .radius(5.0)
+                    .color(Color32::RED),
             );
         });
 }

@@ -17,10 +17,11 @@ pub enum ViewMode {
     Interaction,
     Camera,
     Light,
+    Tails,
 }
 
 impl ViewMode {
-    pub const ALL: [ViewMode; 10] = [
+    pub const ALL: [ViewMode; 11] = [
         ViewMode::Image,
         ViewMode::Components,
         ViewMode::SigmaMeasured,
@@ -31,6 +32,7 @@ impl ViewMode {
         ViewMode::Interaction,
         ViewMode::Camera,
         ViewMode::Light,
+        ViewMode::Tails,
     ];
 
     pub fn label(&self) -> &'static str {
@@ -45,6 +47,7 @@ impl ViewMode {
             ViewMode::Interaction => "Interaction term",
             ViewMode::Camera => "Camera term",
             ViewMode::Light => "Light term",
+            ViewMode::Tails => "Reliability (tail shape k)",
         }
     }
 
@@ -141,6 +144,13 @@ pub fn scalar(s: &Snapshot, mode: ViewMode, p: usize) -> f32 {
         ViewMode::Interaction => rel(n.terms.map(|t| t[0])),
         ViewMode::Camera => rel(n.terms.map(|t| t[1])),
         ViewMode::Light => rel(n.terms.map(|t| t[2])),
+        // The heaviest of the three terms' tails (NaN: not yet diagnosable).
+        ViewMode::Tails => s.tail_map.as_ref().map_or(f32::NAN, |t| {
+            t[p].iter()
+                .copied()
+                .filter(|k| !k.is_nan())
+                .fold(f32::NAN, f32::max)
+        }),
         ViewMode::Image | ViewMode::Components => f32::NAN,
     }
 }
@@ -193,6 +203,13 @@ pub fn render(
                     let m = percentile(vals.iter().map(|v| v.abs()), 0.95).max(0.25);
                     ColourBar { lo: -m, hi: m, diverging: true, log2: false, unit: "log2 of the pixel's best NF:NB over the image's (red: light paths short)" }
                 }
+                ViewMode::Tails => ColourBar {
+                    lo: 0.0,
+                    hi: 1.0,
+                    diverging: false,
+                    log2: false,
+                    unit: "tail shape k of the heaviest term, 8x8 tiles (above 0.7: the estimate is dominated by a few paths; grey: too few draws)",
+                },
                 ViewMode::NbMap => {
                     let lo = vals.iter().copied().fold(f32::INFINITY, f32::min);
                     let hi = vals.iter().copied().fold(0.0, f32::max);

@@ -68,6 +68,8 @@ pub struct Snapshot {
     pub starvation: Option<Vec<f32>>,
     pub region: [u32; 4],
     pub region_stats: RegionStats,
+    /// Per-pixel tail shapes [interaction, camera, light] (8x8 tiles; NaN: not diagnosable).
+    pub tail_map: Option<Arc<Vec<[f32; 3]>>>,
     pub rms_track: Vec<RmsPoint>,
     pub sigma_track: Vec<SigmaPoint>,
     pub memory_bytes: u64,
@@ -146,6 +148,7 @@ struct Worker {
     last_publish: Instant,
     last_plan: Instant,
     plan: Option<(Suggestion, Option<suggest::PixelPlan>)>,
+    tail_map: Option<Arc<Vec<[f32; 3]>>>,
     rms_track: Vec<RmsPoint>,
     sigma_track: Vec<SigmaPoint>,
 }
@@ -177,6 +180,7 @@ impl Worker {
             last_publish: now - Duration::from_secs(1),
             last_plan: now - Duration::from_secs(10),
             plan: None,
+            tail_map: None,
             rms_track: Vec::new(),
             sigma_track: Vec::new(),
         };
@@ -350,7 +354,7 @@ impl Worker {
         let (w, h) = (r.width, r.height);
         let region = self.region.unwrap_or([0, 0, w, h]);
         let noise = r.noise();
-        let region_stats = r.region(&noise, region);
+        let region_stats = r.region(region);
         let moments: Vec<RawMoments> = r
             .accum
             .iter()
@@ -366,6 +370,7 @@ impl Worker {
                     .ok()
                     .map(|p| (p.suggestion, p.map));
             }
+            self.tail_map = Some(Arc::new(r.tail_map()));
             self.last_plan = Instant::now();
         }
         let elapsed = self.started.elapsed().as_secs_f64();
@@ -377,7 +382,7 @@ impl Worker {
                 let p = &noise[(y * w + x) as usize];
                 if p.l > 0.0 && p.iterations >= 2.0 {
                     let l2 = p.l * p.l;
-                    if let Some(v) = r.accum[(y * w + x) as usize].s.variance() {
+                    if let Some(v) = r.accum[(y * w + x) as usize].totals().var_measured() {
                         meas.0 += v / p.iterations / l2;
                         meas.1 += 1;
                     }
@@ -441,6 +446,7 @@ impl Worker {
                 .and_then(|p| p.1.as_ref().map(|m| m.2.clone())),
             region,
             region_stats,
+            tail_map: self.tail_map.clone(),
             rms_track: self.rms_track.clone(),
             sigma_track: self.sigma_track.clone(),
             memory_bytes: memory,

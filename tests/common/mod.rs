@@ -73,7 +73,11 @@ pub fn plane_scene(h: f32, res: u32) -> Arc<Scene> {
 /// The standard error comes from the spread across iterations, so it includes the
 /// correlation between pixels that share light paths.
 pub fn region_mean(r: &mut Renderer, roi: [u32; 4], iters: usize) -> (f64, f64) {
-    let mut prev: Vec<f64> = r.accum.iter().map(|a| a.s.sum).collect();
+    let mut prev: Vec<f64> = r
+        .accum
+        .iter()
+        .map(|a| a.totals().x[bdpm::noise::sum::S])
+        .collect();
     let mut vals = Vec::new();
     for _ in 0..iters {
         r.iterate();
@@ -82,12 +86,16 @@ pub fn region_mean(r: &mut Renderer, roi: [u32; 4], iters: usize) -> (f64, f64) 
         for y in roi[1]..roi[3] {
             for x in roi[0]..roi[2] {
                 let p = (y * r.width + x) as usize;
-                sum += r.accum[p].s.sum - prev[p];
+                sum += r.accum[p].totals().x[bdpm::noise::sum::S] - prev[p];
                 n += 1.0;
             }
         }
         vals.push(sum / n);
-        prev = r.accum.iter().map(|a| a.s.sum).collect();
+        prev = r
+            .accum
+            .iter()
+            .map(|a| a.totals().x[bdpm::noise::sum::S])
+            .collect();
     }
     let m = vals.iter().sum::<f64>() / vals.len() as f64;
     let v = vals.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (vals.len() - 1) as f64;

@@ -1,0 +1,418 @@
+//! Region statistics, as in the paper's red rectangle, and the region's weighted sums that
+//! the optimiser uses: one weighting for both (docs/noise-model.md §6).
+//!
+//! Each relative term is sqrt(mean over the region's pixels of term_p / L_p^2), so the three
+//! combine in quadrature into the region's relative rms. L_p is the pixel's own estimate,
+//! which is noisy and correlated with its own moments (a photon that raises F raises L
+//! too): the plug-in is biased low on short runs. Every region statistic is therefore
+//! computed from all blocks and from all blocks but one, for each block, and jackknifed:
+//! bias-corrected, with a standard error that includes the weights' own noise and the
+//! correlation between pixels (they share light paths). The tails of what each statistic
+//! averages are diagnosed alongside (tail.rs).
+
+use super::jackknife::{jackknife, BLOCKS};
+use super::tail::{Diagnosis, Pool};
+use super::{count, Estimator, PixelAccum, Sums};
+
+/// A value with its standard error, the shape of its tail and whether it can be trusted
+/// (None: not estimable / not diagnosable).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Est {
+    pub value: Option<f64>,
+    pub se: Option<f64>,
+    pub khat: Option<f64>,
+    pub reliable: bool,
+}
+
+/// Region statistics, relative and per iteration. Pixels with L = 0 (no signal) are left
+/// out; the others are weighted by `rel_weight`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct RegionStats {
+    pub pixels: usize,
+    #[serde(rename = "L")]
+    pub l: Est,
+    pub term_interaction: Est,
+    pub term_camera: Est,
+    pub term_light: Est,
+    pub sigma_predicted: Est,
+    pub sigma_measured: Est,
+}
+
+impl RegionStats {
+    /// The three terms in the order [interaction, camera, light].
+    pub fn terms(&self) -> [&Est; 3] {
+        [&self.term_interaction, &self.term_camera, &self.term_light]
+    }
+    /// True when every term is diagnosed as trustworthy.
+    pub fn terms_reliable(&self) -> bool {
+        self.terms().iter().all(|e| e.reliable)
+    }
+}
+
+/// Iterations per block over the given pixels: [all iterations, since the counts changed].
+fn block_sizes(pixels: &[(&PixelAccum, f64)]) -> [[f64; BLOCKS]; 2] {
+    let mut m = [[0.0; BLOCKS]; 2];
+    for (a, _) in pixels {
+        for g in 0..BLOCKS {
+            m[0][g] = f64::max(m[0][g], a.blocks[g].n[count::ALL] as f64);
+            m[1][g] = f64::max(m[1][g], a.blocks[g].n[count::MEAS] as f64);
+        }
+    }
+    m
+}
+
+/// `f(r, sums)` of a pixel's sums: from all blocks (r = 0) and without block g (r = g + 1,
+/// only for blocks that hold iterations; the others are None).
+fn replicates<R: Copy>(
+    a: &PixelAccum,
+    used: &[bool; BLOCKS],
+    f: impl Fn(usize, &Sums) -> R,
+) -> [Option<R>; BLOCKS + 1] {
+    let t = a.totals();
+    let mut out = [None; BLOCKS + 1];
+    out[0] = Some(f(0, &t));
+    for g in 0..BLOCKS {
+        if used[g] {
+            out[g + 1] = Some(f(g + 1, &t.minus(&a.blocks[g].sums())));
+        }
+    }
+    out
+}
+
+/// The floor of the relative weights, as a fraction of the region's mean L: pixels are
+/// weighted by 1 / (L^2 + (REL_FLOOR Lbar)^2). Without it a pixel that a short run saw lit
+/// in a single iteration (L near 0 in the other blocks) gets an unbounded weight, and the
+/// region's relative noise is not estimable at all; with it a pixel 10x dimmer than the
+/// region's mean counts half as much as 1/L^2 would give it.
+pub const REL_FLOOR: f64 = 0.1;
+
+/// The relative weight of a pixel of luminance `l` in a region of mean luminance `lbar`.
+pub fn rel_weight(l: f64, lbar: f64) -> f64 {
+    1.0 / (l * l + (REL_FLOOR * lbar).powi(2))
+}
+
+/// The region's mean L from all blocks and without each block (indexed as `replicates`),
+/// over the pixels lit in the whole run.
+fn mean_l(pixels: &[(&PixelAccum, f64)], used: &[bool; BLOCKS]) -> [f64; BLOCKS + 1] {
+    let mut sum = [0.0; BLOCKS + 1];
+    for &(a, _) in pixels {
+        for (r, l) in replicates(a, used, |_, s| s.l()).iter().enumerate() {
+            sum[r] += l.unwrap_or(0.0);
+        }
+    }
+    sum.map(|x| x / pixels.len().max(1) as f64)
+}
+
+/// The pixels lit in the whole run (L > 0), with their camera paths per iteration.
+fn lit<'a>(pixels: impl Iterator<Item = (&'a PixelAccum, f64)>) -> Vec<(&'a PixelAccum, f64)> {
+    pixels.filter(|(a, _)| a.totals().l() > 0.0).collect()
+}
+
+/// Quantities per pixel: L, then term / L^2 for interaction, camera, light, predicted and
+/// measured variance.
+const Q: usize = 6;
+
+fn quantities(s: &Sums, est: Estimator, nf: f64, n: f64, lbar: f64) -> [Option<f64>; Q] {
+    let l = s.l();
+    let w = rel_weight(l, lbar);
+    let t = s.moments(est).terms(nf, n);
+    [
+        Some(l),
+        t.map(|t| t[0] * w),
+        t.map(|t| t[1] * w),
+        t.map(|t| t[2] * w),
+        t.map(|t| (t[0] + t[1] + t[2]) * w),
+        s.var_measured().map(|v| v * w),
+    ]
+}
+
+/// A replicate: the blocks left out (none, one, or two).
+type Deletion = [Option<usize>; 2];
+
+/// No block left out, each used block, and (with `pairs`) each pair of used blocks.
+fn deletions(used: &[bool; BLOCKS], pairs: bool) -> Vec<Deletion> {
+    let mut d = vec![[None, None]];
+    d.extend((0..BLOCKS).filter(|&g| used[g]).map(|g| [Some(g), None]));
+    if pairs {
+        for g in 0..BLOCKS {
+            for h in g + 1..BLOCKS {
+                if used[g] && used[h] {
+                    d.push([Some(g), Some(h)]);
+                }
+            }
+        }
+    }
+    d
+}
+
+fn without(a: &PixelAccum, t: &Sums, d: &Deletion) -> Sums {
+    let mut s = *t;
+    for g in d.iter().flatten() {
+        s = s.minus(&a.blocks[*g].sums());
+    }
+    s
+}
+
+/// Region statistics over `pixels` (accumulator, its camera paths per iteration) at NF.
+///
+/// Each value is the delete-one-block jackknife of its plug-in; its standard error is that
+/// of the jackknifed value itself (the jackknife applied again, to the jackknifed values
+/// with one block left out: delete-two replicates), because the bias correction adds noise
+/// of its own where the weights' bias is large.
+pub fn region_stats<'a>(
+    pixels: impl Iterator<Item = (&'a PixelAccum, f64)>,
+    est: Estimator,
+    nf: f64,
+) -> RegionStats {
+    let lit = lit(pixels);
+    let m = block_sizes(&lit);
+    let used: [bool; BLOCKS] = std::array::from_fn(|g| m[0][g] > 0.0);
+    // Delete-two replicates need three blocks (the inner jackknife, two).
+    let dels = deletions(&used, used.iter().filter(|&&u| u).count() >= 3);
+    let singles = 1 + used.iter().filter(|&&u| u).count();
+    let mut pos = [[usize::MAX; BLOCKS]; BLOCKS];
+    for (r, d) in dels.iter().enumerate() {
+        match *d {
+            [Some(g), None] => pos[g][g] = r,
+            [Some(g), Some(h)] => (pos[g][h], pos[h][g]) = (r, r),
+            _ => {}
+        }
+    }
+    let mut lbar = vec![0.0; dels.len()];
+    for &(a, _) in &lit {
+        let t = a.totals();
+        for (r, d) in dels.iter().enumerate() {
+            lbar[r] += without(a, &t, d).l();
+        }
+    }
+    lbar.iter_mut().for_each(|x| *x /= lit.len().max(1) as f64);
+    let mut acc = vec![[0.0f64; Q]; dels.len()];
+    let mut cnt = [0usize; Q];
+    // A pixel enters a quantity where it is estimable from all blocks and without each one;
+    // where it is not without some pair, that quantity's error falls back to delete-one.
+    let mut pairs_ok = [true; Q];
+    let mut v = vec![[None; Q]; dels.len()];
+    for &(a, n) in &lit {
+        let t = a.totals();
+        for (r, d) in dels.iter().enumerate() {
+            v[r] = quantities(&without(a, &t, d), est, nf, n, lbar[r]);
+        }
+        for k in 0..Q {
+            if v[..singles].iter().all(|q| q[k].is_some()) {
+                cnt[k] += 1;
+                pairs_ok[k] &= v[singles..].iter().all(|q| q[k].is_some());
+                for (r, q) in v.iter().enumerate() {
+                    acc[r][k] += q[k].unwrap_or(0.0);
+                }
+            }
+        }
+    }
+    let tails = diagnose(&lit, nf, lbar[0]);
+    let est_of = |k: usize| -> Est {
+        if cnt[k] == 0 {
+            return Est::default();
+        }
+        let theta = |r: usize| {
+            let mean = acc[r][k] / cnt[k] as f64;
+            if k == 0 {
+                mean
+            } else {
+                mean.max(0.0).sqrt()
+            }
+        };
+        let sizes = if k == 5 { &m[1] } else { &m[0] };
+        let groups: Vec<usize> = (0..BLOCKS).filter(|&g| used[g]).collect();
+        // The jackknifed value with block `skip` left out (or none).
+        let jack_without = |skip: Option<usize>| {
+            let (full, minus): (f64, Vec<(f64, f64)>) = match skip {
+                None => (
+                    theta(0),
+                    groups
+                        .iter()
+                        .map(|&g| (sizes[g], theta(pos[g][g])))
+                        .collect(),
+                ),
+                Some(s) => (
+                    theta(pos[s][s]),
+                    groups
+                        .iter()
+                        .filter(|&&h| h != s)
+                        .map(|&h| (sizes[h], theta(pos[s][h])))
+                        .collect(),
+                ),
+            };
+            jackknife(full, &minus)
+        };
+        let d = tails[k];
+        let (value, se) = match jack_without(None) {
+            Some(j) if dels.len() > singles && pairs_ok[k] => {
+                let outer: Option<Vec<(f64, f64)>> = groups
+                    .iter()
+                    .map(|&g| jack_without(Some(g)).map(|i| (sizes[g], i.value)))
+                    .collect();
+                let se = outer
+                    .and_then(|o| jackknife(j.value, &o))
+                    .map_or(j.se, |o| o.se);
+                (j.value.max(0.0), Some(se))
+            }
+            Some(j) => (j.value.max(0.0), Some(j.se)),
+            None => (theta(0), None),
+        };
+        Est {
+            value: Some(value),
+            se,
+            khat: d.khat,
+            reliable: d.reliable(),
+        }
+    };
+    let mut r = RegionStats {
+        pixels: lit.len(),
+        l: est_of(0),
+        term_interaction: est_of(1),
+        term_camera: est_of(2),
+        term_light: est_of(3),
+        sigma_predicted: est_of(4),
+        sigma_measured: est_of(5),
+    };
+    // A term whose coefficient vanishes everywhere (light at NB = 1, camera at NF = 1) is
+    // exactly 0: nothing to diagnose, nothing to distrust.
+    if lit.iter().all(|&(_, n)| n <= 1.0) {
+        r.term_light.reliable = r.term_light.value.is_some();
+    }
+    if nf <= 1.0 {
+        r.term_camera.reliable = r.term_camera.value.is_some();
+    }
+    r
+}
+
+/// Tail diagnoses of [L, interaction, camera, light, predicted, measured] over `pixels`.
+/// Each pixel's draws are scaled by what one draw weighs in the region's mean: the term's
+/// coefficient, the pixel's weight and 1/(its number of draws); L's draws by 1/L.
+pub fn diagnose(pixels: &[(&PixelAccum, f64)], nf: f64, lbar: f64) -> [Diagnosis; 6] {
+    let mut pools: [Pool; 6] = std::array::from_fn(|_| Pool::new());
+    for &(a, n) in pixels {
+        let l = a.totals().l();
+        if l.is_nan() || l <= 0.0 {
+            continue;
+        }
+        let t = &a.tails;
+        let w = rel_weight(l, lbar);
+        let (cd, pd, sd) = (t.camera_draws as f64, t.pair_draws as f64, t.s_draws as f64);
+        let cam = (1.0 - 1.0 / nf) / n * w / cd;
+        let light = (1.0 - 1.0 / n) / nf * w / pd;
+        let inter = w / (nf * n * pd);
+        pools[0].add(&t.s, sd, 1.0 / (l * sd));
+        pools[1].add(&t.interaction[0], pd, inter);
+        pools[2].add(&t.interaction[1], pd, inter);
+        pools[3].add(&t.camera, cd, cam);
+        pools[4].add(&t.light[0], pd, light);
+        pools[5].add(&t.light[1], pd, light);
+    }
+    let d: Vec<Diagnosis> = pools.iter_mut().map(|p| p.diagnose()).collect();
+    let l = d[0];
+    let interaction = d[1].heavier(d[2]);
+    let camera = d[3];
+    let light = d[4].heavier(d[5]);
+    // The predicted variance sums the three terms: its tail is its heaviest part's.
+    let predicted = interaction.heavier(camera).heavier(light);
+    // The measured variance averages (S - mean)^2, whose tail shape is twice S's.
+    let measured = Diagnosis {
+        khat: l.khat.map(|k| if k > 0.0 { 2.0 * k } else { k }),
+        draws: l.draws,
+    };
+    [l, interaction, camera, light, predicted, measured]
+}
+
+/// Per-pixel shape of each term's tail [interaction, camera, light], each pooled over the
+/// `tile` x `tile` tile that holds the pixel (NaN: not diagnosable).
+pub fn tail_map(
+    accum: &[PixelAccum],
+    width: u32,
+    height: u32,
+    tile: u32,
+    nf: f64,
+    nb_of: impl Fn(usize) -> u32,
+) -> Vec<[f32; 3]> {
+    let mut out = vec![[f32::NAN; 3]; accum.len()];
+    for ty in (0..height).step_by(tile as usize) {
+        for tx in (0..width).step_by(tile as usize) {
+            let idx: Vec<usize> = (ty..(ty + tile).min(height))
+                .flat_map(|y| (tx..(tx + tile).min(width)).map(move |x| (y * width + x) as usize))
+                .collect();
+            let px = lit(idx.iter().map(|&p| (&accum[p], nb_of(p) as f64)));
+            let lbar = px.iter().map(|(a, _)| a.totals().l()).sum::<f64>() / px.len().max(1) as f64;
+            let d = diagnose(&px, nf, lbar);
+            let k = [d[1].khat, d[2].khat, d[3].khat].map(|k| k.map_or(f32::NAN, |k| k as f32));
+            for &p in &idx {
+                out[p] = k;
+            }
+        }
+    }
+    out
+}
+
+/// The region's weighted sums of (alpha, beta, phi), each clamped at 0 per pixel, with
+/// the weights of `region_stats` (or 1 if `absolute`): from all blocks, jackknife-corrected, and without
+/// each block, for the optimiser and the range of its predicted speed-up.
+#[derive(Clone, Debug, Default)]
+pub struct WeightedSums {
+    /// Bias-corrected sums.
+    pub corrected: [f64; 3],
+    /// From all blocks.
+    pub full: [f64; 3],
+    /// (iterations in block g, sums without block g) for the blocks that hold iterations.
+    pub minus: Vec<(f64, [f64; 3])>,
+    pub pixels: usize,
+    /// The region's mean L (the weights' floor is relative to it).
+    pub lbar: f64,
+}
+
+pub fn weighted_sums<'a>(
+    pixels: impl Iterator<Item = &'a PixelAccum>,
+    est: Estimator,
+    absolute: bool,
+) -> WeightedSums {
+    let pixels = lit(pixels.map(|a| (a, 0.0)));
+    let m = block_sizes(&pixels);
+    let used: [bool; BLOCKS] = std::array::from_fn(|g| m[0][g] > 0.0);
+    let lbar = mean_l(&pixels, &used);
+    let mut acc = [[0.0f64; 3]; BLOCKS + 1];
+    let mut count = 0;
+    for &(a, _) in &pixels {
+        let v = replicates(a, &used, |r, s| {
+            let abp = s.moments(est).abp()?;
+            let w = if absolute {
+                1.0
+            } else {
+                rel_weight(s.l(), lbar[r])
+            };
+            Some(abp.map(|x| w * x.max(0.0)))
+        });
+        if v.iter().flatten().any(|q| q.is_none()) {
+            continue;
+        }
+        count += 1;
+        for (r, q) in v.iter().enumerate() {
+            if let Some(Some(q)) = q {
+                for k in 0..3 {
+                    acc[r][k] += q[k];
+                }
+            }
+        }
+    }
+    let minus: Vec<(f64, [f64; 3])> = (0..BLOCKS)
+        .filter(|&g| used[g])
+        .map(|g| (m[0][g], acc[g + 1]))
+        .collect();
+    let corrected = std::array::from_fn(|k| {
+        let reps: Vec<(f64, f64)> = minus.iter().map(|&(mg, s)| (mg, s[k])).collect();
+        jackknife(acc[0][k], &reps).map_or(acc[0][k], |j| j.value.max(0.0))
+    });
+    WeightedSums {
+        corrected,
+        full: acc[0],
+        minus,
+        pixels: count,
+        lbar: lbar[0],
+    }
+}

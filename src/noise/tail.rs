@@ -1,0 +1,368 @@
+//! How heavy is the tail of what an estimate averages (docs/noise-model.md §6).
+//!
+//! A mean of draws whose distribution has a Pareto-like upper tail with shape k has finite
+//! variance only for k < 1/2; for 1/2 <= k < 1 it converges, but slowly and with a standard
+//! error that understates the error; for k >= 1 it does not converge at all. The shape is
+//! estimated as Pareto-smoothed importance sampling does (Vehtari, Simpson, Gelman, Yao,
+//! Gabry, JMLR 2024): fit a generalized Pareto distribution to the M largest of S draws,
+//! M = ceil(3 sqrt S) (S/5 for S <= 225), with the profile-likelihood estimator of Zhang and
+//! Stephens (Technometrics 2009) and a weak prior that pulls k toward 1/2 when M is small.
+//!
+//! Each pixel keeps only its [`TOP`] largest draws of each series. Pooled over a region
+//! (each pixel's draws scaled by what one draw weighs in the region's mean), the pooled
+//! largest values are exact down to the largest TOP-th value of any pixel that dropped
+//! draws; the fit uses at most those.
+
+/// Largest draws kept per pixel and series.
+pub const TOP: usize = 8;
+
+/// Fewest draws for which a shape is reported (M >= 10 tail draws); below, "not yet
+/// diagnosable".
+pub const MIN_DRAWS: f64 = 50.0;
+
+/// Fewest draws of every pixel in a pool. Draws are scaled by the pixel's own estimates,
+/// which bounds them by the pixel's draw count (S / L <= n draws): with fewer, pooled
+/// tails end in a wall of ties that says nothing about the shape.
+pub const MIN_PIXEL_DRAWS: f64 = 16.0;
+
+/// The TOP largest values seen, in decreasing order.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Top {
+    v: [f32; TOP],
+    len: u8,
+}
+
+impl Default for Top {
+    fn default() -> Self {
+        Top {
+            v: [f32::NEG_INFINITY; TOP],
+            len: 0,
+        }
+    }
+}
+
+impl Top {
+    /// Offer one draw (NaN is ignored).
+    #[inline]
+    pub fn add(&mut self, x: f64) {
+        let x = x as f32;
+        if x.is_nan() || x <= self.v[TOP - 1] {
+            return;
+        }
+        let mut k = TOP - 1;
+        while k > 0 && self.v[k - 1] < x {
+            self.v[k] = self.v[k - 1];
+            k -= 1;
+        }
+        self.v[k] = x;
+        self.len = (self.len + 1).min(TOP as u8);
+    }
+
+    /// The values kept, largest first.
+    pub fn values(&self) -> &[f32] {
+        &self.v[..self.len as usize]
+    }
+
+    /// Merge another list (the larger TOP of both).
+    pub fn merge(&mut self, o: &Top) {
+        for &x in o.values() {
+            self.add(x as f64);
+        }
+    }
+}
+
+/// Generalized Pareto shape k of exceedances `x` (all >= 0, sorted increasing, not all 0),
+/// by Zhang and Stephens' profile-likelihood average over a grid of theta = -k / sigma,
+/// with the weakly informative prior of the PSIS diagnostic (k pulled toward 1/2 with the
+/// weight of 10 draws).
+pub fn gpd_shape(x: &[f64]) -> f64 {
+    let n = x.len();
+    let nf = n as f64;
+    let xmax = x[n - 1];
+    // First quartile; a positive one where ties at the threshold fill the bottom.
+    let q = (((nf / 4.0) + 0.5).floor() as usize).clamp(1, n) - 1;
+    let xq = x[q..].iter().copied().find(|&v| v > 0.0).unwrap_or(xmax);
+    let m = 30 + (nf.sqrt() as usize);
+    let k_of = |theta: f64| x.iter().map(|&v| (-theta * v).ln_1p()).sum::<f64>() / nf;
+    let thetas: Vec<f64> = (1..=m)
+        .map(|j| 1.0 / xmax + (1.0 - (m as f64 / (j as f64 - 0.5)).sqrt()) / (3.0 * xq))
+        .collect();
+    let ll: Vec<f64> = thetas
+        .iter()
+        .map(|&t| {
+            let k = k_of(t);
+            if t == 0.0 || k == 0.0 {
+                // The exponential limit: log-likelihood of rate 1/mean.
+                let mean = x.iter().sum::<f64>() / nf;
+                -nf * (mean.ln() + 1.0)
+            } else {
+                nf * ((-t / k).ln() - k - 1.0)
+            }
+        })
+        .collect();
+    let lmax = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let wsum: f64 = ll.iter().map(|&l| (l - lmax).exp()).sum();
+    let theta: f64 = thetas
+        .iter()
+        .zip(&ll)
+        .map(|(&t, &l)| t * (l - lmax).exp() / wsum)
+        .sum();
+    let k = k_of(theta);
+    (k * nf + 10.0 * 0.5) / (nf + 10.0)
+}
+
+/// The shape below which a mean of S draws is trusted: min(1 - 1/log10 S, 0.7).
+pub fn threshold(draws: f64) -> f64 {
+    (1.0 - 1.0 / draws.log10()).min(0.7)
+}
+
+/// Tail draws used for S draws.
+pub fn tail_length(draws: f64) -> usize {
+    if draws > 225.0 {
+        (3.0 * draws.sqrt()).ceil() as usize
+    } else {
+        (draws / 5.0).ceil() as usize
+    }
+}
+
+/// One tail pooled over pixels.
+#[derive(Clone, Debug, Default)]
+pub struct Pool {
+    values: Vec<f64>,
+    /// Below this, pooled values may be missing (a pixel dropped draws under it).
+    exact_above: f64,
+    draws: f64,
+    /// The fewest draws of any pixel added.
+    fewest: f64,
+}
+
+/// A tail's diagnosis: its shape (None: not diagnosable) and the draws behind it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Diagnosis {
+    pub khat: Option<f64>,
+    pub draws: f64,
+}
+
+impl Diagnosis {
+    /// Trusted: diagnosed and below the sample-size threshold.
+    pub fn reliable(&self) -> bool {
+        self.khat.is_some_and(|k| k < threshold(self.draws))
+    }
+    /// The heavier of two tails (both must be diagnosable).
+    pub fn heavier(self, o: Diagnosis) -> Diagnosis {
+        Diagnosis {
+            khat: match (self.khat, o.khat) {
+                (Some(a), Some(b)) => Some(a.max(b)),
+                _ => None,
+            },
+            draws: self.draws.min(o.draws),
+        }
+    }
+}
+
+impl Pool {
+    pub fn new() -> Self {
+        Pool {
+            values: Vec::new(),
+            exact_above: f64::NEG_INFINITY,
+            draws: 0.0,
+            fewest: f64::INFINITY,
+        }
+    }
+
+    /// A pixel's largest draws, out of `draws`, each multiplied by `scale` > 0.
+    pub fn add(&mut self, top: &Top, draws: f64, scale: f64) {
+        if scale.is_nan() || scale <= 0.0 || scale.is_infinite() || draws <= 0.0 {
+            return;
+        }
+        let v = top.values();
+        self.values.extend(v.iter().map(|&x| x as f64 * scale));
+        if draws > v.len() as f64 {
+            // This pixel dropped draws below its smallest kept one (or kept none).
+            let floor = v.last().map_or(f64::INFINITY, |&x| x as f64 * scale);
+            self.exact_above = self.exact_above.max(floor);
+        }
+        self.draws += draws;
+        self.fewest = self.fewest.min(draws);
+    }
+
+    pub fn diagnose(&mut self) -> Diagnosis {
+        let draws = self.draws;
+        let none = Diagnosis { khat: None, draws };
+        if draws < MIN_DRAWS || self.fewest < MIN_PIXEL_DRAWS {
+            return none;
+        }
+        let v = &mut self.values;
+        v.retain(|x| x.is_finite());
+        v.sort_unstable_by(|a, b| b.total_cmp(a));
+        let exact = v.iter().take_while(|&&x| x >= self.exact_above).count();
+        let m = tail_length(draws).min(exact.saturating_sub(1));
+        if m < 10 {
+            return none;
+        }
+        let u = v[m];
+        let mut x: Vec<f64> = v[..m].iter().map(|&a| a - u).collect();
+        x.reverse();
+        if x[m - 1] <= 0.0 {
+            // All tail draws equal: a flat (bounded) tail.
+            return Diagnosis {
+                khat: Some(-1.0),
+                draws,
+            };
+        }
+        Diagnosis {
+            khat: Some(gpd_shape(&x)),
+            draws,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{Purpose, Rng};
+
+    fn rng(k: u64) -> Rng {
+        Rng::new(77, k, Purpose::PathTracer, 0)
+    }
+
+    /// Pareto-type draws with tail shape k: (U^-k - 1) / k (a generalized Pareto variate).
+    fn gpd(r: &mut Rng, k: f64) -> f64 {
+        let u = 1.0 - r.uniform() as f64;
+        (u.powf(-k) - 1.0) / k
+    }
+
+    #[test]
+    fn top_keeps_the_largest_in_order() {
+        let mut t = Top::default();
+        let mut all = Vec::new();
+        let mut r = rng(0);
+        for _ in 0..1000 {
+            let x = r.uniform() as f64 * 100.0 - 50.0;
+            t.add(x);
+            all.push(x as f32);
+        }
+        t.add(f64::NAN);
+        all.sort_by(|a, b| b.total_cmp(a));
+        assert_eq!(t.values(), &all[..TOP]);
+        let mut few = Top::default();
+        few.add(3.0);
+        few.add(-1.0);
+        assert_eq!(few.values(), &[3.0, -1.0]);
+    }
+
+    /// Shape recovered within its sampling error: the estimator's standard deviation is
+    /// about (1 + k) / sqrt(M) (the maximum-likelihood rate); 3 of them, plus the prior's
+    /// pull (k - 1/2) 10 / (M + 10).
+    #[test]
+    fn known_pareto_shapes_are_recovered() {
+        for (seed, &k) in [0.2, 0.5, 0.8, 1.2].iter().enumerate() {
+            let mut r = rng(10 + seed as u64);
+            let s = 20_000.0;
+            let mut pool = Pool::new();
+            // 500 "pixels" of 40 draws each, at scales 1..10, pooled with their scale undone.
+            for p in 0..500 {
+                let scale = 1.0 + (p % 10) as f64;
+                let mut t = Top::default();
+                for _ in 0..40 {
+                    let x = gpd(&mut r, k) * scale;
+                    t.add(x);
+                }
+                pool.add(&t, 40.0, 1.0 / scale);
+            }
+            let d = pool.diagnose();
+            let m = tail_length(s) as f64;
+            let tol = 3.0 * (1.0 + k) / m.sqrt() + (k - 0.5f64).abs() * 10.0 / (m + 10.0);
+            let got = d.khat.expect("diagnosable");
+            assert!(
+                (got - k).abs() < tol,
+                "k = {k}: estimated {got} (tolerance {tol})"
+            );
+            assert_eq!(d.draws, s);
+        }
+    }
+
+    #[test]
+    fn light_tails_stay_below_one_half() {
+        let mut r = rng(30);
+        // Uniform (bounded, k = -1), exponential (k = 0), |normal| (k = 0).
+        let gens: [&dyn Fn(&mut Rng) -> f64; 3] = [
+            &|r| r.uniform() as f64,
+            &|r| -(1.0 - r.uniform() as f64).ln(),
+            &|r| {
+                let (a, b) = (1.0 - r.uniform() as f64, r.uniform() as f64);
+                ((-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()).abs()
+            },
+        ];
+        for g in gens {
+            let mut pool = Pool::new();
+            for _ in 0..300 {
+                let mut t = Top::default();
+                for _ in 0..48 {
+                    t.add(g(&mut r));
+                }
+                pool.add(&t, 48.0, 1.0);
+            }
+            let d = pool.diagnose();
+            let k = d.khat.unwrap();
+            assert!(k < 0.5 && d.reliable(), "light tail estimated k = {k}");
+        }
+    }
+
+    #[test]
+    fn few_draws_are_not_diagnosable() {
+        let mut pool = Pool::new();
+        let mut t = Top::default();
+        for x in 0..16 {
+            t.add(x as f64);
+        }
+        pool.add(&t, 16.0, 1.0);
+        let d = pool.diagnose();
+        assert_eq!(d.khat, None);
+        assert!(!d.reliable());
+        // Many pixels, each with too few draws of its own: not diagnosable either.
+        let mut pool = Pool::new();
+        for _ in 0..1000 {
+            pool.add(&t, 15.0, 1.0);
+        }
+        assert_eq!(pool.diagnose().khat, None);
+    }
+
+    #[test]
+    fn pooled_tail_uses_only_exact_values() {
+        // One pixel holds many large draws: only its TOP are kept, so the pool is exact only
+        // down to its TOP-th value, and the fit may use no more than that.
+        let mut r = rng(40);
+        let small = |pool: &mut Pool, r: &mut Rng| {
+            for _ in 0..100 {
+                let mut t = Top::default();
+                for _ in 0..16 {
+                    t.add(gpd(r, 0.1));
+                }
+                pool.add(&t, 16.0, 1.0);
+            }
+        };
+        // The small pixels alone are diagnosable.
+        let mut alone = Pool::new();
+        small(&mut alone, &mut r);
+        assert!(alone.diagnose().khat.is_some());
+        let mut pool = Pool::new();
+        let mut big = Top::default();
+        for x in 0..1000 {
+            big.add(1000.0 + x as f64);
+        }
+        pool.add(&big, 1000.0, 1.0);
+        small(&mut pool, &mut r);
+        // 8 exact values: fewer than 10 tail draws, so not diagnosable.
+        assert_eq!(pool.diagnose().khat, None);
+    }
+
+    #[test]
+    fn thresholds_follow_the_sample_size() {
+        assert!((threshold(48.0) - (1.0 - 1.0 / 48f64.log10())).abs() < 1e-12);
+        assert!((threshold(48.0) - 0.405).abs() < 0.01);
+        assert_eq!(threshold(1e6), 0.7);
+        assert_eq!(tail_length(10_000.0), 300);
+        assert_eq!(tail_length(100.0), 20);
+    }
+}
