@@ -70,6 +70,21 @@ pub struct Suggestion {
     pub bounds: Bounds,
 }
 
+impl Suggestion {
+    /// What the suggestion recommends: a change only when it is reliable and its whole
+    /// speed-up range lies above 1 (so it does not flip between the edges of its box).
+    pub fn recommendation(&self) -> String {
+        if self.change_recommended {
+            format!("recommended: NF {}, NB {}", self.nf, self.nb)
+        } else if !self.reliable {
+            "keep the current counts: a term is heavy-tailed, the estimate is not trustworthy yet"
+                .into()
+        } else {
+            "keep the current counts: the speed-up range includes 1".into()
+        }
+    }
+}
+
 #[derive(Serialize, Clone, Debug)]
 pub struct PerPixel {
     pub nf: u64,
@@ -630,6 +645,13 @@ pub fn report(s: &SuggestSummary) -> String {
         "suggested NF = {:>9}  NB = {:>5}   seconds to rms target: {:.3e}   predicted speed-up {:.2}x\n",
         g.nf, g.nb, g.seconds_to_target_suggested, g.predicted_speedup
     );
+    if let Some(r) = g.predicted_speedup_range {
+        t += &format!(
+            "  speed-up range (+- 2 jackknife se over the iteration blocks): [{:.2}, {:.2}]\n",
+            r[0], r[1]
+        );
+    }
+    t += &format!("  {}\n", g.recommendation());
     if g.at_trust_edge {
         t += &format!("  (at the edge of the range the timing model is trusted in, {TRUST}x around the current counts: apply it and run suggest again)\n");
     }

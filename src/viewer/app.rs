@@ -430,7 +430,7 @@ impl App {
                 p.predicted_speedup
             ))
         ));
-        ui.label(recommendation(g));
+        ui.label(g.recommendation());
         ui.label(format!(
             "within 10% of best: NF {}–{}, NB {}–{}",
             g.nf_range[0], g.nf_range[1], g.nb_range[0], g.nb_range[1]
@@ -948,6 +948,12 @@ fn charts(ui: &mut egui::Ui, s: &Snapshot) {
             .iter()
             .map(|p| [p.iteration as f64, p.measured])
             .collect();
+        if !s.region_stats.terms_reliable() {
+            cols[0].colored_label(
+                Color32::from_rgb(255, 140, 60),
+                "(!) a term is heavy-tailed: measured sigma may still be rising",
+            );
+        }
         Plot::new("sigma_iter")
             .height(150.0)
             .legend(Legend::default())
@@ -977,19 +983,6 @@ fn charts(ui: &mut egui::Ui, s: &Snapshot) {
                 p.line(Line::new("total", phase(|h| h.seconds.total)));
             });
     });
-}
-
-/// What the suggestion recommends: a change only when it is reliable and its whole
-/// speed-up range lies above 1 (so it does not flip between the edges of its box).
-pub fn recommendation(g: &Suggestion) -> String {
-    if g.change_recommended {
-        format!("recommended: NF {}, NB {}", g.nf, g.nb)
-    } else if !g.reliable {
-        "keep the current counts: a term is heavy-tailed, the estimate is not trustworthy yet"
-            .into()
-    } else {
-        "keep the current counts: the speed-up range includes 1".into()
-    }
 }
 
 /// The efficiency landscape log10 J(NF, NB) on a log grid around the current counts, from
