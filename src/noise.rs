@@ -820,8 +820,8 @@ impl Block {
     }
 }
 
-/// The largest draws of what each term averages, since the counts last changed (their
-/// scale depends on the counts). Light and interaction values can be negative: both tails.
+/// The largest draws of what each term averages. Light and interaction values can be
+/// negative: both tails.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Tails {
     /// Per-camera-path summands of B_U (the camera term's draws).
@@ -908,14 +908,16 @@ impl PixelAccum {
         self.tails.s_draws = self.tails.s_draws.saturating_add(1);
     }
 
-    /// Forget what depends on the counts: the measured variance and the tails.
+    /// Forget what depends on the counts: the measured variance. The tails are kept: each
+    /// draw is an unbiased estimate of a count-independent moment, and draws taken at other
+    /// counts differ in spread, not in tail shape (a scale mixture has its parts' shape).
+    /// `suggest`'s pilot changes the counts every iteration.
     pub fn restart_measured(&mut self) {
         for b in &mut self.blocks {
             b.n[count::MEAS] = 0;
             b.x[sum::S_MEAS] = 0.0;
             b.x[sum::S2_MEAS] = 0.0;
         }
-        self.tails = Tails::default();
     }
 
     /// All blocks summed.

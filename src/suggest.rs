@@ -50,7 +50,7 @@ pub struct Suggestion {
     pub predicted_speedup_range: Option<[f64; 2]>,
     /// Every term of the region passed its tail diagnosis.
     pub reliable: bool,
-    /// Reliable, and the whole range lies above 1: only then is a change worth making.
+    /// Reliable, and the whole range lies above MIN_GAIN: only then is a change worth making.
     pub change_recommended: bool,
     pub nf_range: [u64; 2],
     pub nb_range: [u32; 2],
@@ -80,7 +80,7 @@ impl Suggestion {
             "keep the current counts: a term is heavy-tailed, the estimate is not trustworthy yet"
                 .into()
         } else {
-            "keep the current counts: the speed-up range includes 1".into()
+            format!("keep the current counts: the speed-up range does not clear {MIN_GAIN}x")
         }
     }
 }
@@ -295,6 +295,11 @@ pub fn components(
     out
 }
 
+/// The smallest speed-up worth a change: the timing model predicts measured speed-ups to
+/// about 10%, so a gain below it is within the model's own error (and on a flat landscape
+/// the optimum would wander between the edges of its box).
+pub const MIN_GAIN: f64 = 1.1;
+
 /// How far from the current counts a suggestion may move: the span the pilot measured (NF
 /// from 1/2 to 2 times), so the timing model interpolates rather than extrapolates (it was
 /// seen to miss by 40% at 4x NF, where the photon map outgrew the caches). A suggestion at
@@ -475,7 +480,7 @@ pub fn plan(
         predicted_speedup: predicted,
         predicted_speedup_range: range,
         reliable,
-        change_recommended: reliable && range.is_some_and(|r| r[0] > 1.0),
+        change_recommended: reliable && range.is_some_and(|r| r[0] > MIN_GAIN),
         nf_range: best.nf_range,
         nb_range: best.nb_range,
         seconds_to_target_current: tt(nf, nb),

@@ -101,7 +101,7 @@ fn changing_counts_keeps_components_and_restarts_the_measured_variance() {
     assert_eq!(ta.x[sum::CM], tb.x[sum::CM], "components kept");
     assert_eq!(ta.n[count::EST], tb.n[count::EST], "components kept");
     assert_eq!(ta.n[count::MEAS], 0.0, "measured variance restarted");
-    assert_eq!(after.tails.pair_draws, 0, "tails restarted");
+    assert_eq!(after.tails, before.tails, "tails kept");
     r.iterate();
     assert_eq!(
         r.accum[(20 * RES + 20) as usize].totals().n[count::EST],

@@ -355,7 +355,7 @@ impl App {
                 snap.nb.iter().map(|&x| x as f64).sum::<f64>() / snap.nb.len().max(1) as f64
             ));
         }
-        ui.small("Changing NF or NB keeps the accumulated moments (they do not depend on the counts) and recomputes the terms for the new counts; the measured variance and the tails restart. Radius, depth or seed reset everything.");
+        ui.small("Changing NF or NB keeps the accumulated moments (they do not depend on the counts) and recomputes the terms for the new counts; the measured variance restarts. Radius, depth or seed reset everything.");
         if s != before {
             self.pending.push(Intent::Settings(s));
         }
