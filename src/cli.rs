@@ -359,7 +359,15 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     let timing_model = crate::timing::fit(&r.history);
     let suggestion = match (&timing_model, r.settings.stats) {
         (Some(m), true) => pool
-            .install(|| crate::suggest::plan(&r, m, roi, false, 0.01, true))
+            .install(|| {
+                let o = crate::suggest::PlanOptions {
+                    roi,
+                    absolute: false,
+                    target_rms: 0.01,
+                    per_pixel: true,
+                };
+                crate::suggest::plan(&r, m, &o, &roi_stats)
+            })
             .ok()
             .map(|p| p.suggestion),
         _ => None,

@@ -403,14 +403,33 @@ pub struct Plan {
     pub map: Option<PixelPlan>,
 }
 
+/// What a plan is asked for.
+#[derive(Clone, Copy, Debug)]
+pub struct PlanOptions {
+    /// The region [x0, y0, x1, y1).
+    pub roi: [u32; 4],
+    /// Weights 1 instead of the relative weights.
+    pub absolute: bool,
+    /// Relative rms for the time-to-target estimate.
+    pub target_rms: f64,
+    /// Also the per-pixel NB map.
+    pub per_pixel: bool,
+}
+
+/// The suggestion for a renderer's accumulated components; `stats` are the region's
+/// statistics at the current counts (their tail diagnosis decides `reliable`).
 pub fn plan(
     r: &Renderer,
     model: &TimingModel,
-    roi: [u32; 4],
-    absolute: bool,
-    target_rms: f64,
-    want_map: bool,
+    o: &PlanOptions,
+    stats: &crate::noise::RegionStats,
 ) -> Result<Plan> {
+    let PlanOptions {
+        roi,
+        absolute,
+        target_rms,
+        per_pixel: want_map,
+    } = *o;
     let base = &r.settings;
     let ws = crate::noise::region::weighted_sums(
         r.roi_pixels(roi).map(|p| &r.accum[p]),
@@ -465,7 +484,6 @@ pub fn plan(
         .collect();
     let range = crate::noise::jackknife::jackknife(speedup(&to_sums(ws.full)), &reps)
         .map(|j| [predicted - 2.0 * j.se, predicted + 2.0 * j.se]);
-    let stats = r.region(roi);
     let reliable = stats.terms_reliable();
     let tt = |nf: f64, nb: f64| optimise::time_to_target(model, &sums, pixels, nf, nb, target_rms);
     let var_at =
@@ -571,7 +589,13 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         r.update(base.clone())?;
         let model = timing::fit(&r.history).context("no iterations")?;
         let want_map = a.per_pixel || a.nb_map_out.is_some();
-        let plan = plan(&r, &model, roi, a.absolute, a.target_rms, want_map)?;
+        let opts = PlanOptions {
+            roi,
+            absolute: a.absolute,
+            target_rms: a.target_rms,
+            per_pixel: want_map,
+        };
+        let plan = plan(&r, &model, &opts, &r.region(roi))?;
         let (suggestion, idx, weights) = (plan.suggestion, plan.idx, plan.weights);
         let map = plan.map;
         if let (Some(path), Some((_, full, st))) = (&a.nb_map_out, &map) {

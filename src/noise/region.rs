@@ -13,6 +13,7 @@
 use super::jackknife::{jackknife, BLOCKS};
 use super::tail::{Diagnosis, Pool};
 use super::{count, Estimator, PixelAccum, Sums};
+use rayon::prelude::*;
 
 /// A value with its standard error, the shape of its tail and whether it can be trusted
 /// (None: not estimable / not diagnosable).
@@ -186,25 +187,45 @@ pub fn region_stats<'a>(
         }
     }
     lbar.iter_mut().for_each(|x| *x /= lit.len().max(1) as f64);
-    let mut acc = vec![[0.0f64; Q]; dels.len()];
-    let mut cnt = [0usize; Q];
     // A pixel enters a quantity where it is estimable from all blocks and without each one;
     // where it is not without some pair, that quantity's error falls back to delete-one.
-    let mut pairs_ok = [true; Q];
-    let mut v = vec![[None; Q]; dels.len()];
-    for &(a, n) in &lit {
-        let t = a.totals();
-        for (r, d) in dels.iter().enumerate() {
-            v[r] = quantities(&without(a, &t, d), est, nf, n, lbar[r]);
-        }
-        for k in 0..Q {
-            if v[..singles].iter().all(|q| q[k].is_some()) {
-                cnt[k] += 1;
-                pairs_ok[k] &= v[singles..].iter().all(|q| q[k].is_some());
-                for (r, q) in v.iter().enumerate() {
-                    acc[r][k] += q[k].unwrap_or(0.0);
+    // Pixels in fixed chunks, the chunks' sums added in order: the same result at any
+    // thread count.
+    let part = |chunk: &[(&PixelAccum, f64)]| {
+        let mut acc = vec![[0.0f64; Q]; dels.len()];
+        let mut cnt = [0usize; Q];
+        let mut pairs_ok = [true; Q];
+        let mut v = vec![[None; Q]; dels.len()];
+        for &(a, n) in chunk {
+            let t = a.totals();
+            for (r, d) in dels.iter().enumerate() {
+                v[r] = quantities(&without(a, &t, d), est, nf, n, lbar[r]);
+            }
+            for k in 0..Q {
+                if v[..singles].iter().all(|q| q[k].is_some()) {
+                    cnt[k] += 1;
+                    pairs_ok[k] &= v[singles..].iter().all(|q| q[k].is_some());
+                    for (r, q) in v.iter().enumerate() {
+                        acc[r][k] += q[k].unwrap_or(0.0);
+                    }
                 }
             }
+        }
+        (acc, cnt, pairs_ok)
+    };
+    let parts: Vec<_> = lit.par_chunks(256).map(part).collect();
+    let mut acc = vec![[0.0f64; Q]; dels.len()];
+    let mut cnt = [0usize; Q];
+    let mut pairs_ok = [true; Q];
+    for (a, c, ok) in parts {
+        for (r, x) in a.iter().enumerate() {
+            for k in 0..Q {
+                acc[r][k] += x[k];
+            }
+        }
+        for k in 0..Q {
+            cnt[k] += c[k];
+            pairs_ok[k] &= ok[k];
         }
     }
     let tails = diagnose(&lit, nf, lbar[0]);

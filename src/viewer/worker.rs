@@ -149,6 +149,10 @@ struct Worker {
     last_plan: Instant,
     plan: Option<(Suggestion, Option<suggest::PixelPlan>)>,
     tail_map: Option<Arc<Vec<[f32; 3]>>>,
+    /// The region statistics of the last `due` publish, with their region.
+    stats: Option<([u32; 4], RegionStats)>,
+    /// What computing them took last time.
+    stats_cost: Duration,
     rms_track: Vec<RmsPoint>,
     sigma_track: Vec<SigmaPoint>,
 }
@@ -181,6 +185,8 @@ impl Worker {
             last_plan: now - Duration::from_secs(10),
             plan: None,
             tail_map: None,
+            stats: None,
+            stats_cost: Duration::ZERO,
             rms_track: Vec::new(),
             sigma_track: Vec::new(),
         };
@@ -344,34 +350,50 @@ impl Worker {
                 }
             }
             if (iterated && self.last_publish.elapsed() >= Duration::from_millis(100)) || changed {
-                self.publish();
+                self.publish(changed);
             }
         }
     }
 
-    fn publish(&mut self) {
+    /// Publish a snapshot. The region statistics (jackknifed over blocks and pairs of
+    /// blocks), the suggestion and the tail map are recomputed about once a second, or at
+    /// once after a change (`changed`) or a new region.
+    fn publish(&mut self, changed: bool) {
         let Some(r) = &self.renderer else { return };
         let (w, h) = (r.width, r.height);
         let region = self.region.unwrap_or([0, 0, w, h]);
         let noise = r.noise();
-        let region_stats = r.region(region);
+        // At most a tenth of the worker's time goes to them.
+        let every = Duration::from_secs(1).max(self.stats_cost * 10);
+        let due = changed
+            || self.last_plan.elapsed() >= every
+            || self.stats.as_ref().is_none_or(|s| s.0 != region);
+        let t0 = Instant::now();
+        if due {
+            self.stats = Some((region, r.region(region)));
+        }
+        let region_stats = self.stats.as_ref().map(|s| s.1).unwrap_or_default();
         let moments: Vec<RawMoments> = r
             .accum
             .iter()
             .map(|a| a.moments(r.settings.estimator))
             .collect();
         let model = timing::fit(&r.history[r.history.len().saturating_sub(64)..]);
-        if r.settings.stats
-            && self.last_plan.elapsed() >= Duration::from_secs(1)
-            && r.iteration >= 2
-        {
-            if let Some(m) = &model {
-                self.plan = suggest::plan(r, m, region, false, self.target, true)
+        if due {
+            if let (true, true, Some(m)) = (r.settings.stats, r.iteration >= 2, &model) {
+                let o = suggest::PlanOptions {
+                    roi: region,
+                    absolute: false,
+                    target_rms: self.target,
+                    per_pixel: true,
+                };
+                self.plan = suggest::plan(r, m, &o, &region_stats)
                     .ok()
                     .map(|p| (p.suggestion, p.map));
             }
             self.tail_map = Some(Arc::new(r.tail_map()));
             self.last_plan = Instant::now();
+            self.stats_cost = t0.elapsed();
         }
         let elapsed = self.started.elapsed().as_secs_f64();
         // Final-image rms so far: measured from Var(S)/NI, predicted from sigma^2 / NI.
@@ -400,7 +422,8 @@ impl Worker {
                 predicted: (pred.0 / pred.1 as f64).sqrt(),
             });
         }
-        if let (Some(p), Some(m)) = (
+        if let (true, Some(p), Some(m)) = (
+            due,
             region_stats.sigma_predicted.value,
             region_stats.sigma_measured.value,
         ) {
