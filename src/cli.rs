@@ -2,12 +2,12 @@
 
 use crate::noise::{Estimator, RegionStats};
 use crate::render::{Integrator, IterationStats, Renderer, Settings};
-use crate::scene::{default_scene, load_scene, Scene};
+use crate::scene::{embedded_scene, load_scene, Scene};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicI32, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -46,10 +46,10 @@ pub struct RenderArgs {
     #[arg(long)]
     pub nb: Option<u32>,
     /// Merge radius (scene units).
-    #[arg(long, conflicts_with = "radius_rel")]
+    #[arg(long, conflicts_with = "radius_rel", allow_negative_numbers = true)]
     pub radius: Option<f64>,
     /// Merge radius relative to the largest side of the scene's bounding box.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub radius_rel: Option<f64>,
     /// Diffuse scatterings a camera path may make (merges at the first D + 1 diffuse vertices).
     #[arg(long)]
@@ -61,7 +61,7 @@ pub struct RenderArgs {
     #[arg(long, conflicts_with = "seconds")]
     pub iters: Option<u64>,
     /// Render for this many seconds (whole iterations).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub seconds: Option<f64>,
     /// Random seed: the same seed gives the same image at any thread count.
     #[arg(long)]
@@ -128,10 +128,9 @@ fn parse_roi(s: &str) -> Result<[u32; 4], String> {
 
 /// Load the scene a command names, with the resolution overrides applied.
 pub fn open_scene(name: &str, width: Option<u32>, height: Option<u32>) -> Result<Scene> {
-    let mut scene = if name == "embedded:default" {
-        default_scene()?
-    } else {
-        load_scene(Path::new(name))?
+    let mut scene = match name.strip_prefix("embedded:") {
+        Some(n) => embedded_scene(n)?,
+        None => load_scene(Path::new(name))?,
     };
     let (w, h) = (
         width.unwrap_or(scene.camera.width),
@@ -173,6 +172,8 @@ pub fn settings_for(scene: &Scene, a: &RenderArgs) -> Result<Settings> {
 #[derive(Serialize)]
 pub struct Summary {
     pub scene: String,
+    /// The run was cut short by a signal (its outputs hold the iterations finished).
+    pub interrupted: bool,
     pub integrator: Integrator,
     pub estimator: Estimator,
     pub width: u32,
@@ -236,6 +237,11 @@ pub fn per_iteration(h: &[IterationStats]) -> (crate::render::PhaseSeconds, crat
 /// Check early that an output file can be created, so a long render never ends in an
 /// unwritable path. Leaves nothing behind.
 pub fn check_writable(path: &Path) -> Result<()> {
+    let path = match crate::atomic::target(path)? {
+        crate::atomic::Target::Stream(_) => return Ok(()),
+        crate::atomic::Target::File(f) => f,
+    };
+    let path = path.as_path();
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -264,18 +270,155 @@ pub fn check_writable(path: &Path) -> Result<()> {
 
 /// Atomic text write (temp file and rename).
 pub fn write_text(path: &Path, text: &str) -> Result<()> {
-    crate::atomic::write_atomic(path, "file", |tmp| Ok(std::fs::write(tmp, text)?))
+    prepare_text(path, text)?.commit()
 }
 
-static STOP: AtomicBool = AtomicBool::new(false);
+/// The text written to its temporary file, to be committed with the run's other outputs.
+pub fn prepare_text(path: &Path, text: &str) -> Result<crate::atomic::Pending> {
+    crate::atomic::prepare(path, "file", |tmp| Ok(std::fs::write(tmp, text)?))
+}
+
+/// Put every prepared output in place; if one fails, remove those already placed.
+pub fn commit_all(pending: Vec<crate::atomic::Pending>) -> Result<()> {
+    let mut placed: Vec<PathBuf> = Vec::new();
+    for p in pending {
+        let target = p.file_target();
+        if let Err(e) = p.commit() {
+            for f in &placed {
+                let _ = std::fs::remove_file(f);
+            }
+            return Err(e);
+        }
+        placed.extend(target);
+    }
+    Ok(())
+}
+
+/// Upper bounds of the counts that size buffers or threads (documented in README).
+pub const MAX_THREADS: usize = 1024;
+use crate::render::MAX_LENGTH;
+
+/// The checks of the arguments that need no scene: meaningless values, outputs that are not
+/// what their name says, two outputs naming one file.
+pub fn check_args(a: &RenderArgs, outputs: &[(&str, &Path)]) -> Result<()> {
+    if let Some(s) = a.seconds {
+        if !(s.is_finite() && s > 0.0) {
+            bail!("--seconds must be a positive number of seconds (got {s})");
+        }
+    }
+    if let Some(t) = a.threads {
+        if t == 0 || t > MAX_THREADS {
+            bail!("--threads must be between 1 and {MAX_THREADS} (got {t})");
+        }
+    }
+    if let Some(m) = a.max_length {
+        if m > MAX_LENGTH {
+            bail!("--max-length must be at most {MAX_LENGTH} segments (got {m})");
+        }
+    }
+    if let Some(d) = a.diffuse_depth {
+        if d > MAX_LENGTH {
+            bail!("--diffuse-depth must be at most {MAX_LENGTH} (got {d})");
+        }
+    }
+    let mut seen: Vec<(PathBuf, &str)> = Vec::new();
+    for &(flag, p) in outputs {
+        if matches!(crate::atomic::target(p)?, crate::atomic::Target::Stream(_)) {
+            continue;
+        }
+        if flag == "--out" || flag == "--nb-map-out" {
+            let ext = p.extension().map(|e| e.to_ascii_lowercase());
+            if ext.as_deref() != Some(std::ffi::OsStr::new("exr")) {
+                bail!("{flag} {}: an EXR is written; name it .exr", p.display());
+            }
+        }
+        let key = canonical_output(p);
+        if let Some((_, other)) = seen.iter().find(|(k, _)| *k == key) {
+            bail!(
+                "{flag} and {other} name the same file ({}): each output needs its own",
+                p.display()
+            );
+        }
+        seen.push((key, flag));
+    }
+    Ok(())
+}
+
+/// An output's path with its folder resolved (the file itself may not exist yet).
+fn canonical_output(p: &Path) -> PathBuf {
+    if let Ok(c) = std::fs::canonicalize(p) {
+        return c;
+    }
+    let dir = p
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let dir = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
+    dir.join(p.file_name().unwrap_or_default())
+}
+
+/// The signal that asked the run to stop (0: none); a second one ends it at once.
+static STOP: AtomicI32 = AtomicI32::new(0);
+
+/// SIGINT, SIGTERM and SIGHUP: the first finishes the iteration, writes the outputs and exits
+/// with 128 + the signal's number (130, 143, 129); a second exits at once with that code.
+pub fn install_signal_handlers() {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    for sig in [SIGINT, SIGTERM, SIGHUP] {
+        // SAFETY: the handler only reads and writes an atomic and may call _exit, both
+        // async-signal-safe.
+        let _ = unsafe {
+            signal_hook::low_level::register(sig, move || {
+                if STOP.swap(sig, Ordering::SeqCst) != 0 {
+                    signal_hook::low_level::exit(128 + sig);
+                }
+            })
+        };
+    }
+}
+
+/// The signal that interrupted the run, if one did.
+pub fn interrupted() -> Option<i32> {
+    match STOP.load(Ordering::SeqCst) {
+        0 => None,
+        s => Some(s),
+    }
+}
+
+/// The name of a signal for messages.
+pub fn signal_name(s: i32) -> &'static str {
+    match s {
+        signal_hook::consts::SIGINT => "SIGINT",
+        signal_hook::consts::SIGTERM => "SIGTERM",
+        signal_hook::consts::SIGHUP => "SIGHUP",
+        _ => "a signal",
+    }
+}
 
 /// Render per the arguments; returns the renderer and the summary (used by tests too).
 pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
+    let mut outputs: Vec<(&str, &Path)> = Vec::new();
     if let Some(p) = &a.out {
-        check_writable(p)?;
+        outputs.push(("--out", p));
     }
     if let Some(p) = &a.summary {
+        outputs.push(("--summary", p));
+    }
+    check_args(a, &outputs)?;
+    for (_, p) in &outputs {
         check_writable(p)?;
+    }
+    if let Some(d) = &a.figures {
+        crate::figures::check_figures_dir(d)?;
+        for (flag, p) in &outputs {
+            if canonical_output(p).parent() == Some(canonical_output(d).as_path())
+                && crate::figures::FIGURES
+                    .iter()
+                    .any(|f| p.file_name() == Some(std::ffi::OsStr::new(f)))
+            {
+                bail!("{flag} {} is also one of the figures", p.display());
+            }
+        }
     }
     let scene = open_scene(&a.scene, a.width, a.height)?;
     let mut settings = settings_for(&scene, a)?;
@@ -296,9 +439,6 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     let threads = a
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    if threads == 0 {
-        bail!("--threads must be at least 1");
-    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -340,8 +480,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
                 None => bar.inc(1),
             }
             bar.set_message(format!("{:.3} s/it", st.seconds.total));
-            if STOP.load(Ordering::Relaxed) {
-                bar.println("interrupted: finishing with the iterations done so far");
+            if interrupted().is_some() {
                 break;
             }
             if let Some(s) = a.seconds {
@@ -375,6 +514,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     let s = &r.settings;
     let summary = Summary {
         scene: r.scene.name.clone(),
+        interrupted: interrupted().is_some(),
         integrator: s.integrator,
         estimator: s.estimator,
         width: w,
@@ -396,20 +536,26 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         timing_model,
         suggestion,
     };
+    // Every output to its temporary file first; all put in place only when all are written.
+    let mut pending = Vec::new();
     if let Some(p) = &a.out {
-        pool.install(|| crate::exr_io::write_exr(&r, p, seconds))?;
+        pending.push(pool.install(|| crate::exr_io::prepare_exr(&r, p, seconds))?);
     }
     if let Some(p) = &a.summary {
-        write_text(p, &serde_json::to_string_pretty(&summary)?)?;
+        pending.push(prepare_text(p, &serde_json::to_string_pretty(&summary)?)?);
     }
+    let mut scale = None;
     if let Some(d) = &a.figures {
-        let scale = crate::figures::write_figures(d, w, h, &r.mean_image(), &noise)?;
-        if !a.quiet {
-            println!(
-                "wrote figures to {} (component map: full intensity = relative sigma {scale:.3})",
-                d.display()
-            );
-        }
+        let (sc, figs) = crate::figures::prepare_figures(d, w, h, &r.mean_image(), &noise)?;
+        pending.extend(figs);
+        scale = Some(sc);
+    }
+    commit_all(pending)?;
+    if let (Some(d), Some(scale), false) = (&a.figures, scale, a.quiet) {
+        println!(
+            "wrote figures to {} (component map: full intensity = relative sigma {scale:.3})",
+            d.display()
+        );
     }
     Ok((r, summary))
 }
@@ -463,6 +609,20 @@ pub fn region_table(s: &Summary) -> String {
     t
 }
 
+/// 0, or after an interrupt its line on stderr and 128 + the signal.
+fn exit_code_after(what: &str) -> i32 {
+    match interrupted() {
+        None => 0,
+        Some(sig) => {
+            eprintln!(
+                "interrupted by {}: the outputs hold {what} (finished iterations only)",
+                signal_name(sig)
+            );
+            128 + sig
+        }
+    }
+}
+
 fn view(scene: Option<String>) -> i32 {
     match crate::viewer::run(scene) {
         Ok(()) => 0,
@@ -482,7 +642,7 @@ pub fn main() -> i32 {
             return if e.use_stderr() { 2 } else { 0 };
         }
     };
-    let _ = ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed));
+    install_signal_handlers();
     let args = match cli.command {
         Some(Command::Render(a)) => a,
         Some(Command::Suggest(a)) => {
@@ -491,7 +651,7 @@ pub fn main() -> i32 {
                     if !a.render.quiet {
                         print!("{}", crate::suggest::report(&s));
                     }
-                    0
+                    exit_code_after(&s.scene)
                 }
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -516,7 +676,7 @@ pub fn main() -> i32 {
                     println!("wrote {}", p.display());
                 }
             }
-            0
+            exit_code_after(&format!("{} iterations of {}", s.iterations, s.scene))
         }
         Err(e) => {
             eprintln!("error: {e:#}");

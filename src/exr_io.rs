@@ -3,6 +3,7 @@
 //! with the settings. Written to a temporary file and renamed, so a failed write never
 //! leaves a half-written file behind.
 
+use crate::atomic::Pending;
 use crate::noise::Estimator;
 use crate::render::Renderer;
 use anyhow::Result;
@@ -81,8 +82,13 @@ pub fn channels(r: &Renderer) -> Vec<(String, Vec<f32>)> {
 
 /// Write the snapshot to `path` atomically.
 pub fn write_exr(r: &Renderer, path: &Path, seconds: f64) -> Result<()> {
+    prepare_exr(r, path, seconds)?.commit()
+}
+
+/// The snapshot written to its temporary file, to be committed with the run's other outputs.
+pub fn prepare_exr(r: &Renderer, path: &Path, seconds: f64) -> Result<Pending> {
     let chans = channels(r);
-    write_channels(path, r.width, r.height, chans, &attributes(r, seconds))
+    prepare_channels(path, r.width, r.height, chans, &attributes(r, seconds))
 }
 
 fn attributes(r: &Renderer, seconds: f64) -> Vec<(String, AttributeValue)> {
@@ -104,7 +110,10 @@ fn attributes(r: &Renderer, seconds: f64) -> Vec<(String, AttributeValue)> {
             AttributeValue::I32(s.max_length as i32),
         ),
         ("iterations".into(), AttributeValue::I32(r.iteration as i32)),
-        ("seed".into(), AttributeValue::F64(s.seed as f64)),
+        (
+            "seed".into(),
+            AttributeValue::Text(Text::from(s.seed.to_string().as_str())),
+        ),
         ("seconds".into(), AttributeValue::F64(seconds)),
         (
             "scene".into(),
@@ -131,6 +140,16 @@ pub fn write_channels(
     chans: Vec<(String, Vec<f32>)>,
     attrs: &[(String, AttributeValue)],
 ) -> Result<()> {
+    prepare_channels(path, width, height, chans, attrs)?.commit()
+}
+
+pub fn prepare_channels(
+    path: &Path,
+    width: u32,
+    height: u32,
+    chans: Vec<(String, Vec<f32>)>,
+    attrs: &[(String, AttributeValue)],
+) -> Result<Pending> {
     let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = chans
         .into_iter()
         .map(|(name, data)| AnyChannel::new(name.as_str(), FlatSamples::F32(data)))
@@ -151,7 +170,7 @@ pub fn write_channels(
         AnyChannels::sort(list),
     );
     let image = Image::from_layer(layer);
-    crate::atomic::write_atomic(path, "EXR", |tmp| {
+    crate::atomic::prepare(path, "EXR", |tmp| {
         image
             .write()
             .to_file(tmp)

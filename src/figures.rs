@@ -2,12 +2,18 @@
 //! (R interaction, G camera, B light; relative noise of one iteration, one shared scale) and
 //! predicted beside measured sigma (Fig. 2). Written atomically, like the EXR.
 
+use crate::atomic::Pending;
 use crate::noise::PixelNoise;
 use anyhow::{Context, Result};
 use std::path::Path;
 
 pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
-    crate::atomic::write_atomic(path, "PNG", |tmp| {
+    prepare_png(path, width, height, rgb)?.commit()
+}
+
+/// The PNG written to its temporary file, to be committed with the run's other outputs.
+pub fn prepare_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<Pending> {
+    crate::atomic::prepare(path, "PNG", |tmp| {
         let file = std::fs::File::create(tmp)?;
         let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
         enc.set_color(png::ColorType::Rgb);
@@ -101,33 +107,87 @@ pub fn sigma_pair_rgb8(noise: &[PixelNoise], width: u32, scale: f32) -> Vec<u8> 
     out
 }
 
-/// Write image.png, components.png and sigma_predicted_measured.png into `dir`; returns the
-/// component scale used (relative sigma at full intensity).
-pub fn write_figures(
+/// The figures' file names inside their folder.
+pub const FIGURES: [&str; 3] = [
+    "image.png",
+    "components.png",
+    "sigma_predicted_measured.png",
+];
+
+/// Check before a render that the figures can be written into `dir` (an existing folder, or
+/// one that can be created beside existing ones); creates nothing.
+pub fn check_figures_dir(dir: &Path) -> Result<()> {
+    if dir.exists() {
+        if !dir.is_dir() {
+            anyhow::bail!("{}: is a file, not a folder for the figures", dir.display());
+        }
+        for f in FIGURES {
+            let p = dir.join(f);
+            if p.exists() && !p.is_file() {
+                anyhow::bail!("{}: is not a regular file", p.display());
+            }
+        }
+        crate::cli::check_writable(&dir.join(FIGURES[0]))
+    } else {
+        let parent = dir
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        if !parent.is_dir() {
+            anyhow::bail!(
+                "{}: cannot create the figures folder: {} is not a folder",
+                dir.display(),
+                parent.display()
+            );
+        }
+        crate::cli::check_writable(&parent.join(".bdpm-figures-probe"))
+    }
+}
+
+/// Write image.png, components.png and sigma_predicted_measured.png for `dir` to their
+/// temporary files (creating `dir` if needed); returns the component scale used (relative
+/// sigma at full intensity) and the pending files. On an error, a folder this call created
+/// is removed again.
+pub fn prepare_figures(
     dir: &Path,
     width: u32,
     height: u32,
     img: &[[f32; 3]],
     noise: &[PixelNoise],
-) -> Result<f32> {
+) -> Result<(f32, Vec<Pending>)> {
+    let created = !dir.exists();
     std::fs::create_dir_all(dir)
         .with_context(|| format!("{}: cannot create the folder", dir.display()))?;
-    write_png(
-        &dir.join("image.png"),
+    let r = figures_into(dir, width, height, img, noise);
+    if r.is_err() && created {
+        let _ = std::fs::remove_dir(dir);
+    }
+    r
+}
+
+fn figures_into(
+    dir: &Path,
+    width: u32,
+    height: u32,
+    img: &[[f32; 3]],
+    noise: &[PixelNoise],
+) -> Result<(f32, Vec<Pending>)> {
+    let mut out = vec![prepare_png(
+        &dir.join(FIGURES[0]),
         width,
         height,
         &image_rgb8(img, auto_exposure(img)),
-    )?;
+    )?];
     let scale = percentile(
         noise.iter().flat_map(|p| relative_terms(p).into_iter()),
         0.99,
     );
-    write_png(
-        &dir.join("components.png"),
+    out.push(prepare_png(
+        &dir.join(FIGURES[1]),
         width,
         height,
         &component_rgb8(noise, scale),
-    )?;
+    )?);
     let sig_scale = percentile(
         noise
             .iter()
@@ -135,11 +195,11 @@ pub fn write_figures(
             .filter_map(|p| p.var_measured.map(|v| (v.sqrt() / p.l) as f32)),
         0.99,
     );
-    write_png(
-        &dir.join("sigma_predicted_measured.png"),
+    out.push(prepare_png(
+        &dir.join(FIGURES[2]),
         2 * width + 4,
         height,
         &sigma_pair_rgb8(noise, width, sig_scale),
-    )?;
-    Ok(scale)
+    )?);
+    Ok((scale, out))
 }

@@ -116,6 +116,10 @@ pub fn memory_estimate(
 
 pub const MEMORY_LIMIT: u64 = 16 << 30;
 
+/// Most segments of a path, and most diffuse scatterings of a camera path (the MIS partial
+/// sums and path buffers are sized by them).
+pub const MAX_LENGTH: u32 = 1024;
+
 /// Side of the tiles over which the per-pixel tail map pools its draws.
 pub const TAIL_TILE: u32 = 8;
 
@@ -420,6 +424,13 @@ fn validate(s: &Settings, width: u32, height: u32) -> Result<()> {
     }
     if s.max_length < 2 {
         bail!("max-length must be at least 2 segments");
+    }
+    if s.max_length > MAX_LENGTH || s.diffuse_depth > MAX_LENGTH {
+        bail!(
+            "max-length ({}) and diffuse-depth ({}) must be at most {MAX_LENGTH}",
+            s.max_length,
+            s.diffuse_depth
+        );
     }
     let need = memory_estimate(s.nf, width, height, s.diffuse_depth, s.max_length);
     if need > MEMORY_LIMIT {

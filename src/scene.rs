@@ -327,9 +327,78 @@ struct FsResolver {
     dir: PathBuf,
 }
 
+/// Largest OBJ or MTL file read (bytes): a mesh file larger than this is refused before it
+/// is read (and only regular files are read: a FIFO or a device would block or never end).
+pub const MAX_MESH_FILE: u64 = 4 << 30;
+
+/// A mesh or material file as text: UTF-8, or Latin-1 and other 8-bit text read lossily (a
+/// byte that is not UTF-8 becomes U+FFFD; exporters write names and comments in Latin-1).
+pub fn read_text_lossy(path: &Path) -> Result<String, String> {
+    let m = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if !m.is_file() {
+        return Err("not a regular file".into());
+    }
+    if m.len() > MAX_MESH_FILE {
+        return Err(format!("{} bytes; the limit is {MAX_MESH_FILE}", m.len()));
+    }
+    let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
+    Ok(match String::from_utf8(bytes) {
+        Ok(s) => s,
+        Err(e) => String::from_utf8_lossy(e.as_bytes()).into_owned(),
+    })
+}
+
+/// Rewrite an MTL or OBJ text into the forms tobj reads without failing or panicking, as
+/// common loaders accept them: a byte-order mark dropped; runs of whitespace as one space;
+/// colour lines (`Ka`, `Kd`, `Ks`, `Ke`, `Tf`) with one or two numbers completed (g and b
+/// default to r, as the MTL format says), bare ones dropped; an empty material name in
+/// `newmtl` / `usemtl` given a placeholder. tobj 4 panics on a colour line with fewer than
+/// three numbers; this guards it.
+pub fn normalise_mtl_obj(text: &str) -> String {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let mut out = String::with_capacity(text.len() + 64);
+    for line in text.lines() {
+        let mut words = line.split_whitespace();
+        let Some(key) = words.next() else {
+            out.push('\n');
+            continue;
+        };
+        let rest: Vec<&str> = words.collect();
+        match key {
+            "Ka" | "Kd" | "Ks" | "Ke" | "Tf"
+                if rest.first().is_none_or(|w| w.parse::<f32>().is_ok()) =>
+            {
+                match rest.len() {
+                    0 => {}
+                    1 => out.push_str(&format!("{key} {0} {0} {0}", rest[0])),
+                    2 => out.push_str(&format!("{key} {} {} {}", rest[0], rest[1], rest[0])),
+                    _ => out.push_str(&format!("{key} {}", rest.join(" "))),
+                }
+            }
+            "newmtl" | "usemtl" if rest.is_empty() => {
+                out.push_str(&format!("{key} (unnamed)"));
+            }
+            _ => {
+                out.push_str(key);
+                for w in &rest {
+                    out.push(' ');
+                    out.push_str(w);
+                }
+            }
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// Largest vertex coordinate accepted: far beyond any scene, small enough that extents,
+/// areas and the BVH's bounds stay finite in f32 (obvhs indexes out of bounds on an extent
+/// that overflows).
+pub const MAX_COORDINATE: f32 = 1e15;
+
 impl Resolver for FsResolver {
     fn read(&self, name: &str) -> Result<String, String> {
-        std::fs::read_to_string(self.dir.join(name)).map_err(|e| e.to_string())
+        read_text_lossy(&self.dir.join(name))
     }
     fn display(&self, name: &str) -> String {
         self.dir.join(name).display().to_string()
@@ -395,10 +464,24 @@ pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
 
 /// The embedded default scene.
 pub fn default_scene() -> Result<Scene, SceneError> {
-    let text = EmbeddedResolver
-        .read("default.toml")
-        .map_err(|e| err("embedded:default.toml", e))?;
-    parse_scene("embedded:default.toml", &text, &EmbeddedResolver)
+    embedded_scene("default")
+}
+
+/// A scene compiled into the binary, by name (`default`, `paper_cornell`).
+pub fn embedded_scene(name: &str) -> Result<Scene, SceneError> {
+    let file = format!("{name}.toml");
+    let shown = format!("embedded:{name}");
+    let text = EmbeddedResolver.read(&file).map_err(|_| {
+        let names: Vec<&str> = EMBEDDED
+            .iter()
+            .filter_map(|(n, _)| n.strip_suffix(".toml"))
+            .collect();
+        err(
+            &shown,
+            format!("no such embedded scene (there are: {})", names.join(", ")),
+        )
+    })?;
+    parse_scene(&shown, &text, &EmbeddedResolver)
 }
 
 /// Parse scene TOML; meshes are read through `resolver`.
@@ -527,21 +610,47 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
         .map(Path::to_path_buf)
         .unwrap_or_default();
     let mut warnings = Vec::new();
+    let text = normalise_mtl_obj(&text);
     let mut reader = BufReader::new(Cursor::new(text.as_bytes()));
-    let loaded = tobj::load_obj_buf(&mut reader, &opts, |mtl: &Path| {
-        let rel = obj_dir.join(mtl);
-        let rel_s = rel.to_string_lossy().replace('\\', "/");
-        match resolver.read(&rel_s) {
-            Ok(s) => tobj::load_mtl_buf(&mut BufReader::new(Cursor::new(s.into_bytes()))),
-            Err(_) => Err(tobj::LoadError::OpenFileFailed),
-        }
-    });
+    // Why a material library failed, for the warning (tobj only says "open file failed").
+    let mtl_problem = std::cell::RefCell::new(None::<String>);
+    let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        tobj::load_obj_buf(&mut reader, &opts, |mtl: &Path| {
+            let rel = obj_dir.join(mtl);
+            let rel_s = rel.to_string_lossy().replace('\\', "/");
+            match resolver.read(&rel_s) {
+                Ok(s) => {
+                    let s = normalise_mtl_obj(&s);
+                    let r = tobj::load_mtl_buf(&mut BufReader::new(Cursor::new(s.into_bytes())));
+                    if let Err(e) = &r {
+                        *mtl_problem.borrow_mut() =
+                            Some(format!("{}: {e}", resolver.display(&rel_s)));
+                    }
+                    r
+                }
+                Err(e) => {
+                    *mtl_problem.borrow_mut() = Some(format!("{}: {e}", resolver.display(&rel_s)));
+                    Err(tobj::LoadError::OpenFileFailed)
+                }
+            }
+        })
+    }))
+    .map_err(|_| {
+        err(
+            &shown,
+            "the OBJ/MTL reader failed on this file (malformed input)",
+        )
+    })?;
     let (models, mats) = loaded.map_err(|e| err(&shown, format!("malformed OBJ: {e}")))?;
     let mats = match mats {
         Ok(m) => m,
         Err(e) => {
+            let why = mtl_problem
+                .borrow()
+                .clone()
+                .unwrap_or_else(|| e.to_string());
             warnings.push(format!(
-                "{shown}: material library not loaded ({e}); faces use gray Lambert 0.5"
+                "{shown}: material library not loaded ({why}); faces use gray Lambert 0.5"
             ));
             Vec::new()
         }
@@ -563,6 +672,15 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
                 &shown,
                 format!(
                     "object \"{}\" has a NaN or infinite vertex coordinate",
+                    model.name
+                ),
+            ));
+        }
+        if let Some(x) = mesh.positions.iter().find(|x| x.abs() > MAX_COORDINATE) {
+            return Err(err(
+                &shown,
+                format!(
+                    "object \"{}\" has a vertex coordinate {x:e}, beyond the {MAX_COORDINATE:e} bdpm accepts",
                     model.name
                 ),
             ));

@@ -1,7 +1,7 @@
 //! `bdpm suggest`: a pilot render, the timing model, the best counts, and (with
 //! `--validate`) the proof: equal-time renders at the current and the suggested counts.
 
-use crate::cli::{open_scene, settings_for, write_text, RenderArgs};
+use crate::cli::{interrupted, open_scene, settings_for, RenderArgs};
 use crate::noise::region::rel_weight;
 use crate::noise::Sums;
 use crate::optimise::{self, Bounds, Component};
@@ -22,7 +22,7 @@ pub struct SuggestArgs {
     #[arg(long, default_value_t = 24)]
     pub pilot_iters: u64,
     /// Target relative rms of the region for the time-to-target estimate.
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
     pub target_rms: f64,
     /// Also suggest a per-pixel NB map (Neyman allocation).
     #[arg(long)]
@@ -34,7 +34,7 @@ pub struct SuggestArgs {
     #[arg(long)]
     pub absolute: bool,
     /// Render this many seconds at the current and at the suggested counts and measure.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub validate: Option<f64>,
 }
 
@@ -118,6 +118,8 @@ pub struct Measured {
 #[derive(Serialize)]
 pub struct SuggestSummary {
     pub scene: String,
+    /// Cut short by a signal: the pilot or the validation is shorter than asked.
+    pub interrupted: bool,
     pub nf: u64,
     pub nb: u32,
     pub roi: [u32; 4],
@@ -333,7 +335,7 @@ fn measure(
 ) -> Result<Measured> {
     let mut r = Renderer::new(scene, s)?;
     let start = Instant::now();
-    while start.elapsed().as_secs_f64() < seconds || r.iteration < 2 {
+    while r.iteration < 2 || (start.elapsed().as_secs_f64() < seconds && interrupted().is_none()) {
         r.iterate();
     }
     let _ = roi;
@@ -543,11 +545,34 @@ pub fn plan(
 }
 
 pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
-    if let Some(p) = &a.render.summary {
-        crate::cli::check_writable(p)?;
+    let r = &a.render;
+    for (flag, unused) in [
+        ("--out", r.out.is_some()),
+        ("--figures", r.figures.is_some()),
+        ("--iters", r.iters.is_some()),
+        ("--seconds", r.seconds.is_some()),
+        ("--nb-map", r.nb_map.is_some()),
+        ("--no-stats", r.no_stats),
+    ] {
+        if unused {
+            bail!("suggest does not use {flag} (the pilot's length is --pilot-iters; render takes {flag})");
+        }
+    }
+    let mut outputs: Vec<(&str, &Path)> = Vec::new();
+    if let Some(p) = &r.summary {
+        outputs.push(("--summary", p));
     }
     if let Some(p) = &a.nb_map_out {
+        outputs.push(("--nb-map-out", p));
+    }
+    crate::cli::check_args(r, &outputs)?;
+    for (_, p) in &outputs {
         crate::cli::check_writable(p)?;
+    }
+    if let Some(v) = a.validate {
+        if !(v.is_finite() && v > 0.0) {
+            bail!("--validate must be a positive number of seconds (got {v})");
+        }
     }
     if a.pilot_iters < 6 {
         bail!("--pilot-iters must be at least 6 (the pilot cycles a 3x2 design of counts)");
@@ -585,6 +610,15 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
             }
             r.update(s)?;
             r.iterate();
+            if interrupted().is_some() {
+                break;
+            }
+        }
+        if r.iteration < 6 {
+            bail!(
+                "interrupted after {} pilot iterations: too few to fit the timing model",
+                r.iteration
+            );
         }
         r.update(base.clone())?;
         let model = timing::fit(&r.history).context("no iterations")?;
@@ -598,12 +632,13 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         let plan = plan(&r, &model, &opts, &r.region(roi))?;
         let (suggestion, idx, weights) = (plan.suggestion, plan.idx, plan.weights);
         let map = plan.map;
+        let mut pending = Vec::new();
         if let (Some(path), Some((_, full, st))) = (&a.nb_map_out, &map) {
             let chans = vec![
                 ("nb".to_string(), full.iter().map(|&x| x as f32).collect()),
                 ("starvation".to_string(), st.clone()),
             ];
-            crate::exr_io::write_channels(path, w, h, chans, &[])?;
+            pending.push(crate::exr_io::prepare_channels(path, w, h, chans, &[])?);
         }
         let best = (suggestion.nf, suggestion.nb);
         let validation = match a.validate {
@@ -639,6 +674,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         };
         let summary = SuggestSummary {
             scene: scene.name.clone(),
+            interrupted: interrupted().is_some(),
             nf: base.nf,
             nb: base.nb,
             roi,
@@ -653,8 +689,12 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
             validation,
         };
         if let Some(p) = &a.render.summary {
-            write_text(p, &serde_json::to_string_pretty(&summary)?)?;
+            pending.push(crate::cli::prepare_text(
+                p,
+                &serde_json::to_string_pretty(&summary)?,
+            )?);
         }
+        crate::cli::commit_all(pending)?;
         Ok(summary)
     })
 }

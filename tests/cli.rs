@@ -25,7 +25,10 @@ fn expect_error(dir: &Path, scene: &str, extra: &[&str], want: &str) {
     let out = dir.join("out.exr");
     let summary = dir.join("out.json");
     let mut cmd = bdpm();
-    cmd.args(["render", scene, "--iters", "1"]);
+    cmd.args(["render", scene]);
+    if !extra.contains(&"--seconds") {
+        cmd.args(["--iters", "1"]);
+    }
     if !extra.contains(&"--nf") {
         cmd.args(["--nf", "1000"]);
     }
@@ -263,4 +266,246 @@ fn exr_round_trip_and_determinism_across_thread_counts() {
                 .all(|(p, q)| p.to_bits() == q.to_bits());
         assert!(same, "channel {} differs between 1 and 2 threads", x.0);
     }
+}
+
+/// Write a small scene (a quad under a point light) with the given OBJ and MTL texts.
+fn scene_with(d: &Path, name: &str, obj: &[u8], mtl: Option<&[u8]>) -> String {
+    std::fs::write(d.join(format!("{name}.obj")), obj).unwrap();
+    if let Some(m) = mtl {
+        std::fs::write(d.join(format!("{name}.mtl")), m).unwrap();
+    }
+    let s = d.join(format!("{name}.toml"));
+    std::fs::write(
+        &s,
+        format!("{CAMERA}[[mesh]]\nobj = \"{name}.obj\"\n{LIGHT}"),
+    )
+    .unwrap();
+    s.to_string_lossy().to_string()
+}
+
+fn quick(scene: &str, extra: &[&str]) -> std::process::Output {
+    bdpm()
+        .args([
+            "render", scene, "--iters", "2", "--nf", "500", "--nb", "2", "-q",
+        ])
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn meaningless_arguments_are_refused_before_the_render() {
+    let d = tmpdir("args");
+    let good = scene_with(&d, "good", GOOD_OBJ.as_bytes(), None);
+    for (extra, want) in [
+        (&["--seconds", "NaN"][..], "--seconds must be a positive"),
+        (&["--seconds", "0"][..], "--seconds must be a positive"),
+        (&["--seconds", "-1"][..], "--seconds must be a positive"),
+        (&["--threads", "100000000"][..], "--threads must be between"),
+        (&["--threads", "0"][..], "--threads must be between"),
+        (
+            &["--max-length", "4294967295"][..],
+            "--max-length must be at most",
+        ),
+        (
+            &["--diffuse-depth", "4294967295"][..],
+            "--diffuse-depth must be at most",
+        ),
+        (&["--radius", "-1"][..], "radius must be positive"),
+    ] {
+        expect_error(&d, &good, extra, want);
+    }
+    // suggest: the same checks, and nothing it would silently ignore.
+    for (extra, want) in [
+        (&["--threads", "0"][..], "--threads must be between"),
+        (&["--validate", "NaN"][..], "--validate must be a positive"),
+        (&["--validate", "0"][..], "--validate must be a positive"),
+        (&["--validate", "-5"][..], "--validate must be a positive"),
+        (&["--out", "x.exr"][..], "suggest does not use --out"),
+        (&["--iters", "3"][..], "suggest does not use --iters"),
+        (
+            &["--nb-map", "garbage"][..],
+            "suggest does not use --nb-map",
+        ),
+    ] {
+        let o = bdpm()
+            .args(["suggest", &good, "--nf", "500", "--nb", "2"])
+            .args(extra)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "suggest {extra:?}: {err}");
+        assert!(err.contains(want), "suggest {extra:?}: {err}");
+    }
+    // The embedded scenes are all reachable by name.
+    let o = quick("embedded:paper_cornell", &["--width", "8", "--height", "8"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn outputs_never_replace_what_they_should_not_and_never_half_land() {
+    let d = tmpdir("outputs");
+    let good = scene_with(&d, "good", GOOD_OBJ.as_bytes(), None);
+    let same = d.join("same.exr");
+    let o = quick(
+        &good,
+        &[
+            "--out",
+            same.to_str().unwrap(),
+            "--summary",
+            same.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("name the same file"));
+    assert!(!same.exists());
+    let png = d.join("x.png");
+    let o = quick(&good, &["--out", png.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("name it .exr"));
+    assert!(!png.exists());
+    // A figures folder that cannot be: checked before the render, nothing written.
+    let blocker = d.join("figs");
+    std::fs::write(&blocker, "a file where the folder should be").unwrap();
+    let (exr, json) = (d.join("f.exr"), d.join("f.json"));
+    let o = quick(
+        &good,
+        &[
+            "--out",
+            exr.to_str().unwrap(),
+            "--summary",
+            json.to_str().unwrap(),
+            "--figures",
+            blocker.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(!exr.exists() && !json.exists(), "outputs left behind");
+    // A figure that is a folder fails the check too.
+    let figs = d.join("figs2");
+    std::fs::create_dir_all(figs.join("image.png")).unwrap();
+    let o = quick(
+        &good,
+        &[
+            "--out",
+            exr.to_str().unwrap(),
+            "--figures",
+            figs.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    assert!(!exr.exists());
+    // A character device (our own null device, never the machine's) stays a device.
+    let dev = d.join("null.exr");
+    let made = std::process::Command::new("mknod")
+        .arg(&dev)
+        .args(["c", "1", "3"])
+        .status();
+    if made.is_ok_and(|s| s.success()) {
+        let o = quick(&good, &["--out", dev.to_str().unwrap(), "--summary", "-"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        use std::os::unix::fs::FileTypeExt;
+        assert!(std::fs::symlink_metadata(&dev)
+            .unwrap()
+            .file_type()
+            .is_char_device());
+        // `--summary -` is the JSON on standard output.
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert!(v.get("roi_stats").is_some());
+    }
+    // A name of 250 bytes: its temporary name still fits.
+    let long = d.join(format!("{}.exr", "n".repeat(246)));
+    let o = quick(&good, &["--out", long.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(long.exists());
+    let tmp: Vec<_> = std::fs::read_dir(&d)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp"))
+        .collect();
+    assert!(tmp.is_empty(), "temporary files left behind");
+}
+
+#[test]
+fn files_from_real_exporters_load() {
+    let d = tmpdir("exporters");
+    let quad = "v 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\n";
+    // Short colour lines (g, b default to r), a bare Kd, whitespace runs, an empty
+    // material name, CRLF, Latin-1 bytes in a comment and a name, a BOM, no final newline.
+    let mtl = b"newmtl \r\nKd 0.9\r\nKs 0\r\nKa 0.1 0.2\r\nKe\r\nnewmtl Terraind\xe6k\nKd  0.2   0.3 0.4\nNs 10";
+    let mut obj = b"\xef\xbb\xbf# made by an exporter \xe9\nmtllib m.mtl\r\n".to_vec();
+    obj.extend_from_slice(quad.as_bytes());
+    obj.extend_from_slice(b"usemtl \r\nf 1 2 3\r\nusemtl Terraind\xe6k\nf 1 3 4");
+    std::fs::write(d.join("m.mtl"), mtl).unwrap();
+    let s = scene_with(&d, "export", &obj, None);
+    let o = quick(&s, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(!err.contains("not loaded"), "{err}");
+    // Coordinates whose extent overflows f32: a clear error, not a panic in the BVH.
+    let s = scene_with(
+        &d,
+        "huge",
+        b"v -3e38 0 0\nv 3e38 0 0\nv 0 1 0\nf 1 2 3\n",
+        None,
+    );
+    expect_error(&d, &s, &[], "beyond the 1e15");
+    // A device named as the OBJ is refused, not read forever.
+    let s = d.join("dev.toml");
+    std::fs::write(
+        &s,
+        format!("{CAMERA}[[mesh]]\nobj = \"/dev/zero\"\n{LIGHT}"),
+    )
+    .unwrap();
+    expect_error(&d, s.to_str().unwrap(), &[], "not a regular file");
+}
+
+#[test]
+fn a_terminated_render_writes_its_iterations_and_says_so() {
+    let d = tmpdir("signal");
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/paper_cornell.toml");
+    let (exr, json) = (d.join("t.exr"), d.join("t.json"));
+    let child = bdpm()
+        .args([
+            "render",
+            scene,
+            "--width",
+            "32",
+            "--height",
+            "32",
+            "--nf",
+            "20000",
+            "--nb",
+            "8",
+            "--seconds",
+            "60",
+            "-q",
+            "--out",
+        ])
+        .arg(&exr)
+        .arg("--summary")
+        .arg(&json)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let pid = child.id().to_string();
+    assert!(Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .unwrap()
+        .success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(143), "{err}");
+    assert!(err.contains("interrupted by SIGTERM"), "{err}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["interrupted"], serde_json::Value::Bool(true));
+    assert!(v["iterations"].as_u64().unwrap() >= 1);
+    assert!(exr.exists());
 }
