@@ -492,7 +492,6 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     });
     bar.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();
-    let noise = pool.install(|| r.noise());
     let roi_stats = pool.install(|| r.region(roi));
     let (spi, cpi) = per_iteration(&r.history);
     let timing_model = crate::timing::fit(&r.history);
@@ -546,6 +545,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     }
     let mut scale = None;
     if let Some(d) = &a.figures {
+        let noise = pool.install(|| r.noise());
         let (sc, figs) = crate::figures::prepare_figures(d, w, h, &r.mean_image(), &noise)?;
         pending.extend(figs);
         scale = Some(sc);

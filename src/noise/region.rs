@@ -127,6 +127,100 @@ fn quantities(s: &Sums, est: Estimator, nf: f64, n: f64, lbar: f64) -> [Option<f
     ]
 }
 
+/// The counts of a replicate, shared by every pixel when all pixels received the same
+/// iterations (the usual case), with their reciprocals: `quantities_fixed` then needs no
+/// division but the weight's.
+#[derive(Clone, Copy)]
+struct RepCounts {
+    n: [f64; 6],
+    inv: [f64; 6],
+    /// 1 / (measured iterations - 1).
+    inv_meas1: f64,
+}
+
+impl RepCounts {
+    fn new(n: [f64; 6]) -> Self {
+        RepCounts {
+            n,
+            inv: n.map(|c| if c > 0.0 { 1.0 / c } else { 0.0 }),
+            inv_meas1: 1.0 / (n[count::MEAS] - 1.0).max(1.0),
+        }
+    }
+}
+
+/// The terms' coefficients at (NF, n): [1/(NF n), (1 - 1/NF)/n, (1 - 1/n)/NF], with the
+/// flags that a coefficient vanishes (camera at NF = 1, light at n = 1).
+#[derive(Clone, Copy)]
+struct Coefs {
+    c: [f64; 3],
+    no_camera: bool,
+    no_light: bool,
+}
+
+impl Coefs {
+    fn new(nf: f64, n: f64) -> Self {
+        Coefs {
+            c: [1.0 / (nf * n), (1.0 - 1.0 / nf) / n, (1.0 - 1.0 / n) / nf],
+            no_camera: nf <= 1.0,
+            no_light: n <= 1.0,
+        }
+    }
+}
+
+/// `quantities` for sums `x` whose counts are `c` (the same arithmetic as `Sums::moments`,
+/// `RawMoments::terms` and `Sums::var_measured`, with reciprocals; tested equal).
+#[inline(always)]
+fn quantities_fixed(
+    x: &[f64; 9],
+    c: &RepCounts,
+    est: Estimator,
+    k3: &Coefs,
+    lbar: f64,
+) -> [Option<f64>; Q] {
+    use super::{count as k, sum as i};
+    let l = x[i::S] * c.inv[k::ALL];
+    let w = rel_weight(l, lbar);
+    let nm = c.n[k::MEAS];
+    let var = (nm >= 2.0).then(|| {
+        ((x[i::S2_MEAS] - x[i::S_MEAS] * x[i::S_MEAS] * c.inv[k::MEAS]) * c.inv_meas1).max(0.0)
+    });
+    let l2 = if c.n[k::L2] > 0.0 {
+        x[i::L2] * c.inv[k::L2]
+    } else {
+        l * l - var.map_or(0.0, |v| v * c.inv[k::ALL])
+    };
+    let cm = x[i::CM] * c.inv[k::EST];
+    let (bi, fi) = match est {
+        Estimator::U => (i::B_U, i::F_U),
+        Estimator::Split => (i::B_SPLIT, i::F_SPLIT),
+    };
+    let b = (c.n[k::B] > 0.0).then(|| x[bi] * c.inv[k::B]);
+    let f = (c.n[k::F] > 0.0).then(|| x[fi] * c.inv[k::F]);
+    let inter = (cm - l2) * k3.c[0];
+    let camera = if k3.no_camera {
+        Some(0.0)
+    } else {
+        b.map(|b| k3.c[1] * (b - l2))
+    };
+    let light = if k3.no_light {
+        Some(0.0)
+    } else {
+        f.map(|f| k3.c[2] * (f - l2))
+    };
+    let t = match (camera, light) {
+        (Some(c), Some(li)) => Some([inter, c, li]),
+        _ => None,
+    };
+    [
+        Some(l),
+        t.map(|t| t[0] * w),
+        t.map(|t| t[1] * w),
+        t.map(|t| t[2] * w),
+        t.map(|t| (t[0] + t[1] + t[2]) * w),
+        var.map(|v| v * w),
+    ]
+}
+
 /// A replicate: the blocks left out (none, one, or two).
 type Deletion = [Option<usize>; 2];
 
@@ -191,6 +285,17 @@ pub fn region_stats<'a>(
     // where it is not without some pair, that quantity's error falls back to delete-one.
     // Pixels in fixed chunks, the chunks' sums added in order: the same result at any
     // thread count.
+    // Where every pixel has the first one's block counts, the replicates' counts are shared.
+    let shared = lit.first().map(|(a0, _)| {
+        let counts = |a: &PixelAccum| a.blocks.map(|b| b.n);
+        let c0 = counts(a0);
+        let t0 = a0.totals();
+        let reps: Vec<RepCounts> = dels
+            .iter()
+            .map(|d| RepCounts::new(without(a0, &t0, d).n))
+            .collect();
+        (c0, reps)
+    });
     let part = |chunk: &[(&PixelAccum, f64)]| {
         let mut acc = vec![[0.0f64; Q]; dels.len()];
         let mut cnt = [0usize; Q];
@@ -198,8 +303,25 @@ pub fn region_stats<'a>(
         let mut v = vec![[None; Q]; dels.len()];
         for &(a, n) in chunk {
             let t = a.totals();
-            for (r, d) in dels.iter().enumerate() {
-                v[r] = quantities(&without(a, &t, d), est, nf, n, lbar[r]);
+            let k3 = Coefs::new(nf, n);
+            match &shared {
+                Some((c0, reps)) if a.blocks.iter().zip(c0).all(|(b, c)| b.n == *c) => {
+                    for (r, d) in dels.iter().enumerate() {
+                        let mut x = t.x;
+                        for g in d.iter().flatten() {
+                            let bx = &a.blocks[*g].x;
+                            for j in 0..9 {
+                                x[j] -= bx[j];
+                            }
+                        }
+                        v[r] = quantities_fixed(&x, &reps[r], est, &k3, lbar[r]);
+                    }
+                }
+                _ => {
+                    for (r, d) in dels.iter().enumerate() {
+                        v[r] = quantities(&without(a, &t, d), est, nf, n, lbar[r]);
+                    }
+                }
             }
             for k in 0..Q {
                 if v[..singles].iter().all(|q| q[k].is_some()) {
@@ -435,5 +557,50 @@ pub fn weighted_sums<'a>(
         minus,
         pixels: count,
         lbar: lbar[0],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shared_count_arithmetic_equals_the_general_one() {
+        let mut seed = 12345u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for case in 0..200 {
+            let mut s = Sums::default();
+            for k in 0..6 {
+                s.n[k] = (next() * 5.0).floor();
+            }
+            if case % 3 == 0 {
+                s.n[count::ALL] = s.n[count::ALL].max(1.0);
+            }
+            for k in 0..9 {
+                s.x[k] = next() * 4.0 - 1.0;
+            }
+            for est in [Estimator::U, Estimator::Split] {
+                for (nf, n) in [(1000.0, 4.0), (1.0, 3.0), (50.0, 1.0)] {
+                    let a = quantities(&s, est, nf, n, 1.3);
+                    let b =
+                        quantities_fixed(&s.x, &RepCounts::new(s.n), est, &Coefs::new(nf, n), 1.3);
+                    for q in 0..Q {
+                        match (a[q], b[q]) {
+                            (Some(x), Some(y)) => assert!(
+                                (x - y).abs() <= 1e-9 * (1.0 + x.abs()),
+                                "case {case} q {q}: {x} vs {y}"
+                            ),
+                            (None, None) => {}
+                            other => panic!("case {case} q {q}: {other:?}"),
+                        }
+                    }
+                }
+            }
+        }
     }
 }
