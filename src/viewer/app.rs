@@ -1108,7 +1108,9 @@ const HELP: &str = "Reading the component map (view 1): each pixel's noise of on
 — red: interaction (Cm - L²)/(NF·NB), falls with either count; green: camera-path (B - L²)/NB, falls only with more \
 camera paths per pixel; blue: light-path (F - L²)/NF, falls only with more light paths. Green regions want a larger NB, \
 blue regions a larger NF; red regions are helped by either. The suggestions weigh this against the measured cost of \
-each ray kind. Keys: 0-9 view modes, Space pause, R reset, F fit, Shift+1 1:1, C charts, H help, Ctrl+S save EXR, \
+each ray kind. A term marked (!) is heavy-tailed: a few paths dominate it, its error bar understates the error, and \
+no change of counts is recommended until it settles; the reliability view shows where (tail shape k per 8x8 tile, \
+above 0.7 unreliable). Keys: 0-9 view modes, Space pause, R reset, F fit, Shift+1 1:1, C charts, H help, Ctrl+S save EXR, \
 Ctrl+P save PNG. Mouse: left-drag a region, wheel zoom, right-drag pan, double-click whole image.";
 
 impl eframe::App for App {
