@@ -181,6 +181,21 @@ pub fn prepare_channels(
 /// Read every channel of an EXR back (tests and tools): (width, height, channels, attributes).
 pub type ExrContents = (usize, usize, Vec<(String, Vec<f32>)>, Vec<(String, String)>);
 
+/// An EXR's size from its header alone (nothing decoded); refuses what is not a regular file.
+pub fn exr_size(path: &Path) -> Result<(usize, usize)> {
+    let m = std::fs::metadata(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    if !m.is_file() {
+        anyhow::bail!("{}: not a regular file", path.display());
+    }
+    let meta = exr::meta::MetaData::read_from_file(path, false)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let h = meta
+        .headers
+        .first()
+        .ok_or_else(|| anyhow::anyhow!("{}: an EXR without a layer", path.display()))?;
+    Ok((h.layer_size.0, h.layer_size.1))
+}
+
 pub fn read_exr(path: &Path) -> Result<ExrContents> {
     let image = read()
         .no_deep_data()

@@ -143,8 +143,23 @@ impl Scene {
         let mut tri_material = Vec::new();
         let mut tri_emission = Vec::new();
         let mut materials: Vec<Material> = Vec::new();
+        // Faces of zero area and exact copies of a face (the same three corners, in any
+        // order) are dropped before the BVH build: obvhs's builder is quadratic on
+        // coincident triangles (10k copies of one face took 3 s, 100k over two minutes).
+        let mut seen = std::collections::HashSet::new();
+        let (mut degenerate, mut duplicate) = (0usize, 0usize);
         for m in meshes {
             for (k, t) in m.tris.iter().enumerate() {
+                if (t[1] - t[0]).cross(t[2] - t[0]).length_squared() == 0.0 {
+                    degenerate += 1;
+                    continue;
+                }
+                let mut key = t.map(|v| v.to_array().map(f32::to_bits));
+                key.sort_unstable();
+                if !seen.insert(key) {
+                    duplicate += 1;
+                    continue;
+                }
                 let mat = m.material[k];
                 let id = match materials.iter().position(|x| *x == mat) {
                     Some(i) => i,
@@ -158,6 +173,11 @@ impl Scene {
                 tri_material.push(id as u32);
                 tri_emission.push(m.emission[k]);
             }
+        }
+        if degenerate + duplicate > 0 {
+            eprintln!(
+                "warning: {name}: left out {degenerate} face(s) of zero area and {duplicate} duplicate face(s)"
+            );
         }
         let mut lights = Vec::new();
         for (position, intensity) in point_lights {
@@ -539,14 +559,38 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
         points.push((vec3(l.position), vec3(l.intensity)));
     }
     let r = &file.render;
+    if let (Some(a), Some(b)) = (r.radius, r.radius_rel) {
+        return Err(err(
+            shown,
+            format!("render.radius = {a} and render.radius_rel = {b} both given: say one"),
+        ));
+    }
+    if let Some(l) = file.light.iter().find(|l| {
+        let p = vec3(l.intensity);
+        p.max_element() > 1e30
+    }) {
+        return Err(err(
+            shown,
+            format!(
+                "light intensity {:?} is too large (at most 1e30 per channel: the accumulators square it)",
+                l.intensity
+            ),
+        ));
+    }
     if let Some(x) = r.radius {
         if !(x > 0.0 && x.is_finite()) {
-            return Err(err(shown, "render.radius must be a positive number"));
+            return Err(err(
+                shown,
+                format!("render.radius must be a positive number (got {x})"),
+            ));
         }
     }
     if let Some(x) = r.radius_rel {
         if !(x > 0.0 && x.is_finite()) {
-            return Err(err(shown, "render.radius_rel must be a positive number"));
+            return Err(err(
+                shown,
+                format!("render.radius_rel must be a positive number (got {x})"),
+            ));
         }
     }
     if r.nf == Some(0) || r.nb == Some(0) {
@@ -659,6 +703,19 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
         eprintln!("warning: {w}");
     }
     let parsed: Vec<(Material, Vec3)> = mats.iter().map(parse_material).collect();
+    if let Some((m, (_, e))) = mats
+        .iter()
+        .zip(&parsed)
+        .find(|(_, (_, e))| e.max_element().is_nan() || e.max_element() > 1e30)
+    {
+        return Err(err(
+            &shown,
+            format!(
+                "material \"{}\": emission Ke {e} is too large (at most 1e30: the accumulators square it)",
+                m.name
+            ),
+        ));
+    }
     let mut out = MeshData {
         tris: Vec::new(),
         normals: Vec::new(),

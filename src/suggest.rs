@@ -365,6 +365,14 @@ fn measure(
 
 /// Read a per-pixel NB map written by `suggest --nb-map-out` (EXR channel `nb`).
 pub fn read_nb_map(path: &Path, width: u32, height: u32) -> Result<Vec<u32>> {
+    // The size from the header first: a map of the wrong size is refused before it is decoded.
+    let (w, h) = crate::exr_io::exr_size(path)?;
+    if (w as u32, h as u32) != (width, height) {
+        bail!(
+            "{}: the NB map is {w}x{h} but the image is {width}x{height}",
+            path.display()
+        );
+    }
     let (w, h, chans, _) = crate::exr_io::read_exr(path)?;
     if (w as u32, h as u32) != (width, height) {
         bail!(

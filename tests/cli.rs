@@ -509,3 +509,68 @@ fn a_terminated_render_writes_its_iterations_and_says_so() {
     assert!(v["iterations"].as_u64().unwrap() >= 1);
     assert!(exr.exists());
 }
+
+#[test]
+fn duplicate_faces_huge_powers_and_ambiguous_radii() {
+    let d = tmpdir("faces");
+    // 20000 copies of one face: dropped (with a warning) before the BVH, so the build is fast.
+    let mut obj = String::from("v 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nv 0 0 0\n");
+    for _ in 0..20000 {
+        obj.push_str("f 1 2 3\n");
+    }
+    obj.push_str("f 1 3 4\nf 1 5 2\n");
+    let s = scene_with(&d, "dups", obj.as_bytes(), None);
+    let o = quick(&s, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("1 face(s) of zero area and 19999 duplicate face(s)"),
+        "{err}"
+    );
+    // Powers the accumulators cannot square.
+    let s = d.join("bright.toml");
+    std::fs::write(d.join("q.obj"), GOOD_OBJ).unwrap();
+    std::fs::write(
+        &s,
+        format!("{CAMERA}[[mesh]]\nobj = \"q.obj\"\n[[light]]\ntype = \"point\"\nposition = [0.2, 0.4, 0.2]\nintensity = [1e37, 1, 1]\n"),
+    )
+    .unwrap();
+    expect_error(&d, s.to_str().unwrap(), &[], "too large");
+    let s = scene_with(
+        &d,
+        "ke",
+        format!("mtllib ke.mtl\nusemtl hot\n{GOOD_OBJ}").as_bytes(),
+        Some(b"newmtl hot\nKd 0.5 0.5 0.5\nKe 1e38 1e38 1e38\n"),
+    );
+    expect_error(&d, &s, &[], "emission Ke");
+    // radius and radius_rel both in the scene file: refused, naming both.
+    let s = d.join("radii.toml");
+    std::fs::write(
+        &s,
+        format!("{CAMERA}[[mesh]]\nobj = \"q.obj\"\n{LIGHT}[render]\nradius = 0.01\nradius_rel = 0.02\n"),
+    )
+    .unwrap();
+    expect_error(&d, s.to_str().unwrap(), &[], "both given");
+    // An NB map of the wrong size is refused from its header.
+    let map = d.join("map.exr");
+    let o = bdpm()
+        .args([
+            "render",
+            "embedded:default",
+            "--width",
+            "8",
+            "--height",
+            "8",
+            "--iters",
+            "1",
+            "-q",
+            "--out",
+        ])
+        .arg(&map)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let good = scene_with(&d, "g", GOOD_OBJ.as_bytes(), None);
+    let o = quick(&good, &["--nb-map", map.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("the NB map is 8x8 but the image is 16x16"));
+}
