@@ -322,3 +322,62 @@ fn the_landscape_marker_is_its_minimum_inside_the_search_box() {
     assert!(inside > 0, "the box holds grid cells");
     assert_eq!(at_marker, Some(best), "the marker is the box's best cell");
 }
+
+/// Shortcuts from key events: Ctrl+S tapped within one frame still saves (the modifier is
+/// the event's, not the frame's), and Shift+1 arrives from X11 as `!`.
+#[test]
+fn shortcuts_follow_the_key_events() {
+    let mut h = harness();
+    let dir = std::env::temp_dir().join(format!("bdpm-keys-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    h.state_mut().exr_dir = dir.clone();
+    wait(&mut h, "a few iterations", |a| iteration(a) >= 2);
+    // Press and release within the same frame: the frame-time modifier state is already up.
+    h.event_modifiers(
+        egui::Event::Key {
+            key: egui::Key::S,
+            physical_key: None,
+            pressed: true,
+            repeat: false,
+            modifiers: egui::Modifiers::COMMAND,
+        },
+        egui::Modifiers::COMMAND,
+    );
+    h.event(egui::Event::Key {
+        key: egui::Key::S,
+        physical_key: None,
+        pressed: false,
+        repeat: false,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.step();
+    wait(&mut h, "the saved message", |a| {
+        a.status.starts_with("saved")
+    });
+    assert_eq!(h.state().zoom, None);
+    h.key_press(egui::Key::Exclamationmark);
+    h.step();
+    assert_eq!(h.state().zoom, Some(1.0), "Shift+1 as `!` sets 1:1");
+}
+
+/// Pixels with no signal are drawn in the no-data colour in the component map, not at full
+/// intensity.
+#[test]
+fn pixels_without_signal_are_drawn_as_no_data() {
+    let mut h = harness();
+    wait(&mut h, "a few iterations", |a| iteration(a) >= 3);
+    h.state_mut().mode = ViewMode::Components;
+    h.run_steps(3);
+    let a = h.state();
+    let s = a.snapshot.as_ref().unwrap();
+    let dark: Vec<usize> = (0..s.noise.len())
+        .filter(|&p| s.noise[p].l <= 0.0)
+        .collect();
+    assert!(
+        !dark.is_empty(),
+        "the tiny scene has unlit pixels (outside the box)"
+    );
+    for &p in &dark {
+        assert_eq!(&a.rgba[4 * p..4 * p + 3], &bdpm::viewer::views::NO_DATA);
+    }
+}

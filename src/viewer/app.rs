@@ -40,7 +40,7 @@ pub struct App {
     pub exposure: f32,
     pub tone: ToneMap,
     /// Zoom (screen pixels per image pixel); None: fit.
-    zoom: Option<f32>,
+    pub zoom: Option<f32>,
     pan: Vec2,
     drag_start: Option<Pos2>,
     pub region_drag: Option<(Pos2, Pos2)>,
@@ -204,13 +204,27 @@ impl App {
     fn shortcuts(&mut self, ctx: &egui::Context) {
         let paused = self.snapshot.as_ref().is_some_and(|s| s.paused);
         let typing = ctx.egui_wants_keyboard_input();
+        // Ctrl+S / Ctrl+P from the key events, with the modifiers each event carried (the
+        // modifier state at frame time misses quick taps when frames are slow).
+        let (save_exr, save_png) = ctx.input_mut(|i| {
+            (
+                i.consume_shortcut(&egui::KeyboardShortcut::new(
+                    egui::Modifiers::COMMAND,
+                    egui::Key::S,
+                )),
+                i.consume_shortcut(&egui::KeyboardShortcut::new(
+                    egui::Modifiers::COMMAND,
+                    egui::Key::P,
+                )),
+            )
+        });
+        if save_exr {
+            self.pending.push(Intent::SaveExr);
+        }
+        if save_png {
+            self.pending.push(Intent::SavePng);
+        }
         ctx.input(|i| {
-            if i.modifiers.command && i.key_pressed(egui::Key::S) {
-                self.pending.push(Intent::SaveExr);
-            }
-            if i.modifiers.command && i.key_pressed(egui::Key::P) {
-                self.pending.push(Intent::SavePng);
-            }
             if !i.modifiers.command && !typing {
                 if i.key_pressed(egui::Key::Space) {
                     self.pending.push(if paused {
@@ -226,7 +240,10 @@ impl App {
                     self.zoom = None;
                     self.pan = Vec2::ZERO;
                 }
-                if i.key_pressed(egui::Key::Num1) && i.modifiers.shift {
+                // Shift+1: X11 delivers it as `!`, other platforms as 1 with shift.
+                if (i.key_pressed(egui::Key::Num1) && i.modifiers.shift)
+                    || i.key_pressed(egui::Key::Exclamationmark)
+                {
                     self.zoom = Some(1.0);
                 }
                 if i.key_pressed(egui::Key::H) || i.key_pressed(egui::Key::F1) {
@@ -285,7 +302,8 @@ impl App {
                 self.pending
                     .push(Intent::LoadScene(self.scene_path.clone()));
             }
-            egui::ComboBox::from_label("scenes")
+            let l = ui.label("scenes");
+            egui::ComboBox::from_id_salt("scenes")
                 .selected_text("assets/...")
                 .show_ui(ui, |ui| {
                     for f in asset_scenes() {
@@ -294,7 +312,9 @@ impl App {
                             self.pending.push(Intent::LoadScene(f));
                         }
                     }
-                });
+                })
+                .response
+                .labelled_by(l.id);
         });
         let Some(snap) = self.snapshot.clone() else {
             ui.label("waiting for the first iteration ...");
@@ -477,7 +497,9 @@ impl App {
 
     fn image_view(&mut self, ui: &mut egui::Ui) {
         ui.horizontal(|ui| {
-            egui::ComboBox::from_label("view")
+            // Each label before its widget.
+            let l = ui.label("view");
+            egui::ComboBox::from_id_salt("view")
                 .selected_text(self.mode.label())
                 .show_ui(ui, |ui| {
                     for m in ViewMode::ALL {
@@ -487,20 +509,23 @@ impl App {
                             format!("{} {}", m.key(), m.label()),
                         );
                     }
-                });
+                })
+                .response
+                .labelled_by(l.id);
             if self.mode == ViewMode::Image {
-                ui.add(
-                    egui::Slider::new(&mut self.exposure, -8.0..=8.0)
-                        .suffix(" EV")
-                        .text("exposure"),
-                );
-                egui::ComboBox::from_label("tone map")
+                let l = ui.label(format!("exposure {:+.1} EV", self.exposure));
+                ui.add(egui::Slider::new(&mut self.exposure, -8.0..=8.0).show_value(false))
+                    .labelled_by(l.id);
+                let l = ui.label("tone map");
+                egui::ComboBox::from_id_salt("tone map")
                     .selected_text(format!("{:?}", self.tone))
                     .show_ui(ui, |ui| {
                         for t in [ToneMap::Filmic, ToneMap::Reinhard, ToneMap::Clamp] {
                             ui.selectable_value(&mut self.tone, t, format!("{t:?}"));
                         }
-                    });
+                    })
+                    .response
+                    .labelled_by(l.id);
             }
             if ui.button("Fit (F)").clicked() {
                 self.zoom = None;
@@ -560,7 +585,11 @@ impl App {
         }
         // Region: drag with the left button.
         if resp.drag_started_by(egui::PointerButton::Primary) {
-            self.drag_start = resp.interact_pointer_pos();
+            // Where the button went down, not where the drag was recognised (a few pixels on).
+            self.drag_start = ui
+                .ctx()
+                .input(|i| i.pointer.press_origin())
+                .or(resp.interact_pointer_pos());
         }
         if let (Some(a), Some(b)) = (self.drag_start, resp.interact_pointer_pos()) {
             if resp.dragged_by(egui::PointerButton::Primary) {
@@ -648,7 +677,7 @@ impl App {
                 Pos2::new(x + 10.0, y),
                 egui::Align2::LEFT_TOP,
                 format!(
-                    "full intensity = relative sigma {:.3} (one iteration)",
+                    "full intensity = relative sigma {:.3} (one iteration); dark grey: no signal",
                     self.component_scale
                 ),
                 egui::FontId::proportional(13.0),
@@ -912,6 +941,10 @@ fn asset_scenes() -> Vec<String> {
     v
 }
 
+/// One colour for measured and one for predicted, in every chart.
+const MEASURED: Color32 = Color32::from_rgb(90, 160, 255);
+const PREDICTED: Color32 = Color32::from_rgb(255, 120, 90);
+
 /// The charts: speed against accuracy and the efficiency landscape.
 fn charts(ui: &mut egui::Ui, s: &Snapshot) {
     ui.columns(2, |cols| {
@@ -934,8 +967,8 @@ fn charts(ui: &mut egui::Ui, s: &Snapshot) {
             .x_axis_label("log10 seconds")
             .y_axis_label("log10 relative rms")
             .show(&mut cols[0], |p| {
-                p.line(Line::new("measured", meas));
-                p.line(Line::new("predicted", pred));
+                p.line(Line::new("measured", meas).color(MEASURED));
+                p.line(Line::new("predicted", pred).color(PREDICTED));
             });
         cols[0].label("Region sigma of one iteration: predicted and measured");
         let a: PlotPoints = s
@@ -959,8 +992,8 @@ fn charts(ui: &mut egui::Ui, s: &Snapshot) {
             .legend(Legend::default())
             .x_axis_label("iteration")
             .show(&mut cols[0], |p| {
-                p.line(Line::new("predicted", a));
-                p.line(Line::new("measured", b));
+                p.line(Line::new("predicted", a).color(PREDICTED));
+                p.line(Line::new("measured", b).color(MEASURED));
             });
         cols[1].label("Efficiency landscape log10 J(NF, NB) (lower is better)");
         landscape(&mut cols[1], s);

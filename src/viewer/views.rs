@@ -57,6 +57,9 @@ impl ViewMode {
     }
 }
 
+/// The colour of pixels with no value (no signal, or not estimable yet).
+pub const NO_DATA: [u8; 3] = [40, 40, 40];
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ToneMap {
     Clamp,
@@ -182,8 +185,13 @@ pub fn render(
                 0.99,
             );
             for p in &s.noise {
-                for x in relative_terms(p) {
-                    out.push(srgb8(x / scale));
+                if p.l > 0.0 {
+                    for x in relative_terms(p) {
+                        out.push(srgb8(x / scale));
+                    }
+                } else {
+                    // No signal: relative noise is undefined there.
+                    out.extend_from_slice(&NO_DATA);
                 }
                 out.push(255);
             }
@@ -215,10 +223,15 @@ pub fn render(
                     let hi = vals.iter().copied().fold(0.0, f32::max);
                     ColourBar {
                         lo,
-                        hi: hi.max(lo + 1.0),
+                        // A uniform map: one value, drawn at the ramp's middle.
+                        hi: if hi > lo { hi } else { lo },
                         diverging: false,
                         log2: false,
-                        unit: "camera paths per pixel per iteration",
+                        unit: if hi > lo {
+                            "camera paths per pixel per iteration"
+                        } else {
+                            "camera paths per pixel per iteration (the same everywhere)"
+                        },
                     }
                 }
                 _ => ColourBar {
@@ -231,7 +244,7 @@ pub fn render(
             };
             for v in vals {
                 let c = if v.is_nan() {
-                    [40, 40, 40]
+                    NO_DATA
                 } else if bar.diverging {
                     let t = if bar.log2 {
                         0.5 + 0.5 * (v.max(1e-9).log2() / bar.hi.log2())
@@ -239,8 +252,10 @@ pub fn render(
                         0.5 + 0.5 * v / bar.hi
                     };
                     diverging(t)
+                } else if bar.hi > bar.lo {
+                    sequential((v - bar.lo) / (bar.hi - bar.lo))
                 } else {
-                    sequential((v - bar.lo) / (bar.hi - bar.lo).max(1e-12))
+                    sequential(0.5)
                 };
                 out.extend_from_slice(&c);
                 out.push(255);
