@@ -3,10 +3,10 @@
 //! Each merge is handed to the pixel's `PixelGather` with its light-path index, so the
 //! noise components see C_ij.
 
-use crate::light_paths::RAY_EPS_REL;
 use crate::material::{continue_probability, lambert, sample, Transport};
 use crate::mis;
 use crate::noise::{IterEstimates, PixelGather};
+use crate::offset::{hit_point, offset_origin};
 use crate::photon_map::{GatherScratch, Hit, PhotonMap};
 use crate::rng::{Purpose, Rng};
 use crate::scene::{luminance, Material, Scene};
@@ -94,7 +94,6 @@ fn trace_camera_path(
     chain: &mut Vec<(bool, f32)>,
 ) -> Vec3 {
     let cam = &scene.camera;
-    let eps = RAY_EPS_REL * scene.size();
     let mut rng = Rng::new(
         s.seed,
         s.iteration,
@@ -110,14 +109,10 @@ fn trace_camera_path(
     let (mut prev_cos, mut prev_pdf) = (1.0f32, 1.0f32);
     chain.clear();
     for seg in 1..s.max_length {
-        let Some(hit) =
-            scene
-                .geometry
-                .closest(origin, dir, if seg == 1 { 0.0 } else { eps }, f32::INFINITY)
-        else {
+        let Some(hit) = scene.geometry.closest(origin, dir, 0.0, f32::INFINITY) else {
             break;
         };
-        let pos = origin + dir * hit.t;
+        let (pos, err) = hit_point(&scene.tri_vertices[hit.prim as usize], hit.b1, hit.b2);
         let ng = scene.geometric_normal(hit.prim);
         let n = scene.shading_normal(hit.prim, hit.b1, hit.b2);
         let wo = -dir;
@@ -173,8 +168,7 @@ fn trace_camera_path(
             sc.pdf * PI
         };
         prev_pdf = sc.pdf;
-        let off = if sc.dir.dot(ng) > 0.0 { ng } else { -ng };
-        origin = pos + off * eps;
+        origin = offset_origin(pos, err, ng, sc.dir);
         dir = sc.dir;
     }
     emission

@@ -11,6 +11,7 @@ pub mod light_paths;
 pub mod material;
 pub mod mis;
 pub mod noise;
+pub mod offset;
 pub mod optimise;
 pub mod path_tracer;
 pub mod photon_map;

@@ -5,6 +5,7 @@
 
 use crate::material::{continue_probability, sample, Transport};
 use crate::mis;
+use crate::offset::{hit_point, offset_origin};
 use crate::rng::{cosine_hemisphere, uniform_sphere, uniform_triangle, Purpose, Rng};
 use crate::scene::{Light, Scene};
 use glam::Vec3;
@@ -12,7 +13,6 @@ use rayon::prelude::*;
 use std::f32::consts::{FRAC_1_PI, PI};
 
 /// Offset of secondary rays, relative to the scene size.
-pub const RAY_EPS_REL: f32 = 1e-5;
 
 #[derive(Clone, Copy, Debug)]
 pub struct Photon {
@@ -106,7 +106,6 @@ fn trace_one(
     photons: &mut Vec<Photon>,
     mis_out: &mut Vec<f32>,
 ) {
-    let eps = RAY_EPS_REL * scene.size();
     let mut rng = Rng::new(s.seed, s.iteration, Purpose::LightPath, i);
     let li = scene.pick_light(rng.uniform());
     let prob = scene.light_prob[li];
@@ -128,13 +127,13 @@ fn trace_one(
         Light::Area { tri, radiance } => {
             let t = scene.tri_vertices[tri as usize];
             let (b1, b2) = uniform_triangle(rng.uniform2());
-            let p = t[0] * (1.0 - b1 - b2) + t[1] * b1 + t[2] * b2;
+            let (p, err) = hit_point(&t, b1, b2);
             let n = scene.geometric_normal(tri);
             let d = cosine_hemisphere(n, rng.uniform2());
             let c = d.dot(n).max(1e-8);
             let area = scene.tri_area(tri);
             (
-                p + n * eps,
+                offset_origin(p, err, n, d),
                 d,
                 radiance * (PI * area) / prob,
                 c,
@@ -145,10 +144,10 @@ fn trace_one(
     verts.clear();
     let max_segments = s.max_length.saturating_sub(1);
     for seg in 1..=max_segments {
-        let Some(hit) = scene.geometry.closest(origin, dir, eps, f32::INFINITY) else {
+        let Some(hit) = scene.geometry.closest(origin, dir, 0.0, f32::INFINITY) else {
             break;
         };
-        let pos = origin + dir * hit.t;
+        let (pos, err) = hit_point(&scene.tri_vertices[hit.prim as usize], hit.b1, hit.b2);
         let ng = scene.geometric_normal(hit.prim);
         let n = scene.shading_normal(hit.prim, hit.b1, hit.b2);
         let wo = -dir;
@@ -189,8 +188,7 @@ fn trace_one(
             sc.pdf * PI
         };
         prev_pdf = sc.pdf;
-        let off = if sc.dir.dot(ng) > 0.0 { ng } else { -ng };
-        origin = pos + off * eps;
+        origin = offset_origin(pos, err, ng, sc.dir);
         dir = sc.dir;
     }
 }

@@ -2,8 +2,8 @@
 //! area lights, MIS (balance heuristic) between light and BSDF sampling for area lights,
 //! and Russian roulette. Same scene, same path-length limit as BDPM.
 
-use crate::light_paths::RAY_EPS_REL;
 use crate::material::{continue_probability, lambert, sample, Transport};
+use crate::offset::{hit_point, offset_origin};
 use crate::rng::{uniform_triangle, Purpose, Rng};
 use crate::scene::{Light, Material, Scene};
 use glam::Vec3;
@@ -19,7 +19,6 @@ fn light_pdf_sa(scene: &Scene, tri: u32, d2: f32, cos_l: f32) -> f32 {
 
 /// Radiance along one camera ray through image position (px, py).
 pub fn radiance(scene: &Scene, rng: &mut Rng, px: f32, py: f32, max_length: u32) -> Vec3 {
-    let eps = RAY_EPS_REL * scene.size();
     let mut origin = scene.camera.eye;
     let mut dir = scene.camera.direction(px, py);
     let mut tp = Vec3::ONE;
@@ -27,14 +26,10 @@ pub fn radiance(scene: &Scene, rng: &mut Rng, px: f32, py: f32, max_length: u32)
     let mut prev_specular = true;
     let mut prev_pdf = 1.0f32;
     for seg in 1..=max_length {
-        let Some(hit) =
-            scene
-                .geometry
-                .closest(origin, dir, if seg == 1 { 0.0 } else { eps }, f32::INFINITY)
-        else {
+        let Some(hit) = scene.geometry.closest(origin, dir, 0.0, f32::INFINITY) else {
             break;
         };
-        let pos = origin + dir * hit.t;
+        let (pos, err) = hit_point(&scene.tri_vertices[hit.prim as usize], hit.b1, hit.b2);
         let ng = scene.geometric_normal(hit.prim);
         let n = scene.shading_normal(hit.prim, hit.b1, hit.b2);
         let wo = -dir;
@@ -59,7 +54,7 @@ pub fn radiance(scene: &Scene, rng: &mut Rng, px: f32, py: f32, max_length: u32)
             let li = scene.pick_light(rng.uniform());
             let prob = scene.light_prob[li];
             let f = lambert(albedo);
-            let p = pos + off * eps;
+            let p = offset_origin(pos, err, ng, off);
             match scene.lights[li] {
                 Light::Point {
                     position,
@@ -112,8 +107,7 @@ pub fn radiance(scene: &Scene, rng: &mut Rng, px: f32, py: f32, max_length: u32)
         tp *= w;
         prev_specular = sc.specular;
         prev_pdf = sc.pdf;
-        let o = if sc.dir.dot(ng) > 0.0 { ng } else { -ng };
-        origin = pos + o * eps;
+        origin = offset_origin(pos, err, ng, sc.dir);
         dir = sc.dir;
     }
     l

@@ -574,3 +574,61 @@ fn duplicate_faces_huge_powers_and_ambiguous_radii() {
     let o = quick(&good, &["--nb-map", map.to_str().unwrap()]);
     assert!(String::from_utf8_lossy(&o.stderr).contains("the NB map is 8x8 but the image is 16x16"));
 }
+
+/// Rays leave a surface by its own floating-point error, not by a fraction of the scene's
+/// size: the Cornell box beside a 10^6-wide ground plane renders as it does alone (before,
+/// the offset was 10 units and every path left the box at its first bounce: a black image).
+#[test]
+fn a_huge_ground_plane_does_not_darken_a_small_box() {
+    let d = tmpdir("huge-plane");
+    let boxobj = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/cornell_gray.obj");
+    std::fs::write(
+        d.join("plane.obj"),
+        "v -500000 -0.01 -500000\nv 500000 -0.01 -500000\nv 500000 -0.01 500000\nv -500000 -0.01 500000\nf 1 3 2\nf 1 4 3\n",
+    )
+    .unwrap();
+    let mean = |with_plane: bool| {
+        let s = d.join(format!("s{with_plane}.toml"));
+        let plane = if with_plane {
+            "[[mesh]]\nobj = \"plane.obj\"\n"
+        } else {
+            ""
+        };
+        std::fs::write(
+            &s,
+            format!("{CAMERA}[[mesh]]\nobj = \"{boxobj}\"\n{plane}{LIGHT}"),
+        )
+        .unwrap();
+        let json = d.join(format!("s{with_plane}.json"));
+        let o = bdpm()
+            .args([
+                "render",
+                s.to_str().unwrap(),
+                "--nf",
+                "20000",
+                "--nb",
+                "4",
+                "--iters",
+                "8",
+                "--radius",
+                "0.005",
+                "-q",
+                "--summary",
+            ])
+            .arg(&json)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        v["mean_rgb"][1].as_f64().unwrap()
+    };
+    let (alone, beside) = (mean(false), mean(true));
+    assert!(alone > 0.1, "the box alone is lit: {alone}");
+    // The plane lies outside the box (below its floor): what the camera sees inside is the
+    // same scene; 8 iterations of 16x16 pixels agree to a few percent.
+    assert!(
+        (beside / alone - 1.0).abs() < 0.1,
+        "with the plane {beside}, alone {alone}"
+    );
+}
