@@ -839,10 +839,12 @@ pub struct Tails {
 
 /// Everything accumulated for one pixel: the image, per-iteration estimates summed in
 /// [`BLOCKS`] interleaved blocks (block = iteration mod BLOCKS), and the tails.
-/// 24 + 16 x 96 + 216 = 1776 bytes.
+/// 24 + 120 + 16 x 96 + 216 = 1896 bytes.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PixelAccum {
     pub rgb: [f64; 3],
+    /// The sum of the blocks.
+    pub total: Sums,
     pub blocks: [Block; BLOCKS],
     pub tails: Tails,
 }
@@ -851,6 +853,7 @@ impl Default for PixelAccum {
     fn default() -> Self {
         PixelAccum {
             rgb: [0.0; 3],
+            total: Sums::default(),
             blocks: [Block::default(); BLOCKS],
             tails: Tails::default(),
         }
@@ -860,25 +863,25 @@ impl Default for PixelAccum {
 impl PixelAccum {
     /// Add iteration `iteration`'s estimates.
     pub fn add(&mut self, iteration: u64, rgb: [f64; 3], e: &IterEstimates) {
-        self.add_image_only(iteration, rgb, e.s);
-        let b = &mut self.blocks[(iteration % BLOCKS as u64) as usize];
-        b.n[count::EST] += 1;
-        b.x[sum::CM] += e.cm;
+        let mut d = Self::image_delta(e.s);
+        d.n[count::EST] = 1.0;
+        d.x[sum::CM] = e.cm;
         if let Some(x) = e.l2_u {
-            b.n[count::L2] += 1;
-            b.x[sum::L2] += x;
+            d.n[count::L2] = 1.0;
+            d.x[sum::L2] = x;
         }
         if let (Some(u), Some(sp)) = (e.b_u, e.b_split) {
-            b.n[count::B] += 1;
-            b.x[sum::B_U] += u;
-            b.x[sum::B_SPLIT] += sp;
+            d.n[count::B] = 1.0;
+            d.x[sum::B_U] = u;
+            d.x[sum::B_SPLIT] = sp;
             self.tails.camera.merge(&e.camera_top);
         }
         if let (Some(u), Some(sp)) = (e.f_u, e.f_split) {
-            b.n[count::F] += 1;
-            b.x[sum::F_U] += u;
-            b.x[sum::F_SPLIT] += sp;
+            d.n[count::F] = 1.0;
+            d.x[sum::F_U] = u;
+            d.x[sum::F_SPLIT] = sp;
         }
+        self.apply(iteration, rgb, &d, e.s);
         let t = &mut self.tails;
         if e.b_u.is_some() {
             t.camera_draws = t.camera_draws.saturating_add(e.camera_paths);
@@ -895,15 +898,36 @@ impl PixelAccum {
 
     /// Add the image only (the reference path tracer, or stats switched off).
     pub fn add_image_only(&mut self, iteration: u64, rgb: [f64; 3], s: f64) {
+        let d = Self::image_delta(s);
+        self.apply(iteration, rgb, &d, s);
+    }
+
+    /// One iteration's image part: its count and S, S, S^2 since the counts changed.
+    #[inline(always)]
+    fn image_delta(s: f64) -> Sums {
+        let mut d = Sums::default();
+        d.n[count::ALL] = 1.0;
+        d.n[count::MEAS] = 1.0;
+        d.x[sum::S] = s;
+        d.x[sum::S_MEAS] = s;
+        d.x[sum::S2_MEAS] = s * s;
+        d
+    }
+
+    /// Add one iteration's sums `d` to its block and to the running total.
+    #[inline(always)]
+    fn apply(&mut self, iteration: u64, rgb: [f64; 3], d: &Sums, s: f64) {
         for k in 0..3 {
             self.rgb[k] += rgb[k];
         }
         let b = &mut self.blocks[(iteration % BLOCKS as u64) as usize];
-        b.n[count::ALL] += 1;
-        b.n[count::MEAS] += 1;
-        b.x[sum::S] += s;
-        b.x[sum::S_MEAS] += s;
-        b.x[sum::S2_MEAS] += s * s;
+        for k in 0..6 {
+            b.n[k] += d.n[k] as u32;
+        }
+        for k in 0..9 {
+            b.x[k] += d.x[k];
+        }
+        self.total.add(d);
         self.tails.s.add(s);
         self.tails.s_draws = self.tails.s_draws.saturating_add(1);
     }
@@ -918,19 +942,20 @@ impl PixelAccum {
             b.x[sum::S_MEAS] = 0.0;
             b.x[sum::S2_MEAS] = 0.0;
         }
+        self.total.n[count::MEAS] = 0.0;
+        self.total.x[sum::S_MEAS] = 0.0;
+        self.total.x[sum::S2_MEAS] = 0.0;
     }
 
-    /// All blocks summed.
+    /// All blocks summed (kept as a running total: every statistic starts from it, and
+    /// summing 16 blocks of every pixel each time cost a quarter of a short run).
+    #[inline]
     pub fn totals(&self) -> Sums {
-        let mut t = Sums::default();
-        for b in &self.blocks {
-            t.add(&b.sums());
-        }
-        t
+        self.total
     }
 
     pub fn iterations(&self) -> f64 {
-        self.blocks.iter().map(|b| b.n[count::ALL] as f64).sum()
+        self.total.n[count::ALL]
     }
 
     pub fn mean_rgb(&self) -> [f64; 3] {
@@ -941,6 +966,24 @@ impl PixelAccum {
     /// The count-independent moments: L, Cm, B, F, L^2.
     pub fn moments(&self, est: Estimator) -> RawMoments {
         self.totals().moments(est)
+    }
+
+    /// Derived quantities at the counts (nf, n) without their standard errors (the maps,
+    /// the EXR layers and the probe need only the values).
+    pub fn values(&self, est: Estimator, nf: f64, n: f64) -> PixelNoise {
+        let t = self.totals();
+        let m = t.moments(est);
+        let terms = m.terms(nf, n);
+        PixelNoise {
+            l: m.l,
+            terms,
+            terms_se: [None; 3],
+            var_predicted: terms.map(|t| t.iter().sum()),
+            var_predicted_se: None,
+            var_measured: t.var_measured(),
+            var_measured_se: None,
+            iterations: t.n[count::ALL],
+        }
     }
 
     /// Derived quantities at the counts (nf, n), with delete-one-block jackknife standard

@@ -343,12 +343,13 @@ impl Renderer {
         s.map(|x| x / self.accum.len() as f64)
     }
 
-    /// Per-pixel noise at the current counts.
+    /// Per-pixel noise at the current counts (values only; `PixelAccum::derive` adds the
+    /// per-pixel standard errors).
     pub fn noise(&self) -> Vec<PixelNoise> {
         let s = &self.settings;
         (0..self.accum.len())
             .into_par_iter()
-            .map(|p| self.accum[p].derive(s.estimator, s.nf as f64, self.nb_at(p) as f64))
+            .map(|p| self.accum[p].values(s.estimator, s.nf as f64, self.nb_at(p) as f64))
             .collect()
     }
 

@@ -215,6 +215,16 @@ fn estimators_match_exact_moments_and_the_law_matches_the_variance() {
                 m.add(x.unwrap());
             }
         }
+        // The running total is the sum of the blocks.
+        let mut bt = Sums::default();
+        for b in &acc.blocks {
+            bt.add(&b.sums());
+        }
+        let tt = acc.totals();
+        assert_eq!(bt.n, tt.n);
+        for k in 0..9 {
+            assert!((bt.x[k] - tt.x[k]).abs() <= 1e-9 * tt.x[k].abs().max(1e-300));
+        }
         // The blocks hold the same sums.
         let (mu, msplit) = (acc.moments(Estimator::U), acc.moments(Estimator::Split));
         for (got, m) in [
