@@ -381,3 +381,21 @@ fn pixels_without_signal_are_drawn_as_no_data() {
         assert_eq!(&a.rgba[4 * p..4 * p + 3], &bdpm::viewer::views::NO_DATA);
     }
 }
+
+/// Enter in the scene field loads what it names (here a file that does not exist: the error
+/// line says so and the viewer keeps running).
+#[test]
+fn enter_in_the_scene_field_loads_it() {
+    let mut h = harness();
+    wait(&mut h, "the first snapshot", |a| iteration(a) >= 1);
+    h.state_mut().scene_path = "/nonexistent/scene.toml".into();
+    h.get_by_label("file").click();
+    h.run_steps(2);
+    h.key_press(egui::Key::Enter);
+    h.run_steps(2);
+    wait(&mut h, "the error line", |a| {
+        a.error
+            .as_deref()
+            .is_some_and(|e| e.contains("nonexistent"))
+    });
+}

@@ -282,22 +282,40 @@ impl App {
         ui.label("Scene");
         ui.horizontal(|ui| {
             let l = ui.label("file");
-            ui.add(
-                egui::TextEdit::singleline(&mut self.scene_path)
-                    .desired_width(150.0)
-                    .hint_text("path/to/scene.toml"),
-            )
-            .labelled_by(l.id);
-            if ui.button("Load").clicked() {
+            let field = ui
+                .add(
+                    egui::TextEdit::singleline(&mut self.scene_path)
+                        .desired_width(150.0)
+                        .hint_text("path/to/scene.toml"),
+                )
+                .labelled_by(l.id)
+                .on_hover_text("A scene file, or embedded:default / embedded:paper_cornell");
+            if field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter)) {
+                self.pending
+                    .push(Intent::LoadScene(self.scene_path.clone()));
+            }
+            if ui
+                .button("Load")
+                .on_hover_text("Load the scene file named in the field (Enter does the same)")
+                .clicked()
+            {
                 self.pending
                     .push(Intent::LoadScene(self.scene_path.clone()));
             }
         });
         ui.horizontal(|ui| {
-            if ui.button("Open…").clicked() {
+            if ui
+                .button("Open…")
+                .on_hover_text("Browse folders for a scene file (.toml)")
+                .clicked()
+            {
                 self.browser = Some(std::env::current_dir().unwrap_or_else(|_| PathBuf::from(".")));
             }
-            if ui.button("Default scene").clicked() {
+            if ui
+                .button("Default scene")
+                .on_hover_text("The scene compiled into the program")
+                .clicked()
+            {
                 self.scene_path = "embedded:default".into();
                 self.pending
                     .push(Intent::LoadScene(self.scene_path.clone()));
@@ -332,13 +350,15 @@ impl App {
                     .range(2..=20_000_000)
                     .speed(sp),
             )
-            .labelled_by(l.id);
+            .labelled_by(l.id)
+            .on_hover_text("Light paths (photon paths) per iteration; drag or type");
             ui.end_row();
             let l = ui.label("NB camera paths");
             let mut nb = s.nb;
             if ui
                 .add(egui::DragValue::new(&mut nb).range(1..=4096))
                 .labelled_by(l.id)
+                .on_hover_text("Camera paths per pixel per iteration (replaces a per-pixel map)")
                 .changed()
             {
                 s.nb = nb;
@@ -353,19 +373,27 @@ impl App {
                     .speed(sp)
                     .max_decimals(6),
             )
-            .labelled_by(l.id);
+            .labelled_by(l.id)
+            .on_hover_text("Merge radius in scene units; a change starts the render again");
             ui.end_row();
             let l = ui.label("diffuse depth");
             ui.add(egui::DragValue::new(&mut s.diffuse_depth).range(0..=9))
-                .labelled_by(l.id);
+                .labelled_by(l.id)
+                .on_hover_text(
+                    "Diffuse bounces of a camera path: merges at its first D + 1 diffuse vertices",
+                );
             ui.end_row();
             let l = ui.label("seed");
-            ui.add(egui::DragValue::new(&mut s.seed)).labelled_by(l.id);
+            ui.add(egui::DragValue::new(&mut s.seed))
+                .labelled_by(l.id)
+                .on_hover_text("Random seed: the same seed gives the same image");
             ui.end_row();
             ui.label("estimator");
             ui.horizontal(|ui| {
-                ui.radio_value(&mut s.estimator, Estimator::U, "U-statistic");
-                ui.radio_value(&mut s.estimator, Estimator::Split, "split");
+                ui.radio_value(&mut s.estimator, Estimator::U, "U-statistic")
+                    .on_hover_text("All-pairs estimators of B and F (never noisier)");
+                ui.radio_value(&mut s.estimator, Estimator::Split, "split")
+                    .on_hover_text("The paper's odd/even split estimators");
             });
             ui.end_row();
         });
@@ -381,28 +409,50 @@ impl App {
         }
         ui.horizontal(|ui| {
             if snap.paused {
-                if ui.button("Resume (Space)").clicked() {
+                if ui
+                    .button("Resume (Space)")
+                    .on_hover_text("Resume rendering (Space)")
+                    .clicked()
+                {
                     self.pending.push(Intent::Resume);
                 }
-            } else if ui.button("Pause (Space)").clicked() {
+            } else if ui
+                .button("Pause (Space)")
+                .on_hover_text("Pause rendering (Space); the image and statistics stay")
+                .clicked()
+            {
                 self.pending.push(Intent::Pause);
             }
-            if ui.button("Reset").clicked() {
+            if ui
+                .button("Reset")
+                .on_hover_text("Forget everything accumulated and start again (R)")
+                .clicked()
+            {
                 self.pending.push(Intent::Reset);
             }
         });
         // Saving and the charts first: they stay in view on a small window.
         ui.horizontal(|ui| {
-            if ui.button("Save EXR (Ctrl+S)").clicked() {
+            if ui
+                .button("Save EXR (Ctrl+S)")
+                .on_hover_text("Save the image and every noise layer as an EXR (Ctrl+S)")
+                .clicked()
+            {
                 self.pending.push(Intent::SaveExr);
             }
-            if ui.button("Save PNG").clicked() {
+            if ui
+                .button("Save PNG")
+                .on_hover_text("Save the current view as a PNG (Ctrl+P)")
+                .clicked()
+            {
                 self.pending.push(Intent::SavePng);
             }
         });
         ui.horizontal(|ui| {
-            ui.checkbox(&mut self.show_charts, "Charts (C)");
-            ui.checkbox(&mut self.show_help, "Help (H)");
+            ui.checkbox(&mut self.show_charts, "Charts (C)")
+                .on_hover_text("Show the charts: rms against time, sigma per iteration, the efficiency landscape, phase times (C)");
+            ui.checkbox(&mut self.show_help, "Help (H)")
+                .on_hover_text("How to read the maps, and every shortcut (H or F1)");
         });
         ui.separator();
         self.suggestions(ui, &snap);
@@ -486,10 +536,19 @@ impl App {
             }
         ));
         ui.horizontal(|ui| {
-            if ui.button("Apply").clicked() {
+            if ui
+                .button("Apply")
+                .on_hover_text("Render from now on at the suggested uniform NF and NB")
+                .clicked()
+            {
                 self.pending.push(Intent::Apply { per_pixel: false });
             }
-            if g.per_pixel.is_some() && ui.button("Apply per-pixel NB").clicked() {
+            if g.per_pixel.is_some()
+                && ui
+                    .button("Apply per-pixel NB")
+                    .on_hover_text("Render from now on with the suggested NF and per-pixel NB map")
+                    .clicked()
+            {
                 self.pending.push(Intent::Apply { per_pixel: true });
             }
         });
@@ -527,11 +586,19 @@ impl App {
                     .response
                     .labelled_by(l.id);
             }
-            if ui.button("Fit (F)").clicked() {
+            if ui
+                .button("Fit (F)")
+                .on_hover_text("Fit the image to the view (F)")
+                .clicked()
+            {
                 self.zoom = None;
                 self.pan = Vec2::ZERO;
             }
-            if ui.button("1:1").clicked() {
+            if ui
+                .button("1:1")
+                .on_hover_text("One image pixel per screen pixel (Shift+1)")
+                .clicked()
+            {
                 self.zoom = Some(1.0);
             }
         });
@@ -922,7 +989,12 @@ fn colour_bar(ui: &mut egui::Ui, r: Rect, bar: &ColourBar) {
 }
 
 fn asset_scenes() -> Vec<String> {
-    let mut v = vec!["embedded:default".to_string()];
+    // The scenes compiled into the binary, wherever the viewer runs; then files nearby.
+    let mut v: Vec<String> = crate::scene::EMBEDDED
+        .iter()
+        .filter_map(|(n, _)| n.strip_suffix(".toml"))
+        .map(|n| format!("embedded:{n}"))
+        .collect();
     for dir in ["assets", "."] {
         if let Ok(rd) = std::fs::read_dir(dir) {
             let mut found: Vec<String> = rd

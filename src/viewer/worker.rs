@@ -123,7 +123,11 @@ pub fn spawn(
     let thread = std::thread::Builder::new()
         .name("bdpm-worker".into())
         .spawn(move || {
+            // Render threads one step below normal priority (nice 5 on Linux): with every
+            // core rendering, input and drawing still get a core at once; alone, the render
+            // runs at full speed.
             let pool = rayon::ThreadPoolBuilder::new()
+                .start_handler(|_| lower_priority())
                 .build()
                 .expect("worker thread pool");
             pool.install(|| Worker::new(sh, scene, settings, Box::new(repaint)).run(rx));
@@ -155,6 +159,17 @@ struct Worker {
     stats_cost: Duration,
     rms_track: Vec<RmsPoint>,
     sigma_track: Vec<SigmaPoint>,
+}
+
+/// Lower the calling thread's scheduling priority a little (Linux: threads have their own nice
+/// value). Failure is harmless: the thread keeps its priority.
+fn lower_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: setpriority with PRIO_PROCESS and who = 0 changes only the calling thread's
+    // nice value on Linux; it reads and writes no memory of ours.
+    unsafe {
+        let _ = libc::setpriority(libc::PRIO_PROCESS, 0, 5);
+    }
 }
 
 fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
