@@ -166,6 +166,40 @@ impl Drop for Pending {
     }
 }
 
+/// Check early that an output file can be created, so a long render never ends in an
+/// unwritable path. Leaves nothing behind.
+pub fn check_writable(path: &Path) -> Result<()> {
+    let path = match target(path)? {
+        Target::Stream(_) => return Ok(()),
+        Target::File(f) => f,
+    };
+    let path = path.as_path();
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if !dir.is_dir() {
+        bail!(
+            "{}: cannot write here: the folder {} does not exist",
+            path.display(),
+            dir.display()
+        );
+    }
+    if path.is_dir() {
+        bail!("{}: is a folder, not a file", path.display());
+    }
+    let probe = dir.join(format!(".bdpm-probe-{}", std::process::id()));
+    std::fs::File::create(&probe).with_context(|| {
+        format!(
+            "{}: cannot write to the folder {}",
+            path.display(),
+            dir.display()
+        )
+    })?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

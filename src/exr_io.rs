@@ -6,7 +6,7 @@
 use crate::atomic::Pending;
 use crate::noise::Estimator;
 use crate::render::Renderer;
-use anyhow::Result;
+use anyhow::{bail, Context, Result};
 use exr::prelude::*;
 use std::path::Path;
 
@@ -220,4 +220,39 @@ pub fn read_exr(path: &Path) -> Result<ExrContents> {
         .map(|(k, v)| (k.to_string(), format!("{v:?}")))
         .collect();
     Ok((size.0, size.1, chans, attrs))
+}
+
+/// Read a per-pixel NB map written by `suggest --nb-map-out` (EXR channel `nb`).
+pub fn read_nb_map(path: &Path, width: u32, height: u32) -> Result<Vec<u32>> {
+    // The size from the header first: a map of the wrong size is refused before it is decoded.
+    let (w, h) = exr_size(path)?;
+    if (w as u32, h as u32) != (width, height) {
+        bail!(
+            "{}: the NB map is {w}x{h} but the image is {width}x{height}",
+            path.display()
+        );
+    }
+    let (w, h, chans, _) = read_exr(path)?;
+    if (w as u32, h as u32) != (width, height) {
+        bail!(
+            "{}: the NB map is {w}x{h} but the image is {width}x{height}",
+            path.display()
+        );
+    }
+    let nb = chans
+        .iter()
+        .find(|c| c.0 == "nb")
+        .with_context(|| format!("{}: no channel `nb`", path.display()))?;
+    nb.1.iter()
+        .map(|&x| {
+            if x.is_finite() && x >= 1.0 && x <= (1 << 24) as f32 {
+                Ok(x.round() as u32)
+            } else {
+                bail!(
+                    "{}: NB map value {x} is not a count in [1, 2^24]",
+                    path.display()
+                )
+            }
+        })
+        .collect()
 }

@@ -127,7 +127,7 @@ pub fn check_figures_dir(dir: &Path) -> Result<()> {
                 anyhow::bail!("{}: is not a regular file", p.display());
             }
         }
-        crate::cli::check_writable(&dir.join(FIGURES[0]))
+        crate::atomic::check_writable(&dir.join(FIGURES[0]))
     } else {
         let parent = dir
             .parent()
@@ -140,7 +140,7 @@ pub fn check_figures_dir(dir: &Path) -> Result<()> {
                 parent.display()
             );
         }
-        crate::cli::check_writable(&parent.join(".bdpm-figures-probe"))
+        crate::atomic::check_writable(&parent.join(".bdpm-figures-probe"))
     }
 }
 

@@ -804,3 +804,23 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
     }
     Ok(out)
 }
+
+/// Load the scene a command names, with the resolution overrides applied.
+pub fn open_scene(name: &str, width: Option<u32>, height: Option<u32>) -> anyhow::Result<Scene> {
+    let mut scene = match name.strip_prefix("embedded:") {
+        Some(n) => embedded_scene(n)?,
+        None => load_scene(Path::new(name))?,
+    };
+    let (w, h) = (
+        width.unwrap_or(scene.camera.width),
+        height.unwrap_or(scene.camera.height),
+    );
+    if w == 0 || h == 0 {
+        anyhow::bail!("width and height must be at least 1");
+    }
+    if w > 16384 || h > 16384 {
+        anyhow::bail!("width and height must be at most 16384");
+    }
+    scene.camera = scene.camera.with_resolution(w, h);
+    Ok(scene)
+}

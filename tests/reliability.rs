@@ -143,13 +143,13 @@ fn pilots_do_not_contradict_each_other_while_claiming_reliability() {
         let mut reliable = 0;
         for seed in 0..4 {
             let r = render(&sc, 30_000, 4, 10 + seed, 48);
-            let o = bdpm::suggest::PlanOptions {
+            let o = bdpm::plan::PlanOptions {
                 roi: PAPER_ROI,
                 absolute: false,
                 target_rms: 0.01,
                 per_pixel: false,
             };
-            let p = bdpm::suggest::plan(&r, &model(), &o, &r.region(PAPER_ROI)).unwrap();
+            let p = bdpm::plan::plan(&r, &model(), &o, &r.region(PAPER_ROI)).unwrap();
             let g = &p.suggestion;
             if g.reliable {
                 reliable += 1;

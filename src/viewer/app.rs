@@ -5,8 +5,8 @@
 use super::views::{self, ColourBar, ToneMap, ViewMode};
 use super::worker::{self, Command, Snapshot, WorkerHandle};
 use crate::noise::{Est, Estimator};
+use crate::plan::Suggestion;
 use crate::render::Settings;
-use crate::suggest::Suggestion;
 use crate::timing::TimingModel;
 use eframe::egui::{self, Color32, Pos2, Rect, Sense, Vec2};
 use egui_plot::{Heatmap, Legend, Line, Plot, PlotPoint, PlotPoints, Points};
@@ -63,7 +63,7 @@ impl App {
         let repaint_ctx = ctx.clone();
         let (sc, err) = match scene
             .as_deref()
-            .map(|s| crate::cli::open_scene(s, None, None))
+            .map(|s| crate::scene::open_scene(s, None, None))
         {
             None => (crate::scene::default_scene().ok(), None),
             Some(Ok(s)) => (Some(s), None),

@@ -4,9 +4,9 @@
 //! A panic in an iteration or a bad scene becomes an error message; the worker lives on.
 
 use crate::noise::{PixelNoise, RawMoments, RegionStats};
+use crate::plan::{self, Suggestion};
 use crate::render::{IterationStats, Renderer, Settings};
 use crate::scene::Scene;
-use crate::suggest::{self, Suggestion};
 use crate::timing::{self, TimingModel};
 use std::panic::AssertUnwindSafe;
 use std::path::PathBuf;
@@ -151,7 +151,7 @@ struct Worker {
     started: Instant,
     last_publish: Instant,
     last_plan: Instant,
-    plan: Option<(Suggestion, Option<suggest::PixelPlan>)>,
+    plan: Option<(Suggestion, Option<plan::PixelPlan>)>,
     tail_map: Option<Arc<Vec<[f32; 3]>>>,
     /// The region statistics of the last `due` publish, with their region.
     stats: Option<([u32; 4], RegionStats)>,
@@ -291,7 +291,7 @@ impl Worker {
                     }
                 }
             }
-            Command::LoadScene(name) => match crate::cli::open_scene(&name, None, None) {
+            Command::LoadScene(name) => match crate::scene::open_scene(&name, None, None) {
                 Ok(scene) => {
                     let scene = Arc::new(scene);
                     let s = Settings::from_scene(&scene);
@@ -396,13 +396,13 @@ impl Worker {
         let model = timing::fit(&r.history[r.history.len().saturating_sub(64)..]);
         if due {
             if let (true, true, Some(m)) = (r.settings.stats, r.iteration >= 2, &model) {
-                let o = suggest::PlanOptions {
+                let o = plan::PlanOptions {
                     roi: region,
                     absolute: false,
                     target_rms: self.target,
                     per_pixel: true,
                 };
-                self.plan = suggest::plan(r, m, &o, &region_stats)
+                self.plan = plan::plan(r, m, &o, &region_stats)
                     .ok()
                     .map(|p| (p.suggestion, p.map));
             }

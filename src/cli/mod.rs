@@ -1,8 +1,12 @@
-//! The command line: `bdpm render`, and `bdpm` alone (the embedded default scene).
+//! The command line: `bdpm render`, `bdpm suggest` (`suggest.rs`), `bdpm view`, and `bdpm`
+//! alone (the viewer on the embedded default scene).
 
+pub mod suggest;
+
+use crate::atomic::check_writable;
 use crate::noise::{Estimator, RegionStats};
 use crate::render::{Integrator, IterationStats, Renderer, Settings};
-use crate::scene::{embedded_scene, load_scene, Scene};
+use crate::scene::{open_scene, Scene};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 use serde::Serialize;
@@ -27,7 +31,7 @@ pub enum Command {
     /// Render a scene headless; write an EXR and a JSON summary.
     Render(RenderArgs),
     /// Run a pilot, fit the timing model and suggest NF and NB (uniform and per pixel).
-    Suggest(crate::suggest::SuggestArgs),
+    Suggest(suggest::SuggestArgs),
     /// Open the viewer on a scene (default: the embedded scene).
     View {
         /// Scene file (TOML), or `embedded:default`.
@@ -126,26 +130,6 @@ fn parse_roi(s: &str) -> Result<[u32; 4], String> {
     Ok([v[0], v[1], v[2], v[3]])
 }
 
-/// Load the scene a command names, with the resolution overrides applied.
-pub fn open_scene(name: &str, width: Option<u32>, height: Option<u32>) -> Result<Scene> {
-    let mut scene = match name.strip_prefix("embedded:") {
-        Some(n) => embedded_scene(n)?,
-        None => load_scene(Path::new(name))?,
-    };
-    let (w, h) = (
-        width.unwrap_or(scene.camera.width),
-        height.unwrap_or(scene.camera.height),
-    );
-    if w == 0 || h == 0 {
-        bail!("width and height must be at least 1");
-    }
-    if w > 16384 || h > 16384 {
-        bail!("width and height must be at most 16384");
-    }
-    scene.camera = scene.camera.with_resolution(w, h);
-    Ok(scene)
-}
-
 /// Settings from the scene's defaults and the command line.
 pub fn settings_for(scene: &Scene, a: &RenderArgs) -> Result<Settings> {
     let mut s = Settings::from_scene(scene);
@@ -197,7 +181,7 @@ pub struct Summary {
     /// The cost model fitted to this run's iterations (seconds).
     pub timing_model: Option<crate::timing::TimingModel>,
     /// What the optimiser suggests from this run (relative noise over the region).
-    pub suggestion: Option<crate::suggest::Suggestion>,
+    pub suggestion: Option<crate::plan::Suggestion>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -232,40 +216,6 @@ pub fn per_iteration(h: &[IterationStats]) -> (crate::render::PhaseSeconds, crat
         photons_found: sum(|s| s.counts.photons_found),
     };
     (secs, counts)
-}
-
-/// Check early that an output file can be created, so a long render never ends in an
-/// unwritable path. Leaves nothing behind.
-pub fn check_writable(path: &Path) -> Result<()> {
-    let path = match crate::atomic::target(path)? {
-        crate::atomic::Target::Stream(_) => return Ok(()),
-        crate::atomic::Target::File(f) => f,
-    };
-    let path = path.as_path();
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    if !dir.is_dir() {
-        bail!(
-            "{}: cannot write here: the folder {} does not exist",
-            path.display(),
-            dir.display()
-        );
-    }
-    if path.is_dir() {
-        bail!("{}: is a folder, not a file", path.display());
-    }
-    let probe = dir.join(format!(".bdpm-probe-{}", std::process::id()));
-    std::fs::File::create(&probe).with_context(|| {
-        format!(
-            "{}: cannot write to the folder {}",
-            path.display(),
-            dir.display()
-        )
-    })?;
-    let _ = std::fs::remove_file(&probe);
-    Ok(())
 }
 
 /// Atomic text write (temp file and rename).
@@ -424,7 +374,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     let mut settings = settings_for(&scene, a)?;
     let (w, h) = (scene.camera.width, scene.camera.height);
     if let Some(p) = &a.nb_map {
-        settings.nb_map = Some(Arc::new(crate::suggest::read_nb_map(p, w, h)?));
+        settings.nb_map = Some(Arc::new(crate::exr_io::read_nb_map(p, w, h)?));
     }
     let roi = a.roi.unwrap_or([0, 0, w, h]);
     if roi[2] > w || roi[3] > h {
@@ -498,13 +448,13 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     let suggestion = match (&timing_model, r.settings.stats) {
         (Some(m), true) => pool
             .install(|| {
-                let o = crate::suggest::PlanOptions {
+                let o = crate::plan::PlanOptions {
                     roi,
                     absolute: false,
                     target_rms: 0.01,
                     per_pixel: true,
                 };
-                crate::suggest::plan(&r, m, &o, &roi_stats)
+                crate::plan::plan(&r, m, &o, &roi_stats)
             })
             .ok()
             .map(|p| p.suggestion),
@@ -646,10 +596,10 @@ pub fn main() -> i32 {
     let args = match cli.command {
         Some(Command::Render(a)) => a,
         Some(Command::Suggest(a)) => {
-            return match crate::suggest::run(&a) {
+            return match suggest::run(&a) {
                 Ok(s) => {
                     if !a.render.quiet {
-                        print!("{}", crate::suggest::report(&s));
+                        print!("{}", suggest::report(&s));
                     }
                     exit_code_after(&s.scene)
                 }

@@ -1,0 +1,315 @@
+//! `bdpm suggest`: a pilot render, the timing model, the best counts (`plan`), and (with
+//! `--validate`) the proof: equal-time renders at the current and the suggested counts.
+
+use super::{interrupted, settings_for, RenderArgs};
+use crate::plan::{plan, PlanOptions, Suggestion, TRUST};
+use crate::render::{Renderer, Settings};
+use crate::scene::open_scene;
+use crate::timing::{self, TimingModel};
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+#[derive(Args, Clone, Debug)]
+pub struct SuggestArgs {
+    #[command(flatten)]
+    pub render: RenderArgs,
+    /// Pilot iterations (cycled over NF at 1/2, 1, 2x and NB at 1/2, 1x, to fit the timing model).
+    #[arg(long, default_value_t = 24)]
+    pub pilot_iters: u64,
+    /// Target relative rms of the region for the time-to-target estimate.
+    #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
+    pub target_rms: f64,
+    /// Also suggest a per-pixel NB map (Neyman allocation).
+    #[arg(long)]
+    pub per_pixel: bool,
+    /// Write the per-pixel NB map (EXR channels `nb`, `starvation`).
+    #[arg(long)]
+    pub nb_map_out: Option<PathBuf>,
+    /// Weights 1 (absolute noise) instead of 1/L^2 (relative).
+    #[arg(long)]
+    pub absolute: bool,
+    /// Render this many seconds at the current and at the suggested counts and measure.
+    #[arg(long, allow_negative_numbers = true)]
+    pub validate: Option<f64>,
+}
+
+#[derive(Serialize, Clone, Debug)]
+pub struct Validation {
+    pub seconds: f64,
+    pub current: Measured,
+    pub suggested: Measured,
+    pub per_pixel: Option<Measured>,
+    pub measured_speedup: f64,
+    pub measured_speedup_per_pixel: Option<f64>,
+}
+
+#[derive(Serialize, Clone, Debug)]
+pub struct Measured {
+    pub nf: u64,
+    pub nb: f64,
+    pub iterations: u64,
+    /// Mean over the region of Var(pixel mean) / L^2 (or without 1/L^2 if absolute).
+    pub final_variance: f64,
+    pub final_variance_se: f64,
+}
+
+#[derive(Serialize)]
+pub struct SuggestSummary {
+    pub scene: String,
+    /// Cut short by a signal: the pilot or the validation is shorter than asked.
+    pub interrupted: bool,
+    pub nf: u64,
+    pub nb: u32,
+    pub roi: [u32; 4],
+    pub pilot_iterations: u64,
+    pub timing_model: TimingModel,
+    pub timing_fit: &'static str,
+    pub suggestion: Suggestion,
+    pub validation: Option<Validation>,
+}
+
+fn measure(
+    scene: Arc<crate::scene::Scene>,
+    s: Settings,
+    seconds: f64,
+    roi: [u32; 4],
+    weights: &[(usize, f64)],
+) -> Result<Measured> {
+    let mut r = Renderer::new(scene, s)?;
+    let start = Instant::now();
+    while r.iteration < 2 || (start.elapsed().as_secs_f64() < seconds && interrupted().is_none()) {
+        r.iterate();
+    }
+    let _ = roi;
+    let mut sum = 0.0;
+    let mut var = 0.0;
+    for &(p, w) in weights {
+        let t = r.accum[p].totals();
+        let n = t.n[crate::noise::count::MEAS];
+        let v = t.var_measured().unwrap_or(0.0) / n;
+        sum += w * v;
+        // The variance of a sample variance of n near-normal values: 2 v^2 / (n - 1).
+        var += (w * v).powi(2) * 2.0 / (n - 1.0);
+    }
+    let k = weights.len().max(1) as f64;
+    let nb = match &r.settings.nb_map {
+        Some(m) => m.iter().map(|&x| x as f64).sum::<f64>() / m.len() as f64,
+        None => r.settings.nb as f64,
+    };
+    Ok(Measured {
+        nf: r.settings.nf,
+        nb,
+        iterations: r.iteration,
+        final_variance: sum / k,
+        final_variance_se: var.sqrt() / k,
+    })
+}
+
+pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
+    let r = &a.render;
+    for (flag, unused) in [
+        ("--out", r.out.is_some()),
+        ("--figures", r.figures.is_some()),
+        ("--iters", r.iters.is_some()),
+        ("--seconds", r.seconds.is_some()),
+        ("--nb-map", r.nb_map.is_some()),
+        ("--no-stats", r.no_stats),
+    ] {
+        if unused {
+            bail!("suggest does not use {flag} (the pilot's length is --pilot-iters; render takes {flag})");
+        }
+    }
+    let mut outputs: Vec<(&str, &Path)> = Vec::new();
+    if let Some(p) = &r.summary {
+        outputs.push(("--summary", p));
+    }
+    if let Some(p) = &a.nb_map_out {
+        outputs.push(("--nb-map-out", p));
+    }
+    super::check_args(r, &outputs)?;
+    for (_, p) in &outputs {
+        crate::atomic::check_writable(p)?;
+    }
+    if let Some(v) = a.validate {
+        if !(v.is_finite() && v > 0.0) {
+            bail!("--validate must be a positive number of seconds (got {v})");
+        }
+    }
+    if a.pilot_iters < 6 {
+        bail!("--pilot-iters must be at least 6 (the pilot cycles a 3x2 design of counts)");
+    }
+    if a.target_rms.is_nan() || a.target_rms <= 0.0 {
+        bail!("--target-rms must be positive");
+    }
+    let scene = Arc::new(open_scene(
+        &a.render.scene,
+        a.render.width,
+        a.render.height,
+    )?);
+    let base = settings_for(&scene, &a.render)?;
+    let (w, h) = (scene.camera.width, scene.camera.height);
+    let roi = a.render.roi.unwrap_or([0, 0, w, h]);
+    if roi[2] > w || roi[3] > h {
+        bail!("--roi lies outside the {w}x{h} image");
+    }
+    let threads = a
+        .render
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()?;
+    pool.install(|| {
+        let mut r = Renderer::new(scene.clone(), base.clone())?;
+        for k in 0..a.pilot_iters {
+            // The pilot spans the box the suggestion may move in: NF at 1/2, 1 and 2 times,
+            // NB at 1/2 and 1 times the current counts.
+            let mut s = base.clone();
+            s.nf = ((base.nf as f64 * [1.0, 0.5, 2.0][(k % 3) as usize]).round() as u64).max(2);
+            if (k / 3) % 2 == 1 {
+                s.nb = (base.nb / 2).max(1);
+            }
+            r.update(s)?;
+            r.iterate();
+            if interrupted().is_some() {
+                break;
+            }
+        }
+        if r.iteration < 6 {
+            bail!(
+                "interrupted after {} pilot iterations: too few to fit the timing model",
+                r.iteration
+            );
+        }
+        r.update(base.clone())?;
+        let model = timing::fit(&r.history).context("no iterations")?;
+        let want_map = a.per_pixel || a.nb_map_out.is_some();
+        let opts = PlanOptions {
+            roi,
+            absolute: a.absolute,
+            target_rms: a.target_rms,
+            per_pixel: want_map,
+        };
+        let plan = plan(&r, &model, &opts, &r.region(roi))?;
+        let (suggestion, idx, weights) = (plan.suggestion, plan.idx, plan.weights);
+        let map = plan.map;
+        let mut pending = Vec::new();
+        if let (Some(path), Some((_, full, st))) = (&a.nb_map_out, &map) {
+            let chans = vec![
+                ("nb".to_string(), full.iter().map(|&x| x as f32).collect()),
+                ("starvation".to_string(), st.clone()),
+            ];
+            pending.push(crate::exr_io::prepare_channels(path, w, h, chans, &[])?);
+        }
+        let best = (suggestion.nf, suggestion.nb);
+        let validation = match a.validate {
+            None => None,
+            Some(secs) => {
+                let weights: Vec<(usize, f64)> =
+                    idx.iter().copied().zip(weights.iter().copied()).collect();
+                let mut s = base.clone();
+                s.seed = base.seed.wrapping_add(1000);
+                let cur = measure(scene.clone(), s.clone(), secs, roi, &weights)?;
+                s.nf = best.0;
+                s.nb = best.1;
+                let sug = measure(scene.clone(), s.clone(), secs, roi, &weights)?;
+                let ppm = match &map {
+                    Some((nf, m, _)) => {
+                        s.nf = *nf;
+                        s.nb_map = Some(Arc::new(m.clone()));
+                        Some(measure(scene.clone(), s, secs, roi, &weights)?)
+                    }
+                    None => None,
+                };
+                Some(Validation {
+                    seconds: secs,
+                    measured_speedup: cur.final_variance / sug.final_variance,
+                    measured_speedup_per_pixel: ppm
+                        .as_ref()
+                        .map(|m| cur.final_variance / m.final_variance),
+                    current: cur,
+                    suggested: sug,
+                    per_pixel: ppm,
+                })
+            }
+        };
+        let summary = SuggestSummary {
+            scene: scene.name.clone(),
+            interrupted: interrupted().is_some(),
+            nf: base.nf,
+            nb: base.nb,
+            roi,
+            pilot_iterations: a.pilot_iters,
+            timing_model: model,
+            timing_fit: if model.from_design {
+                "design"
+            } else {
+                "phases"
+            },
+            suggestion,
+            validation,
+        };
+        if let Some(p) = &a.render.summary {
+            pending.push(super::prepare_text(
+                p,
+                &serde_json::to_string_pretty(&summary)?,
+            )?);
+        }
+        super::commit_all(pending)?;
+        Ok(summary)
+    })
+}
+
+pub fn report(s: &SuggestSummary) -> String {
+    let g = &s.suggestion;
+    let m = &s.timing_model;
+    let mut t = format!(
+        "timing model ({} fit): T = {:.3e} + {:.3e} NF + sum_p NB_p ({:.3e} + {:.3e} NF) s\n",
+        s.timing_fit, m.t0, m.t_light, m.t_camera, m.t_merge
+    );
+    t += &format!(
+        "current   NF = {:>9}  NB = {:>5}   seconds to rms target: {:.3e}\n",
+        s.nf, s.nb, g.seconds_to_target_current
+    );
+    t += &format!(
+        "suggested NF = {:>9}  NB = {:>5}   seconds to rms target: {:.3e}   predicted speed-up {:.2}x\n",
+        g.nf, g.nb, g.seconds_to_target_suggested, g.predicted_speedup
+    );
+    if let Some(r) = g.predicted_speedup_range {
+        t += &format!(
+            "  speed-up range (+- 2 jackknife se over the iteration blocks): [{:.2}, {:.2}]\n",
+            r[0], r[1]
+        );
+    }
+    t += &format!("  {}\n", g.recommendation());
+    if g.at_trust_edge {
+        t += &format!("  (at the edge of the range the timing model is trusted in, {TRUST}x around the current counts: apply it and run suggest again)\n");
+    }
+    t += &format!(
+        "  within 10% of the best: NF in [{}, {}], NB in [{}, {}]\n",
+        g.nf_range[0], g.nf_range[1], g.nb_range[0], g.nb_range[1]
+    );
+    if let Some(p) = &g.per_pixel {
+        t += &format!(
+            "per-pixel NF = {:>9}  mean NB = {:.1}   predicted speed-up {:.2}x\n",
+            p.nf, p.nb_mean, p.predicted_speedup
+        );
+    }
+    if let Some(v) = &s.validation {
+        t += &format!(
+            "measured over {:.0} s each: current {} it, suggested {} it: measured speed-up {:.2}x (predicted {:.2}x)\n",
+            v.seconds, v.current.iterations, v.suggested.iterations, v.measured_speedup, g.predicted_speedup
+        );
+        if let (Some(m), Some(p)) = (v.measured_speedup_per_pixel, &g.per_pixel) {
+            t += &format!(
+                "  per-pixel NB: measured speed-up {:.2}x (predicted {:.2}x)\n",
+                m, p.predicted_speedup
+            );
+        }
+    }
+    t
+}
