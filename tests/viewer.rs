@@ -64,9 +64,16 @@ fn changing_nb_reaches_the_worker_and_components_keep_accumulating() {
     wait(&mut h, "more iterations", |a| {
         a.snapshot.as_ref().unwrap().noise[p].iterations > before + 2.0
     });
+    // The terms shown are the kept moments evaluated at the new counts.
     let s = h.state().snapshot.as_ref().unwrap();
-    assert!(s.noise[p].iterations > before, "components restarted");
-    assert!(s.noise[p].terms.is_some());
+    let want = s.moments[p].terms(s.settings.nf as f64, 6.0).unwrap();
+    let got = s.noise[p].terms.unwrap();
+    for k in 0..3 {
+        assert!(
+            (got[k] - want[k]).abs() <= 1e-12 * want[k].abs().max(1e-300),
+            "{got:?} vs {want:?}"
+        );
+    }
 }
 
 #[test]
@@ -100,8 +107,19 @@ fn a_dragged_region_updates_the_statistics() {
         g[0] >= 7 && g[0] <= 9 && g[2] >= 15 && g[2] <= 17,
         "region {g:?}"
     );
-    assert!(s.region_stats.pixels <= ((g[2] - g[0]) * (g[3] - g[1])) as usize);
-    assert!(s.region_stats.pixels > 0);
+    // The statistics cover exactly the lit pixels of the region (they are recomputed about
+    // once a second, so wait for a snapshot whose statistics and image are of one moment).
+    let lit_in = |s: &bdpm::viewer::worker::Snapshot| {
+        (g[1]..g[3])
+            .flat_map(|y| (g[0]..g[2]).map(move |x| (y * s.width + x) as usize))
+            .filter(|&q| s.noise[q].l > 0.0)
+            .count()
+    };
+    assert!(lit_in(s) > 0);
+    wait(&mut h, "statistics over the region's lit pixels", |a| {
+        let s = a.snapshot.as_ref().unwrap();
+        s.region == g && s.region_stats.pixels == lit_in(s)
+    });
 }
 
 #[test]
@@ -143,6 +161,11 @@ fn apply_sets_the_suggested_counts() {
         .suggestion
         .clone()
         .unwrap();
+    let cur = h.state().snapshot.as_ref().unwrap().settings.clone();
+    assert!(
+        (g.nf, g.nb) != (cur.nf, cur.nb),
+        "the suggestion must differ from the current counts for Apply to be tested"
+    );
     h.get_by_label("Apply").click();
     h.step();
     wait(&mut h, "the suggested counts", |a| {
