@@ -16,6 +16,7 @@ pub mod optimise;
 pub mod path_tracer;
 pub mod photon_map;
 pub mod plan;
+pub mod reference;
 pub mod render;
 pub mod rng;
 pub mod scene;

@@ -632,3 +632,80 @@ fn a_huge_ground_plane_does_not_darken_a_small_box() {
         "with the plane {beside}, alone {alone}"
     );
 }
+
+#[test]
+fn the_error_against_a_reference() {
+    let d = tmpdir("reference");
+    let good = scene_with(&d, "g", GOOD_OBJ.as_bytes(), None);
+    // A bdpm EXR of the same scene as the reference: its own noise is known and taken out.
+    let refp = d.join("ref.exr");
+    let o = quick(&good, &["--out", refp.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json = d.join("e.json");
+    let o = quick(
+        &good,
+        &[
+            "--reference",
+            refp.to_str().unwrap(),
+            "--summary",
+            json.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let e = &v["reference"];
+    for k in ["rel_mse", "variance", "bias2"] {
+        assert!(e[k]["value"].is_number(), "{k}: {e}");
+    }
+    assert!(
+        e["reference_variance"].is_number(),
+        "a bdpm reference carries its variance"
+    );
+    // A reference of another size, and one with a NaN pixel: clear errors, nothing written.
+    let small = d.join("small.exr");
+    let o = bdpm()
+        .args([
+            "render",
+            "embedded:default",
+            "--width",
+            "8",
+            "--height",
+            "8",
+            "--iters",
+            "1",
+            "-q",
+            "--out",
+        ])
+        .arg(&small)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    expect_error(
+        &d,
+        &good,
+        &["--reference", small.to_str().unwrap()],
+        "the reference is 8x8 but the image is 16x16",
+    );
+    let nan = d.join("nan.exr");
+    let mut r = vec![0.5f32; 256];
+    r[17] = f32::NAN;
+    bdpm::exr_io::write_channels(
+        &nan,
+        16,
+        16,
+        vec![
+            ("R".into(), r),
+            ("G".into(), vec![0.5; 256]),
+            ("B".into(), vec![0.5; 256]),
+        ],
+        &[],
+    )
+    .unwrap();
+    expect_error(
+        &d,
+        &good,
+        &["--reference", nan.to_str().unwrap()],
+        "reference pixel (1, 1)",
+    );
+}

@@ -102,6 +102,9 @@ pub struct RenderArgs {
     /// Write PNG figures (image, component map, predicted and measured sigma) into this folder.
     #[arg(long)]
     pub figures: Option<PathBuf>,
+    /// Measure the error over the region against this RGB EXR of the same size (render only).
+    #[arg(long)]
+    pub reference: Option<PathBuf>,
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
@@ -182,6 +185,8 @@ pub struct Summary {
     pub timing_model: Option<crate::timing::TimingModel>,
     /// What the optimiser suggests from this run (relative noise over the region).
     pub suggestion: Option<crate::plan::Suggestion>,
+    /// The error against `--reference`, over the region.
+    pub reference: Option<crate::reference::ReferenceError>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -373,6 +378,10 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     let scene = open_scene(&a.scene, a.width, a.height)?;
     let mut settings = settings_for(&scene, a)?;
     let (w, h) = (scene.camera.width, scene.camera.height);
+    let reference = match &a.reference {
+        Some(p) => Some(crate::reference::load_reference(p, w, h)?),
+        None => None,
+    };
     if let Some(p) = &a.nb_map {
         settings.nb_map = Some(Arc::new(crate::exr_io::read_nb_map(p, w, h)?));
     }
@@ -460,6 +469,9 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
             .map(|p| p.suggestion),
         _ => None,
     };
+    let reference = reference
+        .as_ref()
+        .map(|rf| crate::reference::reference_error(&r.accum, r.roi_pixels(roi), rf));
     let s = &r.settings;
     let summary = Summary {
         scene: r.scene.name.clone(),
@@ -484,6 +496,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         roi_stats,
         timing_model,
         suggestion,
+        reference,
     };
     // Every output to its temporary file first; all put in place only when all are written.
     let mut pending = Vec::new();
@@ -559,6 +572,26 @@ pub fn region_table(s: &Summary) -> String {
     t
 }
 
+/// The error against the reference, as the render prints it.
+pub fn reference_line(e: &crate::reference::ReferenceError) -> String {
+    let f = |v: &crate::reference::ValueSe| match (v.value, v.se) {
+        (Some(x), Some(s)) => format!("{x:.3e} ± {s:.1e}"),
+        (Some(x), None) => format!("{x:.3e}"),
+        _ => "-".into(),
+    };
+    format!(
+        "error against the reference over {} pixels: relative MSE {} = variance {} + bias^2 {}{}\n",
+        e.pixels,
+        f(&e.rel_mse),
+        f(&e.variance),
+        f(&e.bias2),
+        match e.reference_variance {
+            Some(v) => format!(" (the reference's own variance {v:.1e} taken out)"),
+            None => " (assuming a noise-free reference)".into(),
+        }
+    )
+}
+
 /// 0, or after an interrupt its line on stderr and 128 + the signal.
 fn exit_code_after(what: &str) -> i32 {
     match interrupted() {
@@ -621,6 +654,9 @@ pub fn main() -> i32 {
                 );
                 if s.integrator == Integrator::Bdpm && !args.no_stats {
                     print!("{}", region_table(&s));
+                }
+                if let Some(e) = &s.reference {
+                    print!("{}", reference_line(e));
                 }
                 if let Some(p) = &args.out {
                     println!("wrote {}", p.display());

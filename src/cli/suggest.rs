@@ -118,6 +118,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         ("--seconds", r.seconds.is_some()),
         ("--nb-map", r.nb_map.is_some()),
         ("--no-stats", r.no_stats),
+        ("--reference", r.reference.is_some()),
     ] {
         if unused {
             bail!("suggest does not use {flag} (the pilot's length is --pilot-iters; render takes {flag})");

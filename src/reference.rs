@@ -1,0 +1,165 @@
+//! Error against a reference image, split into the noise the render still has and its bias
+//! (docs/noise-model.md §7).
+//!
+//! Over a region, on luminance Y, with eps = (0.01 mean Y_ref)^2:
+//!     rel MSE  = mean_p (Y_p - Yref_p)^2 / (Yref_p^2 + eps)
+//!     variance = mean_p Var(Y_p) / (Yref_p^2 + eps),  Var(Y_p) = s_p^2 / n_p
+//!     bias^2   = rel MSE - variance - (the reference's own variance, where it is known)
+//! E[(Y - Yref)^2] = Var(Y) + bias^2 + Var(Yref) for independent renders, so bias^2 is
+//! unbiased for the squared radius bias (plus whatever else differs between the methods).
+//! Each is the plug-in value with a standard error from the jackknife over the iteration
+//! blocks; bias^2 is reported as computed, also when noise makes it negative.
+
+use crate::noise::{count, jackknife, sum, PixelAccum, BLOCKS};
+use anyhow::{bail, Result};
+use serde::Serialize;
+use std::path::Path;
+
+/// A reference image: luminance per pixel and, for a bdpm EXR, the variance of its mean.
+pub struct Reference {
+    pub width: u32,
+    pub height: u32,
+    pub y: Vec<f64>,
+    pub var: Option<Vec<f64>>,
+}
+
+/// Read an RGB EXR of the render's size (any renderer's; a bdpm EXR also carries its noise).
+pub fn load_reference(path: &Path, width: u32, height: u32) -> Result<Reference> {
+    let (w, h) = crate::exr_io::exr_size(path)?;
+    if (w as u32, h as u32) != (width, height) {
+        bail!(
+            "{}: the reference is {w}x{h} but the image is {width}x{height}",
+            path.display()
+        );
+    }
+    let (_, _, chans, _) = crate::exr_io::read_exr(path)?;
+    let get = |n: &str| chans.iter().find(|c| c.0 == n).map(|c| &c.1);
+    let (Some(r), Some(g), Some(b)) = (get("R"), get("G"), get("B")) else {
+        bail!(
+            "{}: the reference has no R, G and B channels",
+            path.display()
+        );
+    };
+    let mut y = Vec::with_capacity(r.len());
+    for p in 0..r.len() {
+        let (cr, cg, cb) = (r[p], g[p], b[p]);
+        if !(cr.is_finite() && cg.is_finite() && cb.is_finite()) || cr < 0.0 || cg < 0.0 || cb < 0.0
+        {
+            bail!(
+                "{}: reference pixel ({}, {}) is ({cr}, {cg}, {cb}): NaN, infinite or negative",
+                path.display(),
+                p as u32 % width,
+                p as u32 / width
+            );
+        }
+        y.push(0.2126 * cr as f64 + 0.7152 * cg as f64 + 0.0722 * cb as f64);
+    }
+    // bdpm's own EXR: the std of one iteration and the iterations, so Var(mean) is known.
+    let var = match (get("sigma.measured"), get("count.iterations")) {
+        (Some(s), Some(n)) => Some(
+            s.iter()
+                .zip(n)
+                .map(|(&s, &n)| {
+                    if s.is_finite() && n >= 2.0 {
+                        (s as f64).powi(2) / n as f64
+                    } else {
+                        0.0
+                    }
+                })
+                .collect(),
+        ),
+        _ => None,
+    };
+    Ok(Reference {
+        width,
+        height,
+        y,
+        var,
+    })
+}
+
+/// A value with its standard error.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct ValueSe {
+    pub value: Option<f64>,
+    pub se: Option<f64>,
+}
+
+/// The error of the current mean image over a region against a reference.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ReferenceError {
+    pub pixels: usize,
+    /// The denominator's floor (0.01 mean Y_ref)^2.
+    pub eps: f64,
+    pub rel_mse: ValueSe,
+    pub variance: ValueSe,
+    pub bias2: ValueSe,
+    /// The reference's own relative variance, subtracted from bias^2 (None: unknown, the
+    /// split assumes a clean reference).
+    pub reference_variance: Option<f64>,
+}
+
+/// The error over the pixels `idx` (those the reference is positive or the render lit).
+pub fn reference_error(
+    accum: &[PixelAccum],
+    idx: impl Iterator<Item = usize>,
+    r: &Reference,
+) -> ReferenceError {
+    let idx: Vec<usize> = idx.collect();
+    let mean_ref = idx.iter().map(|&p| r.y[p]).sum::<f64>() / idx.len().max(1) as f64;
+    let eps = (0.01 * mean_ref).powi(2).max(f64::MIN_POSITIVE);
+    let mut sizes = [0.0f64; BLOCKS];
+    for &p in &idx {
+        for g in 0..BLOCKS {
+            sizes[g] = sizes[g].max(accum[p].blocks[g].n[count::ALL] as f64);
+        }
+    }
+    // [mse, variance] from all blocks (index 0) and without block g (g + 1).
+    let mut acc = [[0.0f64; 2]; BLOCKS + 1];
+    let mut ref_var = 0.0;
+    for &p in &idx {
+        let a = &accum[p];
+        let t = a.totals();
+        let w = 1.0 / (r.y[p] * r.y[p] + eps);
+        ref_var += r.var.as_ref().map_or(0.0, |v| v[p]) * w;
+        for (k, s) in std::iter::once(t)
+            .chain((0..BLOCKS).map(|g| t.minus(&a.blocks[g].sums())))
+            .enumerate()
+        {
+            let n = s.n[count::ALL];
+            if n <= 0.0 {
+                continue;
+            }
+            let y = s.x[sum::S] / n;
+            acc[k][0] += (y - r.y[p]).powi(2) * w;
+            acc[k][1] += s.var_measured().map_or(0.0, |v| v / n) * w;
+        }
+    }
+    let np = idx.len().max(1) as f64;
+    let ref_var = r.var.as_ref().map(|_| ref_var / np);
+    let est = |f: &dyn Fn(&[f64; 2]) -> f64| -> ValueSe {
+        if idx.is_empty() {
+            return ValueSe::default();
+        }
+        let full = f(&acc[0]) / np;
+        let minus: Vec<(f64, f64)> = (0..BLOCKS)
+            .filter(|&g| sizes[g] > 0.0)
+            .map(|g| (sizes[g], f(&acc[g + 1]) / np))
+            .collect();
+        // The plug-in value (the error of the image as it is: a jackknifed squared error
+        // would subtract the very variance the split reports), with the jackknife's se.
+        ValueSe {
+            value: Some(full),
+            se: jackknife::jackknife(full, &minus).map(|j| j.se),
+        }
+    };
+    let rv = ref_var.unwrap_or(0.0);
+    ReferenceError {
+        pixels: idx.len(),
+        eps,
+        rel_mse: est(&|a| a[0]),
+        variance: est(&|a| a[1]),
+        bias2: est(&|a| a[0] - a[1] - rv),
+        reference_variance: ref_var,
+    }
+}

@@ -1,0 +1,96 @@
+//! Error against a reference, on the plane under a point light whose radiance is known in
+//! closed form (tests/analytic.rs): the variance part is calibrated (with no radius bias the
+//! bias^2 left is zero within its error), and at a large radius the bias dominates and
+//! shrinks as the radius does, at the rate its leading term gives.
+
+mod common;
+use bdpm::reference::{reference_error, Reference, ReferenceError};
+use bdpm::render::{Integrator, Renderer};
+use common::*;
+
+const RES: u32 = 24;
+
+/// The exact pixel values (each pixel's area integrated on a 16x16 grid).
+fn analytic_image(h: f64) -> Vec<f64> {
+    let t = 30f64.to_radians().tan();
+    let n = 16;
+    let mut out = Vec::new();
+    for py in 0..RES {
+        for px in 0..RES {
+            let mut acc = 0.0;
+            for a in 0..n {
+                for b in 0..n {
+                    let sx =
+                        (2.0 * (px as f64 + (a as f64 + 0.5) / n as f64) / RES as f64 - 1.0) * t;
+                    let sy =
+                        (1.0 - 2.0 * (py as f64 + (b as f64 + 0.5) / n as f64) / RES as f64) * t;
+                    let d2 = h * h + 4.0 * (sx * sx + sy * sy);
+                    acc += 0.5 / std::f64::consts::PI * h / d2.powf(1.5);
+                }
+            }
+            out.push(acc / (n * n) as f64);
+        }
+    }
+    out
+}
+
+fn error_at(radius: f32, iters: usize, seed: u64) -> ReferenceError {
+    let scene = plane_scene(1.0, RES);
+    let mut s = settings(50_000, 2, radius, Integrator::Bdpm);
+    s.seed = seed;
+    let mut r = Renderer::new(scene, s).unwrap();
+    for _ in 0..iters {
+        r.iterate();
+    }
+    let reference = Reference {
+        width: RES,
+        height: RES,
+        y: analytic_image(1.0),
+        var: None,
+    };
+    reference_error(&r.accum, r.roi_pixels([0, 0, RES, RES]), &reference)
+}
+
+fn v(x: &bdpm::reference::ValueSe) -> (f64, f64) {
+    (x.value.unwrap(), x.se.unwrap())
+}
+
+#[test]
+fn without_radius_bias_the_error_is_the_variance() {
+    // r = 0.01: the relative radius bias is below 1.5 r^2 = 1.5e-4 (tests/analytic.rs), so
+    // bias^2 below 2.3e-8: nothing against the noise of 32 iterations.
+    let e = error_at(0.01, 32, 3);
+    let (mse, _) = v(&e.rel_mse);
+    let (var, _) = v(&e.variance);
+    let (b2, se) = v(&e.bias2);
+    assert!(
+        b2.abs() < 3.0 * se + 2.3e-8,
+        "bias^2 {b2} ± {se} (mse {mse}, variance {var})"
+    );
+    assert!(var > 0.0 && mse > 0.0);
+}
+
+#[test]
+fn at_a_large_radius_the_bias_dominates_and_falls_as_r_to_the_fourth() {
+    // r = 0.4 and 0.2 over h = 1; the smaller bias needs more iterations to stand out.
+    let big = error_at(0.4, 64, 5);
+    let half = error_at(0.2, 192, 6);
+    let (b1, s1) = v(&big.bias2);
+    let (b2, s2) = v(&half.bias2);
+    let (var1, _) = v(&big.variance);
+    assert!(
+        b1 > 3.0 * s1 && b1 > var1,
+        "r = 0.3: bias^2 {b1} ± {s1}, variance {var1}"
+    );
+    assert!(b2 > 3.0 * s2, "r = 0.15: bias^2 {b2} ± {s2}");
+    // The disk average's leading error is (r^2 / 8) lap L, so bias^2 scales as r^4: 16 for
+    // twice the radius. The next term, (r^4 / 192) lap^2 L, is not small at r = 0.4 over
+    // h = 1 (it changes bias^2 by tens of percent), so the check is the rate's order: 16
+    // within a factor 1.6, beyond 3 standard errors of the ratio.
+    let ratio = b1 / b2;
+    let se = ratio * ((s1 / b1).powi(2) + (s2 / b2).powi(2)).sqrt();
+    assert!(
+        ratio > 16.0 / 1.6 - 3.0 * se && ratio < 16.0 * 1.6 + 3.0 * se,
+        "bias^2 ratio {ratio} ± {se} for a radius ratio of 2"
+    );
+}
