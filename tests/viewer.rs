@@ -422,3 +422,26 @@ fn enter_in_the_scene_field_loads_it() {
             .is_some_and(|e| e.contains("nonexistent"))
     });
 }
+
+/// A goal of iterations pauses the render there and says so; the count stops moving.
+#[test]
+fn a_goal_of_iterations_pauses_there() {
+    let mut h = harness();
+    wait(&mut h, "the first snapshot", |a| iteration(a) >= 1);
+    let start = iteration(h.state());
+    h.state_mut()
+        .push(Intent::Goal(bdpm::viewer::worker::Goal::Iterations(5)));
+    wait(&mut h, "the goal", |a| {
+        a.snapshot
+            .as_ref()
+            .is_some_and(|s| s.goal.reached.is_some() && s.paused)
+    });
+    let at = iteration(h.state());
+    let from = h.state().snapshot.as_ref().unwrap().goal.from_iteration;
+    assert!(from >= start);
+    assert_eq!(at, from + 5, "paused exactly at the goal");
+    std::thread::sleep(Duration::from_millis(300));
+    h.run_steps(3);
+    assert_eq!(iteration(h.state()), at, "paused at the goal");
+    assert!(h.state().snapshot.as_ref().unwrap().goal.reached.as_deref() == Some("5 iterations"));
+}

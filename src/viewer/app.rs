@@ -26,6 +26,7 @@ pub enum Intent {
     SaveExr,
     SavePng,
     Target(f64),
+    Goal(worker::Goal),
 }
 
 pub struct App {
@@ -48,6 +49,9 @@ pub struct App {
     pub target_rms: f64,
     pub show_charts: bool,
     pub show_help: bool,
+    /// The goal being edited: kind (never, iterations, seconds, rms) and value.
+    pub goal_kind: usize,
+    pub goal_value: f64,
     pub status: String,
     pub error: Option<String>,
     pub exr_dir: PathBuf,
@@ -97,6 +101,8 @@ impl App {
             target_rms: 0.01,
             show_charts: true,
             show_help: false,
+            goal_kind: 0,
+            goal_value: 100.0,
             status: String::new(),
             error: err,
             exr_dir: std::env::current_dir().unwrap_or_else(|_| PathBuf::from(".")),
@@ -123,6 +129,7 @@ impl App {
                     self.worker.send(Command::ApplySuggestion { per_pixel })
                 }
                 Intent::Target(t) => self.worker.send(Command::Target(t)),
+                Intent::Goal(g) => self.worker.send(Command::Goal(g)),
                 Intent::SaveExr => {
                     let n = self.snapshot.as_ref().map_or(0, |s| s.iteration);
                     let path = self.exr_dir.join(format!("bdpm-snapshot-{n:05}.exr"));
@@ -429,6 +436,46 @@ impl App {
                 .clicked()
             {
                 self.pending.push(Intent::Reset);
+            }
+        });
+        ui.horizontal(|ui| {
+            let l = ui.label("stop at");
+            let kinds = ["never", "iterations", "seconds", "rms"];
+            egui::ComboBox::from_id_salt("goal")
+                .selected_text(kinds[self.goal_kind])
+                .show_ui(ui, |ui| {
+                    for (k, name) in kinds.iter().enumerate() {
+                        ui.selectable_value(&mut self.goal_kind, k, *name);
+                    }
+                })
+                .response
+                .labelled_by(l.id)
+                .on_hover_text(
+                    "Render until this many iterations or seconds, or until the region's \
+                     relative rms of the image falls to a target (only with every term \
+                     reliable); then pause",
+                );
+            if self.goal_kind > 0 {
+                let l = ui.label("value");
+                ui.add(
+                    egui::DragValue::new(&mut self.goal_value)
+                        .range(1e-4..=1e9)
+                        .max_decimals(4),
+                )
+                .labelled_by(l.id);
+            }
+            if ui
+                .button("Go")
+                .on_hover_text("Start (or restart) counting towards the goal")
+                .clicked()
+            {
+                let v = self.goal_value;
+                self.pending.push(Intent::Goal(match self.goal_kind {
+                    1 => worker::Goal::Iterations(v.max(1.0) as u64),
+                    2 => worker::Goal::Seconds(v),
+                    3 => worker::Goal::Rms(v),
+                    _ => worker::Goal::None,
+                }));
             }
         });
         // Saving and the charts first: they stay in view on a small window.
@@ -761,10 +808,13 @@ impl App {
                 let last = s.history.last();
                 let spi = last.map_or(0.0, |h| h.seconds.total);
                 let paths = last.map_or(0, |h| h.counts.camera_paths);
+                let spp = s.iteration as f64 * s.nb.iter().map(|&x| x as f64).sum::<f64>()
+                    / s.nb.len().max(1) as f64;
                 ui.label(format!(
-                    "{} | iteration {} | {:.1} s | {:.3} s/it | {:.2} M camera paths/s | {:.2} M photons | ~{:.0} MB{}",
+                    "{} | iteration {} | {:.0} samples/pixel | {:.1} s | {:.3} s/it | {:.2} M camera paths/s | {:.2} M photons | ~{:.0} MB{}",
                     s.scene,
                     s.iteration,
+                    spp,
                     s.elapsed,
                     spi,
                     paths as f64 / spi.max(1e-9) / 1e6,
@@ -772,6 +822,27 @@ impl App {
                     s.memory_bytes as f64 / 1e6,
                     if s.paused { " | paused" } else { "" }
                 ));
+                let g = &s.goal;
+                if let Some(what) = &g.reached {
+                    ui.separator();
+                    ui.colored_label(
+                        Color32::from_rgb(120, 220, 120),
+                        format!("goal reached: {what} (paused)"),
+                    );
+                } else if g.goal != worker::Goal::None {
+                    ui.separator();
+                    ui.label(format!(
+                        "goal {:.0}%{}{}",
+                        100.0 * g.progress.unwrap_or(0.0),
+                        g.eta
+                            .map_or(String::new(), |e| format!(", ETA {}", fmt_secs(e))),
+                        if g.held {
+                            " (rms reached, but a term is heavy-tailed: not called reached)"
+                        } else {
+                            ""
+                        }
+                    ));
+                }
             } else {
                 ui.label("starting ...");
             }

@@ -29,8 +29,38 @@ pub enum Command {
     },
     /// Target relative rms for the time-to-target estimate.
     Target(f64),
+    /// Render until this goal, then pause.
+    Goal(Goal),
     SaveExr(PathBuf),
     Shutdown,
+}
+
+/// When to stop: after a number of iterations, of seconds, or when the region's measured
+/// relative rms of the image reaches a target (and every term is reliable: a target judged
+/// on a heavy-tailed term is not called reached).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum Goal {
+    #[default]
+    None,
+    Iterations(u64),
+    Seconds(f64),
+    Rms(f64),
+}
+
+/// Where the render stands against its goal.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct GoalState {
+    pub goal: Goal,
+    /// The iteration the goal counts from.
+    pub from_iteration: u64,
+    /// Done so far, as a fraction (0..1) where it can be said.
+    pub progress: Option<f64>,
+    /// Seconds left, estimated.
+    pub eta: Option<f64>,
+    /// Set once reached (the render then pauses), with what was reached.
+    pub reached: Option<String>,
+    /// The target rms is met by the measure but a term is heavy-tailed: not called reached.
+    pub held: bool,
 }
 
 /// Region rms of the final image at a moment of the render: measured from the per-pixel
@@ -74,6 +104,7 @@ pub struct Snapshot {
     pub sigma_track: Vec<SigmaPoint>,
     pub memory_bytes: u64,
     pub paused: bool,
+    pub goal: GoalState,
 }
 
 #[derive(Default)]
@@ -157,6 +188,9 @@ struct Worker {
     stats: Option<([u32; 4], RegionStats)>,
     /// What computing them took last time.
     stats_cost: Duration,
+    goal: GoalState,
+    /// Iterations and seconds when the goal was set (it counts from there).
+    goal_start: (u64, Instant),
     rms_track: Vec<RmsPoint>,
     sigma_track: Vec<SigmaPoint>,
 }
@@ -202,6 +236,8 @@ impl Worker {
             tail_map: None,
             stats: None,
             stats_cost: Duration::ZERO,
+            goal: GoalState::default(),
+            goal_start: (0, now),
             rms_track: Vec::new(),
             sigma_track: Vec::new(),
         };
@@ -244,6 +280,18 @@ impl Worker {
             Command::Pause => self.paused = true,
             Command::Resume => self.paused = false,
             Command::Target(t) => self.target = t,
+            Command::Goal(g) => {
+                let it = self.renderer.as_ref().map_or(0, |r| r.iteration);
+                self.goal = GoalState {
+                    goal: g,
+                    from_iteration: it,
+                    ..Default::default()
+                };
+                self.goal_start = (it, Instant::now());
+                if g != Goal::None {
+                    self.paused = false;
+                }
+            }
             Command::Reset => {
                 if let Some(r) = &mut self.renderer {
                     r.reset();
@@ -364,7 +412,19 @@ impl Worker {
                     }
                 }
             }
-            if (iterated && self.last_publish.elapsed() >= Duration::from_millis(100)) || changed {
+            // An iteration or time goal is judged after every iteration, so the render stops
+            // at it exactly.
+            let goal_due = iterated
+                && self.goal.reached.is_none()
+                && match (self.goal.goal, &self.renderer) {
+                    (Goal::Iterations(n), Some(r)) => r.iteration >= self.goal_start.0 + n,
+                    (Goal::Seconds(t), _) => self.goal_start.1.elapsed().as_secs_f64() >= t,
+                    _ => false,
+                };
+            if (iterated && self.last_publish.elapsed() >= Duration::from_millis(100))
+                || changed
+                || goal_due
+            {
                 self.publish(changed);
             }
         }
@@ -411,6 +471,11 @@ impl Worker {
             self.stats_cost = t0.elapsed();
         }
         let elapsed = self.started.elapsed().as_secs_f64();
+        let (g_it, g_t) = (
+            r.iteration.saturating_sub(self.goal_start.0),
+            self.goal_start.1.elapsed().as_secs_f64(),
+        );
+        let per_it = if g_it > 0 { g_t / g_it as f64 } else { 0.0 };
         // Final-image rms so far: measured from Var(S)/NI, predicted from sigma^2 / NI.
         let mut meas = (0.0, 0usize);
         let mut pred = (0.0, 0usize);
@@ -428,6 +493,40 @@ impl Worker {
                         pred.1 += 1;
                     }
                 }
+            }
+        }
+        let rms_now = (meas.1 > 0).then(|| (meas.0 / meas.1 as f64).sqrt());
+        if self.goal.reached.is_none() {
+            let g = &mut self.goal;
+            g.held = false;
+            let reached = match g.goal {
+                Goal::None => None,
+                Goal::Iterations(n) => {
+                    g.progress = Some((g_it as f64 / n.max(1) as f64).min(1.0));
+                    g.eta = Some(per_it * n.saturating_sub(g_it) as f64);
+                    (g_it >= n).then(|| format!("{n} iterations"))
+                }
+                Goal::Seconds(sec) => {
+                    g.progress = Some((g_t / sec).min(1.0));
+                    g.eta = Some((sec - g_t).max(0.0));
+                    (g_t >= sec).then(|| format!("{sec} s"))
+                }
+                Goal::Rms(t) => match rms_now {
+                    Some(now) => {
+                        // rms falls as 1/sqrt(time): the time to go is t_so_far ((now/t)^2 - 1).
+                        g.progress = Some((t / now).powi(2).min(1.0));
+                        g.eta = Some((elapsed * ((now / t).powi(2) - 1.0)).max(0.0));
+                        let met = now <= t;
+                        g.held = met && !region_stats.terms_reliable();
+                        (met && !g.held).then(|| format!("relative rms {now:.4} <= {t}"))
+                    }
+                    None => None,
+                },
+            };
+            if let Some(what) = reached {
+                g.reached = Some(what);
+                g.eta = Some(0.0);
+                self.paused = true;
             }
         }
         if meas.1 > 0 && pred.1 > 0 {
@@ -489,6 +588,7 @@ impl Worker {
             sigma_track: self.sigma_track.clone(),
             memory_bytes: memory,
             paused: self.paused,
+            goal: self.goal.clone(),
         };
         if let Ok(mut s) = self.shared.lock() {
             s.latest = Some(Arc::new(snap));
