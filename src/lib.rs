@@ -21,4 +21,5 @@ pub mod render;
 pub mod rng;
 pub mod scene;
 pub mod timing;
+#[cfg(feature = "viewer")]
 pub mod viewer;

@@ -1,4 +1,5 @@
 //! The viewer, driven through egui_kittest with the real worker on a tiny scene.
+#![cfg(feature = "viewer")]
 
 use bdpm::viewer::app::Intent;
 use bdpm::viewer::views::ViewMode;

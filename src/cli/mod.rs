@@ -606,6 +606,7 @@ fn exit_code_after(what: &str) -> i32 {
     }
 }
 
+#[cfg(feature = "viewer")]
 fn view(scene: Option<String>) -> i32 {
     match crate::viewer::run(scene) {
         Ok(()) => 0,
@@ -615,6 +616,12 @@ fn view(scene: Option<String>) -> i32 {
             1
         }
     }
+}
+
+#[cfg(not(feature = "viewer"))]
+fn view(_scene: Option<String>) -> i32 {
+    eprintln!("error: this bdpm was built without the viewer (cargo feature `viewer`); `bdpm render SCENE` renders headless");
+    1
 }
 
 pub fn main() -> i32 {
