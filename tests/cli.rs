@@ -311,7 +311,14 @@ fn meaningless_arguments_are_refused_before_the_render() {
             &["--diffuse-depth", "4294967295"][..],
             "--diffuse-depth must be at most",
         ),
-        (&["--radius", "-1"][..], "radius must be positive"),
+        (
+            &["--radius", "-1"][..],
+            "radius must be positive (got -1 from --radius -1)",
+        ),
+        (
+            &["--radius", "1e-50"][..],
+            "the merge radius 1e-50 (from --radius 1e-50) is below",
+        ),
     ] {
         expect_error(&d, &good, extra, want);
     }

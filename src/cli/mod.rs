@@ -133,16 +133,51 @@ fn parse_roi(s: &str) -> Result<[u32; 4], String> {
     Ok([v[0], v[1], v[2], v[3]])
 }
 
+/// A number as a person wrote it: plain, or in exponent form when very small or large.
+fn num(x: f64) -> String {
+    if x != 0.0 && (x.abs() < 1e-3 || x.abs() >= 1e6) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
 /// Settings from the scene's defaults and the command line.
 pub fn settings_for(scene: &Scene, a: &RenderArgs) -> Result<Settings> {
     let mut s = Settings::from_scene(scene);
-    let radius = match (a.radius, a.radius_rel) {
-        (Some(r), _) => r,
-        (None, Some(f)) => f * scene.size() as f64,
-        (None, None) => s.radius as f64,
+    let (radius, from) = match (a.radius, a.radius_rel) {
+        (Some(r), _) => (r, format!("--radius {}", num(r))),
+        (None, Some(f)) => (
+            f * scene.size() as f64,
+            format!(
+                "--radius-rel {} x the scene's size {}",
+                num(f),
+                num(scene.size() as f64)
+            ),
+        ),
+        (None, None) => (
+            s.radius as f64,
+            format!("the scene's render defaults (size {})", scene.size()),
+        ),
     };
     if !(radius > 0.0 && radius.is_finite()) {
-        bail!("the merge radius must be positive (got {radius})");
+        bail!(
+            "{}: the merge radius must be positive (got {} from {from}{})",
+            scene.name,
+            num(radius),
+            if scene.size() == 0.0 {
+                "; the scene has no extent: give --radius"
+            } else {
+                ""
+            }
+        );
+    }
+    if !((radius as f32) >= f32::MIN_POSITIVE) {
+        bail!(
+            "{}: the merge radius {} (from {from}) is below what f32 holds (1.2e-38)",
+            scene.name,
+            num(radius)
+        );
     }
     s.radius = radius as f32;
     s.nf = a.nf.unwrap_or(s.nf);
