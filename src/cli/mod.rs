@@ -172,7 +172,7 @@ pub fn settings_for(scene: &Scene, a: &RenderArgs) -> Result<Settings> {
             }
         );
     }
-    if !((radius as f32) >= f32::MIN_POSITIVE) {
+    if (radius as f32) < f32::MIN_POSITIVE {
         bail!(
             "{}: the merge radius {} (from {from}) is below what f32 holds (1.2e-38)",
             scene.name,
