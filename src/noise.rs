@@ -252,7 +252,7 @@ pub struct Tails {
 
 /// Everything accumulated for one pixel: the image, per-iteration estimates summed in
 /// [`BLOCKS`] interleaved blocks (block = iteration mod BLOCKS), and the tails.
-/// 24 + 120 + 16 x 96 + 216 = 1896 bytes.
+/// 24 + 120 + 16 x 96 + 228 = 1908 bytes, 1912 aligned (tested).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PixelAccum {
     pub rgb: [f64; 3],

@@ -44,7 +44,7 @@ pub struct Suggestion {
 
 impl Suggestion {
     /// What the suggestion recommends: a change only when it is reliable and its whole
-    /// speed-up range lies above 1 (so it does not flip between the edges of its box).
+    /// speed-up range lies above MIN_GAIN (so it does not flip between the edges of its box).
     pub fn recommendation(&self) -> String {
         if self.change_recommended {
             format!("recommended: NF {}, NB {}", self.nf, self.nb)
@@ -67,7 +67,8 @@ pub struct PerPixel {
     pub smoothing: Option<u32>,
 }
 
-/// The region's pixels with estimable components, their weights 1/L^2 (1 if `absolute`) and
+/// The region's pixels with estimable components, their relative weights (`rel_weight`; 1 if
+/// `absolute`) and
 /// their components regularised for the per-pixel allocation (premultiplied by the weight:
 /// `Component::w` is 1).
 pub struct PixelComponents {
@@ -272,7 +273,7 @@ pub struct Plan {
     pub suggestion: Suggestion,
     pub comps: Vec<Component>,
     pub idx: Vec<usize>,
-    /// The weight of each pixel of `idx` (1/L^2 from the pilot, or 1).
+    /// The weight of each pixel of `idx` (`rel_weight` from the pilot, or 1).
     pub weights: Vec<f64>,
     /// Per-pixel (NF, NB map over the whole image, starvation map).
     pub map: Option<PixelPlan>,

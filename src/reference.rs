@@ -99,7 +99,7 @@ pub struct ReferenceError {
     pub reference_variance: Option<f64>,
 }
 
-/// The error over the pixels `idx` (those the reference is positive or the render lit).
+/// The error over the pixels `idx` (all of the region's).
 pub fn reference_error(
     accum: &[PixelAccum],
     idx: impl Iterator<Item = usize>,

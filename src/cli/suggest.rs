@@ -29,7 +29,7 @@ pub struct SuggestArgs {
     /// Write the per-pixel NB map (EXR channels `nb`, `starvation`).
     #[arg(long)]
     pub nb_map_out: Option<PathBuf>,
-    /// Weights 1 (absolute noise) instead of 1/L^2 (relative).
+    /// Weights 1 (absolute noise) instead of the relative 1/(L^2 + (0.1 mean L)^2).
     #[arg(long)]
     pub absolute: bool,
     /// Render this many seconds at the current and at the suggested counts and measure.
@@ -52,7 +52,7 @@ pub struct Measured {
     pub nf: u64,
     pub nb: f64,
     pub iterations: u64,
-    /// Mean over the region of Var(pixel mean) / L^2 (or without 1/L^2 if absolute).
+    /// Mean over the region of Var(pixel mean) times the pixel's weight.
     pub final_variance: f64,
     pub final_variance_se: f64,
 }

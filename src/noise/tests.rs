@@ -275,6 +275,12 @@ fn estimators_match_exact_moments_and_the_law_matches_the_variance() {
 }
 
 #[test]
+fn an_accumulator_is_the_size_the_docs_state() {
+    // docs/noise-model.md §6.1 and README state it; memory estimates use it.
+    assert_eq!(std::mem::size_of::<PixelAccum>(), 1912);
+}
+
+#[test]
 fn u_statistics_are_no_noisier_than_the_split() {
     // Halves of 2 camera paths: the case where noise-model.md reports ~15% less spread.
     let toy = Toy { h: 0.1 };

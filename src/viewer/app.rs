@@ -1281,8 +1281,8 @@ fn landscape(ui: &mut egui::Ui, s: &Snapshot) {
 }
 
 const HELP: &str = "Reading the component map (view 1): each pixel's noise of one iteration splits into three terms \
-— red: interaction (Cm - L²)/(NF·NB), falls with either count; green: camera-path (B - L²)/NB, falls only with more \
-camera paths per pixel; blue: light-path (F - L²)/NF, falls only with more light paths. Green regions want a larger NB, \
+— red: interaction (Cm - L²)/(NF·NB), falls with either count; green: camera-path (1 - 1/NF)(B - L²)/NB, falls only with \
+more camera paths per pixel; blue: light-path (1 - 1/NB)(F - L²)/NF, falls only with more light paths. Green regions want a larger NB, \
 blue regions a larger NF; red regions are helped by either. The suggestions weigh this against the measured cost of \
 each ray kind. A term marked (!) is heavy-tailed: a few paths dominate it, its error bar understates the error, and \
 no change of counts is recommended until it settles; the reliability view shows where (tail shape k per 8x8 tile, \

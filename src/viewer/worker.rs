@@ -477,21 +477,26 @@ impl Worker {
         );
         let per_it = if g_it > 0 { g_t / g_it as f64 } else { 0.0 };
         // Final-image rms so far: measured from Var(S)/NI, predicted from sigma^2 / NI.
+        // The weights are the region statistics' own (noise/region.rs `rel_weight`).
         let mut meas = (0.0, 0usize);
         let mut pred = (0.0, 0usize);
-        for y in region[1]..region[3] {
-            for x in region[0]..region[2] {
-                let p = &noise[(y * w + x) as usize];
-                if p.l > 0.0 && p.iterations >= 2.0 {
-                    let l2 = p.l * p.l;
-                    if let Some(v) = r.accum[(y * w + x) as usize].totals().var_measured() {
-                        meas.0 += v / p.iterations / l2;
-                        meas.1 += 1;
-                    }
-                    if let Some(v) = p.var_predicted {
-                        pred.0 += v.max(0.0) / p.iterations / l2;
-                        pred.1 += 1;
-                    }
+        let lit: Vec<f64> = r
+            .roi_pixels(region)
+            .map(|q| noise[q].l)
+            .filter(|&l| l > 0.0)
+            .collect();
+        let lbar = lit.iter().sum::<f64>() / lit.len().max(1) as f64;
+        for q in r.roi_pixels(region) {
+            let p = &noise[q];
+            if p.l > 0.0 && p.iterations >= 2.0 {
+                let wt = crate::noise::region::rel_weight(p.l, lbar);
+                if let Some(v) = p.var_measured {
+                    meas.0 += v / p.iterations * wt;
+                    meas.1 += 1;
+                }
+                if let Some(v) = p.var_predicted {
+                    pred.0 += v.max(0.0) / p.iterations * wt;
+                    pred.1 += 1;
                 }
             }
         }
