@@ -251,10 +251,7 @@ pub fn bounds_for(r: &Renderer) -> Bounds {
     let s = &r.settings;
     let per_path = crate::render::path_bytes(s.diffuse_depth, s.max_length);
     let nf_cap = (MEMORY_LIMIT / 2 / per_path.max(1)).min(u32::MAX as u64);
-    let nb = match &s.nb_map {
-        Some(m) => m.iter().map(|&x| x as f64).sum::<f64>() / m.len().max(1) as f64,
-        None => s.nb as f64,
-    };
+    let nb = s.mean_nb();
     let nf = s.nf as f64;
     Bounds {
         nf_min: ((nf / TRUST).floor() as u64).max(2),

@@ -39,6 +39,14 @@ pub struct Settings {
 }
 
 impl Settings {
+    /// Camera paths per pixel per iteration, averaged over the image (the NB map's mean).
+    pub fn mean_nb(&self) -> f64 {
+        match &self.nb_map {
+            Some(m) => m.iter().map(|&x| x as f64).sum::<f64>() / m.len().max(1) as f64,
+            None => self.nb as f64,
+        }
+    }
+
     /// The scene file's `[render]` defaults, and bdpm's where the scene is silent.
     pub fn from_scene(scene: &Scene) -> Settings {
         let d = &scene.defaults;

@@ -40,7 +40,8 @@ impl TimingModel {
     }
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+/// The median (0 for no values).
+pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     let n = v.len();
     if n == 0 {

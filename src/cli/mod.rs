@@ -224,18 +224,7 @@ pub struct Summary {
     pub reference: Option<crate::reference::ReferenceError>,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
+use crate::timing::median;
 
 pub fn per_iteration(h: &[IterationStats]) -> (crate::render::PhaseSeconds, crate::render::Counts) {
     let m = |f: fn(&IterationStats) -> f64| median(h.iter().map(f).collect());
@@ -559,12 +548,10 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
 }
 
 fn fmt_est(e: &crate::noise::Est) -> String {
-    let v = match (e.value, e.se) {
-        (Some(v), Some(s)) => format!("{v:.4} ± {s:.4}"),
-        (Some(v), None) => format!("{v:.4} ± ?"),
-        _ => return "not estimable".into(),
-    };
-    format!("{v:<18} {}", tail_note(e))
+    if e.value.is_none() {
+        return e.fmt_value();
+    }
+    format!("{:<18} {}", e.fmt_value(), tail_note(e))
 }
 
 /// The tail diagnosis of an estimate, as the region table and the viewer show it.

@@ -96,10 +96,7 @@ fn measure(
         var += (w * v).powi(2) * 2.0 / (n - 1.0);
     }
     let k = weights.len().max(1) as f64;
-    let nb = match &r.settings.nb_map {
-        Some(m) => m.iter().map(|&x| x as f64).sum::<f64>() / m.len() as f64,
-        None => r.settings.nb as f64,
-    };
+    let nb = r.settings.mean_nb();
     Ok(Measured {
         nf: r.settings.nf,
         nb,

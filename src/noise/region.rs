@@ -39,6 +39,17 @@ pub struct RegionStats {
     pub sigma_measured: Est,
 }
 
+impl Est {
+    /// "value ± se", "value ± ?" without an error, "not estimable" without a value.
+    pub fn fmt_value(&self) -> String {
+        match (self.value, self.se) {
+            (Some(v), Some(s)) => format!("{v:.4} ± {s:.4}"),
+            (Some(v), None) => format!("{v:.4} ± ?"),
+            _ => "not estimable".into(),
+        }
+    }
+}
+
 impl RegionStats {
     /// The three terms in the order [interaction, camera, light].
     pub fn terms(&self) -> [&Est; 3] {

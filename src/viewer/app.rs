@@ -405,12 +405,9 @@ impl App {
             ui.end_row();
         });
         if s.nb_map.is_some() {
-            ui.label(format!(
-                "per-pixel NB map in use (mean {:.1})",
-                snap.nb.iter().map(|&x| x as f64).sum::<f64>() / snap.nb.len().max(1) as f64
-            ));
+            ui.label(format!("per-pixel NB map in use (mean {:.1})", s.mean_nb()));
         }
-        ui.small("Changing NF or NB keeps the accumulated moments (they do not depend on the counts) and recomputes the terms for the new counts; the measured variance restarts. Radius, depth or seed reset everything.");
+        ui.small("Changing NF or NB keeps the accumulated moments (they do not depend on the counts) and recomputes the terms for the new counts; the measured variance restarts. Radius, depth, max length or seed reset everything.");
         if s != before {
             self.pending.push(Intent::Settings(s));
         }
@@ -808,8 +805,7 @@ impl App {
                 let last = s.history.last();
                 let spi = last.map_or(0.0, |h| h.seconds.total);
                 let paths = last.map_or(0, |h| h.counts.camera_paths);
-                let spp = s.iteration as f64 * s.nb.iter().map(|&x| x as f64).sum::<f64>()
-                    / s.nb.len().max(1) as f64;
+                let spp = s.iteration as f64 * s.settings.mean_nb();
                 ui.label(format!(
                     "{} | iteration {} | {:.0} samples/pixel | {:.1} s | {:.3} s/it | {:.2} M camera paths/s | {:.2} M photons | ~{:.0} MB{}",
                     s.scene,
@@ -918,14 +914,6 @@ fn fmt_secs(s: f64) -> String {
     }
 }
 
-fn fmt_est(e: &Est) -> String {
-    match (e.value, e.se) {
-        (Some(v), Some(s)) => format!("{v:.4} ± {s:.4}"),
-        (Some(v), None) => format!("{v:.4}"),
-        _ => "n/a".into(),
-    }
-}
-
 /// The tail shape of an estimate, and a warning where it is unreliable.
 fn tail_cell(ui: &mut egui::Ui, e: &Est) {
     match (e.khat, e.reliable) {
@@ -969,7 +957,7 @@ fn region_table(ui: &mut egui::Ui, s: &Snapshot) {
                 ("L", &r.l),
             ] {
                 ui.label(name);
-                ui.label(fmt_est(e));
+                ui.label(e.fmt_value());
                 tail_cell(ui, e);
                 ui.end_row();
             }
