@@ -36,6 +36,8 @@ pub struct Settings {
     pub estimator: Estimator,
     /// Gather the noise components (off only to measure their cost).
     pub stats: bool,
+    /// When to gather them: every iteration, or thinned once they are precise (`Schedule`).
+    pub schedule: Schedule,
 }
 
 impl Settings {
@@ -64,6 +66,35 @@ impl Settings {
             integrator: Integrator::Bdpm,
             estimator: Estimator::U,
             stats: true,
+            schedule: d.components.unwrap_or_default(),
+        }
+    }
+}
+
+/// When the noise components are gathered. The image and the measured variance are
+/// gathered every iteration either way.
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Schedule {
+    /// Every iteration.
+    Every,
+    /// Every iteration for the first 32 since the counts last changed (two rounds of 16,
+    /// one iteration per block), then one round of 16 in 8: the blocks stay balanced and
+    /// the components cost an eighth as much per iteration. It depends on the iteration
+    /// count only, never on the estimates it thins (a schedule driven by their standard
+    /// errors would thin exactly when a heavy tail has made them look small).
+    #[default]
+    Thinned,
+}
+
+impl Schedule {
+    /// Gather at iteration `i` (counted since the counts last changed)?
+    pub fn gathers(self, i: u64) -> bool {
+        match self {
+            Schedule::Every => true,
+            Schedule::Thinned => i < 32 || (i / 16).is_multiple_of(8),
         }
     }
 }
@@ -138,6 +169,8 @@ pub struct Renderer {
     pub height: u32,
     pub accum: Vec<PixelAccum>,
     pub iteration: u64,
+    /// The iteration the counts last changed at (the component schedule counts from it).
+    pub counts_since: u64,
     pub history: Vec<IterationStats>,
     /// The light paths and photon map of the last iteration, kept so that the next one
     /// reuses their memory.
@@ -164,6 +197,7 @@ impl Renderer {
             width,
             height,
             iteration: 0,
+            counts_since: 0,
             history: Vec::new(),
             buffers: Buffers::default(),
         })
@@ -181,10 +215,11 @@ impl Renderer {
         let counts_changed = s.nf != old.nf || s.nb != old.nb || s.nb_map != old.nb_map;
         if reset {
             self.reset();
-        } else if counts_changed {
+        } else if counts_changed || s.schedule != old.schedule {
             for a in &mut self.accum {
                 a.restart_measured();
             }
+            self.counts_since = self.iteration;
         }
         self.settings = s;
         Ok(())
@@ -195,6 +230,7 @@ impl Renderer {
             .iter_mut()
             .for_each(|a| *a = PixelAccum::default());
         self.iteration = 0;
+        self.counts_since = 0;
         self.history.clear();
     }
 
@@ -247,7 +283,7 @@ impl Renderer {
                     max_length: s.max_length,
                     seed: s.seed,
                     iteration: self.iteration,
-                    stats: s.stats,
+                    stats: s.stats && s.schedule.gathers(self.iteration - self.counts_since),
                 };
                 // One row per job: rayon then balances the threads to the last row (a
                 // scratch per job, as map_init gives, split the image into ~10 jobs on two
@@ -453,4 +489,32 @@ fn validate(s: &Settings, width: u32, height: u32) -> Result<()> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Schedule;
+
+    #[test]
+    fn the_thinned_schedule_keeps_the_blocks_balanced() {
+        let g: Vec<bool> = (0..1024).map(|i| Schedule::Thinned.gathers(i)).collect();
+        assert!(g[..32].iter().all(|&x| x), "every iteration at first");
+        // After that, whole rounds of 16 (one iteration per block), one round in 8.
+        let mut per_block = [0u32; 16];
+        for (i, &x) in g.iter().enumerate().skip(32) {
+            if x {
+                per_block[i % 16] += 1;
+            }
+        }
+        assert!(
+            per_block.iter().all(|&c| c == per_block[0]),
+            "{per_block:?}"
+        );
+        let after = g[32..].iter().filter(|&&x| x).count() as f64 / (1024 - 32) as f64;
+        assert!(
+            (after - 1.0 / 8.0).abs() < 0.02,
+            "fraction gathered {after}"
+        );
+        assert!((0..1024).all(|i| Schedule::Every.gathers(i)));
+    }
 }

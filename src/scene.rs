@@ -89,6 +89,8 @@ pub struct RenderDefaults {
     pub diffuse_depth: Option<u32>,
     pub max_length: Option<u32>,
     pub seed: Option<u64>,
+    /// When the noise components are gathered: "every" or "thinned" (the default).
+    pub components: Option<crate::render::Schedule>,
 }
 
 pub struct Scene {

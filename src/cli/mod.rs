@@ -90,6 +90,10 @@ pub struct RenderArgs {
     /// Switch off the noise-component accumulation (to measure its cost).
     #[arg(long)]
     pub no_stats: bool,
+    /// When to gather the noise components: every iteration, or thinned (every iteration
+    /// for 32, then one round of 16 iterations in 8; the default).
+    #[arg(long, value_enum)]
+    pub components: Option<crate::render::Schedule>,
     /// Write the EXR snapshot (image, noise layers) here (render only).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -188,6 +192,9 @@ pub fn settings_for(scene: &Scene, a: &RenderArgs) -> Result<Settings> {
     s.integrator = a.integrator;
     s.estimator = a.estimator;
     s.stats = !a.no_stats && a.integrator == Integrator::Bdpm;
+    if let Some(c) = a.components {
+        s.schedule = c;
+    }
     Ok(s)
 }
 

@@ -395,6 +395,24 @@ impl App {
                 .labelled_by(l.id)
                 .on_hover_text("Random seed: the same seed gives the same image");
             ui.end_row();
+            let l = ui.label("components");
+            let mut thin = s.schedule == crate::render::Schedule::Thinned;
+            if ui
+                .checkbox(&mut thin, "thinned after 32 iterations")
+                .labelled_by(l.id)
+                .on_hover_text(
+                    "Gather the noise components every iteration for 32, then one round of 16 \
+                     iterations in 8 (an eighth of their cost); off: every iteration",
+                )
+                .changed()
+            {
+                s.schedule = if thin {
+                    crate::render::Schedule::Thinned
+                } else {
+                    crate::render::Schedule::Every
+                };
+            }
+            ui.end_row();
             ui.label("estimator");
             ui.horizontal(|ui| {
                 ui.radio_value(&mut s.estimator, Estimator::U, "U-statistic")

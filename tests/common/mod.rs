@@ -17,6 +17,7 @@ pub fn settings(nf: u64, nb: u32, radius: f32, integrator: Integrator) -> Settin
         integrator,
         estimator: Estimator::U,
         stats: integrator == Integrator::Bdpm,
+        schedule: bdpm::render::Schedule::Every,
     }
 }
 
