@@ -446,3 +446,32 @@ fn a_goal_of_iterations_pauses_there() {
     assert_eq!(iteration(h.state()), at, "paused at the goal");
     assert!(h.state().snapshot.as_ref().unwrap().goal.reached.as_deref() == Some("5 iterations"));
 }
+
+/// What the viewer remembers survives a round trip through its stored form and is taken back
+/// by a new viewer.
+#[test]
+fn preferences_round_trip() {
+    use bdpm::viewer::app::Prefs;
+    let mut h = harness();
+    wait(&mut h, "the first snapshot", |a| iteration(a) >= 1);
+    {
+        let a = h.state_mut();
+        a.mode = ViewMode::Camera;
+        a.exposure = 1.5;
+        a.tone = bdpm::viewer::views::ToneMap::Reinhard;
+        a.show_charts = false;
+        a.target_rms = 0.02;
+    }
+    let stored = h.state().prefs().to_json();
+    let p = Prefs::from_json(&stored).expect("parses back");
+    assert_eq!(p, h.state().prefs());
+    let mut h2 = harness();
+    h2.state_mut().apply_prefs(&p);
+    let b = h2.state();
+    assert_eq!(b.mode, ViewMode::Camera);
+    assert_eq!(b.exposure, 1.5);
+    assert_eq!(b.tone, bdpm::viewer::views::ToneMap::Reinhard);
+    assert!(!b.show_charts);
+    assert_eq!(b.target_rms, 0.02);
+    assert!(Prefs::from_json("garbage").is_none());
+}

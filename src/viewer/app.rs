@@ -62,7 +62,65 @@ pub struct App {
     pub image_rect: Option<Rect>,
 }
 
+/// What the viewer remembers between runs (eframe's storage, as JSON).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Prefs {
+    pub scene: String,
+    pub mode: usize,
+    pub exposure: f32,
+    pub tone: usize,
+    pub show_charts: bool,
+    pub exr_dir: PathBuf,
+    pub target_rms: f64,
+}
+
+const TONES: [ToneMap; 3] = [ToneMap::Filmic, ToneMap::Reinhard, ToneMap::Clamp];
+
+impl Prefs {
+    /// The key under which they are stored.
+    pub const KEY: &'static str = "bdpm.prefs";
+    pub fn from_json(s: &str) -> Option<Prefs> {
+        serde_json::from_str(s).ok()
+    }
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+}
+
 impl App {
+    /// What to remember of this viewer.
+    pub fn prefs(&self) -> Prefs {
+        Prefs {
+            scene: self.scene_path.clone(),
+            mode: self.mode.key(),
+            exposure: self.exposure,
+            tone: TONES.iter().position(|t| *t == self.tone).unwrap_or(0),
+            show_charts: self.show_charts,
+            exr_dir: self.exr_dir.clone(),
+            target_rms: self.target_rms,
+        }
+    }
+
+    /// Take back what an earlier run remembered (the scene is chosen before, in `run`).
+    pub fn apply_prefs(&mut self, p: &Prefs) {
+        self.mode = ViewMode::ALL
+            .get(p.mode)
+            .copied()
+            .unwrap_or(ViewMode::Image);
+        if p.exposure.is_finite() {
+            self.exposure = p.exposure.clamp(-8.0, 8.0);
+        }
+        self.tone = TONES.get(p.tone).copied().unwrap_or(ToneMap::Filmic);
+        self.show_charts = p.show_charts;
+        if p.exr_dir.is_dir() {
+            self.exr_dir = p.exr_dir.clone();
+        }
+        if p.target_rms.is_finite() && p.target_rms > 0.0 {
+            self.target_rms = p.target_rms;
+            self.pending.push(Intent::Target(p.target_rms));
+        }
+    }
+
     pub fn new(ctx: &egui::Context, scene: Option<String>) -> App {
         let repaint_ctx = ctx.clone();
         let (sc, err) = match scene
@@ -1296,6 +1354,10 @@ above 0.7 unreliable). Keys: 0-9 view modes, Space pause, R reset, F fit, Shift+
 Ctrl+P save PNG. Mouse: left-drag a region, wheel zoom, right-drag pan, double-click whole image.";
 
 impl eframe::App for App {
+    fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        storage.set_string(Prefs::KEY, self.prefs().to_json());
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
         self.poll();
@@ -1349,7 +1411,19 @@ pub fn run(scene: Option<String>) -> anyhow::Result<()> {
     eframe::run_native(
         "bdpm",
         options,
-        Box::new(move |cc| Ok(Box::new(App::new(&cc.egui_ctx, scene)))),
+        Box::new(move |cc| {
+            let prefs = cc
+                .storage
+                .and_then(|s| s.get_string(Prefs::KEY))
+                .and_then(|s| Prefs::from_json(&s));
+            // A scene named on the command line wins; else the last one.
+            let scene = scene.or_else(|| prefs.as_ref().map(|p| p.scene.clone()));
+            let mut app = App::new(&cc.egui_ctx, scene);
+            if let Some(p) = &prefs {
+                app.apply_prefs(p);
+            }
+            Ok(Box::new(app))
+        }),
     )
     .map_err(|e| anyhow::anyhow!("cannot open the viewer window: {e}"))
 }
