@@ -7,25 +7,11 @@ use common::*;
 
 /// Exact mean radiance over a region of pixels (pixel areas integrated on a fine grid).
 fn analytic_region(h: f64, res: u32, roi: [u32; 4]) -> f64 {
-    let t = 30f64.to_radians().tan();
-    let n = 24;
     let mut total = 0.0;
     let mut count = 0.0;
     for py in roi[1]..roi[3] {
         for px in roi[0]..roi[2] {
-            let mut acc = 0.0;
-            for a in 0..n {
-                for b in 0..n {
-                    let sx =
-                        (2.0 * (px as f64 + (a as f64 + 0.5) / n as f64) / res as f64 - 1.0) * t;
-                    let sy =
-                        (1.0 - 2.0 * (py as f64 + (b as f64 + 0.5) / n as f64) / res as f64) * t;
-                    // camera 2 above the plane looking down: hit at (2 sx, 2 sy) in the plane
-                    let d2 = h * h + 4.0 * (sx * sx + sy * sy);
-                    acc += 0.5 / std::f64::consts::PI * h / d2.powf(1.5);
-                }
-            }
-            total += acc / (n * n) as f64;
+            total += analytic_pixel(h, res, px, py, 24);
             count += 1.0;
         }
     }

@@ -12,26 +12,9 @@ const RES: u32 = 24;
 
 /// The exact pixel values (each pixel's area integrated on a 16x16 grid).
 fn analytic_image(h: f64) -> Vec<f64> {
-    let t = 30f64.to_radians().tan();
-    let n = 16;
-    let mut out = Vec::new();
-    for py in 0..RES {
-        for px in 0..RES {
-            let mut acc = 0.0;
-            for a in 0..n {
-                for b in 0..n {
-                    let sx =
-                        (2.0 * (px as f64 + (a as f64 + 0.5) / n as f64) / RES as f64 - 1.0) * t;
-                    let sy =
-                        (1.0 - 2.0 * (py as f64 + (b as f64 + 0.5) / n as f64) / RES as f64) * t;
-                    let d2 = h * h + 4.0 * (sx * sx + sy * sy);
-                    acc += 0.5 / std::f64::consts::PI * h / d2.powf(1.5);
-                }
-            }
-            out.push(acc / (n * n) as f64);
-        }
-    }
-    out
+    (0..RES)
+        .flat_map(|py| (0..RES).map(move |px| analytic_pixel(h, RES, px, py, 16)))
+        .collect()
 }
 
 fn error_at(radius: f32, iters: usize, seed: u64) -> ReferenceError {

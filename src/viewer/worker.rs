@@ -35,7 +35,7 @@ pub enum Command {
     Shutdown,
 }
 
-/// When to stop: after a number of iterations, of seconds, or when the region's measured
+/// When a render pauses by itself: after a number of iterations, of seconds, or when the region's measured
 /// relative rms of the image reaches a target (and every term is reliable: a target judged
 /// on a heavy-tailed term is not called reached).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]

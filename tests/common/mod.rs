@@ -102,3 +102,20 @@ pub fn region_mean(r: &mut Renderer, roi: [u32; 4], iters: usize) -> (f64, f64) 
     let v = vals.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (vals.len() - 1) as f64;
     (m, (v / vals.len() as f64).sqrt())
 }
+
+/// The exact radiance of pixel (px, py) of `plane_scene(h, res)`, its area integrated on an
+/// n x n grid: L(x) = (rho / pi) I h / (h^2 + |x|^2)^(3/2) with rho = 0.5, I = 1.
+pub fn analytic_pixel(h: f64, res: u32, px: u32, py: u32, n: u32) -> f64 {
+    let t = 30f64.to_radians().tan();
+    let mut acc = 0.0;
+    for a in 0..n {
+        for b in 0..n {
+            let sx = (2.0 * (px as f64 + (a as f64 + 0.5) / n as f64) / res as f64 - 1.0) * t;
+            let sy = (1.0 - 2.0 * (py as f64 + (b as f64 + 0.5) / n as f64) / res as f64) * t;
+            // camera 2 above the plane looking down: hit at (2 sx, 2 sy) in the plane
+            let d2 = h * h + 4.0 * (sx * sx + sy * sy);
+            acc += 0.5 / std::f64::consts::PI * h / d2.powf(1.5);
+        }
+    }
+    acc / (n * n) as f64
+}
