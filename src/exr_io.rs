@@ -87,7 +87,18 @@ pub fn write_exr(r: &Renderer, path: &Path, seconds: f64) -> Result<()> {
 
 /// The snapshot written to its temporary file, to be committed with the run's other outputs.
 pub fn prepare_exr(r: &Renderer, path: &Path, seconds: f64) -> Result<Pending> {
-    let chans = channels(r);
+    prepare_exr_with(r, path, seconds, Vec::new())
+}
+
+/// The snapshot with `extra` layers (e.g. `error.bias` against a reference).
+pub fn prepare_exr_with(
+    r: &Renderer,
+    path: &Path,
+    seconds: f64,
+    extra: Vec<(String, Vec<f32>)>,
+) -> Result<Pending> {
+    let mut chans = channels(r);
+    chans.extend(extra);
     prepare_channels(path, r.width, r.height, chans, &attributes(r, seconds))
 }
 

@@ -78,6 +78,16 @@ pub fn load_reference(path: &Path, width: u32, height: u32) -> Result<Reference>
     })
 }
 
+/// Per pixel, the mean luminance less the reference's (the `error.bias` EXR layer; its
+/// expectation is the pixel's bias, its noise that of the pixel's mean).
+pub fn bias_layer(accum: &[PixelAccum], r: &Reference) -> Vec<f32> {
+    accum
+        .iter()
+        .zip(&r.y)
+        .map(|(a, &y)| (a.totals().l() - y) as f32)
+        .collect()
+}
+
 /// A value with its standard error.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct ValueSe {

@@ -669,6 +669,20 @@ fn the_error_against_a_reference() {
         e["reference_variance"].is_number(),
         "a bdpm reference carries its variance"
     );
+    // With --out, the EXR carries the signed per-pixel bias layer.
+    let out = d.join("with-ref.exr");
+    let o = quick(
+        &good,
+        &[
+            "--reference",
+            refp.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (_, _, chans, _) = bdpm::exr_io::read_exr(&out).unwrap();
+    assert!(chans.iter().any(|c| c.0 == "error.bias"));
     // A reference of another size, and one with a NaN pixel: clear errors, nothing written.
     let small = d.join("small.exr");
     let o = bdpm()

@@ -500,7 +500,8 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
             .map(|p| p.suggestion),
         _ => None,
     };
-    let reference = reference
+    let reference_image = reference;
+    let reference = reference_image
         .as_ref()
         .map(|rf| crate::reference::reference_error(&r.accum, r.roi_pixels(roi), rf));
     let s = &r.settings;
@@ -532,7 +533,14 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     // Every output to its temporary file first; all put in place only when all are written.
     let mut pending = Vec::new();
     if let Some(p) = &a.out {
-        pending.push(pool.install(|| crate::exr_io::prepare_exr(&r, p, seconds))?);
+        let extra = match &reference_image {
+            Some(rf) => vec![(
+                "error.bias".to_string(),
+                crate::reference::bias_layer(&r.accum, rf),
+            )],
+            None => Vec::new(),
+        };
+        pending.push(pool.install(|| crate::exr_io::prepare_exr_with(&r, p, seconds, extra))?);
     }
     if let Some(p) = &a.summary {
         pending.push(prepare_text(p, &serde_json::to_string_pretty(&summary)?)?);
