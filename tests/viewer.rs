@@ -475,3 +475,20 @@ fn preferences_round_trip() {
     assert_eq!(b.target_rms, 0.02);
     assert!(Prefs::from_json("garbage").is_none());
 }
+
+/// Escape cancels an edit of the scene field: it holds what it held before.
+#[test]
+fn escape_cancels_the_scene_field_edit() {
+    let mut h = harness();
+    wait(&mut h, "the first snapshot", |a| iteration(a) >= 1);
+    let before = h.state().scene_path.clone();
+    h.get_by_label("file").click();
+    h.run_steps(2);
+    h.get_by_label("file").type_text("/elsewhere.toml");
+    h.run_steps(2);
+    assert_ne!(h.state().scene_path, before, "the text was typed");
+    h.key_press(egui::Key::Escape);
+    h.run_steps(2);
+    assert_eq!(h.state().scene_path, before);
+    assert!(h.state().error.is_none(), "nothing was loaded");
+}

@@ -46,6 +46,8 @@ pub struct App {
     drag_start: Option<Pos2>,
     pub region_drag: Option<(Pos2, Pos2)>,
     pub scene_path: String,
+    /// The scene field's text when its edit began (Escape restores it).
+    scene_path_before: Option<String>,
     pub target_rms: f64,
     pub show_charts: bool,
     pub show_help: bool,
@@ -156,6 +158,7 @@ impl App {
             drag_start: None,
             region_drag: None,
             scene_path: name,
+            scene_path_before: None,
             target_rms: 0.01,
             show_charts: true,
             show_help: false,
@@ -355,9 +358,19 @@ impl App {
                 )
                 .labelled_by(l.id)
                 .on_hover_text("A scene file, or embedded:default / embedded:paper_cornell");
-            if field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter)) {
-                self.pending
-                    .push(Intent::LoadScene(self.scene_path.clone()));
+            // Escape gives the field back what it held before the edit.
+            if field.gained_focus() {
+                self.scene_path_before = Some(self.scene_path.clone());
+            }
+            if field.lost_focus() {
+                if ui.input(|i| i.key_pressed(egui::Key::Escape)) {
+                    if let Some(p) = self.scene_path_before.take() {
+                        self.scene_path = p;
+                    }
+                } else if ui.input(|i| i.key_pressed(egui::Key::Enter)) {
+                    self.pending
+                        .push(Intent::LoadScene(self.scene_path.clone()));
+                }
             }
             if ui
                 .button("Load")
