@@ -560,23 +560,7 @@ fn duplicate_faces_huge_powers_and_ambiguous_radii() {
     expect_error(&d, s.to_str().unwrap(), &[], "both given");
     // An NB map of the wrong size is refused from its header.
     let map = d.join("map.exr");
-    let o = bdpm()
-        .args([
-            "render",
-            "embedded:default",
-            "--width",
-            "8",
-            "--height",
-            "8",
-            "--iters",
-            "1",
-            "-q",
-            "--out",
-        ])
-        .arg(&map)
-        .output()
-        .unwrap();
-    assert!(o.status.success());
+    write_8x8_exr(&map);
     let good = scene_with(&d, "g", GOOD_OBJ.as_bytes(), None);
     let o = quick(&good, &["--nb-map", map.to_str().unwrap()]);
     assert!(String::from_utf8_lossy(&o.stderr).contains("the NB map is 8x8 but the image is 16x16"));
@@ -685,23 +669,7 @@ fn the_error_against_a_reference() {
     assert!(chans.iter().any(|c| c.0 == "error.bias"));
     // A reference of another size, and one with a NaN pixel: clear errors, nothing written.
     let small = d.join("small.exr");
-    let o = bdpm()
-        .args([
-            "render",
-            "embedded:default",
-            "--width",
-            "8",
-            "--height",
-            "8",
-            "--iters",
-            "1",
-            "-q",
-            "--out",
-        ])
-        .arg(&small)
-        .output()
-        .unwrap();
-    assert!(o.status.success());
+    write_8x8_exr(&small);
     expect_error(
         &d,
         &good,
@@ -729,4 +697,22 @@ fn the_error_against_a_reference() {
         &["--reference", nan.to_str().unwrap()],
         "reference pixel (1, 1)",
     );
+}
+
+/// Render the embedded scene at 8x8 for one iteration into `path` (an EXR of another size).
+fn write_8x8_exr(path: &Path) {
+    let o = bdpm()
+        .args([
+            "render",
+            "embedded:default",
+            "--width",
+            "8",
+            "--height",
+            "8",
+        ])
+        .args(["--iters", "1", "-q", "--out"])
+        .arg(path)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
