@@ -5,9 +5,30 @@
 //! from every MIS ratio (see `mis.rs`).
 
 use crate::rng::{cosine_hemisphere, Rng};
-use crate::scene::Material;
 use glam::Vec3;
 use std::f32::consts::FRAC_1_PI;
+
+/// Surface scattering; a closed set matched in the hot loops.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Material {
+    /// Two-sided Lambertian with albedo `Kd`.
+    Diffuse { albedo: Vec3 },
+    /// Ideal mirror with reflectance `Ks`.
+    Mirror { reflectance: Vec3 },
+    /// Ideal smooth dielectric with index of refraction `Ni`.
+    Glass { ior: f32 },
+}
+
+impl Material {
+    pub fn is_diffuse(&self) -> bool {
+        matches!(self, Material::Diffuse { .. })
+    }
+}
+
+/// What a face without a material gets: gray Lambert 0.5.
+pub const DEFAULT_MATERIAL: Material = Material::Diffuse {
+    albedo: Vec3::splat(0.5),
+};
 
 /// Which quantity a path carries: radiance (camera paths) or flux (light paths). They differ
 /// only at refraction, where radiance is scaled by (eta_from / eta_to)^2.

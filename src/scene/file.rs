@@ -1,0 +1,270 @@
+//! The TOML scene file: camera, meshes, point lights and render defaults; and the scenes
+//! compiled into the binary.
+
+use super::Camera;
+use super::{err, load_obj, read_text_lossy, RenderDefaults, Scene, SceneError};
+use glam::Vec3;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SceneFile {
+    camera: Option<CameraDef>,
+    #[serde(default)]
+    mesh: Vec<MeshDef>,
+    #[serde(default)]
+    light: Vec<LightDef>,
+    #[serde(default)]
+    render: RenderDefaults,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CameraDef {
+    eye: [f32; 3],
+    target: [f32; 3],
+    #[serde(default = "default_up")]
+    up: [f32; 3],
+    vfov_deg: f32,
+    width: u32,
+    height: u32,
+}
+
+fn default_up() -> [f32; 3] {
+    [0.0, 1.0, 0.0]
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MeshDef {
+    obj: String,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LightDef {
+    #[serde(rename = "type")]
+    kind: String,
+    position: [f32; 3],
+    intensity: [f32; 3],
+}
+
+/// Where the files named by a scene come from: the file system, or the embedded assets.
+pub trait Resolver {
+    fn read(&self, name: &str) -> Result<String, String>;
+    fn display(&self, name: &str) -> String;
+}
+
+struct FsResolver {
+    dir: PathBuf,
+}
+
+impl Resolver for FsResolver {
+    fn read(&self, name: &str) -> Result<String, String> {
+        read_text_lossy(&self.dir.join(name))
+    }
+    fn display(&self, name: &str) -> String {
+        self.dir.join(name).display().to_string()
+    }
+}
+
+/// The assets compiled into the binary, so `bdpm` works from any directory.
+pub struct EmbeddedResolver;
+
+pub const EMBEDDED: &[(&str, &str)] = &[
+    ("default.toml", include_str!("../../assets/default.toml")),
+    (
+        "paper_cornell.toml",
+        include_str!("../../assets/paper_cornell.toml"),
+    ),
+    (
+        "cornell_gray.obj",
+        include_str!("../../assets/cornell_gray.obj"),
+    ),
+    (
+        "cornell_gray.mtl",
+        include_str!("../../assets/cornell_gray.mtl"),
+    ),
+];
+
+impl Resolver for EmbeddedResolver {
+    fn read(&self, name: &str) -> Result<String, String> {
+        EMBEDDED
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, s)| s.to_string())
+            .ok_or_else(|| "no such embedded asset".to_string())
+    }
+    fn display(&self, name: &str) -> String {
+        format!("embedded:{name}")
+    }
+}
+
+fn vec3(a: [f32; 3]) -> Vec3 {
+    Vec3::from(a)
+}
+
+fn finite3(a: [f32; 3]) -> bool {
+    a.iter().all(|x| x.is_finite())
+}
+
+/// Load a scene file from disk.
+pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
+    let shown = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| err(&shown, format!("cannot read the scene file: {e}")))?;
+    let dir = path
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."));
+    let dir = if dir.as_os_str().is_empty() {
+        PathBuf::from(".")
+    } else {
+        dir
+    };
+    parse_scene(&shown, &text, &FsResolver { dir })
+}
+
+/// The embedded default scene.
+pub fn default_scene() -> Result<Scene, SceneError> {
+    embedded_scene("default")
+}
+
+/// A scene compiled into the binary, by name (`default`, `paper_cornell`).
+pub fn embedded_scene(name: &str) -> Result<Scene, SceneError> {
+    let file = format!("{name}.toml");
+    let shown = format!("embedded:{name}");
+    let text = EmbeddedResolver.read(&file).map_err(|_| {
+        let names: Vec<&str> = EMBEDDED
+            .iter()
+            .filter_map(|(n, _)| n.strip_suffix(".toml"))
+            .collect();
+        err(
+            &shown,
+            format!("no such embedded scene (there are: {})", names.join(", ")),
+        )
+    })?;
+    parse_scene(&shown, &text, &EmbeddedResolver)
+}
+
+/// Parse scene TOML; meshes are read through `resolver`.
+pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<Scene, SceneError> {
+    let file: SceneFile = toml::from_str(text)
+        .map_err(|e| err(shown, format!("malformed scene TOML: {}", e.message())))?;
+    let cam = file
+        .camera
+        .ok_or_else(|| err(shown, "no [camera] table: a scene needs a camera"))?;
+    if !(finite3(cam.eye) && finite3(cam.target) && finite3(cam.up)) {
+        return Err(err(shown, "camera eye/target/up must be finite numbers"));
+    }
+    if cam.width == 0 || cam.height == 0 {
+        return Err(err(shown, "camera width and height must be at least 1"));
+    }
+    if !(cam.vfov_deg > 0.0 && cam.vfov_deg < 179.0) {
+        return Err(err(
+            shown,
+            "camera vfov_deg must be between 0 and 179 degrees",
+        ));
+    }
+    let forward = (vec3(cam.target) - vec3(cam.eye)).normalize_or_zero();
+    let right = forward.cross(vec3(cam.up)).normalize_or_zero();
+    if forward == Vec3::ZERO || right == Vec3::ZERO {
+        return Err(err(
+            shown,
+            "camera target equals eye, or up is parallel to the view direction",
+        ));
+    }
+    let up = right.cross(forward);
+    let camera = Camera {
+        eye: vec3(cam.eye),
+        forward,
+        right,
+        up,
+        tan_half_vfov: (cam.vfov_deg.to_radians() * 0.5).tan(),
+        width: cam.width,
+        height: cam.height,
+    };
+    let mut meshes = Vec::new();
+    for m in &file.mesh {
+        meshes.push(load_obj(&m.obj, resolver)?);
+    }
+    let mut points = Vec::new();
+    for l in &file.light {
+        if l.kind != "point" {
+            return Err(err(shown, format!("unknown light type \"{}\" (supported: \"point\"; area lights come from Ke in the MTL)", l.kind)));
+        }
+        if !finite3(l.position) || !finite3(l.intensity) || l.intensity.iter().any(|&x| x < 0.0) {
+            return Err(err(
+                shown,
+                "light position and intensity must be finite, intensity non-negative",
+            ));
+        }
+        points.push((vec3(l.position), vec3(l.intensity)));
+    }
+    let r = &file.render;
+    if let (Some(a), Some(b)) = (r.radius, r.radius_rel) {
+        return Err(err(
+            shown,
+            format!("render.radius = {a} and render.radius_rel = {b} both given: say one"),
+        ));
+    }
+    if let Some(l) = file.light.iter().find(|l| {
+        let p = vec3(l.intensity);
+        p.max_element() > 1e30
+    }) {
+        return Err(err(
+            shown,
+            format!(
+                "light intensity {:?} is too large (at most 1e30 per channel: the accumulators square it)",
+                l.intensity
+            ),
+        ));
+    }
+    if let Some(x) = r.radius {
+        if !(x > 0.0 && x.is_finite()) {
+            return Err(err(
+                shown,
+                format!("render.radius must be a positive number (got {x})"),
+            ));
+        }
+    }
+    if let Some(x) = r.radius_rel {
+        if !(x > 0.0 && x.is_finite()) {
+            return Err(err(
+                shown,
+                format!("render.radius_rel must be a positive number (got {x})"),
+            ));
+        }
+    }
+    if r.nf == Some(0) || r.nb == Some(0) {
+        return Err(err(shown, "render.nf and render.nb must be at least 1"));
+    }
+    if meshes.iter().all(|m| m.tris.is_empty()) {
+        return Err(err(
+            shown,
+            "the scene has no geometry: add a [[mesh]] with obj = \"file.obj\"",
+        ));
+    }
+    Scene::from_parts(shown, camera, meshes, points, file.render)
+}
+
+/// Load the scene a command names, with the resolution overrides applied.
+pub fn open_scene(name: &str, width: Option<u32>, height: Option<u32>) -> anyhow::Result<Scene> {
+    let mut scene = match name.strip_prefix("embedded:") {
+        Some(n) => embedded_scene(n)?,
+        None => load_scene(Path::new(name))?,
+    };
+    let (w, h) = (
+        width.unwrap_or(scene.camera.width),
+        height.unwrap_or(scene.camera.height),
+    );
+    if w == 0 || h == 0 {
+        anyhow::bail!("width and height must be at least 1");
+    }
+    if w > 16384 || h > 16384 {
+        anyhow::bail!("width and height must be at most 16384");
+    }
+    scene.camera = scene.camera.with_resolution(w, h);
+    Ok(scene)
+}

@@ -1,0 +1,283 @@
+//! Scenes: camera, lights, triangles and their materials, and the light-selection table.
+//!
+//! `file` reads the TOML scene file (and the scenes compiled into the binary); `obj` reads
+//! OBJ/MTL meshes through tobj. Errors name the file and the problem; nothing here panics on
+//! bad input.
+
+mod file;
+mod obj;
+
+pub use crate::material::{Material, DEFAULT_MATERIAL};
+pub use file::{
+    default_scene, embedded_scene, load_scene, open_scene, parse_scene, EmbeddedResolver, Resolver,
+    EMBEDDED,
+};
+pub use obj::{load_obj, normalise_mtl_obj, read_text_lossy, MAX_COORDINATE, MAX_MESH_FILE};
+
+use crate::geometry::Geometry;
+use glam::Vec3;
+use serde::Deserialize;
+
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {problem}")]
+pub struct SceneError {
+    pub file: String,
+    pub problem: String,
+}
+
+pub(crate) fn err(file: impl Into<String>, problem: impl Into<String>) -> SceneError {
+    SceneError {
+        file: file.into(),
+        problem: problem.into(),
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+pub enum Light {
+    /// Isotropic point light, radiant intensity per channel (W/sr).
+    Point { position: Vec3, intensity: Vec3 },
+    /// One emissive triangle: cosine emission of radiance `radiance` on the side of its
+    /// geometric normal (OBJ winding, right-hand rule).
+    Area { tri: u32, radiance: Vec3 },
+}
+
+#[derive(Clone, Debug)]
+pub struct Camera {
+    pub eye: Vec3,
+    pub forward: Vec3,
+    pub right: Vec3,
+    pub up: Vec3,
+    pub tan_half_vfov: f32,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl Camera {
+    /// Direction through image position (x, y) in pixels; (0, 0) is the top-left corner.
+    #[inline]
+    pub fn direction(&self, x: f32, y: f32) -> Vec3 {
+        let aspect = self.width as f32 / self.height as f32;
+        let sx = (2.0 * x / self.width as f32 - 1.0) * self.tan_half_vfov * aspect;
+        let sy = (1.0 - 2.0 * y / self.height as f32) * self.tan_half_vfov;
+        (self.forward + self.right * sx + self.up * sy).normalize()
+    }
+
+    pub fn with_resolution(&self, width: u32, height: u32) -> Camera {
+        Camera {
+            width,
+            height,
+            ..self.clone()
+        }
+    }
+}
+
+/// Render defaults a scene file may carry; the command line overrides each.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RenderDefaults {
+    pub nf: Option<u64>,
+    pub nb: Option<u64>,
+    pub radius: Option<f64>,
+    pub radius_rel: Option<f64>,
+    pub diffuse_depth: Option<u32>,
+    pub max_length: Option<u32>,
+    pub seed: Option<u64>,
+    /// When the noise components are gathered: "every" or "thinned" (the default).
+    pub components: Option<crate::render::Schedule>,
+}
+
+pub struct Scene {
+    /// Where the scene came from (a path, or `embedded:NAME`).
+    pub name: String,
+    pub camera: Camera,
+    pub geometry: Geometry,
+    /// Per triangle: vertices, for sampling and normals.
+    pub tri_vertices: Vec<[Vec3; 3]>,
+    /// Per triangle: optional per-vertex shading normals.
+    pub tri_normals: Vec<Option<[Vec3; 3]>>,
+    pub tri_material: Vec<u32>,
+    pub tri_emission: Vec<Vec3>,
+    pub materials: Vec<Material>,
+    pub lights: Vec<Light>,
+    /// Light selection by power: cumulative distribution and probabilities.
+    light_cdf: Vec<f32>,
+    pub light_prob: Vec<f32>,
+    /// Light index of each emissive triangle (u32::MAX if not emissive).
+    pub tri_light: Vec<u32>,
+    pub defaults: RenderDefaults,
+}
+
+/// One mesh ready for the scene: triangles, per-triangle material and emission.
+pub struct MeshData {
+    pub tris: Vec<[Vec3; 3]>,
+    pub normals: Vec<Option<[Vec3; 3]>>,
+    pub material: Vec<Material>,
+    pub emission: Vec<Vec3>,
+}
+
+#[inline]
+pub fn luminance(c: Vec3) -> f32 {
+    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
+}
+
+impl Scene {
+    /// Assemble a scene from meshes and point lights; emissive triangles become area lights.
+    pub fn from_parts(
+        name: &str,
+        camera: Camera,
+        meshes: Vec<MeshData>,
+        point_lights: Vec<(Vec3, Vec3)>,
+        defaults: RenderDefaults,
+    ) -> Result<Scene, SceneError> {
+        let mut tri_vertices = Vec::new();
+        let mut tri_normals = Vec::new();
+        let mut tri_material = Vec::new();
+        let mut tri_emission = Vec::new();
+        let mut materials: Vec<Material> = Vec::new();
+        // Faces of zero area and exact copies of a face (the same three corners, in any
+        // order) are dropped before the BVH build: obvhs's builder is quadratic on
+        // coincident triangles (10k copies of one face took 3 s, 100k over two minutes).
+        let mut seen = std::collections::HashSet::new();
+        let (mut degenerate, mut duplicate) = (0usize, 0usize);
+        for m in meshes {
+            for (k, t) in m.tris.iter().enumerate() {
+                if (t[1] - t[0]).cross(t[2] - t[0]).length_squared() == 0.0 {
+                    degenerate += 1;
+                    continue;
+                }
+                let mut key = t.map(|v| v.to_array().map(f32::to_bits));
+                key.sort_unstable();
+                if !seen.insert(key) {
+                    duplicate += 1;
+                    continue;
+                }
+                let mat = m.material[k];
+                let id = match materials.iter().position(|x| *x == mat) {
+                    Some(i) => i,
+                    None => {
+                        materials.push(mat);
+                        materials.len() - 1
+                    }
+                };
+                tri_vertices.push(*t);
+                tri_normals.push(m.normals[k]);
+                tri_material.push(id as u32);
+                tri_emission.push(m.emission[k]);
+            }
+        }
+        if degenerate + duplicate > 0 {
+            eprintln!(
+                "warning: {name}: left out {degenerate} face(s) of zero area and {duplicate} duplicate face(s)"
+            );
+        }
+        let mut lights = Vec::new();
+        for (position, intensity) in point_lights {
+            lights.push(Light::Point {
+                position,
+                intensity,
+            });
+        }
+        let mut tri_light = vec![u32::MAX; tri_vertices.len()];
+        for (i, e) in tri_emission.iter().enumerate() {
+            let t = &tri_vertices[i];
+            let area = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length();
+            if e.max_element() > 0.0 && area > 0.0 {
+                tri_light[i] = lights.len() as u32;
+                lights.push(Light::Area {
+                    tri: i as u32,
+                    radiance: *e,
+                });
+            }
+        }
+        if lights.is_empty() {
+            return Err(err(
+                name,
+                "the scene has no light: add a [[light]] or a material with Ke > 0",
+            ));
+        }
+        let geometry = Geometry::build(&tri_vertices, true);
+        let mut scene = Scene {
+            name: name.to_string(),
+            camera,
+            geometry,
+            tri_vertices,
+            tri_normals,
+            tri_material,
+            tri_emission,
+            materials,
+            lights,
+            light_cdf: Vec::new(),
+            light_prob: Vec::new(),
+            tri_light,
+            defaults,
+        };
+        let powers: Vec<f32> = (0..scene.lights.len())
+            .map(|i| luminance(scene.light_power(i)).max(0.0))
+            .collect();
+        let total: f32 = powers.iter().sum();
+        if total <= 0.0 || !total.is_finite() {
+            return Err(err(name, "the lights emit no (finite) power"));
+        }
+        let mut acc = 0.0;
+        for p in &powers {
+            acc += p / total;
+            scene.light_cdf.push(acc);
+            scene.light_prob.push(p / total);
+        }
+        Ok(scene)
+    }
+
+    pub fn tri_area(&self, tri: u32) -> f32 {
+        let t = &self.tri_vertices[tri as usize];
+        0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length()
+    }
+
+    /// Geometric normal (OBJ winding).
+    #[inline]
+    pub fn geometric_normal(&self, tri: u32) -> Vec3 {
+        let t = &self.tri_vertices[tri as usize];
+        (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero()
+    }
+
+    /// Shading normal at barycentrics (b1, b2), or the geometric one.
+    #[inline(always)]
+    pub fn shading_normal(&self, tri: u32, b1: f32, b2: f32) -> Vec3 {
+        match &self.tri_normals[tri as usize] {
+            Some(n) => {
+                let s = n[0] * (1.0 - b1 - b2) + n[1] * b1 + n[2] * b2;
+                let s = s.normalize_or_zero();
+                if s == Vec3::ZERO {
+                    self.geometric_normal(tri)
+                } else {
+                    s
+                }
+            }
+            None => self.geometric_normal(tri),
+        }
+    }
+
+    #[inline]
+    pub fn material(&self, tri: u32) -> Material {
+        self.materials[self.tri_material[tri as usize] as usize]
+    }
+
+    /// Total emitted power of light `i` (W per channel).
+    pub fn light_power(&self, i: usize) -> Vec3 {
+        match self.lights[i] {
+            Light::Point { intensity, .. } => intensity * (4.0 * std::f32::consts::PI),
+            Light::Area { tri, radiance } => radiance * (std::f32::consts::PI * self.tri_area(tri)),
+        }
+    }
+
+    /// Pick a light by power with a uniform number u.
+    #[inline]
+    pub fn pick_light(&self, u: f32) -> usize {
+        let i = self.light_cdf.partition_point(|&c| c <= u);
+        i.min(self.lights.len() - 1)
+    }
+
+    /// Largest side of the scene's bounding box.
+    pub fn size(&self) -> f32 {
+        (self.geometry.bounds_max - self.geometry.bounds_min).max_element()
+    }
+}

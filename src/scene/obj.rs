@@ -1,0 +1,281 @@
+//! OBJ meshes and MTL materials, read through tobj, with the forms real exporters write
+//! (short colour lines, whitespace runs, empty names, Latin-1) accepted.
+
+use super::file::Resolver;
+use super::{err, Material, MeshData, SceneError, DEFAULT_MATERIAL};
+use glam::Vec3;
+use std::io::{BufReader, Cursor};
+use std::path::Path;
+
+fn vec3(a: [f32; 3]) -> Vec3 {
+    Vec3::from(a)
+}
+
+/// Largest OBJ or MTL file read (bytes): a mesh file larger than this is refused before it
+/// is read (and only regular files are read: a FIFO or a device would block or never end).
+pub const MAX_MESH_FILE: u64 = 4 << 30;
+
+/// A mesh or material file as text: UTF-8, or Latin-1 and other 8-bit text read lossily (a
+/// byte that is not UTF-8 becomes U+FFFD; exporters write names and comments in Latin-1).
+pub fn read_text_lossy(path: &Path) -> Result<String, String> {
+    let m = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if !m.is_file() {
+        return Err("not a regular file".into());
+    }
+    if m.len() > MAX_MESH_FILE {
+        return Err(format!("{} bytes; the limit is {MAX_MESH_FILE}", m.len()));
+    }
+    let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
+    Ok(match String::from_utf8(bytes) {
+        Ok(s) => s,
+        Err(e) => String::from_utf8_lossy(e.as_bytes()).into_owned(),
+    })
+}
+
+/// Rewrite an MTL or OBJ text into the forms tobj reads without failing or panicking, as
+/// common loaders accept them: a byte-order mark dropped; runs of whitespace as one space;
+/// colour lines (`Ka`, `Kd`, `Ks`, `Ke`, `Tf`) with one or two numbers completed (g and b
+/// default to r, as the MTL format says), bare ones dropped; an empty material name in
+/// `newmtl` / `usemtl` given a placeholder. tobj 4 panics on a colour line with fewer than
+/// three numbers; this guards it.
+pub fn normalise_mtl_obj(text: &str) -> String {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let mut out = String::with_capacity(text.len() + 64);
+    for line in text.lines() {
+        let mut words = line.split_whitespace();
+        let Some(key) = words.next() else {
+            out.push('\n');
+            continue;
+        };
+        let rest: Vec<&str> = words.collect();
+        match key {
+            "Ka" | "Kd" | "Ks" | "Ke" | "Tf"
+                if rest.first().is_none_or(|w| w.parse::<f32>().is_ok()) =>
+            {
+                match rest.len() {
+                    0 => {}
+                    1 => out.push_str(&format!("{key} {0} {0} {0}", rest[0])),
+                    2 => out.push_str(&format!("{key} {} {} {}", rest[0], rest[1], rest[0])),
+                    _ => out.push_str(&format!("{key} {}", rest.join(" "))),
+                }
+            }
+            "newmtl" | "usemtl" if rest.is_empty() => {
+                out.push_str(&format!("{key} (unnamed)"));
+            }
+            _ => {
+                out.push_str(key);
+                for w in &rest {
+                    out.push(' ');
+                    out.push_str(w);
+                }
+            }
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// Largest vertex coordinate accepted: far beyond any scene, small enough that extents,
+/// areas and the BVH's bounds stay finite in f32 (obvhs indexes out of bounds on an extent
+/// that overflows).
+pub const MAX_COORDINATE: f32 = 1e15;
+
+fn parse_material(m: &tobj::Material) -> (Material, Vec3) {
+    let illum = m.illumination_model.unwrap_or(2);
+    let kd = m.diffuse.map(vec3).unwrap_or(Vec3::splat(0.5));
+    let ks = m.specular.map(vec3).unwrap_or(Vec3::ONE);
+    let ke = m
+        .emissive
+        .map(vec3)
+        .or_else(|| {
+            m.unknown_param.get("Ke").and_then(|s| {
+                let v: Vec<f32> = s
+                    .split_whitespace()
+                    .filter_map(|x| x.parse().ok())
+                    .collect();
+                (v.len() == 3).then(|| Vec3::new(v[0], v[1], v[2]))
+            })
+        })
+        .unwrap_or(Vec3::ZERO)
+        .max(Vec3::ZERO);
+    let mat = match illum {
+        3 | 5 => Material::Mirror {
+            reflectance: ks.clamp(Vec3::ZERO, Vec3::ONE),
+        },
+        4 | 6 | 7 if m.optical_density.is_some() => Material::Glass {
+            ior: m.optical_density.unwrap_or(1.5).max(1.0001),
+        },
+        _ => Material::Diffuse {
+            albedo: kd.clamp(Vec3::ZERO, Vec3::ONE),
+        },
+    };
+    (mat, ke)
+}
+
+/// Load one OBJ (and its MTL) through the resolver.
+pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneError> {
+    let shown = resolver.display(name);
+    let text = resolver
+        .read(name)
+        .map_err(|e| err(&shown, format!("cannot read the OBJ file: {e}")))?;
+    let opts = tobj::LoadOptions {
+        triangulate: true,
+        single_index: false,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    let obj_dir = Path::new(name)
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
+    let mut warnings = Vec::new();
+    let text = normalise_mtl_obj(&text);
+    let mut reader = BufReader::new(Cursor::new(text.as_bytes()));
+    // Why a material library failed, for the warning (tobj only says "open file failed").
+    let mtl_problem = std::cell::RefCell::new(None::<String>);
+    let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        tobj::load_obj_buf(&mut reader, &opts, |mtl: &Path| {
+            let rel = obj_dir.join(mtl);
+            let rel_s = rel.to_string_lossy().replace('\\', "/");
+            match resolver.read(&rel_s) {
+                Ok(s) => {
+                    let s = normalise_mtl_obj(&s);
+                    let r = tobj::load_mtl_buf(&mut BufReader::new(Cursor::new(s.into_bytes())));
+                    if let Err(e) = &r {
+                        *mtl_problem.borrow_mut() =
+                            Some(format!("{}: {e}", resolver.display(&rel_s)));
+                    }
+                    r
+                }
+                Err(e) => {
+                    *mtl_problem.borrow_mut() = Some(format!("{}: {e}", resolver.display(&rel_s)));
+                    Err(tobj::LoadError::OpenFileFailed)
+                }
+            }
+        })
+    }))
+    .map_err(|_| {
+        err(
+            &shown,
+            "the OBJ/MTL reader failed on this file (malformed input)",
+        )
+    })?;
+    let (models, mats) = loaded.map_err(|e| err(&shown, format!("malformed OBJ: {e}")))?;
+    let mats = match mats {
+        Ok(m) => m,
+        Err(e) => {
+            let why = mtl_problem
+                .borrow()
+                .clone()
+                .unwrap_or_else(|| e.to_string());
+            warnings.push(format!(
+                "{shown}: material library not loaded ({why}); faces use gray Lambert 0.5"
+            ));
+            Vec::new()
+        }
+    };
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    let parsed: Vec<(Material, Vec3)> = mats.iter().map(parse_material).collect();
+    if let Some((m, (_, e))) = mats
+        .iter()
+        .zip(&parsed)
+        .find(|(_, (_, e))| e.max_element().is_nan() || e.max_element() > 1e30)
+    {
+        return Err(err(
+            &shown,
+            format!(
+                "material \"{}\": emission Ke {e} is too large (at most 1e30: the accumulators square it)",
+                m.name
+            ),
+        ));
+    }
+    let mut out = MeshData {
+        tris: Vec::new(),
+        normals: Vec::new(),
+        material: Vec::new(),
+        emission: Vec::new(),
+    };
+    for model in &models {
+        let mesh = &model.mesh;
+        if mesh.positions.iter().any(|x| !x.is_finite()) {
+            return Err(err(
+                &shown,
+                format!(
+                    "object \"{}\" has a NaN or infinite vertex coordinate",
+                    model.name
+                ),
+            ));
+        }
+        if let Some(x) = mesh.positions.iter().find(|x| x.abs() > MAX_COORDINATE) {
+            return Err(err(
+                &shown,
+                format!(
+                    "object \"{}\" has a vertex coordinate {x:e}, beyond the {MAX_COORDINATE:e} bdpm accepts",
+                    model.name
+                ),
+            ));
+        }
+        let has_normals =
+            !mesh.normal_indices.is_empty() && mesh.normal_indices.len() == mesh.indices.len();
+        if has_normals && mesh.normals.iter().any(|x| !x.is_finite()) {
+            return Err(err(
+                &shown,
+                format!("object \"{}\" has a NaN or infinite normal", model.name),
+            ));
+        }
+        let (mat, emit) = mesh
+            .material_id
+            .and_then(|id| parsed.get(id).copied())
+            .unwrap_or((DEFAULT_MATERIAL, Vec3::ZERO));
+        for (f, tri) in mesh.indices.chunks(3).enumerate() {
+            if tri.len() < 3 {
+                return Err(err(
+                    &shown,
+                    format!("object \"{}\": face with fewer than 3 vertices", model.name),
+                ));
+            }
+            // The three corners of face f from `data` (x, y, z triples), or an error naming it.
+            let corners =
+                |idx: [u32; 3], data: &[f32], what: &str| -> Result<[Vec3; 3], SceneError> {
+                    let count = data.len() / 3;
+                    let mut c = [Vec3::ZERO; 3];
+                    for k in 0..3 {
+                        let i = idx[k] as usize;
+                        if i >= count {
+                            return Err(err(
+                                &shown,
+                                format!(
+                                "object \"{}\": face {} uses {what} {} but there are only {count}",
+                                model.name,
+                                f + 1,
+                                i + 1
+                            ),
+                            ));
+                        }
+                        c[k] = Vec3::new(data[3 * i], data[3 * i + 1], data[3 * i + 2]);
+                    }
+                    Ok(c)
+                };
+            let v = corners([tri[0], tri[1], tri[2]], &mesh.positions, "vertex")?;
+            let normals = if has_normals {
+                let ni = &mesh.normal_indices[3 * f..3 * f + 3];
+                Some(
+                    corners([ni[0], ni[1], ni[2]], &mesh.normals, "normal")?
+                        .map(Vec3::normalize_or_zero),
+                )
+            } else {
+                None
+            };
+            out.tris.push(v);
+            out.normals.push(normals);
+            out.material.push(mat);
+            out.emission.push(emit);
+        }
+    }
+    if out.tris.is_empty() {
+        return Err(err(&shown, "the OBJ has no faces"));
+    }
+    Ok(out)
+}
