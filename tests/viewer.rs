@@ -317,7 +317,7 @@ fn the_landscape_marker_is_its_minimum_inside_the_search_box() {
     let s = h.state().snapshot.clone().unwrap();
     let (m, g) = (s.model.unwrap(), s.suggestion.clone().unwrap());
     let (nf0, nb0) = (s.settings.nf as f64, s.settings.nb as f64);
-    let ls = bdpm::viewer::app::landscape_grid(&m, &g, nf0, nb0, s.image.len());
+    let ls = bdpm::viewer::charts::landscape_grid(&m, &g, nf0, nb0, s.image.len());
     let centre = |c: usize, r: usize| {
         [
             ls.lf[0] + (ls.lf[1] - ls.lf[0]) * (c as f64 + 0.5) / ls.cols as f64,

@@ -2,6 +2,9 @@
 //! charts and EXR snapshots over a render worker thread.
 
 pub mod app;
+pub mod charts;
+mod image_view;
+mod panels;
 pub mod views;
 pub mod worker;
 

@@ -1,0 +1,575 @@
+//! The side panel (scene, counts, goal, suggestions, region table), the status bar, the
+//! scene-file browser and the pixel probe.
+
+use super::app::{App, Intent};
+use super::worker::{self, Snapshot};
+use crate::noise::{Est, Estimator};
+use eframe::egui::{self, Color32};
+use std::path::PathBuf;
+
+impl App {
+    pub(super) fn controls(&mut self, ui: &mut egui::Ui) {
+        ui.heading("bdpm");
+        ui.label("Bidirectional photon mapping: where the noise comes from.");
+        ui.separator();
+        ui.label("Scene");
+        ui.horizontal(|ui| {
+            let l = ui.label("file");
+            let field = ui
+                .add(
+                    egui::TextEdit::singleline(&mut self.scene_path)
+                        .desired_width(150.0)
+                        .hint_text("path/to/scene.toml"),
+                )
+                .labelled_by(l.id)
+                .on_hover_text("A scene file, or embedded:default / embedded:paper_cornell");
+            // Escape gives the field back what it held before the edit.
+            if field.gained_focus() {
+                self.scene_path_before = Some(self.scene_path.clone());
+            }
+            if field.lost_focus() {
+                if ui.input(|i| i.key_pressed(egui::Key::Escape)) {
+                    if let Some(p) = self.scene_path_before.take() {
+                        self.scene_path = p;
+                    }
+                } else if ui.input(|i| i.key_pressed(egui::Key::Enter)) {
+                    self.pending
+                        .push(Intent::LoadScene(self.scene_path.clone()));
+                }
+            }
+            if ui
+                .button("Load")
+                .on_hover_text("Load the scene file named in the field (Enter does the same)")
+                .clicked()
+            {
+                self.pending
+                    .push(Intent::LoadScene(self.scene_path.clone()));
+            }
+        });
+        ui.horizontal(|ui| {
+            if ui
+                .button("Open…")
+                .on_hover_text("Browse folders for a scene file (.toml)")
+                .clicked()
+            {
+                self.browser = Some(std::env::current_dir().unwrap_or_else(|_| PathBuf::from(".")));
+            }
+            if ui
+                .button("Default scene")
+                .on_hover_text("The scene compiled into the program")
+                .clicked()
+            {
+                self.scene_path = "embedded:default".into();
+                self.pending
+                    .push(Intent::LoadScene(self.scene_path.clone()));
+            }
+            let l = ui.label("scenes");
+            egui::ComboBox::from_id_salt("scenes")
+                .selected_text("assets/...")
+                .show_ui(ui, |ui| {
+                    for f in asset_scenes() {
+                        if ui.selectable_label(false, &f).clicked() {
+                            self.scene_path = f.clone();
+                            self.pending.push(Intent::LoadScene(f));
+                        }
+                    }
+                })
+                .response
+                .labelled_by(l.id);
+        });
+        let Some(snap) = self.snapshot.clone() else {
+            ui.label("waiting for the first iteration ...");
+            return;
+        };
+        let mut s = snap.settings.clone();
+        let before = s.clone();
+        ui.separator();
+        ui.label("Ray counts (per iteration)");
+        egui::Grid::new("counts").num_columns(2).show(ui, |ui| {
+            let l = ui.label("NF light paths");
+            let sp = s.nf as f64 * 0.01;
+            ui.add(
+                egui::DragValue::new(&mut s.nf)
+                    .range(2..=20_000_000)
+                    .speed(sp),
+            )
+            .labelled_by(l.id)
+            .on_hover_text("Light paths (photon paths) per iteration; drag or type");
+            ui.end_row();
+            let l = ui.label("NB camera paths");
+            let mut nb = s.nb;
+            if ui
+                .add(egui::DragValue::new(&mut nb).range(1..=4096))
+                .labelled_by(l.id)
+                .on_hover_text("Camera paths per pixel per iteration (replaces a per-pixel map)")
+                .changed()
+            {
+                s.nb = nb;
+                s.nb_map = None;
+            }
+            ui.end_row();
+            let l = ui.label("radius");
+            let sp = s.radius as f64 * 0.01;
+            ui.add(
+                egui::DragValue::new(&mut s.radius)
+                    .range(1e-6..=1e3)
+                    .speed(sp)
+                    .max_decimals(6),
+            )
+            .labelled_by(l.id)
+            .on_hover_text("Merge radius in scene units; a change starts the render again");
+            ui.end_row();
+            let l = ui.label("diffuse depth");
+            ui.add(egui::DragValue::new(&mut s.diffuse_depth).range(0..=9))
+                .labelled_by(l.id)
+                .on_hover_text(
+                    "Diffuse bounces of a camera path: merges at its first D + 1 diffuse vertices",
+                );
+            ui.end_row();
+            let l = ui.label("seed");
+            ui.add(egui::DragValue::new(&mut s.seed))
+                .labelled_by(l.id)
+                .on_hover_text("Random seed: the same seed gives the same image");
+            ui.end_row();
+            let l = ui.label("components");
+            let mut thin = s.schedule == crate::render::Schedule::Thinned;
+            if ui
+                .checkbox(&mut thin, "thinned after 32 iterations")
+                .labelled_by(l.id)
+                .on_hover_text(
+                    "Gather the noise components every iteration for 32, then one round of 16 \
+                     iterations in 8 (an eighth of their cost); off: every iteration",
+                )
+                .changed()
+            {
+                s.schedule = if thin {
+                    crate::render::Schedule::Thinned
+                } else {
+                    crate::render::Schedule::Every
+                };
+            }
+            ui.end_row();
+            ui.label("estimator");
+            ui.horizontal(|ui| {
+                ui.radio_value(&mut s.estimator, Estimator::U, "U-statistic")
+                    .on_hover_text("All-pairs estimators of B and F (never noisier)");
+                ui.radio_value(&mut s.estimator, Estimator::Split, "split")
+                    .on_hover_text("The paper's odd/even split estimators");
+            });
+            ui.end_row();
+        });
+        if s.nb_map.is_some() {
+            ui.label(format!("per-pixel NB map in use (mean {:.1})", s.mean_nb()));
+        }
+        ui.small("Changing NF or NB keeps the accumulated moments (they do not depend on the counts) and recomputes the terms for the new counts; the measured variance restarts. Radius, depth, max length or seed reset everything.");
+        if s != before {
+            self.pending.push(Intent::Settings(s));
+        }
+        ui.horizontal(|ui| {
+            if snap.paused {
+                if ui
+                    .button("Resume (Space)")
+                    .on_hover_text("Resume rendering (Space)")
+                    .clicked()
+                {
+                    self.pending.push(Intent::Resume);
+                }
+            } else if ui
+                .button("Pause (Space)")
+                .on_hover_text("Pause rendering (Space); the image and statistics stay")
+                .clicked()
+            {
+                self.pending.push(Intent::Pause);
+            }
+            if ui
+                .button("Reset")
+                .on_hover_text("Forget everything accumulated and start again (R)")
+                .clicked()
+            {
+                self.pending.push(Intent::Reset);
+            }
+        });
+        ui.horizontal(|ui| {
+            let l = ui.label("stop at");
+            let kinds = ["never", "iterations", "seconds", "rms"];
+            egui::ComboBox::from_id_salt("goal")
+                .selected_text(kinds[self.goal_kind])
+                .show_ui(ui, |ui| {
+                    for (k, name) in kinds.iter().enumerate() {
+                        ui.selectable_value(&mut self.goal_kind, k, *name);
+                    }
+                })
+                .response
+                .labelled_by(l.id)
+                .on_hover_text(
+                    "Render until this many iterations or seconds, or until the region's \
+                     relative rms of the image falls to a target (only with every term \
+                     reliable); then pause",
+                );
+            if self.goal_kind > 0 {
+                let l = ui.label("value");
+                ui.add(
+                    egui::DragValue::new(&mut self.goal_value)
+                        .range(1e-4..=1e9)
+                        .max_decimals(4),
+                )
+                .labelled_by(l.id);
+            }
+            if ui
+                .button("Go")
+                .on_hover_text("Start (or restart) counting towards the goal")
+                .clicked()
+            {
+                let v = self.goal_value;
+                self.pending.push(Intent::Goal(match self.goal_kind {
+                    1 => worker::Goal::Iterations(v.max(1.0) as u64),
+                    2 => worker::Goal::Seconds(v),
+                    3 => worker::Goal::Rms(v),
+                    _ => worker::Goal::None,
+                }));
+            }
+        });
+        // Saving and the charts first: they stay in view on a small window.
+        ui.horizontal(|ui| {
+            if ui
+                .button("Save EXR (Ctrl+S)")
+                .on_hover_text("Save the image and every noise layer as an EXR (Ctrl+S)")
+                .clicked()
+            {
+                self.pending.push(Intent::SaveExr);
+            }
+            if ui
+                .button("Save PNG")
+                .on_hover_text("Save the current view as a PNG (Ctrl+P)")
+                .clicked()
+            {
+                self.pending.push(Intent::SavePng);
+            }
+        });
+        ui.horizontal(|ui| {
+            ui.checkbox(&mut self.show_charts, "Charts (C)")
+                .on_hover_text("Show the charts: rms against time, sigma per iteration, the efficiency landscape, phase times (C)");
+            ui.checkbox(&mut self.show_help, "Help (H)")
+                .on_hover_text("How to read the maps, and every shortcut (H or F1)");
+        });
+        ui.separator();
+        self.suggestions(ui, &snap);
+        ui.separator();
+        region_table(ui, &snap);
+    }
+
+    pub(super) fn suggestions(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
+        ui.label("Suggestions");
+        let Some(g) = &snap.suggestion else {
+            ui.small("(after a few iterations with NB >= 2)");
+            return;
+        };
+        egui::Grid::new("suggest").num_columns(3).show(ui, |ui| {
+            ui.label("");
+            ui.label("NF");
+            ui.label("NB");
+            ui.end_row();
+            ui.label("current");
+            ui.label(snap.settings.nf.to_string());
+            ui.label(if snap.settings.nb_map.is_some() {
+                "map".to_string()
+            } else {
+                snap.settings.nb.to_string()
+            });
+            ui.end_row();
+            ui.label("uniform");
+            ui.label(g.nf.to_string());
+            ui.label(g.nb.to_string());
+            ui.end_row();
+            if let Some(p) = &g.per_pixel {
+                ui.label("per pixel");
+                ui.label(p.nf.to_string());
+                ui.label(format!("{:.1} (mean)", p.nb_mean));
+                ui.end_row();
+            }
+        });
+        ui.label(format!(
+            "predicted speed-up: {:.2}x uniform{}{}",
+            g.predicted_speedup,
+            g.predicted_speedup_range
+                .map_or(String::new(), |r| format!(" [{:.2}, {:.2}]", r[0], r[1])),
+            g.per_pixel.as_ref().map_or(String::new(), |p| format!(
+                ", {:.2}x per pixel",
+                p.predicted_speedup
+            ))
+        ));
+        ui.label(g.recommendation());
+        ui.label(format!(
+            "within 10% of best: NF {}–{}, NB {}–{}",
+            g.nf_range[0], g.nf_range[1], g.nb_range[0], g.nb_range[1]
+        ));
+        if g.at_trust_edge {
+            ui.small("At the edge of the range the timing model is trusted in (2x): apply, then look again.");
+        }
+        ui.horizontal(|ui| {
+            let l = ui.label("target rms");
+            let mut t = self.target_rms;
+            if ui
+                .add(
+                    egui::DragValue::new(&mut t)
+                        .range(1e-4..=1.0)
+                        .speed(0.001)
+                        .max_decimals(4),
+                )
+                .labelled_by(l.id)
+                .changed()
+            {
+                self.target_rms = t;
+                self.pending.push(Intent::Target(t));
+            }
+        });
+        ui.label(format!(
+            "time to target: {} now, {} suggested{}",
+            fmt_secs(g.seconds_to_target_current),
+            fmt_secs(g.seconds_to_target_suggested),
+            if g.reliable {
+                ""
+            } else {
+                " (a heavy-tailed term: may still rise)"
+            }
+        ));
+        ui.horizontal(|ui| {
+            if ui
+                .button("Apply")
+                .on_hover_text("Render from now on at the suggested uniform NF and NB")
+                .clicked()
+            {
+                self.pending.push(Intent::Apply { per_pixel: false });
+            }
+            if g.per_pixel.is_some()
+                && ui
+                    .button("Apply per-pixel NB")
+                    .on_hover_text("Render from now on with the suggested NF and per-pixel NB map")
+                    .clicked()
+            {
+                self.pending.push(Intent::Apply { per_pixel: true });
+            }
+        });
+    }
+
+    pub(super) fn status_bar(&self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            if let Some(s) = &self.snapshot {
+                let last = s.history.last();
+                let spi = last.map_or(0.0, |h| h.seconds.total);
+                let paths = last.map_or(0, |h| h.counts.camera_paths);
+                let spp = s.iteration as f64 * s.settings.mean_nb();
+                ui.label(format!(
+                    "{} | iteration {} | {:.0} samples/pixel | {:.1} s | {:.3} s/it | {:.2} M camera paths/s | {:.2} M photons | ~{:.0} MB{}",
+                    s.scene,
+                    s.iteration,
+                    spp,
+                    s.elapsed,
+                    spi,
+                    paths as f64 / spi.max(1e-9) / 1e6,
+                    last.map_or(0, |h| h.counts.photons) as f64 / 1e6,
+                    s.memory_bytes as f64 / 1e6,
+                    if s.paused { " | paused" } else { "" }
+                ));
+                let g = &s.goal;
+                if let Some(what) = &g.reached {
+                    ui.separator();
+                    ui.colored_label(
+                        Color32::from_rgb(120, 220, 120),
+                        format!("goal reached: {what} (paused)"),
+                    );
+                } else if g.goal != worker::Goal::None {
+                    ui.separator();
+                    ui.label(format!(
+                        "goal {:.0}%{}{}",
+                        100.0 * g.progress.unwrap_or(0.0),
+                        g.eta
+                            .map_or(String::new(), |e| format!(", ETA {}", fmt_secs(e))),
+                        if g.held {
+                            " (rms reached, but a term is heavy-tailed: not called reached)"
+                        } else {
+                            ""
+                        }
+                    ));
+                }
+            } else {
+                ui.label("starting ...");
+            }
+            if !self.status.is_empty() {
+                ui.separator();
+                ui.label(&self.status);
+            }
+        });
+    }
+}
+
+/// A small scene-file browser (folders and .toml files), so no system dialog is needed.
+pub(super) fn browser(ctx: &egui::Context, dir: &mut Option<PathBuf>) -> Option<String> {
+    let mut chosen = None;
+    let mut open = dir.is_some();
+    let d = dir.clone()?;
+    egui::Window::new("Open a scene")
+        .open(&mut open)
+        .default_size([420.0, 360.0])
+        .show(ctx, |ui| {
+            ui.label(d.display().to_string());
+            if let Some(parent) = d.parent() {
+                if ui.button("Up (..)").clicked() {
+                    *dir = Some(parent.to_path_buf());
+                }
+            }
+            egui::ScrollArea::vertical()
+                .max_height(300.0)
+                .show(ui, |ui| {
+                    let mut entries: Vec<PathBuf> = std::fs::read_dir(&d)
+                        .map(|rd| rd.filter_map(|e| e.ok()).map(|e| e.path()).collect())
+                        .unwrap_or_default();
+                    entries.sort();
+                    for p in entries {
+                        let name = p
+                            .file_name()
+                            .map(|n| n.to_string_lossy().to_string())
+                            .unwrap_or_default();
+                        if name.starts_with('.') {
+                            continue;
+                        }
+                        if p.is_dir() {
+                            if ui
+                                .selectable_label(false, format!("[folder] {name}/"))
+                                .clicked()
+                            {
+                                *dir = Some(p.clone());
+                            }
+                        } else if p.extension().is_some_and(|x| x == "toml")
+                            && name != "Cargo.toml"
+                            && ui.selectable_label(false, &name).clicked()
+                        {
+                            chosen = Some(p.to_string_lossy().to_string());
+                        }
+                    }
+                });
+        });
+    if !open || chosen.is_some() {
+        *dir = None;
+    }
+    chosen
+}
+
+fn fmt_secs(s: f64) -> String {
+    if !s.is_finite() {
+        "-".into()
+    } else if s < 120.0 {
+        format!("{s:.1} s")
+    } else if s < 7200.0 {
+        format!("{:.1} min", s / 60.0)
+    } else {
+        format!("{:.1} h", s / 3600.0)
+    }
+}
+
+/// The tail shape of an estimate, and a warning where it is unreliable.
+fn tail_cell(ui: &mut egui::Ui, e: &Est) {
+    match (e.khat, e.reliable) {
+        (Some(k), true) => {
+            ui.label(format!("k {k:.2}"));
+        }
+        (Some(k), false) => {
+            ui.colored_label(Color32::from_rgb(255, 140, 60), format!("(!) k {k:.2}"))
+                .on_hover_text(
+                    "Heavy tail: a few paths dominate this estimate, and its error bar \
+                     understates the error. Run longer, lower the light, or change D.",
+                );
+        }
+        (None, true) => {
+            ui.label("");
+        }
+        (None, false) => {
+            ui.label("k ?")
+                .on_hover_text("Not yet diagnosable: too few draws.");
+        }
+    }
+}
+
+fn region_table(ui: &mut egui::Ui, s: &Snapshot) {
+    let r = &s.region_stats;
+    let g = s.region;
+    ui.label(format!(
+        "Region [{}, {}) x [{}, {}) — drag on the image; double-click resets",
+        g[0], g[2], g[1], g[3]
+    ));
+    egui::Grid::new("region")
+        .num_columns(3)
+        .striped(true)
+        .show(ui, |ui| {
+            for (name, e) in [
+                ("interaction", &r.term_interaction),
+                ("camera", &r.term_camera),
+                ("light", &r.term_light),
+                ("predicted rms", &r.sigma_predicted),
+                ("measured rms", &r.sigma_measured),
+                ("L", &r.l),
+            ] {
+                ui.label(name);
+                ui.label(e.fmt_value());
+                tail_cell(ui, e);
+                ui.end_row();
+            }
+        });
+    ui.small("relative noise of one iteration, as in the paper's Fig. 3; ± one jackknife standard error; k: tail shape");
+    if !r.terms_reliable() {
+        ui.colored_label(
+            Color32::from_rgb(255, 140, 60),
+            "(!) A term is not yet trustworthy: the measured sigma and the time to target may still rise.",
+        );
+    }
+}
+
+pub(super) fn probe(ui: &mut egui::Ui, s: &Snapshot, x: u32, y: u32, i: usize) {
+    let c = s.image[i];
+    let n = &s.noise[i];
+    ui.label(format!("pixel ({x}, {y})"));
+    ui.label(format!("RGB {:.4} {:.4} {:.4}", c[0], c[1], c[2]));
+    ui.label(format!("L {:.5}   NB {}", n.l, s.nb[i]));
+    let root =
+        |v: Option<f64>| v.map_or("n/a".to_string(), |x| format!("{:.4}", x.max(0.0).sqrt()));
+    if let Some(t) = n.terms {
+        ui.label(format!(
+            "terms: interaction {}  camera {}  light {}",
+            root(Some(t[0])),
+            root(Some(t[1])),
+            root(Some(t[2]))
+        ));
+    } else {
+        ui.label("terms: not estimable yet");
+    }
+    ui.label(format!(
+        "sigma predicted {}  measured {}",
+        root(n.var_predicted),
+        root(n.var_measured)
+    ));
+}
+
+fn asset_scenes() -> Vec<String> {
+    // The scenes compiled into the binary, wherever the viewer runs; then files nearby.
+    let mut v: Vec<String> = crate::scene::EMBEDDED
+        .iter()
+        .filter_map(|(n, _)| n.strip_suffix(".toml"))
+        .map(|n| format!("embedded:{n}"))
+        .collect();
+    for dir in ["assets", "."] {
+        if let Ok(rd) = std::fs::read_dir(dir) {
+            let mut found: Vec<String> = rd
+                .filter_map(|e| e.ok())
+                .map(|e| e.path())
+                .filter(|p| {
+                    p.extension().is_some_and(|x| x == "toml")
+                        && p.file_name().is_some_and(|n| n != "Cargo.toml")
+                })
+                .map(|p| p.to_string_lossy().to_string())
+                .collect();
+            found.sort();
+            v.extend(found);
+        }
+    }
+    v
+}
