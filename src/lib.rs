@@ -1,6 +1,7 @@
 //! bdpm: bidirectional path tracing with photon maps, the per-pixel noise components of
 //! its three-term variance law, and the ray counts that remove that noise fastest.
 
+pub mod arch;
 pub mod atomic;
 pub mod camera_pass;
 pub mod cli;

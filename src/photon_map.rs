@@ -2,6 +2,7 @@
 //! the 2x2x2 cells that a sphere of radius r can touch (as SmallVCM's hashgrid does, but
 //! visiting each hash bucket once, so a bucket two cells share is not counted twice).
 
+use crate::arch::prefetch;
 use crate::light_paths::LightPaths;
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
@@ -418,20 +419,6 @@ impl GatherScratch {
 fn floor_i32(x: f32) -> i32 {
     let i = x as i32;
     i - (x < i as f32) as i32
-}
-
-/// A hint that `x` will be read soon (no effect on results).
-#[inline(always)]
-fn prefetch<T>(x: &T) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: prefetching is a hint; it never faults and `x` is a valid reference.
-    unsafe {
-        core::arch::x86_64::_mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>(
-            x as *const T as *const i8,
-        );
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = x;
 }
 
 #[cfg(test)]
