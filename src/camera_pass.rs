@@ -6,7 +6,7 @@
 use crate::material::{continue_probability, lambert, sample, Transport};
 use crate::mis;
 use crate::noise::{IterEstimates, PixelGather};
-use crate::offset::{hit_point, offset_origin};
+use crate::offset::offset_origin;
 use crate::photon_map::{GatherScratch, Hit, PhotonMap};
 use crate::rng::{Purpose, Rng};
 use crate::scene::{luminance, Material, Scene};
@@ -109,14 +109,11 @@ fn trace_camera_path(
     let (mut prev_cos, mut prev_pdf) = (1.0f32, 1.0f32);
     chain.clear();
     for seg in 1..s.max_length {
-        let Some(hit) = scene.geometry.closest(origin, dir, 0.0, f32::INFINITY) else {
+        let Some(hit) = scene.intersect(origin, dir) else {
             break;
         };
-        let (pos, err) = hit_point(&scene.tri_vertices[hit.prim as usize], hit.b1, hit.b2);
-        let ng = scene.geometric_normal(hit.prim);
-        let n = scene.shading_normal(hit.prim, hit.b1, hit.b2);
-        let wo = -dir;
-        let mat = scene.material(hit.prim);
+        let (pos, err, ng, n, wo) = (hit.pos, hit.err, hit.ng, hit.n, hit.wo);
+        let mat = hit.material;
         let diffuse = mat.is_diffuse();
         let kappa = mis::ratio_at_arrival(diffuse, prev_cos, prev_pdf, n.dot(wo).abs().max(1e-8));
         chain.push((diffuse, kappa));

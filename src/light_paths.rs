@@ -144,14 +144,11 @@ fn trace_one(
     verts.clear();
     let max_segments = s.max_length.saturating_sub(1);
     for seg in 1..=max_segments {
-        let Some(hit) = scene.geometry.closest(origin, dir, 0.0, f32::INFINITY) else {
+        let Some(hit) = scene.intersect(origin, dir) else {
             break;
         };
-        let (pos, err) = hit_point(&scene.tri_vertices[hit.prim as usize], hit.b1, hit.b2);
-        let ng = scene.geometric_normal(hit.prim);
-        let n = scene.shading_normal(hit.prim, hit.b1, hit.b2);
-        let wo = -dir;
-        let mat = scene.material(hit.prim);
+        let (pos, err, ng, n, wo) = (hit.pos, hit.err, hit.ng, hit.n, hit.wo);
+        let mat = hit.material;
         let diffuse = mat.is_diffuse();
         let cos_here = n.dot(wo).abs().max(1e-8);
         let rho = mis::ratio_at_arrival(diffuse, prev_cos, prev_pdf, cos_here);

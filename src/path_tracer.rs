@@ -3,7 +3,7 @@
 //! and Russian roulette. Same scene, same path-length limit as BDPM.
 
 use crate::material::{continue_probability, lambert, sample, Transport};
-use crate::offset::{hit_point, offset_origin};
+use crate::offset::offset_origin;
 use crate::rng::{uniform_triangle, Purpose, Rng};
 use crate::scene::{Light, Material, Scene};
 use glam::Vec3;
@@ -26,13 +26,10 @@ pub fn radiance(scene: &Scene, rng: &mut Rng, px: f32, py: f32, max_length: u32)
     let mut prev_specular = true;
     let mut prev_pdf = 1.0f32;
     for seg in 1..=max_length {
-        let Some(hit) = scene.geometry.closest(origin, dir, 0.0, f32::INFINITY) else {
+        let Some(hit) = scene.intersect(origin, dir) else {
             break;
         };
-        let (pos, err) = hit_point(&scene.tri_vertices[hit.prim as usize], hit.b1, hit.b2);
-        let ng = scene.geometric_normal(hit.prim);
-        let n = scene.shading_normal(hit.prim, hit.b1, hit.b2);
-        let wo = -dir;
+        let (pos, err, ng, n, wo) = (hit.pos, hit.err, hit.ng, hit.n, hit.wo);
         let le = scene.tri_emission[hit.prim as usize];
         let cos_l = ng.dot(wo);
         if le != Vec3::ZERO && cos_l > 0.0 {
@@ -46,7 +43,7 @@ pub fn radiance(scene: &Scene, rng: &mut Rng, px: f32, py: f32, max_length: u32)
         if seg == max_length {
             break;
         }
-        let mat = scene.material(hit.prim);
+        let mat = hit.material;
         let nf = if n.dot(wo) >= 0.0 { n } else { -n };
         let off = if ng.dot(wo) >= 0.0 { ng } else { -ng };
         if let Material::Diffuse { albedo } = mat {

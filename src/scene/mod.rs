@@ -107,6 +107,24 @@ pub struct Scene {
     pub defaults: RenderDefaults,
 }
 
+/// A ray's first surface: where, how precisely, which way it faces, what it is made of.
+#[derive(Clone, Copy, Debug)]
+pub struct SurfaceHit {
+    pub prim: u32,
+    /// Distance along the (unit) ray direction.
+    pub t: f32,
+    pub pos: Vec3,
+    /// Bound on the floating-point error of `pos`, per axis (for `offset::offset_origin`).
+    pub err: Vec3,
+    /// Geometric normal (winding order).
+    pub ng: Vec3,
+    /// Shading normal (interpolated, or `ng`).
+    pub n: Vec3,
+    /// Direction back along the ray.
+    pub wo: Vec3,
+    pub material: Material,
+}
+
 /// One mesh ready for the scene: triangles, per-triangle material and emission.
 pub struct MeshData {
     pub tris: Vec<[Vec3; 3]>,
@@ -267,6 +285,25 @@ impl Scene {
             Light::Point { intensity, .. } => intensity * (4.0 * std::f32::consts::PI),
             Light::Area { tri, radiance } => radiance * (std::f32::consts::PI * self.tri_area(tri)),
         }
+    }
+
+    /// The first surface along the ray from `origin` in direction `dir`, with what every
+    /// integrator needs there.
+    #[inline]
+    pub fn intersect(&self, origin: Vec3, dir: Vec3) -> Option<SurfaceHit> {
+        let hit = self.geometry.closest(origin, dir, 0.0, f32::INFINITY)?;
+        let (pos, err) =
+            crate::offset::hit_point(&self.tri_vertices[hit.prim as usize], hit.b1, hit.b2);
+        Some(SurfaceHit {
+            prim: hit.prim,
+            t: hit.t,
+            pos,
+            err,
+            ng: self.geometric_normal(hit.prim),
+            n: self.shading_normal(hit.prim, hit.b1, hit.b2),
+            wo: -dir,
+            material: self.material(hit.prim),
+        })
     }
 
     /// Pick a light by power with a uniform number u.
