@@ -2,7 +2,7 @@
 //! through egui_kittest), and the latency from a change of NB to the first snapshot rendered
 //! with it: `cargo bench --bench ui`.
 
-use bdpm::viewer::app::Intent;
+use bdpm::viewer::worker::Command;
 use bdpm::viewer::App;
 use egui_kittest::Harness;
 use std::time::{Duration, Instant};
@@ -43,7 +43,7 @@ fn main() {
         let mut s = h.state().snapshot.as_ref().unwrap().settings.clone();
         s.nb = nb;
         let t = Instant::now();
-        h.state_mut().push(Intent::Settings(s));
+        h.state_mut().push(Command::Settings(s));
         wait(&mut h, "the new NB", |a| {
             a.snapshot.as_ref().is_some_and(|s| {
                 s.settings.nb == nb

@@ -1,8 +1,8 @@
 //! The viewer, driven through egui_kittest with the real worker on a tiny scene.
 #![cfg(feature = "viewer")]
 
-use bdpm::viewer::app::Intent;
 use bdpm::viewer::views::ViewMode;
+use bdpm::viewer::worker::Command;
 use bdpm::viewer::App;
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
@@ -56,7 +56,7 @@ fn changing_nb_reaches_the_worker_and_components_keep_accumulating() {
     let before = h.state().snapshot.as_ref().unwrap().noise[p].iterations;
     let mut s = h.state().snapshot.as_ref().unwrap().settings.clone();
     s.nb = 6;
-    h.state_mut().push(Intent::Settings(s));
+    h.state_mut().push(Command::Settings(s));
     wait(&mut h, "NB = 6 in a snapshot", |a| {
         a.snapshot
             .as_ref()
@@ -191,7 +191,7 @@ fn a_bad_scene_shows_an_error_and_the_app_survives() {
     let it = iteration(h.state());
     wait(&mut h, "rendering to go on", |a| iteration(a) > it + 1);
     // And another scene still loads.
-    h.state_mut().push(Intent::LoadScene(TINY.into()));
+    h.state_mut().push(Command::LoadScene(TINY.into()));
     wait(&mut h, "the error cleared", |a| a.error.is_none());
 }
 
@@ -203,7 +203,7 @@ fn offscreen_snapshots_of_the_main_views() {
             .as_ref()
             .is_some_and(|s| s.suggestion.is_some() && s.iteration >= 40)
     });
-    h.state_mut().push(Intent::Pause);
+    h.state_mut().push(Command::Pause);
     let out = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("viewer-snapshots");
     std::fs::create_dir_all(&out).unwrap();
     for mode in [
@@ -386,7 +386,7 @@ fn a_goal_of_iterations_pauses_there() {
     wait(&mut h, "the first snapshot", |a| iteration(a) >= 1);
     let start = iteration(h.state());
     h.state_mut()
-        .push(Intent::Goal(bdpm::viewer::worker::Goal::Iterations(5)));
+        .push(Command::Goal(bdpm::viewer::worker::Goal::Iterations(5)));
     wait(&mut h, "the goal", |a| {
         a.snapshot
             .as_ref()

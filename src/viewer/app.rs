@@ -6,25 +6,23 @@ use super::charts::charts;
 use super::panels::browser;
 use super::views::{self, ColourBar, ToneMap, ViewMode};
 use super::worker::{self, Command, Snapshot, WorkerHandle};
-use crate::render::Settings;
 use eframe::egui::{self, Color32, Pos2, Rect, Vec2};
 use std::path::PathBuf;
 use std::sync::Arc;
 
-/// What a panel asks for; applied in one place.
+/// What a panel asks for; applied in one place. Most are the worker's commands as they are;
+/// saving is the viewer's (it names the file, and a PNG is written from the view on screen).
 #[derive(Debug, Clone)]
 pub enum Intent {
-    Settings(Settings),
-    LoadScene(String),
-    Pause,
-    Resume,
-    Reset,
-    Region([u32; 4]),
-    Apply { per_pixel: bool },
+    Worker(Command),
     SaveExr,
     SavePng,
-    Target(f64),
-    Goal(worker::Goal),
+}
+
+impl From<Command> for Intent {
+    fn from(c: Command) -> Intent {
+        Intent::Worker(c)
+    }
 }
 
 pub struct App {
@@ -117,7 +115,7 @@ impl App {
         }
         if p.target_rms.is_finite() && p.target_rms > 0.0 {
             self.target_rms = p.target_rms;
-            self.pending.push(Intent::Target(p.target_rms));
+            self.push(Command::Target(p.target_rms));
         }
     }
 
@@ -171,24 +169,14 @@ impl App {
         }
     }
 
-    pub fn push(&mut self, i: Intent) {
-        self.pending.push(i);
+    pub fn push(&mut self, i: impl Into<Intent>) {
+        self.pending.push(i.into());
     }
 
     fn apply(&mut self) {
         for i in std::mem::take(&mut self.pending) {
             match i {
-                Intent::Settings(s) => self.worker.send(Command::Settings(s)),
-                Intent::LoadScene(p) => self.worker.send(Command::LoadScene(p)),
-                Intent::Pause => self.worker.send(Command::Pause),
-                Intent::Resume => self.worker.send(Command::Resume),
-                Intent::Reset => self.worker.send(Command::Reset),
-                Intent::Region(r) => self.worker.send(Command::Region(r)),
-                Intent::Apply { per_pixel } => {
-                    self.worker.send(Command::ApplySuggestion { per_pixel })
-                }
-                Intent::Target(t) => self.worker.send(Command::Target(t)),
-                Intent::Goal(g) => self.worker.send(Command::Goal(g)),
+                Intent::Worker(c) => self.worker.send(c),
                 Intent::SaveExr => {
                     let n = self.snapshot.as_ref().map_or(0, |s| s.iteration);
                     let path = self.exr_dir.join(format!("bdpm-snapshot-{n:05}.exr"));
@@ -293,14 +281,14 @@ impl App {
         ctx.input(|i| {
             if !i.modifiers.command && !typing {
                 if i.key_pressed(egui::Key::Space) {
-                    self.pending.push(if paused {
-                        Intent::Resume
+                    self.push(if paused {
+                        Command::Resume
                     } else {
-                        Intent::Pause
+                        Command::Pause
                     });
                 }
                 if i.key_pressed(egui::Key::R) {
-                    self.pending.push(Intent::Reset);
+                    self.push(Command::Reset);
                 }
                 if i.key_pressed(egui::Key::F) {
                     self.zoom = None;
@@ -391,7 +379,7 @@ impl eframe::App for App {
         egui::CentralPanel::default().show(ui, |ui| self.image_view(ui));
         if let Some(path) = browser(&ctx, &mut self.browser) {
             self.scene_path = path.clone();
-            self.pending.push(Intent::LoadScene(path));
+            self.push(Command::LoadScene(path));
         }
         self.apply();
     }

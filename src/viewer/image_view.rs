@@ -1,9 +1,10 @@
 //! The image view: the texture of the current view mode, zoom and pan, the region drag,
 //! the probe under the pointer and the colour bar.
 
-use super::app::{App, Intent};
+use super::app::App;
 use super::panels::probe;
 use super::views::{self, ColourBar, ToneMap, ViewMode};
+use super::worker::Command;
 use eframe::egui::{self, Color32, Pos2, Rect, Sense, Vec2};
 
 impl App {
@@ -129,14 +130,13 @@ impl App {
                     clampy(ay.max(by).ceil()),
                 ];
                 if r[2] > r[0] && r[3] > r[1] {
-                    self.pending.push(Intent::Region(r));
+                    self.push(Command::Region(r));
                 }
             }
             self.drag_start = None;
         }
         if resp.double_clicked() {
-            self.pending
-                .push(Intent::Region([0, 0, snap.width, snap.height]));
+            self.push(Command::Region([0, 0, snap.width, snap.height]));
         }
         // The region, like the paper's red rectangle.
         let reg = snap.region;

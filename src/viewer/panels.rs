@@ -2,7 +2,7 @@
 //! scene-file browser and the pixel probe.
 
 use super::app::{App, Intent};
-use super::worker::{self, Snapshot};
+use super::worker::{self, Command, Snapshot};
 use crate::noise::{Est, Estimator};
 use eframe::egui::{self, Color32};
 use std::path::PathBuf;
@@ -33,8 +33,7 @@ impl App {
                         self.scene_path = p;
                     }
                 } else if ui.input(|i| i.key_pressed(egui::Key::Enter)) {
-                    self.pending
-                        .push(Intent::LoadScene(self.scene_path.clone()));
+                    self.push(Command::LoadScene(self.scene_path.clone()));
                 }
             }
             if ui
@@ -42,8 +41,7 @@ impl App {
                 .on_hover_text("Load the scene file named in the field (Enter does the same)")
                 .clicked()
             {
-                self.pending
-                    .push(Intent::LoadScene(self.scene_path.clone()));
+                self.push(Command::LoadScene(self.scene_path.clone()));
             }
         });
         ui.horizontal(|ui| {
@@ -60,8 +58,7 @@ impl App {
                 .clicked()
             {
                 self.scene_path = "embedded:default".into();
-                self.pending
-                    .push(Intent::LoadScene(self.scene_path.clone()));
+                self.push(Command::LoadScene(self.scene_path.clone()));
             }
             let l = ui.label("scenes");
             egui::ComboBox::from_id_salt("scenes")
@@ -70,7 +67,7 @@ impl App {
                     for f in asset_scenes() {
                         if ui.selectable_label(false, &f).clicked() {
                             self.scene_path = f.clone();
-                            self.pending.push(Intent::LoadScene(f));
+                            self.push(Command::LoadScene(f));
                         }
                     }
                 })
@@ -163,7 +160,7 @@ impl App {
         }
         ui.small("Changing NF or NB keeps the accumulated moments (they do not depend on the counts) and recomputes the terms for the new counts; the measured variance restarts. Radius, depth, max length or seed reset everything.");
         if s != before {
-            self.pending.push(Intent::Settings(s));
+            self.push(Command::Settings(s));
         }
         ui.horizontal(|ui| {
             if snap.paused {
@@ -172,21 +169,21 @@ impl App {
                     .on_hover_text("Resume rendering (Space)")
                     .clicked()
                 {
-                    self.pending.push(Intent::Resume);
+                    self.push(Command::Resume);
                 }
             } else if ui
                 .button("Pause (Space)")
                 .on_hover_text("Pause rendering (Space); the image and statistics stay")
                 .clicked()
             {
-                self.pending.push(Intent::Pause);
+                self.push(Command::Pause);
             }
             if ui
                 .button("Reset")
                 .on_hover_text("Forget everything accumulated and start again (R)")
                 .clicked()
             {
-                self.pending.push(Intent::Reset);
+                self.push(Command::Reset);
             }
         });
         ui.horizontal(|ui| {
@@ -221,7 +218,7 @@ impl App {
                 .clicked()
             {
                 let v = self.goal_value;
-                self.pending.push(Intent::Goal(match self.goal_kind {
+                self.push(Command::Goal(match self.goal_kind {
                     1 => worker::Goal::Iterations(v.max(1.0) as u64),
                     2 => worker::Goal::Seconds(v),
                     3 => worker::Goal::Rms(v),
@@ -320,7 +317,7 @@ impl App {
                 .changed()
             {
                 self.target_rms = t;
-                self.pending.push(Intent::Target(t));
+                self.push(Command::Target(t));
             }
         });
         ui.label(format!(
@@ -339,7 +336,7 @@ impl App {
                 .on_hover_text("Render from now on at the suggested uniform NF and NB")
                 .clicked()
             {
-                self.pending.push(Intent::Apply { per_pixel: false });
+                self.push(Command::ApplySuggestion { per_pixel: false });
             }
             if g.per_pixel.is_some()
                 && ui
@@ -347,7 +344,7 @@ impl App {
                     .on_hover_text("Render from now on with the suggested NF and per-pixel NB map")
                     .clicked()
             {
-                self.pending.push(Intent::Apply { per_pixel: true });
+                self.push(Command::ApplySuggestion { per_pixel: true });
             }
         });
     }

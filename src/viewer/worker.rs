@@ -14,6 +14,8 @@ use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+/// What the worker is asked to do.
+#[derive(Debug, Clone)]
 pub enum Command {
     /// New settings; the renderer keeps or resets its accumulators as the change requires.
     Settings(Settings),
