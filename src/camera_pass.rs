@@ -159,12 +159,7 @@ fn trace_camera_path(
         } else {
             tp *= sc.weight;
         }
-        prev_cos = if sc.specular {
-            sc.dir.dot(n).abs().max(1e-8)
-        } else {
-            sc.pdf * PI
-        };
-        prev_pdf = sc.pdf;
+        (prev_cos, prev_pdf) = mis::departure(sc.specular, sc.dir, n, sc.pdf);
         origin = offset_origin(pos, err, ng, sc.dir);
         dir = sc.dir;
     }

@@ -19,12 +19,26 @@
 //! light vertex s, found by the camera's m-th diffuse vertex, is
 //!     w = 1 / (1 + sum_{t' < s, valid} p_t'/p_s + sum_{t' > s, valid} p_t'/p_s),     (4)
 //! the first sum built on the light path (`light_partial_sums`), the second on the camera
-//! path (`camera_sum`), symmetric in form. In an all-Lambertian scene every rho is 1 and w
+//! path (`CameraVertex::cam_sum` in camera_pass.rs), symmetric in form. In an all-Lambertian scene every rho is 1 and w
 //! is one over the number of merge vertices available.
 //! Russian roulette is left out of the pdfs: any weights that sum to one over the
 //! available techniques keep the estimator unbiased.
 
+use glam::Vec3;
 use std::f32::consts::PI;
+
+/// What a vertex hands to the next one's rho, (cos_{t-1}, pdf_dir(t-1)) of (2)/(3), after
+/// sampling direction `dir` with solid-angle pdf `pdf` about shading normal `n`. For a
+/// cosine-sampled diffuse lobe pdf = cos / pi, so cos is pdf * pi (no dot product).
+#[inline]
+pub fn departure(specular: bool, dir: Vec3, n: Vec3, pdf: f32) -> (f32, f32) {
+    let cos = if specular {
+        dir.dot(n).abs().max(1e-8)
+    } else {
+        pdf * PI
+    };
+    (cos, pdf)
+}
 
 /// rho of equations (2)/(3) at arrival at a vertex.
 #[inline]

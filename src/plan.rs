@@ -261,9 +261,15 @@ pub fn bounds_for(r: &Renderer) -> Bounds {
     }
 }
 
-/// A per-pixel plan: NF, the NB map over the whole image, the starvation map (NaN where the
-/// pixel was not in the region's estimable set).
-pub type PixelPlan = (u64, Vec<u32>, Vec<f32>);
+/// A per-pixel plan over the whole image.
+#[derive(Clone, Debug)]
+pub struct PixelPlan {
+    pub nf: u64,
+    /// NB per pixel, row-major.
+    pub nb: Vec<u32>,
+    /// The starvation map, NaN where the pixel was not in the region's estimable set.
+    pub starvation: Vec<f32>,
+}
 
 /// What the optimiser says about a renderer's accumulated components.
 pub struct Plan {
@@ -272,7 +278,7 @@ pub struct Plan {
     pub idx: Vec<usize>,
     /// The weight of each pixel of `idx` (`rel_weight` from the pilot, or 1).
     pub weights: Vec<f64>,
-    /// Per-pixel (NF, NB map over the whole image, starvation map).
+    /// The per-pixel plan, when asked for.
     pub map: Option<PixelPlan>,
 }
 
@@ -404,7 +410,11 @@ pub fn plan(
         for (k, &p) in pc.idx.iter().enumerate() {
             stf[p] = st[k];
         }
-        map = Some((pp.nf, full, stf));
+        map = Some(PixelPlan {
+            nf: pp.nf,
+            nb: full,
+            starvation: stf,
+        });
     }
     Ok(Plan {
         suggestion,

@@ -196,10 +196,10 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         let (suggestion, idx, weights) = (plan.suggestion, plan.idx, plan.weights);
         let map = plan.map;
         let mut pending = Vec::new();
-        if let (Some(path), Some((_, full, st))) = (&a.nb_map_out, &map) {
+        if let (Some(path), Some(pp)) = (&a.nb_map_out, &map) {
             let chans = vec![
-                ("nb".to_string(), full.iter().map(|&x| x as f32).collect()),
-                ("starvation".to_string(), st.clone()),
+                ("nb".to_string(), pp.nb.iter().map(|&x| x as f32).collect()),
+                ("starvation".to_string(), pp.starvation.clone()),
             ];
             pending.push(crate::exr_io::prepare_channels(path, w, h, chans, &[])?);
         }
@@ -216,9 +216,9 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                 s.nb = best.1;
                 let sug = measure(scene.clone(), s.clone(), secs, roi, &weights)?;
                 let ppm = match &map {
-                    Some((nf, m, _)) => {
-                        s.nf = *nf;
-                        s.nb_map = Some(Arc::new(m.clone()));
+                    Some(pp) => {
+                        s.nf = pp.nf;
+                        s.nb_map = Some(Arc::new(pp.nb.clone()));
                         Some(measure(scene.clone(), s, secs, roi, &weights)?)
                     }
                     None => None,

@@ -326,9 +326,9 @@ impl Worker {
                 if let (Some(r), Some((sug, map))) = (&mut self.renderer, &self.plan) {
                     let mut s = r.settings.clone();
                     match (per_pixel, map) {
-                        (true, Some((nf, nb, _))) => {
-                            s.nf = *nf;
-                            s.nb_map = Some(Arc::new(nb.clone()));
+                        (true, Some(pp)) => {
+                            s.nf = pp.nf;
+                            s.nb_map = Some(Arc::new(pp.nb.clone()));
                         }
                         _ => {
                             s.nf = sug.nf;
@@ -587,7 +587,7 @@ impl Worker {
             starvation: self
                 .plan
                 .as_ref()
-                .and_then(|p| p.1.as_ref().map(|m| m.2.clone())),
+                .and_then(|p| p.1.as_ref().map(|m| m.starvation.clone())),
             region,
             region_stats,
             tail_map: self.tail_map.clone(),
