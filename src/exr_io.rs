@@ -189,8 +189,25 @@ pub fn prepare_channels(
     })
 }
 
-/// Read every channel of an EXR back (tests and tools): (width, height, channels, attributes).
-pub type ExrContents = (usize, usize, Vec<(String, Vec<f32>)>, Vec<(String, String)>);
+/// Every channel of an EXR, read back (references, NB maps, tests).
+pub struct ExrContents {
+    pub width: usize,
+    pub height: usize,
+    /// (name, samples row-major), in the file's order.
+    pub channels: Vec<(String, Vec<f32>)>,
+    /// (name, value as text) of the header attributes that are not the standard ones.
+    pub attributes: Vec<(String, String)>,
+}
+
+impl ExrContents {
+    /// The samples of channel `name`.
+    pub fn channel(&self, name: &str) -> Option<&[f32]> {
+        self.channels
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v.as_slice())
+    }
+}
 
 /// An EXR's size from its header alone (nothing decoded); refuses what is not a regular file.
 pub fn exr_size(path: &Path) -> Result<(usize, usize)> {
@@ -230,7 +247,12 @@ pub fn read_exr(path: &Path) -> Result<ExrContents> {
         .iter()
         .map(|(k, v)| (k.to_string(), format!("{v:?}")))
         .collect();
-    Ok((size.0, size.1, chans, attrs))
+    Ok(ExrContents {
+        width: size.0,
+        height: size.1,
+        channels: chans,
+        attributes: attrs,
+    })
 }
 
 /// Read a per-pixel NB map written by `suggest --nb-map-out` (EXR channel `nb`).
@@ -243,7 +265,12 @@ pub fn read_nb_map(path: &Path, width: u32, height: u32) -> Result<Vec<u32>> {
             path.display()
         );
     }
-    let (w, h, chans, _) = read_exr(path)?;
+    let ExrContents {
+        width: w,
+        height: h,
+        channels: chans,
+        ..
+    } = read_exr(path)?;
     if (w as u32, h as u32) != (width, height) {
         bail!(
             "{}: the NB map is {w}x{h} but the image is {width}x{height}",

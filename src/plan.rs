@@ -60,6 +60,7 @@ impl Suggestion {
 #[derive(Serialize, Clone, Debug)]
 pub struct PerPixel {
     pub nf: u64,
+    /// Mean NB over the whole map (every pixel the render traces).
     pub nb_mean: f64,
     pub predicted_speedup: f64,
     /// Half-width of the box the per-pixel components were smoothed over, chosen by
@@ -401,7 +402,9 @@ pub fn plan(
         }
         suggestion.per_pixel = Some(PerPixel {
             nf: pp.nf,
-            nb_mean: pp.nb_mean,
+            // Over the whole map (what the render will trace), the pixels outside the
+            // estimable set included at the lower bound.
+            nb_mean: full.iter().map(|&x| x as f64).sum::<f64>() / pixels as f64,
             predicted_speedup: j_cur(&sums) / pp.j,
             smoothing: pc.smoothing,
         });

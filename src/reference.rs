@@ -32,7 +32,7 @@ pub fn load_reference(path: &Path, width: u32, height: u32) -> Result<Reference>
             path.display()
         );
     }
-    let (_, _, chans, _) = crate::exr_io::read_exr(path)?;
+    let chans = crate::exr_io::read_exr(path)?.channels;
     let get = |n: &str| chans.iter().find(|c| c.0 == n).map(|c| &c.1);
     let (Some(r), Some(g), Some(b)) = (get("R"), get("G"), get("B")) else {
         bail!(

@@ -203,7 +203,8 @@ fn exr_round_trip_and_determinism_across_thread_counts() {
     let d = tmpdir("exr");
     let a = render_to(&d, "one.exr", "1");
     let b = render_to(&d, "two.exr", "2");
-    let (w, h, ca, attrs) = bdpm::exr_io::read_exr(&a).unwrap();
+    let e = bdpm::exr_io::read_exr(&a).unwrap();
+    let (w, h, ca, attrs) = (e.width, e.height, e.channels, e.attributes);
     assert_eq!((w, h), (24, 20));
     let names: Vec<&str> = ca.iter().map(|c| c.0.as_str()).collect();
     for want in [
@@ -257,7 +258,7 @@ fn exr_round_trip_and_determinism_across_thread_counts() {
         assert!(summary.get(key).is_some(), "summary lacks {key}");
     }
     // Same seed, 1 vs 2 threads: bit for bit.
-    let (_, _, cb, _) = bdpm::exr_io::read_exr(&b).unwrap();
+    let cb = bdpm::exr_io::read_exr(&b).unwrap().channels;
     for (x, y) in ca.iter().zip(cb.iter()) {
         assert_eq!(x.0, y.0);
         let same =
@@ -665,7 +666,7 @@ fn the_error_against_a_reference() {
         ],
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let (_, _, chans, _) = bdpm::exr_io::read_exr(&out).unwrap();
+    let chans = bdpm::exr_io::read_exr(&out).unwrap().channels;
     assert!(chans.iter().any(|c| c.0 == "error.bias"));
     // A reference of another size, and one with a NaN pixel: clear errors, nothing written.
     let small = d.join("small.exr");
@@ -715,4 +716,73 @@ fn write_8x8_exr(path: &Path) {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// `suggest` end to end: its JSON, its NB map, and `render --nb-map` rendering exactly that
+/// map. The suggested counts stay inside the span the pilot's timing model is trusted in
+/// (2x around the current counts), and the map's mean is the one the JSON reports.
+#[test]
+fn suggest_writes_a_map_that_render_uses() {
+    let d = tmpdir("suggest-e2e");
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tiny.toml");
+    let (map, summary) = (d.join("map.exr"), d.join("s.json"));
+    let o = bdpm()
+        .args([
+            "suggest",
+            scene,
+            "--nf",
+            "2000",
+            "--nb",
+            "2",
+            "--pilot-iters",
+            "12",
+        ])
+        .args(["--per-pixel", "--nb-map-out", map.to_str().unwrap()])
+        .args(["--summary", summary.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert_eq!(j["pilot_iterations"], 12);
+    let s = &j["suggestion"];
+    let (nf, nb) = (s["nf"].as_u64().unwrap(), s["nb"].as_u64().unwrap());
+    assert!((1000..=4000).contains(&nf), "NF {nf}");
+    assert!((2..=4).contains(&nb), "NB {nb}");
+    assert!(s["predicted_speedup"].as_f64().unwrap() > 0.0);
+    let pp = &s["per_pixel"];
+    let e = bdpm::exr_io::read_exr(&map).unwrap();
+    assert_eq!((e.width, e.height), (32, 32));
+    let m = e.channel("nb").unwrap();
+    assert!(m.iter().all(|&x| x >= 1.0 && x.fract() == 0.0), "{m:?}");
+    let mean = m.iter().map(|&x| x as f64).sum::<f64>() / m.len() as f64;
+    let want = pp["nb_mean"].as_f64().unwrap();
+    assert!(
+        (mean - want).abs() < 1e-6 * want,
+        "map mean {mean} vs JSON {want}"
+    );
+    assert!(e.channel("starvation").is_some());
+    // render --nb-map: the rendered NB per pixel is the map's.
+    let out = d.join("r.exr");
+    let o = bdpm()
+        .args([
+            "render",
+            scene,
+            "--iters",
+            "2",
+            "--nf",
+            &pp["nf"].to_string(),
+        ])
+        .args([
+            "--nb-map",
+            map.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = bdpm::exr_io::read_exr(&out).unwrap();
+    assert_eq!(r.channel("count.nb").unwrap(), m);
+    let _ = std::fs::remove_dir_all(&d);
 }

@@ -141,7 +141,8 @@ fn save_exr_writes_a_file_with_its_layers() {
         .map(|e| e.path())
         .find(|p| p.extension().is_some_and(|x| x == "exr"))
         .expect("an EXR");
-    let (w, hh, chans, _) = bdpm::exr_io::read_exr(&file).unwrap();
+    let e = bdpm::exr_io::read_exr(&file).unwrap();
+    let (w, hh, chans) = (e.width, e.height, e.channels);
     assert_eq!((w, hh), (32, 32));
     for name in ["R", "G", "B", "terms.camera", "sigma.predicted", "raw.F"] {
         assert!(chans.iter().any(|c| c.0 == name), "{name} missing");
