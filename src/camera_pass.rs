@@ -7,7 +7,7 @@ use crate::material::{continue_probability, lambert, sample, Transport};
 use crate::mis;
 use crate::noise::{IterEstimates, PixelGather};
 use crate::offset::offset_origin;
-use crate::photon_map::{GatherScratch, Hit, PhotonMap};
+use crate::photon_map::{GatherScratch, Hit, PhotonMap, Query};
 use crate::rng::{Purpose, Rng};
 use crate::scene::{luminance, Material, Scene};
 use glam::{DVec3, Vec3};
@@ -68,7 +68,7 @@ pub struct Scratch {
     verts: Vec<CameraVertex>,
     emission: Vec<Vec3>,
     chain: Vec<(bool, f32)>,
-    queries: Vec<(Vec3, u32, u32)>,
+    queries: Vec<Query>,
     found: GatherScratch,
 }
 
@@ -173,7 +173,7 @@ fn trace_camera_path(
 fn merge_batch<const STATS: bool>(
     map: &PhotonMap,
     verts: &[CameraVertex],
-    queries: &[(Vec3, u32, u32)],
+    queries: &[Query],
     hits: &[Hit],
     inv_area: f32,
     gather: &mut PixelGather,
@@ -187,7 +187,7 @@ fn merge_batch<const STATS: bool>(
         if ph.wi.dot(v.n) <= 0.0 {
             continue;
         }
-        let light = map.light_sum(k, queries[q as usize].2);
+        let light = map.light_sum(k, queries[q as usize].slot);
         let w = 1.0 / (1.0 + light + v.cam_sum);
         let c = v.tp_f * ph.power * (w * inv_area);
         sum += c.as_dvec3();
@@ -245,7 +245,11 @@ pub fn render_pixel(
         scr.queries.clear();
         scr.queries.extend(verts.iter().map(|v| {
             let slot = mis::light_slot(v.m, s.diffuse_depth, map.stride());
-            (v.pos, s.max_length - v.segments, slot)
+            Query {
+                pos: v.pos,
+                budget: s.max_length - v.segments,
+                slot,
+            }
         }));
         map.gather(&scr.queries, &mut scr.found);
         let (hits, queries) = (scr.found.hits(), &scr.queries);

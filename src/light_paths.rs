@@ -27,13 +27,20 @@ pub struct Photon {
     pub power: Vec3,
 }
 
+/// The photons of one chunk of light paths and their MIS partial sums (`stride` a photon).
+#[derive(Default)]
+pub struct Part {
+    pub photons: Vec<Photon>,
+    pub mis: Vec<f32>,
+}
+
 /// One iteration's light paths: their photons in parts (one per chunk of 4096 paths, in
 /// path order), each part with `stride` MIS partial sums per photon
 /// (see `mis::light_partial_sums`). The parts keep their memory from iteration to
 /// iteration.
 #[derive(Default)]
 pub struct LightPaths {
-    pub parts: Vec<(Vec<Photon>, Vec<f32>)>,
+    pub parts: Vec<Part>,
     pub stride: usize,
     pub paths: u64,
 }
@@ -42,7 +49,7 @@ impl LightPaths {
     /// One part holding all photons (tests build photon sets by hand).
     pub fn from_photons(photons: Vec<Photon>, mis: Vec<f32>, stride: usize, paths: u64) -> Self {
         LightPaths {
-            parts: vec![(photons, mis)],
+            parts: vec![Part { photons, mis }],
             stride,
             paths,
         }
@@ -50,7 +57,7 @@ impl LightPaths {
 
     /// Number of photons.
     pub fn len(&self) -> usize {
-        self.parts.iter().map(|p| p.0.len()).sum()
+        self.parts.iter().map(|p| p.photons.len()).sum()
     }
 
     pub fn is_empty(&self) -> bool {
@@ -84,7 +91,7 @@ pub fn trace_light_paths_into(scene: &Scene, s: &LightSettings, out: &mut LightP
     out.parts
         .par_iter_mut()
         .enumerate()
-        .for_each(|(c, (photons, mis))| {
+        .for_each(|(c, Part { photons, mis })| {
             photons.clear();
             mis.clear();
             let c = c as u64;

@@ -3,9 +3,19 @@
 //! visiting each hash bucket once, so a bucket two cells share is not counted twice).
 
 use crate::arch::prefetch;
-use crate::light_paths::LightPaths;
+use crate::light_paths::{LightPaths, Part};
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
+
+/// One merge query: a camera vertex looking for photons.
+#[derive(Clone, Copy, Debug)]
+pub struct Query {
+    pub pos: Vec3,
+    /// The most segments a light path may have to merge here (max length less the camera's).
+    pub budget: u32,
+    /// Which of the light path's MIS partial sums this camera vertex reads.
+    pub slot: u32,
+}
 
 #[derive(Default)]
 pub struct PhotonMap {
@@ -111,7 +121,7 @@ impl PhotonMap {
         let mut slices = Vec::with_capacity(paths.parts.len());
         let mut tail = &mut buckets[..];
         for part in &paths.parts {
-            let (head, rest) = tail.split_at_mut(part.0.len());
+            let (head, rest) = tail.split_at_mut(part.photons.len());
             slices.push(head);
             tail = rest;
         }
@@ -119,7 +129,7 @@ impl PhotonMap {
             .into_par_iter()
             .zip(paths.parts.par_iter())
             .for_each(|(out, part)| {
-                for (o, p) in out.iter_mut().zip(&part.0) {
+                for (o, p) in out.iter_mut().zip(&part.photons) {
                     *o = cell_of(p.pos);
                 }
             });
@@ -145,10 +155,9 @@ impl PhotonMap {
         // Photons in bucket order, each as (part << 32) | index in the part.
         let order = &mut self.order;
         order.resize(n, 0);
-        let ids =
-            paths.parts.iter().enumerate().flat_map(|(k, part)| {
-                (0..part.0.len() as u64).map(move |i| ((k as u64) << 32) | i)
-            });
+        let ids = paths.parts.iter().enumerate().flat_map(|(k, part)| {
+            (0..part.photons.len() as u64).map(move |i| ((k as u64) << 32) | i)
+        });
         for (id, &b) in ids.zip(buckets.iter()) {
             order[fill[b as usize] as usize] = id;
             fill[b as usize] += 1;
@@ -163,7 +172,7 @@ impl PhotonMap {
         const CHUNK: usize = 8192;
         const AHEAD: usize = 16;
         let part = |id: u64| {
-            let (photons, mis) = &paths.parts[(id >> 32) as usize];
+            let Part { photons, mis } = &paths.parts[(id >> 32) as usize];
             (photons, mis, (id & 0xffff_ffff) as usize)
         };
         let order = &self.order[..];
@@ -268,7 +277,7 @@ impl PhotonMap {
         }
     }
 
-    /// For every query (point, path-length budget, MIS slot), the photons within r whose light path
+    /// For every query, the photons within r whose light path
     /// has at most `budget` segments, as `scratch.hits()`: in order of query, then bucket,
     /// then photon — the order a query-at-a-time loop visits them.
     ///
@@ -276,13 +285,13 @@ impl PhotonMap {
     /// first every bucket range (independent reads that overlap), then every distance
     /// test (prefetching each hit's photon record and MIS sums), and the caller's pass over
     /// the hits finds those in cache.
-    pub fn gather(&self, queries: &[(Vec3, u32, u32)], scratch: &mut GatherScratch) {
+    pub fn gather(&self, queries: &[Query], scratch: &mut GatherScratch) {
         scratch.n_hits = 0;
         if self.recs.is_empty() {
             return;
         }
         scratch.buckets.clear();
-        for (q, &(p, _, _)) in queries.iter().enumerate() {
+        for (q, &Query { pos: p, .. }) in queries.iter().enumerate() {
             self.push_buckets(p, q as u32, &mut scratch.buckets);
         }
         scratch.ranges.clear();
@@ -305,7 +314,7 @@ impl PhotonMap {
             // be mispredicted every few blocks, so write every lane, advance over those that
             // pass — and prefetch after.
             for &(q, s, e) in &scratch.ranges {
-                let (p, budget, _) = queries[q as usize];
+                let Query { pos: p, budget, .. } = queries[q as usize];
                 self.scan(p, budget, s, e, |t, m| {
                     // one bounds check for the four (each index below is provably < 4)
                     let w: &mut [Hit; 4] = (&mut buf[len..len + 4]).try_into().unwrap();
@@ -319,13 +328,17 @@ impl PhotonMap {
                 });
             }
             for h in &buf[..len] {
-                self.prefetch_hit(h.photon(), queries[h.query() as usize].2);
+                self.prefetch_hit(h.photon(), queries[h.query() as usize].slot);
             }
         } else {
             // Few: a branch on the block's mask predicts well (mostly none pass); prefetch
             // as hits come.
             for &(q, s, e) in &scratch.ranges {
-                let (p, budget, slot) = queries[q as usize];
+                let Query {
+                    pos: p,
+                    budget,
+                    slot,
+                } = queries[q as usize];
                 self.scan(p, budget, s, e, |t, mut m| {
                     while m != 0 {
                         let k = t + m.trailing_zeros();
@@ -437,7 +450,14 @@ mod tests {
     /// segments, one query at a time.
     fn query(map: &PhotonMap, p: Vec3, budget: u32) -> Vec<u32> {
         let mut scratch = GatherScratch::default();
-        map.gather(&[(p, budget, 0)], &mut scratch);
+        map.gather(
+            &[Query {
+                pos: p,
+                budget,
+                slot: 0,
+            }],
+            &mut scratch,
+        );
         scratch
             .hits()
             .iter()
@@ -466,10 +486,11 @@ mod tests {
                 &LightPaths::from_photons(photons, Vec::new(), 0, 5000),
                 radius,
             );
-            let queries: Vec<(Vec3, u32, u32)> = (0..500)
-                .map(|i| {
-                    let q = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform() * 0.1);
-                    (q, 1 + i % 4, 0)
+            let queries: Vec<Query> = (0..500)
+                .map(|i| Query {
+                    pos: Vec3::new(rng.uniform(), rng.uniform(), rng.uniform() * 0.1),
+                    budget: 1 + i % 4,
+                    slot: 0,
                 })
                 .collect();
             // One batch finds what the queries one at a time find, in the same order.
@@ -487,7 +508,7 @@ mod tests {
                 expected.len()
             );
             assert_eq!(batch.hits(), expected);
-            for &(q, budget, _) in &queries {
+            for &Query { pos: q, budget, .. } in &queries {
                 let mut got = query(&map, q, budget);
                 got.sort();
                 let mut want: Vec<u32> = brute

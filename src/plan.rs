@@ -242,8 +242,9 @@ pub fn components(
 pub const MIN_GAIN: f64 = 1.1;
 
 /// How far from the current counts a suggestion may move: the span the pilot measured (NF
-/// from 1/2 to 2 times), so the timing model interpolates rather than extrapolates (it was
-/// seen to miss by 40% at 4x NF, where the photon map outgrew the caches). A suggestion at
+/// from 1/2 to 2 times), so the timing model interpolates rather than extrapolates (farther
+/// out the photon map may outgrow a cache level, and the linear model no longer holds:
+/// docs/performance.md). A suggestion at
 /// this edge says: apply it and run `suggest` again from there.
 pub const TRUST: f64 = 2.0;
 

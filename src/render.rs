@@ -11,6 +11,22 @@ use anyhow::{bail, Result};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::{Arc, Mutex};
+
+/// The render threads: `threads` of them (default: one per core), each running `start` first
+/// (the viewer lowers their priority there). The one way every front end builds its pool.
+pub fn thread_pool(
+    threads: Option<usize>,
+    start: impl Fn(usize) + Send + Sync + 'static,
+) -> Result<rayon::ThreadPool> {
+    let n = threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .start_handler(start)
+        .build()
+        .map_err(|e| anyhow::anyhow!("cannot start {n} render threads: {e}"))
+}
 use std::time::Instant;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]

@@ -568,8 +568,9 @@ fn duplicate_faces_huge_powers_and_ambiguous_radii() {
 }
 
 /// Rays leave a surface by its own floating-point error, not by a fraction of the scene's
-/// size: the Cornell box beside a 10^6-wide ground plane renders as it does alone (before,
-/// the offset was 10 units and every path left the box at its first bounce: a black image).
+/// size: the Cornell box beside a 10^6-wide ground plane renders as it does alone (an offset
+/// of 1e-5 of the scene's size, 10 units here, would let every path leave the box at its
+/// first bounce: a black image).
 #[test]
 fn a_huge_ground_plane_does_not_darken_a_small_box() {
     let d = tmpdir("huge-plane");

@@ -7,7 +7,7 @@ use crate::atomic::check_writable;
 use crate::noise::{Estimator, RegionStats};
 use crate::render::{Integrator, IterationStats, Renderer, Settings};
 use crate::scene::{open_scene, Scene};
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::{Args, Parser, Subcommand};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -426,13 +426,8 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
             roi[3]
         );
     }
-    let threads = a
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .context("cannot start the worker threads")?;
+    let pool = crate::render::thread_pool(a.threads, |_| {})?;
+    let threads = pool.current_num_threads();
     let mut r = Renderer::new(Arc::new(scene), settings)?;
     let iters = a
         .iters

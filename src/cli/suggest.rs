@@ -154,13 +154,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     if roi[2] > w || roi[3] > h {
         bail!("--roi lies outside the {w}x{h} image");
     }
-    let threads = a
-        .render
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.max(1))
-        .build()?;
+    let pool = crate::render::thread_pool(a.render.threads, |_| {})?;
     pool.install(|| {
         let mut r = Renderer::new(scene.clone(), base.clone())?;
         for k in 0..a.pilot_iters {

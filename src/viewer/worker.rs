@@ -159,11 +159,17 @@ pub fn spawn(
             // Render threads one step below normal priority (nice 5 on Linux): with every
             // core rendering, input and drawing still get a core at once; alone, the render
             // runs at full speed.
-            let pool = rayon::ThreadPoolBuilder::new()
-                .start_handler(|_| lower_priority())
-                .build()
-                .expect("worker thread pool");
-            pool.install(|| Worker::new(sh, scene, settings, Box::new(repaint)).run(rx));
+            match crate::render::thread_pool(None, |_| lower_priority()) {
+                Ok(pool) => {
+                    pool.install(|| Worker::new(sh, scene, settings, Box::new(repaint)).run(rx))
+                }
+                // The UI stays up and says why nothing renders.
+                Err(e) => {
+                    if let Ok(mut s) = sh.lock() {
+                        s.error = Some(format!("{e:#}"));
+                    }
+                }
+            }
         })
         .expect("spawn the render worker");
     WorkerHandle {
