@@ -72,6 +72,19 @@ pub struct Scratch {
     found: GatherScratch,
 }
 
+impl Scratch {
+    /// Bytes this scratch has reserved (it grows to the largest pixel met).
+    pub fn bytes(&self) -> u64 {
+        use crate::render::bytes_of;
+        self.gather.bytes()
+            + bytes_of(&self.verts)
+            + bytes_of(&self.emission)
+            + bytes_of(&self.chain)
+            + bytes_of(&self.queries)
+            + self.found.bytes()
+    }
+}
+
 /// Merge queries gathered together, so that their memory reads overlap (`PhotonMap::gather`).
 const QUERY_BATCH: usize = 32;
 

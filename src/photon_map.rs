@@ -420,6 +420,12 @@ pub struct GatherScratch {
 }
 
 impl GatherScratch {
+    /// Bytes reserved.
+    pub fn bytes(&self) -> u64 {
+        use crate::render::bytes_of;
+        bytes_of(&self.buckets) + bytes_of(&self.ranges) + bytes_of(&self.hits)
+    }
+
     /// The photons the last `gather` found.
     pub fn hits(&self) -> &[Hit] {
         &self.hits[..self.n_hits]

@@ -142,11 +142,18 @@ pub struct IterationStats {
 }
 
 /// Bytes the renderer holds per photon: the traced photon with its MIS partial sums, and
-/// its photon-map copy (position, merge record, the other partial sums, build scratch).
+/// its photon-map copy: position (12), merge record, the other partial sums, and the build's
+/// bucket (4), order (8), bucket starts and fill (4 each per bucket, up to two buckets a
+/// photon: the table is the next power of two).
 fn photon_bytes(diffuse_depth: u32, max_length: u32) -> u64 {
     let stride = diffuse_depth.min(max_length) as u64;
     let traced = std::mem::size_of::<Photon>() as u64 + 4 * stride;
-    let map = 16 + std::mem::size_of::<MergeRecord>() as u64 + 4 * stride.saturating_sub(1) + 12;
+    let map = 12
+        + std::mem::size_of::<MergeRecord>() as u64
+        + 4 * stride.saturating_sub(1)
+        + 4
+        + 8
+        + 2 * (4 + 4);
     traced + map
 }
 
@@ -156,17 +163,129 @@ pub fn path_bytes(diffuse_depth: u32, max_length: u32) -> u64 {
     photon_bytes(diffuse_depth, max_length) * (max_length.saturating_sub(1)).min(8) as u64
 }
 
-/// Memory the renderer needs at most (photons at their expected worst, accumulators).
+/// Channels of the EXR a run writes, at most (`exr_io::channels`, plus `error.bias` with a
+/// reference); tested there.
+pub const OUTPUT_CHANNELS: u64 = 19;
+
+/// The program itself: code, libraries, thread stacks (measured: 9.0 MiB peak for a 1x1
+/// render of one light path).
+const PROCESS_BYTES: u64 = 10 << 20;
+
+/// Bytes a vector has reserved.
+pub fn bytes_of<T>(v: &Vec<T>) -> u64 {
+    (v.capacity() * std::mem::size_of::<T>()) as u64
+}
+
+/// Bytes the noise components' gather holds per merge of a pixel (the merge itself), and per
+/// light path the pixel's camera paths meet (its entry, 32, and two index slots, 16).
+const MERGE_BYTES: u64 = 12;
+const ENTRY_BYTES: u64 = 32 + 16;
+
+/// Photons a light path leaves in this scene, on average: 1024 light paths traced ahead
+/// (with an iteration number no render uses), so the estimate before a run follows the
+/// scene's albedos and Russian roulette instead of a worst case.
+pub fn photons_per_path(scene: &Scene, s: &Settings) -> f64 {
+    const SAMPLE: u64 = 1024;
+    let mut paths = LightPaths::default();
+    trace_light_paths_into(
+        scene,
+        &LightSettings {
+            nf: SAMPLE,
+            max_length: s.max_length,
+            diffuse_depth: s.diffuse_depth,
+            seed: s.seed,
+            iteration: u64::MAX,
+        },
+        &mut paths,
+    );
+    paths.len() as f64 / SAMPLE as f64
+}
+
+/// Merges a camera path makes, expected before any iteration: `photons` spread evenly over
+/// the scene's surface, found by D + 1 queries of area pi r^2 each. A hot spot makes more;
+/// once the renderer has run, `Renderer::held` reports what its scratch holds.
+pub fn expected_merges_per_camera_path(scene: &Scene, s: &Settings, photons: f64) -> f64 {
+    let area: f64 = (0..scene.tri_vertices.len() as u32)
+        .map(|t| scene.tri_area(t) as f64)
+        .sum();
+    let r = s.radius as f64;
+    (s.diffuse_depth as f64 + 1.0) * photons * std::f64::consts::PI * r * r / area.max(1e-30)
+}
+
+/// Bytes a camera path holds in its thread's scratch while its pixel is rendered: four f64
+/// sums of the gather, its emission, and up to D + 1 merge vertices. The merges themselves
+/// (16 bytes each) are not counted: their number depends on the scene's photon density.
+pub fn camera_path_bytes(diffuse_depth: u32) -> u64 {
+    4 * 8
+        + std::mem::size_of::<glam::Vec3>() as u64
+        + (diffuse_depth as u64 + 1)
+            * std::mem::size_of::<crate::camera_pass::CameraVertex>() as u64
+}
+
+/// Bytes a pixel holds: its accumulator and NB, and at the end the outputs (the mean image,
+/// the moments and noise derived from the accumulator, the EXR's samples and their
+/// compressed copy).
+fn pixel_bytes() -> u64 {
+    std::mem::size_of::<PixelAccum>() as u64
+        + 8
+        + 12
+        + std::mem::size_of::<crate::noise::RawMoments>() as u64
+        + std::mem::size_of::<PixelNoise>() as u64
+        + 2 * 4 * OUTPUT_CHANNELS
+}
+
+/// What a renderer holds, once it has run (`Renderer::held`).
+#[derive(Clone, Copy, Debug)]
+pub struct Held {
+    /// The most photons an iteration held.
+    pub photons: u64,
+    /// Bytes the camera-pass scratch of every thread has reserved.
+    pub scratch: u64,
+}
+
+/// Memory a run needs: the program, the photons, every pixel's accumulator and outputs, and
+/// the camera-pass scratch. Before the first iteration (`held` None; what the limit is
+/// checked against) the photons are NF times `photons_per_path` and the scratch holds the
+/// camera paths of one pixel per thread at the largest NB (`camera_path_bytes`, and their
+/// expected merges); after, what the renderer holds. Checked against measured peak RSS in tests/cli.rs.
 pub fn memory_estimate(
-    nf: u64,
+    scene: &Scene,
+    s: &Settings,
     width: u32,
     height: u32,
-    diffuse_depth: u32,
-    max_length: u32,
+    threads: usize,
+    held: Option<Held>,
 ) -> u64 {
-    let photons = nf.saturating_mul(path_bytes(diffuse_depth, max_length));
+    let photon_count = match held {
+        Some(h) => h.photons as f64,
+        None => s.nf as f64 * photons_per_path(scene, s),
+    };
+    let photons = (photon_count * photon_bytes(s.diffuse_depth, s.max_length) as f64)
+        .min(u64::MAX as f64) as u64;
     let pixels = width as u64 * height as u64;
-    photons.saturating_add(pixels.saturating_mul(std::mem::size_of::<PixelAccum>() as u64 + 8))
+    let max_nb = s
+        .nb_map
+        .as_ref()
+        .and_then(|m| m.iter().max().copied())
+        .unwrap_or(s.nb) as u64;
+    let scratch = match held {
+        Some(h) => h.scratch,
+        None => {
+            let nb = max_nb as f64;
+            let mut pixel = nb * camera_path_bytes(s.diffuse_depth) as f64;
+            if s.stats && s.integrator == Integrator::Bdpm {
+                let merges = nb * expected_merges_per_camera_path(scene, s, photon_count);
+                // The merge lists grow by doubling: up to twice their length reserved.
+                pixel += 2.0 * merges * MERGE_BYTES as f64
+                    + merges.min(s.nf as f64) * ENTRY_BYTES as f64;
+            }
+            ((threads.max(1) as u64).min(pixels) as f64 * pixel).min(u64::MAX as f64) as u64
+        }
+    };
+    PROCESS_BYTES
+        .saturating_add(photons)
+        .saturating_add(pixels.saturating_mul(pixel_bytes()))
+        .saturating_add(scratch)
 }
 
 pub const MEMORY_LIMIT: u64 = 16 << 30;
@@ -203,9 +322,23 @@ struct Buffers {
 }
 
 impl Renderer {
+    /// What the renderer holds after its iterations so far, for `memory_estimate` (None
+    /// before the first): the most photons an iteration held, and the bytes its camera-pass
+    /// scratch has reserved.
+    pub fn held(&self) -> Option<Held> {
+        let photons = self.history.iter().map(|h| h.counts.photons).max()?;
+        let scratch = self
+            .buffers
+            .scratch
+            .iter()
+            .map(|s| s.lock().map_or(0, |s| s.bytes()))
+            .sum();
+        Some(Held { photons, scratch })
+    }
+
     pub fn new(scene: Arc<Scene>, settings: Settings) -> Result<Renderer> {
         let (width, height) = (scene.camera.width, scene.camera.height);
-        validate(&settings, width, height)?;
+        validate(&scene, &settings, width, height)?;
         Ok(Renderer {
             accum: vec![PixelAccum::default(); (width * height) as usize],
             scene,
@@ -221,7 +354,7 @@ impl Renderer {
 
     /// Change settings between iterations; resets what the change invalidates.
     pub fn update(&mut self, s: Settings) -> Result<()> {
-        validate(&s, self.width, self.height)?;
+        validate(&self.scene, &s, self.width, self.height)?;
         let old = &self.settings;
         let reset = s.radius != old.radius
             || s.diffuse_depth != old.diffuse_depth
@@ -451,7 +584,7 @@ fn lum3(c: [f64; 3]) -> f64 {
     luminance(glam::Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32)) as f64
 }
 
-fn validate(s: &Settings, width: u32, height: u32) -> Result<()> {
+fn validate(scene: &Scene, s: &Settings, width: u32, height: u32) -> Result<()> {
     if s.nf == 0 {
         bail!("nf must be at least 1");
     }
@@ -493,7 +626,7 @@ fn validate(s: &Settings, width: u32, height: u32) -> Result<()> {
             s.diffuse_depth
         );
     }
-    let need = memory_estimate(s.nf, width, height, s.diffuse_depth, s.max_length);
+    let need = memory_estimate(scene, s, width, height, rayon::current_num_threads(), None);
     if need > MEMORY_LIMIT {
         bail!(
             "these counts would need about {:.1} GiB (NF = {}, {}x{} pixels); the limit is {} GiB",

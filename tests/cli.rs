@@ -787,3 +787,50 @@ fn suggest_writes_a_map_that_render_uses() {
     assert_eq!(r.channel("count.nb").unwrap(), m);
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// The memory a run reports against what it held: the estimate from what the renderer
+/// holds after its iterations within 25% of the measured peak resident memory, for a run
+/// dominated by the pixels' accumulators, one by a pixel's camera paths (NB = 2^20) and one
+/// by the photons; the estimate made before the run (the one the limit checks) too, on this
+/// scene of even photon density. Linux only (the peak comes from /proc).
+#[test]
+fn the_memory_estimate_covers_what_the_run_holds() {
+    if !Path::new("/proc/self/status").exists() {
+        return;
+    }
+    let d = tmpdir("memory");
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tiny.toml");
+    let summary = d.join("s.json");
+    for args in [
+        [
+            "--width", "256", "--height", "256", "--nf", "1000", "--nb", "1",
+        ],
+        [
+            "--width", "1", "--height", "1", "--nf", "1000", "--nb", "1048576",
+        ],
+        [
+            "--width", "64", "--height", "64", "--nf", "2000000", "--nb", "1",
+        ],
+    ] {
+        let o = bdpm()
+            .args(["render", scene, "--iters", "2", "--threads", "2"])
+            .args(args)
+            .args(["--out", d.join("r.exr").to_str().unwrap()])
+            .args(["--summary", summary.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let j: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+        let m = &j["memory"];
+        let peak = m["peak_rss_bytes"].as_f64().unwrap();
+        for k in ["estimate_bytes", "estimate_before_bytes"] {
+            let e = m[k].as_f64().unwrap();
+            assert!(
+                (e - peak).abs() <= 0.25 * peak,
+                "{args:?}: {k} {e:.3e} against a peak of {peak:.3e} bytes"
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}

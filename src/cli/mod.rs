@@ -229,6 +229,27 @@ pub struct Summary {
     pub suggestion: Option<crate::plan::Suggestion>,
     /// The error against `--reference`, over the region.
     pub reference: Option<crate::reference::ReferenceError>,
+    pub memory: Memory,
+}
+
+/// What the run was estimated to need and what it held at its peak.
+#[derive(Serialize, Clone, Debug)]
+pub struct Memory {
+    /// `render::memory_estimate` before the first iteration: what the limit was checked
+    /// against.
+    pub estimate_before_bytes: u64,
+    /// `render::memory_estimate` from what the renderer held after its iterations.
+    pub estimate_bytes: u64,
+    /// The process's peak resident memory up to the outputs (Linux; null elsewhere).
+    pub peak_rss_bytes: Option<u64>,
+}
+
+/// The peak resident set of this process (Linux `VmHWM`), in bytes.
+pub fn peak_rss() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }
 
 use crate::timing::median;
@@ -428,7 +449,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     }
     let pool = crate::render::thread_pool(a.threads, |_| {})?;
     let threads = pool.current_num_threads();
-    let mut r = Renderer::new(Arc::new(scene), settings)?;
+    let mut r = pool.install(|| Renderer::new(Arc::new(scene), settings))?;
     let iters = a
         .iters
         .unwrap_or(if a.seconds.is_some() { u64::MAX } else { 16 });
@@ -500,7 +521,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         .as_ref()
         .map(|rf| crate::reference::reference_error(&r.accum, r.roi_pixels(roi), rf));
     let s = &r.settings;
-    let summary = Summary {
+    let mut summary = Summary {
         scene: r.scene.name.clone(),
         interrupted: interrupted().is_some(),
         integrator: s.integrator,
@@ -524,6 +545,11 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         timing_model,
         suggestion,
         reference,
+        memory: Memory {
+            estimate_before_bytes: crate::render::memory_estimate(&r.scene, s, w, h, threads, None),
+            estimate_bytes: crate::render::memory_estimate(&r.scene, s, w, h, threads, r.held()),
+            peak_rss_bytes: None,
+        },
     };
     // Every output to its temporary file first; all put in place only when all are written.
     let mut pending = Vec::new();
@@ -537,15 +563,16 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         };
         pending.push(pool.install(|| crate::exr_io::prepare_exr_with(&r, p, seconds, extra))?);
     }
-    if let Some(p) = &a.summary {
-        pending.push(prepare_text(p, &serde_json::to_string_pretty(&summary)?)?);
-    }
     let mut scale = None;
     if let Some(d) = &a.figures {
         let noise = pool.install(|| r.noise());
         let (sc, figs) = crate::figures::prepare_figures(d, w, h, &r.mean_image(), &noise)?;
         pending.extend(figs);
         scale = Some(sc);
+    }
+    summary.memory.peak_rss_bytes = peak_rss();
+    if let Some(p) = &a.summary {
+        pending.push(prepare_text(p, &serde_json::to_string_pretty(&summary)?)?);
     }
     commit_all(pending)?;
     if let (Some(d), Some(scale), false) = (&a.figures, scale, a.quiet) {

@@ -285,6 +285,22 @@ impl Tables<'_> {
 }
 
 impl PixelGather {
+    /// Bytes this gather has reserved (its tables grow to the largest pixel met).
+    pub fn bytes(&self) -> u64 {
+        use crate::render::bytes_of;
+        bytes_of(&self.e)
+            + bytes_of(&self.am)
+            + bytes_of(&self.am_even_light)
+            + bytes_of(&self.qm)
+            + bytes_of(&self.first)
+            + bytes_of(&self.scattered)
+            + bytes_of(&self.entries)
+            + bytes_of(&self.index)
+            + bytes_of(&self.seen)
+            + bytes_of(&self.again)
+            + bytes_of(&self.repeated)
+    }
+
     pub fn new() -> Self {
         Self::default()
     }

@@ -568,11 +568,12 @@ impl Worker {
         }
         let nb: Vec<u32> = (0..r.accum.len()).map(|p| r.nb_at(p)).collect();
         let memory = crate::render::memory_estimate(
-            r.settings.nf,
+            &r.scene,
+            &r.settings,
             w,
             h,
-            r.settings.diffuse_depth,
-            r.settings.max_length,
+            rayon::current_num_threads(),
+            r.held(),
         );
         self.seq += 1;
         let snap = Snapshot {
