@@ -67,6 +67,69 @@ fn tmp_for(path: &Path) -> Result<PathBuf> {
     })
 }
 
+/// How long a temporary file of a process that no longer runs is left alone before it is
+/// removed (a writer in another PID namespace, whose process this one cannot see, is done
+/// with its temporary file within seconds of creating it).
+const STALE_AFTER: std::time::Duration = std::time::Duration::from_secs(60);
+
+/// Remove temporary files of our own naming for `path` (`.NAME.tmpPID.N` beside it) that a
+/// killed run left: only where process PID no longer runs (Linux `/proc`; elsewhere none is
+/// removed) and the file is older than [`STALE_AFTER`]. A concurrent writer's file stays.
+/// Returns how many were removed.
+pub fn remove_stale_temporaries(path: &Path) -> usize {
+    let proc_fs = Path::new("/proc/self");
+    if !proc_fs.exists() {
+        return 0;
+    }
+    let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else {
+        return 0;
+    };
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    let name = name.to_string_lossy();
+    let prefix = if name.len() <= MAX_NAME_FOR_TMP {
+        format!(".{name}.tmp")
+    } else {
+        ".bdpm-output.tmp".to_string()
+    };
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for e in rd.flatten() {
+        let file = e.file_name();
+        let file = file.to_string_lossy();
+        let Some(rest) = file.strip_prefix(&prefix) else {
+            continue;
+        };
+        // PID.N, both decimal, nothing else.
+        let Some((pid, n)) = rest.split_once('.') else {
+            continue;
+        };
+        let decimal = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+        if !decimal(pid) || !decimal(n) || pid == std::process::id().to_string() {
+            continue;
+        }
+        if Path::new("/proc").join(pid).exists() {
+            continue;
+        }
+        let old = e
+            .metadata()
+            .ok()
+            .filter(|m| m.is_file())
+            .and_then(|m| m.modified().ok())
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age > STALE_AFTER);
+        if old && std::fs::remove_file(e.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
 /// Write `path` through `write(file)`; `what` names the kind of file in error messages.
 pub fn write_atomic(
     path: &Path,
@@ -97,7 +160,10 @@ pub fn prepare(
 ) -> Result<Pending> {
     let target = target(path)?;
     let tmp = match &target {
-        Target::File(f) => tmp_for(f)?,
+        Target::File(f) => {
+            remove_stale_temporaries(f);
+            tmp_for(f)?
+        }
         // A stream's bytes wait in the temporary folder.
         Target::Stream(_) => tmp_for(&std::env::temp_dir().join("bdpm-stream"))?,
     };
@@ -295,5 +361,39 @@ mod tests {
         let after = std::fs::symlink_metadata(&p).unwrap();
         assert!(after.file_type().is_char_device(), "still a device");
         assert_eq!(entries(&d), vec!["null"]);
+    }
+
+    #[test]
+    fn stale_temporaries_of_dead_processes_are_removed_and_live_ones_kept() {
+        let d = dir("stale");
+        let p = d.join("out.exr");
+        let old = std::time::SystemTime::now() - 2 * STALE_AFTER;
+        let make = |name: &str, modified: std::time::SystemTime| {
+            let f = std::fs::File::create(d.join(name)).unwrap();
+            f.set_modified(modified).unwrap();
+        };
+        // Beyond any pid_max (2^22): that process cannot be running.
+        make(".out.exr.tmp4194399.0", old);
+        // PID 1 always runs: a concurrent writer's file.
+        make(".out.exr.tmp1.0", old);
+        // A dead process's file, but recent: left alone for now.
+        make(".out.exr.tmp4194398.3", std::time::SystemTime::now());
+        // Not of our naming.
+        make(".out.exr.tmpx.0", old);
+        make(".other.exr.tmp4194399.0", old);
+        write_atomic(&p, "EXR", |t| Ok(std::fs::write(t, "x")?)).unwrap();
+        let want = [
+            ".other.exr.tmp4194399.0",
+            ".out.exr.tmp1.0",
+            ".out.exr.tmp4194398.3",
+            ".out.exr.tmpx.0",
+            "out.exr",
+        ];
+        if Path::new("/proc/self").exists() {
+            assert_eq!(entries(&d), want);
+        } else {
+            assert_eq!(entries(&d).len(), want.len() + 1);
+        }
+        let _ = std::fs::remove_dir_all(&d);
     }
 }
