@@ -454,6 +454,41 @@ fn files_from_real_exporters_load() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert!(!err.contains("not loaded"), "{err}");
+    assert!(!err.contains("out of range"), "{err}");
+    // Values outside what a material can be: loaded, clamped, each with a warning that names
+    // the MTL file, the material and the value written.
+    let mtl = b"newmtl bright\nKd 5 -1 0.5\nnewmtl shiny\nillum 3\nKs 50 1 1\nnewmtl glass\nillum 7\nNi -2\nnewmtl nan\nillum 7\nNi NaN\n";
+    let mut obj = b"mtllib range.mtl\n".to_vec();
+    obj.extend_from_slice(quad.as_bytes());
+    obj.extend_from_slice(b"usemtl bright\nf 1 2 3\nusemtl shiny\nf 1 3 4\nusemtl glass\nf 1 2 4\nusemtl nan\nf 2 3 4\n");
+    let s = scene_with(&d, "range", &obj, Some(mtl));
+    let o = quick(&s, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    for want in [
+        "range.mtl: material \"bright\": Kd [5, -1, 0.5] is out of range; using [1, 0, 0.5]",
+        "material \"shiny\": Ks [50, 1, 1] is out of range",
+        "material \"glass\": Ni -2 is out of range; using 1.0001",
+        "material \"nan\": Ni NaN is out of range",
+    ] {
+        assert!(err.contains(want), "missing {want:?} in {err}");
+    }
+    // A camera far beyond any scene: said so, not "target equals eye".
+    let s = d.join("far.toml");
+    std::fs::write(
+        &s,
+        format!(
+            "{}[[mesh]]\nobj = \"range.obj\"\n{LIGHT}",
+            CAMERA.replace("eye = [0.278, 0.273, -0.8]", "eye = [1e38, 1e38, 1e38]")
+        ),
+    )
+    .unwrap();
+    expect_error(
+        &d,
+        s.to_str().unwrap(),
+        &[],
+        "camera eye [1e38, 1e38, 1e38] has a coordinate 1e38",
+    );
     // Coordinates whose extent overflows f32: a clear error, not a panic in the BVH.
     let s = scene_with(
         &d,

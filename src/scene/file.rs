@@ -2,7 +2,7 @@
 //! compiled into the binary.
 
 use super::Camera;
-use super::{err, load_obj, read_text_lossy, RenderDefaults, Scene, SceneError};
+use super::{err, load_obj, read_text_lossy, RenderDefaults, Scene, SceneError, MAX_COORDINATE};
 use glam::Vec3;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -157,6 +157,16 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
         .ok_or_else(|| err(shown, "no [camera] table: a scene needs a camera"))?;
     if !(finite3(cam.eye) && finite3(cam.target) && finite3(cam.up)) {
         return Err(err(shown, "camera eye/target/up must be finite numbers"));
+    }
+    for (what, v) in [("eye", cam.eye), ("target", cam.target), ("up", cam.up)] {
+        if let Some(x) = v.iter().find(|x| x.abs() > MAX_COORDINATE) {
+            return Err(err(
+                shown,
+                format!(
+                    "camera {what} {v:?} has a coordinate {x:e}, beyond the {MAX_COORDINATE:e} bdpm accepts"
+                ),
+            ));
+        }
     }
     if cam.width == 0 || cam.height == 0 {
         return Err(err(shown, "camera width and height must be at least 1"));

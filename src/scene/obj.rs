@@ -80,11 +80,14 @@ pub fn normalise_mtl_obj(text: &str) -> String {
 /// that overflows).
 pub const MAX_COORDINATE: f32 = 1e15;
 
-fn parse_material(m: &tobj::Material) -> (Material, Vec3) {
+/// The material of an MTL entry and its emission. Values outside what the material can be
+/// (an albedo or reflectance outside [0, 1], an index of refraction below 1 or not a number,
+/// a negative emission) are clamped, each with a warning naming the material and the value.
+fn parse_material(m: &tobj::Material, shown: &str, warnings: &mut Vec<String>) -> (Material, Vec3) {
     let illum = m.illumination_model.unwrap_or(2);
     let kd = m.diffuse.map(vec3).unwrap_or(Vec3::splat(0.5));
     let ks = m.specular.map(vec3).unwrap_or(Vec3::ONE);
-    let ke = m
+    let ke_raw = m
         .emissive
         .map(vec3)
         .or_else(|| {
@@ -96,18 +99,43 @@ fn parse_material(m: &tobj::Material) -> (Material, Vec3) {
                 (v.len() == 3).then(|| Vec3::new(v[0], v[1], v[2]))
             })
         })
-        .unwrap_or(Vec3::ZERO)
-        .max(Vec3::ZERO);
+        .unwrap_or(Vec3::ZERO);
+    let mut warn = |what: &str, v: String, to: String| {
+        warnings.push(format!(
+            "{shown}: material \"{}\": {what} {v} is out of range; using {to}",
+            m.name
+        ))
+    };
+    let unit = |c: Vec3| c.clamp(Vec3::ZERO, Vec3::ONE);
+    let in_unit = |c: Vec3| c.cmpge(Vec3::ZERO).all() && c.cmple(Vec3::ONE).all();
+    let ke = ke_raw.max(Vec3::ZERO);
+    if ke_raw.cmplt(Vec3::ZERO).any() {
+        warn("Ke", format!("{ke_raw}"), format!("{ke}"));
+    }
     let mat = match illum {
-        3 | 5 => Material::Mirror {
-            reflectance: ks.clamp(Vec3::ZERO, Vec3::ONE),
-        },
-        4 | 6 | 7 if m.optical_density.is_some() => Material::Glass {
-            ior: m.optical_density.unwrap_or(1.5).max(1.0001),
-        },
-        _ => Material::Diffuse {
-            albedo: kd.clamp(Vec3::ZERO, Vec3::ONE),
-        },
+        3 | 5 => {
+            if !in_unit(ks) {
+                warn("Ks", format!("{ks}"), format!("{}", unit(ks)));
+            }
+            Material::Mirror {
+                reflectance: unit(ks),
+            }
+        }
+        4 | 6 | 7 if m.optical_density.is_some() => {
+            let ni = m.optical_density.unwrap_or(1.5);
+            // NaN fails the comparison and is replaced too.
+            let ior = if ni >= 1.0001 { ni } else { 1.0001 };
+            if ior != ni {
+                warn("Ni", format!("{ni}"), format!("{ior}"));
+            }
+            Material::Glass { ior }
+        }
+        _ => {
+            if !in_unit(kd) {
+                warn("Kd", format!("{kd}"), format!("{}", unit(kd)));
+            }
+            Material::Diffuse { albedo: unit(kd) }
+        }
     };
     (mat, ke)
 }
@@ -133,12 +161,15 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
     let mut reader = BufReader::new(Cursor::new(text.as_bytes()));
     // Why a material library failed, for the warning (tobj only says "open file failed").
     let mtl_problem = std::cell::RefCell::new(None::<String>);
+    // The material libraries read, to name them in warnings.
+    let mtl_read = std::cell::RefCell::new(Vec::<String>::new());
     let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         tobj::load_obj_buf(&mut reader, &opts, |mtl: &Path| {
             let rel = obj_dir.join(mtl);
             let rel_s = rel.to_string_lossy().replace('\\', "/");
             match resolver.read(&rel_s) {
                 Ok(s) => {
+                    mtl_read.borrow_mut().push(resolver.display(&rel_s));
                     let s = normalise_mtl_obj(&s);
                     let r = tobj::load_mtl_buf(&mut BufReader::new(Cursor::new(s.into_bytes())));
                     if let Err(e) = &r {
@@ -174,10 +205,19 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
             Vec::new()
         }
     };
+    let libraries = mtl_read.borrow().join(", ");
+    let mtl_shown = if libraries.is_empty() {
+        shown.clone()
+    } else {
+        libraries
+    };
+    let parsed: Vec<(Material, Vec3)> = mats
+        .iter()
+        .map(|m| parse_material(m, &mtl_shown, &mut warnings))
+        .collect();
     for w in &warnings {
         eprintln!("warning: {w}");
     }
-    let parsed: Vec<(Material, Vec3)> = mats.iter().map(parse_material).collect();
     if let Some((m, (_, e))) = mats
         .iter()
         .zip(&parsed)
