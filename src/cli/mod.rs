@@ -1,6 +1,7 @@
 //! The command line: `bdpm render`, `bdpm suggest` (`suggest.rs`), `bdpm view`, and `bdpm`
 //! alone (the viewer on the embedded default scene).
 
+pub mod converge;
 pub mod suggest;
 
 use crate::atomic::check_writable;
@@ -32,6 +33,9 @@ pub enum Command {
     Render(RenderArgs),
     /// Run a pilot, fit the timing model and suggest NF and NB (uniform and per pixel).
     Suggest(suggest::SuggestArgs),
+    /// Render each method for the same wall time and chart its error against a reference
+    /// (CSV, PNG): BDPM at the scene's and at the suggested counts, and the path tracer.
+    Converge(converge::ConvergeArgs),
     /// Open the viewer on a scene (default: the embedded scene).
     View {
         /// Scene file (TOML), or `embedded:default`.
@@ -701,6 +705,21 @@ pub fn main() -> i32 {
                         print!("{}", suggest::report(&s));
                     }
                     exit_code_after(&s.scene)
+                }
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    1
+                }
+            };
+        }
+        Some(Command::Converge(a)) => {
+            return match converge::run(&a) {
+                Ok(rows) => {
+                    if !a.render.quiet {
+                        print!("{}", converge::report(&rows));
+                        println!("wrote {}", a.csv.display());
+                    }
+                    exit_code_after(&a.render.scene)
                 }
                 Err(e) => {
                     eprintln!("error: {e:#}");

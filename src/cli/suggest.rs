@@ -106,6 +106,38 @@ fn measure(
     })
 }
 
+/// The pilot: `iters` iterations spanning the box a suggestion may move in (NF at 1/2, 1 and
+/// 2 times, NB at 1/2 and 1 times the current counts), then the timing model fitted to them.
+/// The renderer returned is back at the base counts, its components kept.
+pub fn pilot(
+    scene: &Arc<crate::scene::Scene>,
+    base: &crate::render::Settings,
+    iters: u64,
+) -> Result<(Renderer, timing::TimingModel)> {
+    let mut r = Renderer::new(scene.clone(), base.clone())?;
+    for k in 0..iters {
+        let mut s = base.clone();
+        s.nf = ((base.nf as f64 * [1.0, 0.5, 2.0][(k % 3) as usize]).round() as u64).max(2);
+        if (k / 3) % 2 == 1 {
+            s.nb = (base.nb / 2).max(1);
+        }
+        r.update(s)?;
+        r.iterate();
+        if interrupted().is_some() {
+            break;
+        }
+    }
+    if r.iteration < 6 {
+        bail!(
+            "interrupted after {} pilot iterations: too few to fit the timing model",
+            r.iteration
+        );
+    }
+    r.update(base.clone())?;
+    let model = timing::fit(&r.history).context("no iterations")?;
+    Ok((r, model))
+}
+
 pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     let r = &a.render;
     for (flag, unused) in [
@@ -156,29 +188,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     }
     let pool = crate::render::thread_pool(a.render.threads, |_| {})?;
     pool.install(|| {
-        let mut r = Renderer::new(scene.clone(), base.clone())?;
-        for k in 0..a.pilot_iters {
-            // The pilot spans the box the suggestion may move in: NF at 1/2, 1 and 2 times,
-            // NB at 1/2 and 1 times the current counts.
-            let mut s = base.clone();
-            s.nf = ((base.nf as f64 * [1.0, 0.5, 2.0][(k % 3) as usize]).round() as u64).max(2);
-            if (k / 3) % 2 == 1 {
-                s.nb = (base.nb / 2).max(1);
-            }
-            r.update(s)?;
-            r.iterate();
-            if interrupted().is_some() {
-                break;
-            }
-        }
-        if r.iteration < 6 {
-            bail!(
-                "interrupted after {} pilot iterations: too few to fit the timing model",
-                r.iteration
-            );
-        }
-        r.update(base.clone())?;
-        let model = timing::fit(&r.history).context("no iterations")?;
+        let (r, model) = pilot(&scene, &base, a.pilot_iters)?;
         let want_map = a.per_pixel || a.nb_map_out.is_some();
         let opts = PlanOptions {
             roi,

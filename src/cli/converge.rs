@@ -1,0 +1,309 @@
+//! `bdpm converge`: speed against accuracy, method against method. Each method renders the
+//! scene for the same wall time; its error against a reference (relative MSE over the
+//! region, split into variance and bias^2: docs/noise-model.md §7) is sampled at
+//! log-spaced times. The methods: BDPM at the scene's counts, BDPM at the suggested counts
+//! (uniform, and per pixel; the pilot's time counted in their curves), and the reference
+//! path tracer.
+
+use super::{check_args, interrupted, prepare_text, settings_for, RenderArgs};
+use crate::plan::{plan, PlanOptions};
+use crate::reference::{load_reference, reference_error, Reference};
+use crate::render::{Integrator, Renderer, Settings};
+use crate::scene::{open_scene, Scene};
+use anyhow::{bail, Result};
+use clap::Args;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+#[derive(Args, Clone, Debug)]
+pub struct ConvergeArgs {
+    #[command(flatten)]
+    pub render: RenderArgs,
+    /// Write the curves here (CSV: method, seconds, iterations, rel_mse, variance, bias2).
+    #[arg(long)]
+    pub csv: PathBuf,
+    /// Also draw them, log-log, one colour per method (PNG).
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Pilot iterations of the suggested methods (their time is counted in their curves).
+    #[arg(long, default_value_t = 12)]
+    pub pilot_iters: u64,
+}
+
+/// One sample of a curve.
+#[derive(Clone, Debug)]
+pub struct Row {
+    pub method: &'static str,
+    /// Render time so far (the pilot's included; the error's own computation not).
+    pub seconds: f64,
+    pub iterations: u64,
+    pub rel_mse: f64,
+    pub variance: f64,
+    pub bias2: f64,
+}
+
+/// The methods, in the order they run, with their plot colours.
+pub const METHODS: [(&str, [u8; 3]); 4] = [
+    ("bdpm", [60, 120, 230]),
+    ("bdpm-suggested", [230, 120, 40]),
+    ("bdpm-per-pixel", [60, 170, 80]),
+    ("path", [200, 50, 60]),
+];
+
+/// Samples are taken from this render time on, each 1.5 times the one before, and at the end.
+const FIRST_SAMPLE: f64 = 0.02;
+const SAMPLE_RATIO: f64 = 1.5;
+
+fn curve(
+    method: &'static str,
+    mut r: Renderer,
+    offset: f64,
+    budget: f64,
+    roi: [u32; 4],
+    reference: &Reference,
+    rows: &mut Vec<Row>,
+) {
+    let mut t = offset;
+    let mut next = FIRST_SAMPLE.max(offset);
+    while t < budget && interrupted().is_none() {
+        let start = Instant::now();
+        r.iterate();
+        t += start.elapsed().as_secs_f64();
+        if t >= next || t >= budget {
+            let e = reference_error(&r.accum, r.roi_pixels(roi), reference);
+            let v = |x: crate::reference::ValueSe| x.value.unwrap_or(f64::NAN);
+            rows.push(Row {
+                method,
+                seconds: t,
+                iterations: r.iteration,
+                rel_mse: v(e.rel_mse),
+                variance: v(e.variance),
+                bias2: v(e.bias2),
+            });
+            next = t * SAMPLE_RATIO;
+        }
+    }
+}
+
+/// Run every method for `--seconds` each; returns the rows in method order.
+pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
+    let r = &a.render;
+    for (flag, unused) in [
+        ("--out", r.out.is_some()),
+        ("--summary", r.summary.is_some()),
+        ("--figures", r.figures.is_some()),
+        ("--iters", r.iters.is_some()),
+        ("--nb-map", r.nb_map.is_some()),
+        ("--no-stats", r.no_stats),
+        ("--integrator", r.integrator != Integrator::Bdpm),
+    ] {
+        if unused {
+            bail!("converge does not use {flag} (it renders every method itself)");
+        }
+    }
+    let Some(seconds) = r.seconds else {
+        bail!("converge needs --seconds: the wall time each method renders for");
+    };
+    if !(seconds.is_finite() && seconds > 0.0) {
+        bail!("--seconds must be a positive number (got {seconds})");
+    }
+    let Some(ref_path) = &r.reference else {
+        bail!("converge needs --reference REF.exr: the image the error is measured against");
+    };
+    if a.pilot_iters < 6 {
+        bail!("--pilot-iters must be at least 6 (the pilot cycles a 3x2 design of counts)");
+    }
+    if let Some(p) = &a.plot {
+        if p.extension().is_none_or(|e| !e.eq_ignore_ascii_case("png")) {
+            bail!("{}: --plot must end in .png", p.display());
+        }
+    }
+    let mut outputs: Vec<(&str, &Path)> = vec![("--csv", &a.csv)];
+    if let Some(p) = &a.plot {
+        outputs.push(("--plot", p));
+    }
+    check_args(r, &outputs)?;
+    for (_, p) in &outputs {
+        crate::atomic::check_writable(p)?;
+    }
+    let scene: Arc<Scene> = Arc::new(open_scene(&r.scene, r.width, r.height)?);
+    let (w, h) = (scene.camera.width, scene.camera.height);
+    let roi = r.roi.unwrap_or([0, 0, w, h]);
+    if roi[2] > w || roi[3] > h {
+        bail!("--roi lies outside the {w}x{h} image");
+    }
+    let reference = load_reference(ref_path, w, h)?;
+    let base = settings_for(&scene, r)?;
+    let pool = crate::render::thread_pool(r.threads, |_| {})?;
+    let mut rows = Vec::new();
+    pool.install(|| -> Result<()> {
+        let renderer = |s: Settings| Renderer::new(scene.clone(), s);
+        curve(
+            "bdpm",
+            renderer(base.clone())?,
+            0.0,
+            seconds,
+            roi,
+            &reference,
+            &mut rows,
+        );
+        // The suggestion from a pilot at the scene's counts; its time starts both curves.
+        let start = Instant::now();
+        let (pilot, model) = super::suggest::pilot(&scene, &base, a.pilot_iters)?;
+        let opts = PlanOptions {
+            roi,
+            absolute: false,
+            target_rms: 0.01,
+            per_pixel: true,
+        };
+        let p = plan(&pilot, &model, &opts, &pilot.region(roi))?;
+        let pilot_secs = start.elapsed().as_secs_f64();
+        drop(pilot);
+        let mut s = base.clone();
+        s.nf = p.suggestion.nf;
+        s.nb = p.suggestion.nb;
+        curve(
+            "bdpm-suggested",
+            renderer(s)?,
+            pilot_secs,
+            seconds,
+            roi,
+            &reference,
+            &mut rows,
+        );
+        if let Some(pp) = p.map {
+            let mut s = base.clone();
+            s.nf = pp.nf;
+            s.nb_map = Some(Arc::new(pp.nb));
+            curve(
+                "bdpm-per-pixel",
+                renderer(s)?,
+                pilot_secs,
+                seconds,
+                roi,
+                &reference,
+                &mut rows,
+            );
+        }
+        let mut s = base.clone();
+        s.integrator = Integrator::Path;
+        s.stats = false;
+        curve(
+            "path",
+            renderer(s)?,
+            0.0,
+            seconds,
+            roi,
+            &reference,
+            &mut rows,
+        );
+        Ok(())
+    })?;
+    let mut pending = vec![prepare_text(&a.csv, &csv(&rows))?];
+    if let Some(p) = &a.plot {
+        let (pw, ph, rgb) = plot(&rows, 720, 480);
+        pending.push(crate::figures::prepare_png(p, pw, ph, &rgb)?);
+    }
+    super::commit_all(pending)?;
+    Ok(rows)
+}
+
+/// The rows as CSV, with a header.
+pub fn csv(rows: &[Row]) -> String {
+    let mut s = String::from("method,seconds,iterations,rel_mse,variance,bias2\n");
+    for r in rows {
+        s.push_str(&format!(
+            "{},{:.6},{},{:.6e},{:.6e},{:.6e}\n",
+            r.method, r.seconds, r.iterations, r.rel_mse, r.variance, r.bias2
+        ));
+    }
+    s
+}
+
+/// The last sample of each method, for the terminal.
+pub fn report(rows: &[Row]) -> String {
+    let mut s =
+        String::from("method           seconds  iterations  rel MSE     variance    bias^2\n");
+    for (m, _) in METHODS {
+        if let Some(r) = rows.iter().rev().find(|r| r.method == m) {
+            s.push_str(&format!(
+                "{:<16} {:>7.2}  {:>10}  {:<10.3e}  {:<10.3e}  {:.3e}\n",
+                m, r.seconds, r.iterations, r.rel_mse, r.variance, r.bias2
+            ));
+        }
+    }
+    s
+}
+
+/// rel MSE against seconds, log-log, a polyline per method in its colour (`METHODS`), on a
+/// white field with a grid line at every power of ten; a colour key of squares in method
+/// order at the top left. Returns (width, height, RGB bytes).
+pub fn plot(rows: &[Row], width: u32, height: u32) -> (u32, u32, Vec<u8>) {
+    let (wi, hi) = (width as i64, height as i64);
+    let mut img = vec![255u8; (width * height * 3) as usize];
+    let mut put = |x: i64, y: i64, c: [u8; 3]| {
+        if (0..wi).contains(&x) && (0..hi).contains(&y) {
+            let i = ((y * wi + x) * 3) as usize;
+            img[i..i + 3].copy_from_slice(&c);
+        }
+    };
+    let pts: Vec<(f64, f64)> = rows
+        .iter()
+        .filter(|r| r.seconds > 0.0 && r.rel_mse > 0.0 && r.rel_mse.is_finite())
+        .map(|r| (r.seconds.log10(), r.rel_mse.log10()))
+        .collect();
+    if pts.is_empty() {
+        return (width, height, img);
+    }
+    let lo = |v: fn(&(f64, f64)) -> f64| pts.iter().map(v).fold(f64::INFINITY, f64::min).floor();
+    let hi_ =
+        |v: fn(&(f64, f64)) -> f64| pts.iter().map(v).fold(f64::NEG_INFINITY, f64::max).ceil();
+    let (x0, x1) = (lo(|p| p.0), hi_(|p| p.0).max(lo(|p| p.0) + 1.0));
+    let (y0, y1) = (lo(|p| p.1), hi_(|p| p.1).max(lo(|p| p.1) + 1.0));
+    let m = 40i64;
+    let sx = |x: f64| m + ((x - x0) / (x1 - x0) * (wi - 2 * m) as f64).round() as i64;
+    let sy = |y: f64| hi - m - ((y - y0) / (y1 - y0) * (hi - 2 * m) as f64).round() as i64;
+    let grid = [210, 210, 210];
+    for d in x0 as i64..=x1 as i64 {
+        for y in m..=hi - m {
+            put(sx(d as f64), y, grid);
+        }
+    }
+    for d in y0 as i64..=y1 as i64 {
+        for x in m..=wi - m {
+            put(x, sy(d as f64), grid);
+        }
+    }
+    for (k, (name, c)) in METHODS.iter().enumerate() {
+        for dy in 0..10 {
+            for dx in 0..10 {
+                put(m + 16 * k as i64 + dx, 10 + dy, *c);
+            }
+        }
+        let p: Vec<(i64, i64)> = rows
+            .iter()
+            .filter(|r| r.method == *name && r.seconds > 0.0 && r.rel_mse > 0.0)
+            .map(|r| (sx(r.seconds.log10()), sy(r.rel_mse.log10())))
+            .collect();
+        for s in p.windows(2) {
+            let ((ax, ay), (bx, by)) = (s[0], s[1]);
+            let n = (bx - ax).abs().max((by - ay).abs()).max(1);
+            for i in 0..=n {
+                let x = ax + (bx - ax) * i / n;
+                let y = ay + (by - ay) * i / n;
+                for (ox, oy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                    put(x + ox, y + oy, *c);
+                }
+            }
+        }
+        for &(x, y) in &p {
+            for dy in -2..=2 {
+                for dx in -2..=2 {
+                    put(x + dx, y + dy, *c);
+                }
+            }
+        }
+    }
+    (width, height, img)
+}
