@@ -304,7 +304,8 @@ pub struct Renderer {
     pub height: u32,
     pub accum: Vec<PixelAccum>,
     pub iteration: u64,
-    /// The iteration the counts last changed at (the component schedule counts from it).
+    /// The iteration the component schedule last restarted at (the counts or the schedule
+    /// changed, or `restart_schedule`); it counts from here.
     pub counts_since: u64,
     pub history: Vec<IterationStats>,
     /// The light paths and photon map of the last iteration, kept so that the next one
@@ -372,6 +373,13 @@ impl Renderer {
         }
         self.settings = s;
         Ok(())
+    }
+
+    /// Gather the components on every iteration again, as after a change of counts, the
+    /// moments and the measured variance kept: the viewer calls it when the region changes
+    /// or a term's tail diagnosis flags it (decisions the thinned rounds would serve late).
+    pub fn restart_schedule(&mut self) {
+        self.counts_since = self.iteration;
     }
 
     pub fn reset(&mut self) {

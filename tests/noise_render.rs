@@ -137,3 +137,31 @@ fn the_components_do_not_change_the_image() {
     let est = |a: &bdpm::noise::PixelAccum| a.totals().n[count::EST];
     assert!(with.accum.iter().any(|a| est(a) > 0.0) && without.accum.iter().all(|a| est(a) == 0.0));
 }
+
+/// A restart of the thinned schedule (the viewer's, on a region change or a newly flagged
+/// term) gathers the components on every following iteration again, where the thinned
+/// schedule would gather none (iterations 40..48); the image is the same either way.
+#[test]
+fn a_restarted_schedule_gathers_every_iteration_again() {
+    let scene = plane_scene(1.0, 8);
+    let mut s = settings(2000, 2, 0.05, Integrator::Bdpm);
+    s.schedule = bdpm::render::Schedule::Thinned;
+    let mut a = Renderer::new(scene.clone(), s.clone()).unwrap();
+    let mut b = Renderer::new(scene, s).unwrap();
+    for _ in 0..40 {
+        a.iterate();
+        b.iterate();
+    }
+    let p = 4 * 8 + 4;
+    let gathered = |r: &Renderer| r.accum[p].totals().n[count::EST];
+    let (a0, b0) = (gathered(&a), gathered(&b));
+    assert_eq!(a0, 32.0, "the first 32 iterations gather");
+    a.restart_schedule();
+    for _ in 0..8 {
+        a.iterate();
+        b.iterate();
+    }
+    assert_eq!(gathered(&a) - a0, 8.0, "restarted: every iteration");
+    assert_eq!(gathered(&b) - b0, 0.0, "thinned: none in 40..48");
+    assert_eq!(a.mean_image(), b.mean_image());
+}

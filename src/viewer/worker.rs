@@ -196,6 +196,10 @@ struct Worker {
     stats: Option<([u32; 4], RegionStats)>,
     /// What computing them took last time.
     stats_cost: Duration,
+    /// Whether a term of the region was flagged at the last statistics.
+    flagged: bool,
+    /// Restart the component schedule before the next iteration.
+    restart_schedule: bool,
     goal: GoalState,
     /// Iterations and seconds when the goal was set (it counts from there).
     goal_start: (u64, Instant),
@@ -244,6 +248,8 @@ impl Worker {
             tail_map: None,
             stats: None,
             stats_cost: Duration::ZERO,
+            flagged: false,
+            restart_schedule: false,
             goal: GoalState::default(),
             goal_start: (0, now),
             rms_track: Vec::new(),
@@ -307,6 +313,11 @@ impl Worker {
                 self.restart_tracks();
             }
             Command::Region(roi) => {
+                if self.region != Some(roi) {
+                    if let Some(r) = &mut self.renderer {
+                        r.restart_schedule();
+                    }
+                }
                 self.region = Some(roi);
                 self.plan = None;
                 self.last_plan = Instant::now() - Duration::from_secs(10);
@@ -407,6 +418,9 @@ impl Worker {
             let mut iterated = false;
             if !self.paused {
                 if let Some(r) = &mut self.renderer {
+                    if std::mem::take(&mut self.restart_schedule) {
+                        r.restart_schedule();
+                    }
                     match std::panic::catch_unwind(AssertUnwindSafe(|| r.iterate())) {
                         Ok(_) => iterated = true,
                         Err(p) => {
@@ -453,7 +467,13 @@ impl Worker {
             || self.stats.as_ref().is_none_or(|s| s.0 != region);
         let t0 = Instant::now();
         if due {
-            self.stats = Some((region, r.region(region)));
+            let stats = r.region(region);
+            let flagged = !stats.terms_reliable();
+            self.stats = Some((region, stats));
+            // A term newly flagged: back to gathering every iteration (the flags, not the
+            // standard errors, drive the schedule: see render::Schedule).
+            self.restart_schedule |= flagged && !self.flagged;
+            self.flagged = flagged;
         }
         let region_stats = self.stats.as_ref().map(|s| s.1).unwrap_or_default();
         let moments: Vec<RawMoments> = r
