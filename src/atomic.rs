@@ -77,8 +77,7 @@ const STALE_AFTER: std::time::Duration = std::time::Duration::from_secs(60);
 /// removed) and the file is older than [`STALE_AFTER`]. A concurrent writer's file stays.
 /// Returns how many were removed.
 pub fn remove_stale_temporaries(path: &Path) -> usize {
-    let proc_fs = Path::new("/proc/self");
-    if !proc_fs.exists() {
+    if !Path::new("/proc/self").exists() {
         return 0;
     }
     let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else {
@@ -98,6 +97,7 @@ pub fn remove_stale_temporaries(path: &Path) -> usize {
     let Ok(rd) = std::fs::read_dir(dir) else {
         return 0;
     };
+    let own = std::process::id().to_string();
     let mut removed = 0;
     for e in rd.flatten() {
         let file = e.file_name();
@@ -110,7 +110,7 @@ pub fn remove_stale_temporaries(path: &Path) -> usize {
             continue;
         };
         let decimal = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
-        if !decimal(pid) || !decimal(n) || pid == std::process::id().to_string() {
+        if !decimal(pid) || !decimal(n) || pid == own {
             continue;
         }
         if Path::new("/proc").join(pid).exists() {

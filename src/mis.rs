@@ -19,8 +19,9 @@
 //! light vertex s, found by the camera's m-th diffuse vertex, is
 //!     w = 1 / (1 + sum_{t' < s, valid} p_t'/p_s + sum_{t' > s, valid} p_t'/p_s),     (4)
 //! the first sum built on the light path (`light_partial_sums`), the second on the camera
-//! path (`CameraVertex::cam_sum` in camera_pass.rs), symmetric in form. In an all-Lambertian scene every rho is 1 and w
-//! is one over the number of merge vertices available.
+//! path (`CameraVertex::cam_sum` in camera_pass.rs), symmetric in form. In an
+//! all-Lambertian scene every rho is 1 and w is one over the number of merge vertices
+//! available.
 //! Russian roulette is left out of the pdfs: any weights that sum to one over the
 //! available techniques keep the estimator unbiased.
 

@@ -177,7 +177,6 @@ pub struct PerPixelSuggestion {
     #[serde(skip)]
     pub nb: Vec<u32>,
     pub j: f64,
-    pub nb_mean: f64,
 }
 
 /// J for per-pixel counts `n` over the region (pixels outside the region, `outside` of them,
@@ -267,12 +266,10 @@ pub fn optimise_per_pixel(
     } else {
         (best.1, best.0, eval(best.1).1)
     };
-    let nb_mean = n.iter().map(|&x| x as f64).sum::<f64>() / n.len().max(1) as f64;
     PerPixelSuggestion {
         nf: nf as u64,
         nb: n,
         j,
-        nb_mean,
     }
 }
 

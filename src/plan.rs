@@ -405,7 +405,7 @@ pub fn plan(
             nf: pp.nf,
             // Over the whole map (what the render will trace), the pixels outside the
             // estimable set included at the lower bound.
-            nb_mean: full.iter().map(|&x| x as f64).sum::<f64>() / pixels as f64,
+            nb_mean: crate::render::map_mean(&full),
             predicted_speedup: j_cur(&sums) / pp.j,
             smoothing: pc.smoothing,
         });

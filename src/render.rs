@@ -11,6 +11,7 @@ use anyhow::{bail, Result};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::{Arc, Mutex};
+use std::time::Instant;
 
 /// The render threads: `threads` of them (default: one per core), each running `start` first
 /// (the viewer lowers their priority there). The one way every front end builds its pool.
@@ -27,7 +28,6 @@ pub fn thread_pool(
         .build()
         .map_err(|e| anyhow::anyhow!("cannot start {n} render threads: {e}"))
 }
-use std::time::Instant;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
@@ -56,13 +56,17 @@ pub struct Settings {
     pub schedule: Schedule,
 }
 
+/// The mean of an NB map.
+pub fn map_mean(m: &[u32]) -> f64 {
+    m.iter().map(|&x| x as f64).sum::<f64>() / m.len().max(1) as f64
+}
+
 impl Settings {
     /// Camera paths per pixel per iteration, averaged over the image (the NB map's mean).
     pub fn mean_nb(&self) -> f64 {
-        match &self.nb_map {
-            Some(m) => m.iter().map(|&x| x as f64).sum::<f64>() / m.len().max(1) as f64,
-            None => self.nb as f64,
-        }
+        self.nb_map
+            .as_deref()
+            .map_or(self.nb as f64, |m| map_mean(m))
     }
 
     /// The scene file's `[render]` defaults, and bdpm's where the scene is silent.
@@ -213,8 +217,9 @@ pub fn expected_merges_per_camera_path(scene: &Scene, s: &Settings, photons: f64
 }
 
 /// Bytes a camera path holds in its thread's scratch while its pixel is rendered: four f64
-/// sums of the gather, its emission, and up to D + 1 merge vertices. The merges themselves
-/// (16 bytes each) are not counted: their number depends on the scene's photon density.
+/// sums of the gather, its emission, and up to D + 1 merge vertices. Its merges are counted
+/// apart (`expected_merges_per_camera_path`, `MERGE_BYTES`): their number depends on the
+/// scene's photon density.
 pub fn camera_path_bytes(diffuse_depth: u32) -> u64 {
     4 * 8
         + std::mem::size_of::<glam::Vec3>() as u64
@@ -263,15 +268,14 @@ pub fn memory_estimate(
     let photons = (photon_count * photon_bytes(s.diffuse_depth, s.max_length) as f64)
         .min(u64::MAX as f64) as u64;
     let pixels = width as u64 * height as u64;
-    let max_nb = s
-        .nb_map
-        .as_ref()
-        .and_then(|m| m.iter().max().copied())
-        .unwrap_or(s.nb) as u64;
     let scratch = match held {
         Some(h) => h.scratch,
         None => {
-            let nb = max_nb as f64;
+            let nb = s
+                .nb_map
+                .as_ref()
+                .and_then(|m| m.iter().max().copied())
+                .unwrap_or(s.nb) as f64;
             let mut pixel = nb * camera_path_bytes(s.diffuse_depth) as f64;
             if s.stats && s.integrator == Integrator::Bdpm {
                 let merges = nb * expected_merges_per_camera_path(scene, s, photon_count);

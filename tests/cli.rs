@@ -704,6 +704,12 @@ fn the_error_against_a_reference() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let chans = bdpm::exr_io::read_exr(&out).unwrap().channels;
     assert!(chans.iter().any(|c| c.0 == "error.bias"));
+    // The memory estimate counts this many output channels at most.
+    assert!(
+        chans.len() as u64 <= bdpm::render::OUTPUT_CHANNELS,
+        "{}",
+        chans.len()
+    );
     // A reference of another size, and one with a NaN pixel: clear errors, nothing written.
     let small = d.join("small.exr");
     write_8x8_exr(&small);

@@ -138,16 +138,12 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
     let pool = crate::render::thread_pool(r.threads, |_| {})?;
     let mut rows = Vec::new();
     pool.install(|| -> Result<()> {
-        let renderer = |s: Settings| Renderer::new(scene.clone(), s);
-        curve(
-            "bdpm",
-            renderer(base.clone())?,
-            0.0,
-            seconds,
-            roi,
-            &reference,
-            &mut rows,
-        );
+        let mut run = |method, s: Settings, offset| -> Result<()> {
+            let r = Renderer::new(scene.clone(), s)?;
+            curve(method, r, offset, seconds, roi, &reference, &mut rows);
+            Ok(())
+        };
+        run("bdpm", base.clone(), 0.0)?;
         // The suggestion from a pilot at the scene's counts; its time starts both curves.
         let start = Instant::now();
         let (pilot, model) = super::suggest::pilot(&scene, &base, a.pilot_iters)?;
@@ -163,41 +159,17 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
         let mut s = base.clone();
         s.nf = p.suggestion.nf;
         s.nb = p.suggestion.nb;
-        curve(
-            "bdpm-suggested",
-            renderer(s)?,
-            pilot_secs,
-            seconds,
-            roi,
-            &reference,
-            &mut rows,
-        );
+        run("bdpm-suggested", s, pilot_secs)?;
         if let Some(pp) = p.map {
             let mut s = base.clone();
             s.nf = pp.nf;
             s.nb_map = Some(Arc::new(pp.nb));
-            curve(
-                "bdpm-per-pixel",
-                renderer(s)?,
-                pilot_secs,
-                seconds,
-                roi,
-                &reference,
-                &mut rows,
-            );
+            run("bdpm-per-pixel", s, pilot_secs)?;
         }
         let mut s = base.clone();
         s.integrator = Integrator::Path;
         s.stats = false;
-        curve(
-            "path",
-            renderer(s)?,
-            0.0,
-            seconds,
-            roi,
-            &reference,
-            &mut rows,
-        );
+        run("path", s, 0.0)?;
         Ok(())
     })?;
     let mut pending = vec![prepare_text(&a.csv, &csv(&rows))?];

@@ -313,11 +313,7 @@ impl Worker {
                 self.restart_tracks();
             }
             Command::Region(roi) => {
-                if self.region != Some(roi) {
-                    if let Some(r) = &mut self.renderer {
-                        r.restart_schedule();
-                    }
-                }
+                self.restart_schedule |= self.region != Some(roi);
                 self.region = Some(roi);
                 self.plan = None;
                 self.last_plan = Instant::now() - Duration::from_secs(10);
