@@ -288,8 +288,9 @@ impl Scene {
     }
 
     /// The first surface along the ray from `origin` in direction `dir`, with what every
-    /// integrator needs there.
-    #[inline]
+    /// integrator needs there. Always inlined: a call would return its 64 bytes through
+    /// memory on every hit of the light and camera passes.
+    #[inline(always)]
     pub fn intersect(&self, origin: Vec3, dir: Vec3) -> Option<SurfaceHit> {
         let hit = self.geometry.closest(origin, dir, 0.0, f32::INFINITY)?;
         let (pos, err) =
