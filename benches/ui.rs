@@ -7,17 +7,9 @@ use bdpm::viewer::App;
 use egui_kittest::Harness;
 use std::time::{Duration, Instant};
 
-fn wait(h: &mut Harness<'static, App>, what: &str, cond: impl Fn(&App) -> bool) {
-    let start = Instant::now();
-    while !cond(h.state()) {
-        assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "timed out waiting for {what}"
-        );
-        h.step();
-        std::thread::sleep(Duration::from_millis(10));
-    }
-}
+#[path = "../tests/common/viewer.rs"]
+mod viewer_common;
+use viewer_common::wait;
 
 fn main() {
     let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/default.toml");

@@ -6,7 +6,11 @@ use bdpm::viewer::worker::Command;
 use bdpm::viewer::App;
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+#[path = "common/viewer.rs"]
+mod viewer_common;
+use viewer_common::wait;
 
 const TINY: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tiny.toml");
 
@@ -15,19 +19,6 @@ fn harness() -> Harness<'static, App> {
         .with_size(egui::Vec2::new(1400.0, 900.0))
         .wgpu()
         .build_eframe(|cc| App::new(&cc.egui_ctx, Some(TINY.to_string())))
-}
-
-/// Step the UI until `cond` holds (the worker runs on its own thread meanwhile).
-fn wait(h: &mut Harness<'static, App>, what: &str, cond: impl Fn(&App) -> bool) {
-    let start = Instant::now();
-    while !cond(h.state()) {
-        assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "timed out waiting for {what}"
-        );
-        h.step();
-        std::thread::sleep(Duration::from_millis(10));
-    }
 }
 
 fn iteration(a: &App) -> u64 {
