@@ -10,6 +10,25 @@ use anyhow::{bail, Context, Result};
 use exr::prelude::*;
 use std::path::Path;
 
+/// How the EXR's pixels are compressed (both lossless). RLE writes the 512x512 snapshot of
+/// 19 float channels in about 0.04 s on one core, ZIP (16 scanlines) in 0.25 s, for a file
+/// about 45% smaller (README, "EXR channels").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExrCompression {
+    #[default]
+    Rle,
+    Zip,
+}
+
+impl ExrCompression {
+    fn exr(self) -> Compression {
+        match self {
+            ExrCompression::Rle => Compression::RLE,
+            ExrCompression::Zip => Compression::ZIP16,
+        }
+    }
+}
+
 /// All channels of a snapshot, by name.
 pub fn channels(r: &Renderer) -> Vec<(String, Vec<f32>)> {
     let n = r.accum.len();
@@ -87,7 +106,7 @@ pub fn write_exr(r: &Renderer, path: &Path, seconds: f64) -> Result<()> {
 
 /// The snapshot written to its temporary file, to be committed with the run's other outputs.
 pub fn prepare_exr(r: &Renderer, path: &Path, seconds: f64) -> Result<Pending> {
-    prepare_exr_with(r, path, seconds, Vec::new())
+    prepare_exr_with(r, path, seconds, Vec::new(), ExrCompression::default())
 }
 
 /// The snapshot with `extra` layers (e.g. `error.bias` against a reference).
@@ -96,10 +115,12 @@ pub fn prepare_exr_with(
     path: &Path,
     seconds: f64,
     extra: Vec<(String, Vec<f32>)>,
+    compression: ExrCompression,
 ) -> Result<Pending> {
     let mut chans = channels(r);
     chans.extend(extra);
-    prepare_channels(path, r.width, r.height, chans, &attributes(r, seconds))
+    let attrs = attributes(r, seconds);
+    prepare_compressed(path, r.width, r.height, chans, &attrs, compression)
 }
 
 fn attributes(r: &Renderer, seconds: f64) -> Vec<(String, AttributeValue)> {
@@ -161,6 +182,17 @@ pub fn prepare_channels(
     chans: Vec<(String, Vec<f32>)>,
     attrs: &[(String, AttributeValue)],
 ) -> Result<Pending> {
+    prepare_compressed(path, width, height, chans, attrs, ExrCompression::default())
+}
+
+fn prepare_compressed(
+    path: &Path,
+    width: u32,
+    height: u32,
+    chans: Vec<(String, Vec<f32>)>,
+    attrs: &[(String, AttributeValue)],
+    compression: ExrCompression,
+) -> Result<Pending> {
     let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = chans
         .into_iter()
         .map(|(name, data)| AnyChannel::new(name.as_str(), FlatSamples::F32(data)))
@@ -170,7 +202,7 @@ pub fn prepare_channels(
         la.other.insert(Text::from(k.as_str()), v.clone());
     }
     let encoding = Encoding {
-        compression: Compression::ZIP16,
+        compression: compression.exr(),
         blocks: Blocks::ScanLines,
         line_order: LineOrder::Increasing,
     };

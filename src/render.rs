@@ -345,7 +345,7 @@ impl Renderer {
         let (width, height) = (scene.camera.width, scene.camera.height);
         validate(&scene, &settings, width, height)?;
         Ok(Renderer {
-            accum: vec![PixelAccum::default(); (width * height) as usize],
+            accum: crate::arch::filled_vec((width * height) as usize, PixelAccum::default()),
             scene,
             settings,
             width,

@@ -165,7 +165,7 @@ fn bad_input_is_reported_clearly() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("warning"));
 }
 
-fn render_to(dir: &Path, name: &str, threads: &str) -> PathBuf {
+fn render_to(dir: &Path, name: &str, threads: &str, extra: &[&str]) -> PathBuf {
     let out = dir.join(name);
     let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/paper_cornell.toml");
     let o = bdpm()
@@ -187,8 +187,9 @@ fn render_to(dir: &Path, name: &str, threads: &str) -> PathBuf {
             "-q",
             "--threads",
             threads,
-            "--out",
         ])
+        .args(extra)
+        .arg("--out")
         .arg(&out)
         .arg("--summary")
         .arg(out.with_extension("json"))
@@ -201,8 +202,9 @@ fn render_to(dir: &Path, name: &str, threads: &str) -> PathBuf {
 #[test]
 fn exr_round_trip_and_determinism_across_thread_counts() {
     let d = tmpdir("exr");
-    let a = render_to(&d, "one.exr", "1");
-    let b = render_to(&d, "two.exr", "2");
+    let a = render_to(&d, "one.exr", "1", &[]);
+    let b = render_to(&d, "two.exr", "2", &[]);
+    let z = render_to(&d, "zip.exr", "1", &["--compression", "zip"]);
     let e = bdpm::exr_io::read_exr(&a).unwrap();
     let (w, h, ca, attrs) = (e.width, e.height, e.channels, e.attributes);
     assert_eq!((w, h), (24, 20));
@@ -257,15 +259,18 @@ fn exr_round_trip_and_determinism_across_thread_counts() {
     for key in ["seconds_per_iteration", "counts_per_iteration", "roi_stats"] {
         assert!(summary.get(key).is_some(), "summary lacks {key}");
     }
-    // Same seed, 1 vs 2 threads: bit for bit.
-    let cb = bdpm::exr_io::read_exr(&b).unwrap().channels;
-    for (x, y) in ca.iter().zip(cb.iter()) {
-        assert_eq!(x.0, y.0);
-        let same =
-            x.1.iter()
-                .zip(&y.1)
-                .all(|(p, q)| p.to_bits() == q.to_bits());
-        assert!(same, "channel {} differs between 1 and 2 threads", x.0);
+    // Same seed, 1 vs 2 threads, RLE vs ZIP (both lossless): bit for bit.
+    for (other, what) in [(&b, "1 and 2 threads"), (&z, "RLE and ZIP compression")] {
+        let cb = bdpm::exr_io::read_exr(other).unwrap().channels;
+        assert_eq!(ca.len(), cb.len());
+        for (x, y) in ca.iter().zip(cb.iter()) {
+            assert_eq!(x.0, y.0);
+            let same =
+                x.1.iter()
+                    .zip(&y.1)
+                    .all(|(p, q)| p.to_bits() == q.to_bits());
+            assert!(same, "channel {} differs between {what}", x.0);
+        }
     }
 }
 

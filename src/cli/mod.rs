@@ -101,6 +101,9 @@ pub struct RenderArgs {
     /// Write the EXR snapshot (image, noise layers) here (render only).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// How the EXR is compressed (lossless either way): rle writes fast, zip a smaller file.
+    #[arg(long, value_enum, default_value = "rle")]
+    pub compression: crate::exr_io::ExrCompression,
     /// Write the JSON summary here.
     #[arg(long)]
     pub summary: Option<PathBuf>,
@@ -565,7 +568,9 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
             )],
             None => Vec::new(),
         };
-        pending.push(pool.install(|| crate::exr_io::prepare_exr_with(&r, p, seconds, extra))?);
+        pending.push(
+            pool.install(|| crate::exr_io::prepare_exr_with(&r, p, seconds, extra, a.compression))?,
+        );
     }
     let mut scale = None;
     if let Some(d) = &a.figures {
