@@ -117,9 +117,22 @@ pub fn prepare_exr_with(
     extra: Vec<(String, Vec<f32>)>,
     compression: ExrCompression,
 ) -> Result<Pending> {
+    prepare_snapshot(r, path, seconds, extra, Vec::new(), compression)
+}
+
+/// The snapshot with `extra` layers and `extra_attrs` header attributes.
+pub fn prepare_snapshot(
+    r: &Renderer,
+    path: &Path,
+    seconds: f64,
+    extra: Vec<(String, Vec<f32>)>,
+    extra_attrs: Vec<(String, AttributeValue)>,
+    compression: ExrCompression,
+) -> Result<Pending> {
     let mut chans = channels(r);
     chans.extend(extra);
-    let attrs = attributes(r, seconds);
+    let mut attrs = attributes(r, seconds);
+    attrs.extend(extra_attrs);
     prepare_compressed(path, r.width, r.height, chans, &attrs, compression)
 }
 
@@ -141,7 +154,14 @@ fn attributes(r: &Renderer, seconds: f64) -> Vec<(String, AttributeValue)> {
             "max_length".into(),
             AttributeValue::I32(s.max_length as i32),
         ),
-        ("iterations".into(), AttributeValue::I32(r.iteration as i32)),
+        (
+            "iterations".into(),
+            AttributeValue::I32(r.iterations_run().min(i32::MAX as u64) as i32),
+        ),
+        (
+            "first_iteration".into(),
+            AttributeValue::Text(Text::from(r.first_iteration.to_string().as_str())),
+        ),
         (
             "seed".into(),
             AttributeValue::Text(Text::from(s.seed.to_string().as_str())),
@@ -277,7 +297,16 @@ pub fn read_exr(path: &Path) -> Result<ExrContents> {
         .attributes
         .other
         .iter()
-        .map(|(k, v)| (k.to_string(), format!("{v:?}")))
+        .map(|(k, v)| {
+            let text = match v {
+                AttributeValue::Text(t) => t.to_string(),
+                AttributeValue::F64(x) => x.to_string(),
+                AttributeValue::F32(x) => x.to_string(),
+                AttributeValue::I32(x) => x.to_string(),
+                other => format!("{other:?}"),
+            };
+            (k.to_string(), text)
+        })
         .collect();
     Ok(ExrContents {
         width: size.0,

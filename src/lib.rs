@@ -21,6 +21,7 @@ pub mod reference;
 pub mod render;
 pub mod rng;
 pub mod scene;
+pub mod shard;
 pub mod timing;
 #[cfg(feature = "viewer")]
 pub mod viewer;

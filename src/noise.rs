@@ -345,6 +345,37 @@ impl PixelAccum {
         self.tails.s_draws = self.tails.s_draws.saturating_add(1);
     }
 
+    /// Add another accumulator of the same pixel, filled by other iterations (a shard of the
+    /// same render): sums and counts add block by block, the tails keep the largest of both.
+    /// Blocks that only one side filled come out bit for bit as that side's.
+    pub fn merge(&mut self, o: &PixelAccum) {
+        for k in 0..3 {
+            self.rgb[k] += o.rgb[k];
+        }
+        self.total.add(&o.total);
+        for (b, ob) in self.blocks.iter_mut().zip(&o.blocks) {
+            if ob.n.iter().all(|&c| c == 0) && ob.x.iter().all(|&x| x == 0.0) {
+                continue;
+            }
+            for k in 0..6 {
+                b.n[k] += ob.n[k];
+            }
+            for k in 0..9 {
+                b.x[k] += ob.x[k];
+            }
+        }
+        let (t, u) = (&mut self.tails, &o.tails);
+        t.camera.merge(&u.camera);
+        for k in 0..2 {
+            t.light[k].merge(&u.light[k]);
+            t.interaction[k].merge(&u.interaction[k]);
+        }
+        t.s.merge(&u.s);
+        t.camera_draws = t.camera_draws.saturating_add(u.camera_draws);
+        t.pair_draws = t.pair_draws.saturating_add(u.pair_draws);
+        t.s_draws = t.s_draws.saturating_add(u.s_draws);
+    }
+
     /// Forget what depends on the counts: the measured variance. The tails are kept: each
     /// draw is an unbiased estimate of a count-independent moment, and draws taken at other
     /// counts differ in spread, not in tail shape (a scale mixture has its parts' shape).

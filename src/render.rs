@@ -307,7 +307,10 @@ pub struct Renderer {
     pub width: u32,
     pub height: u32,
     pub accum: Vec<PixelAccum>,
+    /// The next iteration's number (it keys the random streams and the blocks).
     pub iteration: u64,
+    /// The number of the first iteration this renderer ran (`start_at`; 0 unless a shard).
+    pub first_iteration: u64,
     /// The iteration the component schedule last restarted at (the counts or the schedule
     /// changed, or `restart_schedule`); it counts from here.
     pub counts_since: u64,
@@ -351,10 +354,59 @@ impl Renderer {
             width,
             height,
             iteration: 0,
+            first_iteration: 0,
             counts_since: 0,
             history: Vec::new(),
             buffers: Buffers::default(),
         })
+    }
+
+    /// Start at iteration `k` instead of 0 (a shard of a longer render, `shard.rs`): the
+    /// iterations draw the random numbers and fill the blocks that iterations k, k + 1, ...
+    /// of one long run would, and the component schedule counts from iteration 0 as that
+    /// run's does. Only before the first iteration.
+    pub fn start_at(&mut self, k: u64) -> Result<()> {
+        if !self.history.is_empty() || self.iteration != self.first_iteration {
+            bail!("start_at is only allowed before the first iteration");
+        }
+        if k > crate::shard::MAX_FIRST_ITERATION {
+            bail!("the first iteration must be at most 2^62 (got {k})");
+        }
+        self.iteration = k;
+        self.first_iteration = k;
+        self.counts_since = 0;
+        Ok(())
+    }
+
+    /// A renderer over accumulators filled elsewhere (merged shards), for reading only.
+    pub fn from_accum(
+        scene: Arc<Scene>,
+        settings: Settings,
+        accum: Vec<PixelAccum>,
+        first_iteration: u64,
+        iterations: u64,
+    ) -> Result<Renderer> {
+        let (width, height) = (scene.camera.width, scene.camera.height);
+        if accum.len() != (width as usize) * (height as usize) {
+            bail!("{} accumulators for a {width}x{height} image", accum.len());
+        }
+        Ok(Renderer {
+            accum,
+            scene,
+            settings,
+            width,
+            height,
+            iteration: first_iteration + iterations,
+            first_iteration,
+            counts_since: 0,
+            history: Vec::new(),
+            buffers: Buffers::default(),
+        })
+    }
+
+    /// Iterations this renderer has run.
+    pub fn iterations_run(&self) -> u64 {
+        self.iteration - self.first_iteration
     }
 
     /// Change settings between iterations; resets what the change invalidates.
@@ -391,6 +443,7 @@ impl Renderer {
             .iter_mut()
             .for_each(|a| *a = PixelAccum::default());
         self.iteration = 0;
+        self.first_iteration = 0;
         self.counts_since = 0;
         self.history.clear();
     }

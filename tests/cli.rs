@@ -974,3 +974,131 @@ fn converge_charts_every_method_against_a_reference() {
     assert!(!csv2.exists());
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn shards_merge_into_the_long_run() {
+    let d = tmpdir("shards");
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/paper_cornell.toml");
+    let shard = |name: &str, first: &str, iters: &str, threads: &str, extra: &[&str]| {
+        let out = d.join(name);
+        let o = bdpm()
+            .args([
+                "render", scene, "--width", "24", "--height", "20", "--nf", "5000",
+            ])
+            .args(["--nb", "3", "--seed", "7", "-q", "--threads", threads])
+            .args(["--first-iteration", first, "--iters", iters])
+            .args(extra)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(bdpm::shard::state_path(&out).is_file());
+        out
+    };
+    // Iterations 0-7 in one run; 0-3 and 4-7 as shards on different thread counts.
+    let full = shard("full.exr", "0", "8", "2", &[]);
+    let a = shard("a.exr", "0", "4", "2", &[]);
+    let b = shard("b.exr", "4", "4", "1", &[]);
+    let m = d.join("m.exr");
+    let o = bdpm()
+        .arg("merge")
+        .args([&a, &b])
+        .arg("--out")
+        .arg(&m)
+        .arg("--summary")
+        .arg(d.join("m.json"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let state = |p: &Path| bdpm::shard::open_state(p).unwrap().read_all().unwrap();
+    let (sf, sm) = (state(&full), state(&m));
+    // Each block holds iterations of one shard only (block = iteration mod 16), so the blocks
+    // and the tail lists are the long run's bit for bit. The running totals and the RGB sums
+    // add the shards' totals, a different order of additions: equal within f64 rounding.
+    for (p, (x, y)) in sf.iter().zip(&sm).enumerate() {
+        assert_eq!(x.blocks, y.blocks, "pixel {p}: blocks differ");
+        assert_eq!(x.tails, y.tails, "pixel {p}: tails differ");
+        for (u, v) in x
+            .total
+            .x
+            .iter()
+            .chain(&x.rgb)
+            .zip(y.total.x.iter().chain(&y.rgb))
+        {
+            assert!(
+                (u - v).abs() <= 1e-13 * u.abs().max(v.abs()),
+                "pixel {p}: {u} vs {v}"
+            );
+        }
+        assert_eq!(x.total.n, y.total.n);
+    }
+    // The EXRs: f32 values rounded from those sums, so equal within an ulp or two (the
+    // derived layers round twice). On this render they are equal bit for bit.
+    let (ef, em) = (
+        bdpm::exr_io::read_exr(&full).unwrap(),
+        bdpm::exr_io::read_exr(&m).unwrap(),
+    );
+    assert_eq!(ef.channels.len(), em.channels.len());
+    for ((n1, c1), (n2, c2)) in ef.channels.iter().zip(&em.channels) {
+        assert_eq!(n1, n2);
+        for (k, (u, v)) in c1.iter().zip(c2).enumerate() {
+            let ulps = (u.to_bits() as i64 - v.to_bits() as i64).abs();
+            assert!(
+                ulps <= 2 || (u.is_nan() && v.is_nan()),
+                "channel {n1}, pixel {k}: {u} (one run) vs {v} (merged)"
+            );
+        }
+    }
+    let attr = |e: &bdpm::exr_io::ExrContents, k: &str| {
+        e.attributes.iter().find(|a| a.0 == k).map(|a| a.1.clone())
+    };
+    assert_eq!(attr(&em, "iterations"), attr(&ef, "iterations"));
+    assert_eq!(attr(&em, "iteration_ranges").as_deref(), Some("0-7"));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("m.json")).unwrap()).unwrap();
+    assert_eq!(summary["iteration_count"], 8);
+    // Refused, each with its reason, and nothing written.
+    let c = shard("c.exr", "4", "4", "2", &["--radius", "0.05"]);
+    let x = d.join("x.exr");
+    for (inputs, want) in [
+        (vec![&a, &a], "given twice"),
+        (vec![&a, &full], "both hold 0-3"),
+        (vec![&a, &c], "radius 0.05 differs"),
+        (vec![&a, &d.join("none.exr")], "no such file"),
+        (vec![&a, &d.join("m.json")], "no state file beside it"),
+    ] {
+        let o = bdpm()
+            .arg("merge")
+            .args(&inputs)
+            .arg("--out")
+            .arg(&x)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{inputs:?}: {err}");
+        assert!(err.contains(want), "{inputs:?}: wanted {want:?} in {err}");
+        assert!(!x.exists() && !bdpm::shard::state_path(&x).exists());
+    }
+    let o = bdpm()
+        .arg("merge")
+        .arg(&a)
+        .arg("--out")
+        .arg(&a)
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&o.stderr).contains("one of the shards"));
+    let o = bdpm()
+        .args([
+            "render",
+            scene,
+            "--iters",
+            "1",
+            "--first-iteration",
+            "3",
+            "-q",
+        ])
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&o.stderr).contains("give --out SHARD.exr"));
+}

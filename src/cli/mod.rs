@@ -2,6 +2,7 @@
 //! alone (the viewer on the embedded default scene).
 
 pub mod converge;
+pub mod merge;
 pub mod suggest;
 
 use crate::atomic::check_writable;
@@ -36,6 +37,9 @@ pub enum Command {
     /// Render each method for the same wall time and chart its error against a reference
     /// (CSV, PNG): BDPM at the scene's and at the suggested counts, and the path tracer.
     Converge(converge::ConvergeArgs),
+    /// Merge shards (`render --first-iteration K --out SHARD.exr`) of one render into one
+    /// snapshot, exactly: EXR, its state file and a JSON summary.
+    Merge(merge::MergeArgs),
     /// Open the viewer on a scene (default: the embedded scene).
     View {
         /// Scene file (TOML), or `embedded:default`.
@@ -107,6 +111,10 @@ pub struct RenderArgs {
     /// Write the JSON summary here.
     #[arg(long)]
     pub summary: Option<PathBuf>,
+    /// Render as a shard of a longer render, starting at this iteration: writes the state
+    /// file `OUT.state` beside `--out`, which `bdpm merge` adds exactly to other shards'.
+    #[arg(long)]
+    pub first_iteration: Option<u64>,
     /// Render with a per-pixel NB map (EXR channel `nb`, as `suggest --nb-map-out` writes).
     #[arg(long)]
     pub nb_map: Option<PathBuf>,
@@ -222,6 +230,8 @@ pub struct Summary {
     pub seed: u64,
     pub threads: usize,
     pub iterations: u64,
+    /// The number of the first iteration (0 unless a shard, `--first-iteration`).
+    pub first_iteration: u64,
     pub seconds: f64,
     /// Medians over the iterations.
     pub seconds_per_iteration: crate::render::PhaseSeconds,
@@ -418,6 +428,25 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     if let Some(p) = &a.summary {
         outputs.push(("--summary", p));
     }
+    let state = match (a.first_iteration, &a.out) {
+        (None, _) => None,
+        (Some(_), None) => bail!("--first-iteration renders a shard: give --out SHARD.exr (its state file is written beside it)"),
+        (Some(k), Some(out)) => {
+            if matches!(crate::atomic::target(out)?, crate::atomic::Target::Stream(_)) {
+                bail!("--first-iteration needs --out to be a file (its state file is written beside it), not {}", out.display());
+            }
+            if a.nb_map.is_some() {
+                bail!("--first-iteration renders shards at a uniform NB: the state file does not hold an NB map (drop --nb-map or render the map in one run)");
+            }
+            if k > crate::shard::MAX_FIRST_ITERATION {
+                bail!("--first-iteration must be at most 2^62 (got {k})");
+            }
+            Some(crate::shard::state_path(out))
+        }
+    };
+    if let Some(p) = &state {
+        outputs.push(("the state file beside --out", p));
+    }
     check_args(a, &outputs)?;
     for (_, p) in &outputs {
         check_writable(p)?;
@@ -457,6 +486,9 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     let pool = crate::render::thread_pool(a.threads, |_| {})?;
     let threads = pool.current_num_threads();
     let mut r = pool.install(|| Renderer::new(Arc::new(scene), settings))?;
+    if let Some(k) = a.first_iteration {
+        r.start_at(k)?;
+    }
     let iters = a
         .iters
         .unwrap_or(if a.seconds.is_some() { u64::MAX } else { 16 });
@@ -542,7 +574,8 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         max_length: s.max_length,
         seed: s.seed,
         threads,
-        iterations: r.iteration,
+        iterations: r.iterations_run(),
+        first_iteration: r.first_iteration,
         seconds,
         seconds_per_iteration: spi,
         counts_per_iteration: cpi,
@@ -571,6 +604,10 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         pending.push(
             pool.install(|| crate::exr_io::prepare_exr_with(&r, p, seconds, extra, a.compression))?,
         );
+    }
+    if let Some(p) = &state {
+        let info = crate::shard::ShardInfo::of(&r, seconds);
+        pending.push(crate::shard::prepare_state(p, &info, &r.accum)?);
     }
     let mut scale = None;
     if let Some(d) = &a.figures {
@@ -725,6 +762,27 @@ pub fn main() -> i32 {
                         println!("wrote {}", a.csv.display());
                     }
                     exit_code_after(&a.render.scene)
+                }
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    1
+                }
+            };
+        }
+        Some(Command::Merge(a)) => {
+            return match merge::run(&a) {
+                Ok(info) => {
+                    if !a.quiet {
+                        println!(
+                            "{}: merged iterations {} ({} in all, {:.2} s of rendering) into {}",
+                            info.scene,
+                            info.ranges_text(),
+                            info.count(),
+                            info.seconds,
+                            a.out.display()
+                        );
+                    }
+                    0
                 }
                 Err(e) => {
                     eprintln!("error: {e:#}");

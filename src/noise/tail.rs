@@ -63,6 +63,21 @@ impl Top {
         &self.v[..self.len as usize]
     }
 
+    /// A list holding `values` (at most TOP, largest first, none NaN); None otherwise. For
+    /// reading a list back from a state file.
+    pub fn from_values(values: &[f32]) -> Option<Top> {
+        if values.len() > TOP
+            || values.iter().any(|x| x.is_nan())
+            || values.windows(2).any(|w| w[0] < w[1])
+        {
+            return None;
+        }
+        let mut t = Top::default();
+        t.v[..values.len()].copy_from_slice(values);
+        t.len = values.len() as u8;
+        Some(t)
+    }
+
     /// Merge another list (the larger TOP of both).
     pub fn merge(&mut self, o: &Top) {
         for &x in o.values() {

@@ -139,6 +139,28 @@ pub fn luminance(c: Vec3) -> f32 {
 }
 
 impl Scene {
+    /// A scene of no geometry and one point light, named `name`, seen by a `width` x `height`
+    /// camera: for a renderer that is never iterated, only read (`bdpm merge` writes the
+    /// merged shards' snapshot through it; the EXR needs the accumulators and the name).
+    pub fn placeholder(name: &str, width: u32, height: u32) -> Result<Scene, SceneError> {
+        let camera = Camera {
+            eye: Vec3::ZERO,
+            forward: Vec3::NEG_Z,
+            right: Vec3::X,
+            up: Vec3::Y,
+            tan_half_vfov: 0.5,
+            width,
+            height,
+        };
+        Scene::from_parts(
+            name,
+            camera,
+            Vec::new(),
+            vec![(Vec3::Y, Vec3::ONE)],
+            RenderDefaults::default(),
+        )
+    }
+
     /// Assemble a scene from meshes and point lights; emissive triangles become area lights.
     pub fn from_parts(
         name: &str,

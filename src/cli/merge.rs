@@ -1,0 +1,199 @@
+//! `bdpm merge`: shards of one render, added into one snapshot (`shard.rs`).
+
+use super::{canonical_output, check_writable, commit_all, parse_roi, prepare_text};
+use crate::noise::{PixelAccum, RegionStats};
+use crate::render::{Integrator, Renderer, Schedule, Settings};
+use crate::shard::{open_state, state_path, ShardInfo};
+use anyhow::{bail, Result};
+use clap::Args;
+use serde::Serialize;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+#[derive(Args, Clone, Debug)]
+pub struct MergeArgs {
+    /// The shards' EXRs, as `render --first-iteration K --out SHARD.exr` wrote them (each
+    /// with its `SHARD.exr.state` beside it).
+    #[arg(required = true, num_args = 1..)]
+    pub shards: Vec<PathBuf>,
+    /// The merged snapshot (its state file is written beside it, so merges can be merged).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Write a JSON summary: the merged iterations and the region statistics.
+    #[arg(long)]
+    pub summary: Option<PathBuf>,
+    /// Region for the statistics: X0,Y0,X1,Y1 in pixels (X1, Y1 exclusive).
+    #[arg(long, value_parser = parse_roi)]
+    pub roi: Option<[u32; 4]>,
+    /// How the EXR is compressed (lossless either way).
+    #[arg(long, value_enum, default_value = "rle")]
+    pub compression: crate::exr_io::ExrCompression,
+    /// Worker threads for the statistics (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// The JSON summary of a merge.
+#[derive(Serialize)]
+pub struct MergeSummary {
+    pub shards: Vec<PathBuf>,
+    #[serde(flatten)]
+    pub info: ShardInfo,
+    /// Iterations held, over all shards.
+    pub iteration_count: u64,
+    pub mean_rgb: [f64; 3],
+    pub roi: [u32; 4],
+    pub roi_stats: RegionStats,
+}
+
+fn parse_estimator(s: &str) -> Result<crate::noise::Estimator> {
+    super::parse_estimator(s).map_err(|e| anyhow::anyhow!(e))
+}
+
+/// Settings equal to the shards' (what the derived quantities read).
+fn settings_of(info: &ShardInfo, shown: &str) -> Result<Settings> {
+    let integrator = match info.integrator.as_str() {
+        "bdpm" => Integrator::Bdpm,
+        "path" => Integrator::Path,
+        other => bail!("{shown}: unknown integrator {other:?}"),
+    };
+    Ok(Settings {
+        nf: info.nf,
+        nb: info.nb,
+        // Shards render at a uniform NB (render refuses --first-iteration with --nb-map).
+        nb_map: None,
+        radius: info.radius,
+        diffuse_depth: info.diffuse_depth,
+        max_length: info.max_length,
+        seed: info.seed,
+        integrator,
+        estimator: parse_estimator(&info.estimator)?,
+        stats: true,
+        schedule: Schedule::Thinned,
+    })
+}
+
+/// Merge per the arguments; returns what the merged state holds.
+pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
+    if a.out.extension().map(|e| e.to_ascii_lowercase()).as_deref()
+        != Some(std::ffi::OsStr::new("exr"))
+    {
+        bail!("--out {}: an EXR is written; name it .exr", a.out.display());
+    }
+    let out_state = state_path(&a.out);
+    let mut outputs = vec![
+        ("--out", a.out.clone()),
+        ("the state file beside --out", out_state),
+    ];
+    if let Some(s) = &a.summary {
+        outputs.push(("--summary", s.clone()));
+    }
+    for (flag, p) in &outputs {
+        let key = canonical_output(p);
+        for shard in &a.shards {
+            if key == canonical_output(shard) || key == canonical_output(&state_path(shard)) {
+                bail!(
+                    "{flag} {} is one of the shards being merged ({}): write the merge elsewhere",
+                    p.display(),
+                    shard.display()
+                );
+            }
+        }
+        check_writable(p)?;
+    }
+    if a.summary
+        .as_ref()
+        .is_some_and(|s| canonical_output(s) == canonical_output(&a.out))
+    {
+        bail!("--out and --summary name the same file");
+    }
+    for (k, p) in a.shards.iter().enumerate() {
+        if p.to_string_lossy().ends_with(".state") {
+            bail!("{}: name the shard's EXR, not its state file", p.display());
+        }
+        if let Some(q) = a.shards[..k]
+            .iter()
+            .find(|q| canonical_output(q) == canonical_output(p))
+        {
+            bail!("{} is given twice (as {} too)", p.display(), q.display());
+        }
+    }
+    // Every header first: a mismatch is refused before any pixel is read.
+    let mut readers = Vec::new();
+    let mut merged: Option<ShardInfo> = None;
+    let first_name = a.shards[0].display().to_string();
+    for p in &a.shards {
+        let r = open_state(p)?;
+        let name = p.display().to_string();
+        if let Some(m) = &mut merged {
+            let before = if readers.len() == 1 {
+                first_name.clone()
+            } else {
+                "the shards before it".to_string()
+            };
+            if let Some(why) = m.mismatch(&before, &r.info, &name) {
+                bail!("{why}");
+            }
+            m.absorb(&r.info);
+        } else {
+            merged = Some(r.info.clone());
+        }
+        readers.push(r);
+    }
+    let Some(info) = merged else {
+        bail!("no shards given");
+    };
+    if info.count() == 0 {
+        bail!("{first_name}: the shards hold no iterations");
+    }
+    let (w, h) = (info.width, info.height);
+    let pool = crate::render::thread_pool(a.threads, |_| {})?;
+    let mut accum: Vec<PixelAccum> =
+        crate::arch::filled_vec(w as usize * h as usize, PixelAccum::default());
+    for r in readers {
+        r.for_each(|p, x| accum[p].merge(&x))?;
+    }
+    let roi = a.roi.unwrap_or([0, 0, w, h]);
+    if roi[2] > w || roi[3] > h {
+        bail!(
+            "--roi {},{},{},{} lies outside the {w}x{h} image",
+            roi[0],
+            roi[1],
+            roi[2],
+            roi[3]
+        );
+    }
+    let scene = crate::scene::Scene::placeholder(&info.scene, w, h)?;
+    let first = info.iterations.first().map_or(0, |r| r[0]);
+    let settings = settings_of(&info, &first_name)?;
+    let r = Renderer::from_accum(Arc::new(scene), settings, accum, first, info.count())?;
+    let ranges =
+        exr::prelude::AttributeValue::Text(exr::prelude::Text::from(info.ranges_text().as_str()));
+    let mut pending = vec![pool.install(|| {
+        crate::exr_io::prepare_snapshot(
+            &r,
+            &a.out,
+            info.seconds,
+            Vec::new(),
+            vec![("iteration_ranges".to_string(), ranges)],
+            a.compression,
+        )
+    })?];
+    pending.push(crate::shard::prepare_state(&outputs[1].1, &info, &r.accum)?);
+    if let Some(p) = &a.summary {
+        let summary = MergeSummary {
+            shards: a.shards.clone(),
+            info: info.clone(),
+            iteration_count: info.count(),
+            mean_rgb: r.mean_rgb(),
+            roi,
+            roi_stats: pool.install(|| r.region(roi)),
+        };
+        pending.push(prepare_text(p, &serde_json::to_string_pretty(&summary)?)?);
+    }
+    commit_all(pending)?;
+    Ok(info)
+}

@@ -1,0 +1,533 @@
+//! Shards: one render split into ranges of iterations that run anywhere and merge exactly
+//! (docs/distributed.md).
+//!
+//! Iteration i draws its random numbers from (seed, i, path index) and adds to block
+//! i mod 16 of every pixel's accumulator, so the iterations of one render can run as separate
+//! processes (`render --first-iteration K --iters N`) and their accumulators add. The EXR
+//! holds f32 values derived from the sums; an exact merge needs the f64 sums themselves, so a
+//! shard also writes a state file beside its EXR (`NAME.exr.state`), laid out as follows
+//! (all numbers little-endian):
+//!
+//! - 8 bytes: `BDPMSTA1`;
+//! - u64: the length of the JSON header that follows, then the header ([`ShardInfo`]);
+//! - per pixel, row-major, [`RECORD_BYTES`] bytes: the RGB sum (3 f64), the running totals
+//!   (6 counts as f64, 9 sums as f64), the 16 blocks (6 counts as u32, 9 sums as f64 each),
+//!   the six tail lists (camera, light upper and lower, interaction upper and lower, S: a u8
+//!   length and 8 f32 each, largest first) and the three draw counts (u32).
+//!
+//! `bdpm merge` refuses shards that are not of one render (scene, size, counts, radius,
+//! depth, seed, estimator, integrator) or whose iterations overlap.
+
+use crate::noise::tail::{Top, TOP};
+use crate::noise::{PixelAccum, BLOCKS};
+use crate::render::Renderer;
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::io::{BufReader, BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+
+const MAGIC: &[u8; 8] = b"BDPMSTA1";
+
+/// Bytes of one pixel's record in a state file.
+pub const RECORD_BYTES: usize =
+    3 * 8 + 15 * 8 + BLOCKS * (6 * 4 + 9 * 8) + 6 * (1 + TOP * 4) + 3 * 4;
+
+/// The largest first iteration a shard may start at (the iteration number must not overflow).
+pub const MAX_FIRST_ITERATION: u64 = 1 << 62;
+
+/// What identifies a shard's render and which iterations it holds (the state file's header).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct ShardInfo {
+    pub scene: String,
+    /// FNV-1a of the scene's triangles, materials, lights and camera, in hex.
+    pub scene_fingerprint: String,
+    pub width: u32,
+    pub height: u32,
+    pub nf: u64,
+    pub nb: u32,
+    pub radius: f32,
+    pub diffuse_depth: u32,
+    pub max_length: u32,
+    pub seed: u64,
+    pub estimator: String,
+    pub integrator: String,
+    /// Half-open ranges [first, end) of the iterations held, sorted, disjoint.
+    pub iterations: Vec<[u64; 2]>,
+    /// Render seconds, summed over the shards.
+    pub seconds: f64,
+}
+
+impl ShardInfo {
+    pub fn of(r: &Renderer, seconds: f64) -> ShardInfo {
+        let s = &r.settings;
+        ShardInfo {
+            scene: r.scene.name.clone(),
+            scene_fingerprint: format!("{:016x}", scene_fingerprint(&r.scene)),
+            width: r.width,
+            height: r.height,
+            nf: s.nf,
+            nb: s.nb,
+            radius: s.radius,
+            diffuse_depth: s.diffuse_depth,
+            max_length: s.max_length,
+            seed: s.seed,
+            estimator: format!("{:?}", s.estimator).to_lowercase(),
+            integrator: format!("{:?}", s.integrator).to_lowercase(),
+            iterations: if r.iteration > r.first_iteration {
+                vec![[r.first_iteration, r.iteration]]
+            } else {
+                Vec::new()
+            },
+            seconds,
+        }
+    }
+
+    /// Iterations held.
+    pub fn count(&self) -> u64 {
+        self.iterations.iter().map(|r| r[1] - r[0]).sum()
+    }
+
+    /// The ranges as people write them: "0-3, 8-11" (inclusive).
+    pub fn ranges_text(&self) -> String {
+        if self.iterations.is_empty() {
+            return "none".into();
+        }
+        self.iterations
+            .iter()
+            .map(|r| format!("{}-{}", r[0], r[1] - 1))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// Why `o` (from `o_name`) cannot be merged with this shard (from `name`), if it cannot.
+    pub fn mismatch(&self, name: &str, o: &ShardInfo, o_name: &str) -> Option<String> {
+        let fields: [(&str, String, String); 11] = [
+            ("scene", self.scene.clone(), o.scene.clone()),
+            (
+                "scene contents (fingerprint)",
+                self.scene_fingerprint.clone(),
+                o.scene_fingerprint.clone(),
+            ),
+            (
+                "size",
+                format!("{}x{}", self.width, self.height),
+                format!("{}x{}", o.width, o.height),
+            ),
+            ("NF", self.nf.to_string(), o.nf.to_string()),
+            ("NB", self.nb.to_string(), o.nb.to_string()),
+            ("radius", self.radius.to_string(), o.radius.to_string()),
+            (
+                "diffuse depth",
+                self.diffuse_depth.to_string(),
+                o.diffuse_depth.to_string(),
+            ),
+            (
+                "max length",
+                self.max_length.to_string(),
+                o.max_length.to_string(),
+            ),
+            ("seed", self.seed.to_string(), o.seed.to_string()),
+            ("estimator", self.estimator.clone(), o.estimator.clone()),
+            ("integrator", self.integrator.clone(), o.integrator.clone()),
+        ];
+        for (what, a, b) in fields {
+            if a != b {
+                return Some(format!(
+                    "{o_name}: {what} {b} differs from {name}'s {a} (shards of one render share \
+                     the scene, size, counts, radius, depths, seed, estimator and integrator)"
+                ));
+            }
+        }
+        for ra in &self.iterations {
+            for rb in &o.iterations {
+                let (lo, hi) = (ra[0].max(rb[0]), ra[1].min(rb[1]));
+                if lo < hi {
+                    return Some(format!(
+                        "{o_name} holds iterations {} and {name} holds {}: both hold {}-{} \
+                         (merge shards of disjoint iterations)",
+                        o.ranges_text(),
+                        self.ranges_text(),
+                        lo,
+                        hi - 1
+                    ));
+                }
+            }
+        }
+        None
+    }
+
+    /// Add `o`'s iterations and seconds (after `mismatch` said nothing).
+    pub fn absorb(&mut self, o: &ShardInfo) {
+        self.iterations.extend_from_slice(&o.iterations);
+        self.iterations.sort_unstable();
+        // Adjacent ranges join: 0-3 and 4-7 are 0-7.
+        let mut joined: Vec<[u64; 2]> = Vec::with_capacity(self.iterations.len());
+        for r in &self.iterations {
+            match joined.last_mut() {
+                Some(last) if last[1] == r[0] => last[1] = r[1],
+                _ => joined.push(*r),
+            }
+        }
+        self.iterations = joined;
+        self.seconds += o.seconds;
+    }
+}
+
+/// The state file beside an EXR: `NAME.exr.state`.
+pub fn state_path(exr: &Path) -> PathBuf {
+    let mut s = exr.as_os_str().to_owned();
+    s.push(".state");
+    PathBuf::from(s)
+}
+
+/// FNV-1a, 64 bit: a fingerprint stable across builds and platforms.
+struct Fnv(u64);
+
+impl Fnv {
+    fn new() -> Self {
+        Fnv(0xcbf2_9ce4_8422_2325)
+    }
+    fn bytes(&mut self, b: &[u8]) {
+        for &x in b {
+            self.0 ^= x as u64;
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    fn u32(&mut self, x: u32) {
+        self.bytes(&x.to_le_bytes());
+    }
+    fn f32(&mut self, x: f32) {
+        self.u32(x.to_bits());
+    }
+}
+
+/// The fingerprint of what a scene renders: triangles, their materials and emission, the
+/// lights and the camera (its name aside).
+pub fn scene_fingerprint(scene: &crate::scene::Scene) -> u64 {
+    let mut h = Fnv::new();
+    for (k, t) in scene.tri_vertices.iter().enumerate() {
+        t.iter().flat_map(|v| v.to_array()).for_each(|x| h.f32(x));
+        h.u32(scene.tri_material[k]);
+        scene.tri_emission[k]
+            .to_array()
+            .iter()
+            .for_each(|&x| h.f32(x));
+        if let Some(n) = &scene.tri_normals[k] {
+            n.iter().flat_map(|v| v.to_array()).for_each(|x| h.f32(x));
+        }
+    }
+    h.bytes(format!("{:?}", scene.materials).as_bytes());
+    h.bytes(format!("{:?}", scene.lights).as_bytes());
+    h.bytes(format!("{:?}", scene.camera).as_bytes());
+    h.0
+}
+
+fn put_f64(w: &mut Vec<u8>, x: f64) {
+    w.extend_from_slice(&x.to_le_bytes());
+}
+
+fn encode(a: &PixelAccum, out: &mut Vec<u8>) {
+    a.rgb.iter().for_each(|&x| put_f64(out, x));
+    a.total.n.iter().for_each(|&x| put_f64(out, x));
+    a.total.x.iter().for_each(|&x| put_f64(out, x));
+    for b in &a.blocks {
+        b.n.iter()
+            .for_each(|&c| out.extend_from_slice(&c.to_le_bytes()));
+        b.x.iter().for_each(|&x| put_f64(out, x));
+    }
+    let t = &a.tails;
+    for top in [
+        &t.camera,
+        &t.light[0],
+        &t.light[1],
+        &t.interaction[0],
+        &t.interaction[1],
+        &t.s,
+    ] {
+        let v = top.values();
+        out.push(v.len() as u8);
+        for k in 0..TOP {
+            out.extend_from_slice(&v.get(k).copied().unwrap_or(0.0).to_le_bytes());
+        }
+    }
+    for d in [t.camera_draws, t.pair_draws, t.s_draws] {
+        out.extend_from_slice(&d.to_le_bytes());
+    }
+}
+
+/// Reads little-endian numbers from a record.
+struct Cursor<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+
+impl Cursor<'_> {
+    fn take<const N: usize>(&mut self) -> Option<[u8; N]> {
+        let x = self.b.get(self.at..self.at + N)?.try_into().ok()?;
+        self.at += N;
+        Some(x)
+    }
+    fn f64(&mut self) -> Option<f64> {
+        self.take().map(f64::from_le_bytes)
+    }
+    fn f32(&mut self) -> Option<f32> {
+        self.take().map(f32::from_le_bytes)
+    }
+    fn u32(&mut self) -> Option<u32> {
+        self.take().map(u32::from_le_bytes)
+    }
+}
+
+fn decode(b: &[u8]) -> Option<PixelAccum> {
+    let mut c = Cursor { b, at: 0 };
+    let mut a = PixelAccum::default();
+    for x in a.rgb.iter_mut().chain(&mut a.total.n).chain(&mut a.total.x) {
+        *x = c.f64()?;
+    }
+    for blk in a.blocks.iter_mut() {
+        for n in blk.n.iter_mut() {
+            *n = c.u32()?;
+        }
+        for x in blk.x.iter_mut() {
+            *x = c.f64()?;
+        }
+    }
+    let mut tops = [Top::default(); 6];
+    for top in tops.iter_mut() {
+        let [len] = c.take::<1>()?;
+        let mut v = [0f32; TOP];
+        for x in v.iter_mut() {
+            *x = c.f32()?;
+        }
+        *top = Top::from_values(v.get(..len as usize)?)?;
+    }
+    let t = &mut a.tails;
+    [
+        t.camera,
+        t.light[0],
+        t.light[1],
+        t.interaction[0],
+        t.interaction[1],
+        t.s,
+    ] = tops;
+    [t.camera_draws, t.pair_draws, t.s_draws] = [c.u32()?, c.u32()?, c.u32()?];
+    let finite = a
+        .rgb
+        .iter()
+        .chain(&a.total.n)
+        .chain(&a.total.x)
+        .all(|x| x.is_finite());
+    (c.at == RECORD_BYTES && finite).then_some(a)
+}
+
+/// Write the state file of `info` and the accumulators to its temporary file, to be
+/// committed with the run's other outputs.
+pub fn prepare_state(
+    path: &Path,
+    info: &ShardInfo,
+    accum: &[PixelAccum],
+) -> Result<crate::atomic::Pending> {
+    crate::atomic::prepare(path, "state file", |tmp| {
+        let f = std::fs::File::create(tmp)?;
+        let mut w = BufWriter::with_capacity(1 << 20, f);
+        let header = serde_json::to_vec(info)?;
+        w.write_all(MAGIC)?;
+        w.write_all(&(header.len() as u64).to_le_bytes())?;
+        w.write_all(&header)?;
+        let mut rec = Vec::with_capacity(RECORD_BYTES * 64);
+        for chunk in accum.chunks(64) {
+            rec.clear();
+            chunk.iter().for_each(|a| encode(a, &mut rec));
+            w.write_all(&rec)?;
+        }
+        w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+        Ok(())
+    })
+}
+
+/// An open state file, its header read.
+pub struct StateReader {
+    pub info: ShardInfo,
+    reader: BufReader<std::fs::File>,
+    shown: PathBuf,
+}
+
+/// Open the state file beside the EXR `exr` and read its header.
+pub fn open_state(exr: &Path) -> Result<StateReader> {
+    if !exr.is_file() {
+        bail!("{}: no such file", exr.display());
+    }
+    let path = state_path(exr);
+    let f = std::fs::File::open(&path).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: no state file beside it ({}: {e}); a shard is rendered with \
+             `bdpm render ... --first-iteration K --out {}`",
+            exr.display(),
+            path.display(),
+            exr.display()
+        )
+    })?;
+    let len = f.metadata()?.len();
+    let mut reader = BufReader::with_capacity(1 << 20, f);
+    let bad = |what: &str| anyhow::anyhow!("{}: not a bdpm state file ({what})", path.display());
+    let mut magic = [0u8; 8];
+    reader
+        .read_exact(&mut magic)
+        .map_err(|_| bad("too short"))?;
+    if &magic != MAGIC {
+        return Err(bad("wrong signature"));
+    }
+    let mut n = [0u8; 8];
+    reader.read_exact(&mut n).map_err(|_| bad("too short"))?;
+    let n = u64::from_le_bytes(n);
+    if n > 1 << 20 || 16 + n > len {
+        return Err(bad("header length out of range"));
+    }
+    let mut header = vec![0u8; n as usize];
+    reader
+        .read_exact(&mut header)
+        .map_err(|_| bad("too short"))?;
+    let info: ShardInfo =
+        serde_json::from_slice(&header).map_err(|e| bad(&format!("header: {e}")))?;
+    let pixels = info.width as u64 * info.height as u64;
+    if len != 16 + n + pixels * RECORD_BYTES as u64 {
+        return Err(bad(&format!(
+            "{len} bytes, where a {}x{} shard has {}: truncated or not of this version",
+            info.width,
+            info.height,
+            16 + n + pixels * RECORD_BYTES as u64
+        )));
+    }
+    let sorted = info.iterations.windows(2).all(|w| w[0][1] <= w[1][0]);
+    if !sorted || info.iterations.iter().any(|r| r[0] >= r[1]) {
+        return Err(bad("iteration ranges not sorted and disjoint"));
+    }
+    Ok(StateReader {
+        info,
+        reader,
+        shown: path,
+    })
+}
+
+impl StateReader {
+    /// Read every pixel and hand it to `f(pixel index, accumulator)`.
+    pub fn for_each(mut self, mut f: impl FnMut(usize, PixelAccum)) -> Result<()> {
+        let pixels = self.info.width as usize * self.info.height as usize;
+        let mut buf = vec![0u8; RECORD_BYTES * 64];
+        let mut p = 0;
+        while p < pixels {
+            let k = (pixels - p).min(64);
+            let b = &mut buf[..k * RECORD_BYTES];
+            self.reader
+                .read_exact(b)
+                .with_context(|| format!("{}: cannot read pixel {p}", self.shown.display()))?;
+            for (j, rec) in b.chunks_exact(RECORD_BYTES).enumerate() {
+                let a = decode(rec).with_context(|| {
+                    format!(
+                        "{}: pixel {} holds values no render writes (a non-finite sum or a \
+                         tail list out of order)",
+                        self.shown.display(),
+                        p + j
+                    )
+                })?;
+                f(p + j, a);
+            }
+            p += k;
+        }
+        Ok(())
+    }
+
+    /// Read the accumulators.
+    pub fn read_all(self) -> Result<Vec<PixelAccum>> {
+        let n = self.info.width as usize * self.info.height as usize;
+        let mut v = crate::arch::filled_vec(n, PixelAccum::default());
+        self.for_each(|p, a| v[p] = a)?;
+        Ok(v)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_record_round_trips_bit_for_bit() {
+        let mut a = PixelAccum {
+            rgb: [1.5, -0.0, 3.25e-300],
+            ..Default::default()
+        };
+        a.total.n = [4.0, 3.0, 2.0, 1.0, 0.0, 4.0];
+        a.total.x = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9];
+        a.blocks[3].n = [1, 1, 1, 0, 0, 1];
+        a.blocks[3].x[2] = std::f64::consts::PI;
+        for x in [5.0, 1.0, 9.0, -2.0] {
+            a.tails.camera.add(x);
+            a.tails.interaction[1].add(-x);
+        }
+        a.tails.camera_draws = 7;
+        a.tails.s_draws = u32::MAX;
+        let mut buf = Vec::new();
+        encode(&a, &mut buf);
+        assert_eq!(buf.len(), RECORD_BYTES);
+        let b = decode(&buf).unwrap();
+        let mut again = Vec::new();
+        encode(&b, &mut again);
+        assert_eq!(buf, again);
+        assert_eq!(b.tails.camera.values(), [9.0, 5.0, 1.0, -2.0]);
+        // A tail list out of order, or a NaN sum, is refused.
+        let mut bad = buf.clone();
+        let first_top = 3 * 8 + 15 * 8 + BLOCKS * (6 * 4 + 9 * 8) + 1;
+        bad[first_top..first_top + 4].copy_from_slice(&(-100f32).to_le_bytes());
+        assert!(decode(&bad).is_none());
+        let mut nan = buf.clone();
+        nan[..8].copy_from_slice(&f64::NAN.to_le_bytes());
+        assert!(decode(&nan).is_none());
+    }
+
+    #[test]
+    fn overlapping_or_foreign_shards_are_named() {
+        let base = ShardInfo {
+            scene: "s.toml".into(),
+            scene_fingerprint: "00".into(),
+            width: 4,
+            height: 4,
+            nf: 10,
+            nb: 2,
+            radius: 0.1,
+            diffuse_depth: 1,
+            max_length: 8,
+            seed: 1,
+            estimator: "u".into(),
+            integrator: "bdpm".into(),
+            iterations: vec![[0, 4]],
+            seconds: 1.0,
+        };
+        let later = ShardInfo {
+            iterations: vec![[4, 8]],
+            ..base.clone()
+        };
+        assert_eq!(base.mismatch("a", &later, "b"), None);
+        let overlap = ShardInfo {
+            iterations: vec![[3, 5]],
+            ..base.clone()
+        };
+        let m = base.mismatch("a", &overlap, "b").unwrap();
+        assert!(m.contains("both hold 3-3"), "{m}");
+        let radius = ShardInfo {
+            radius: 0.2,
+            ..later.clone()
+        };
+        let m = base.mismatch("a", &radius, "b").unwrap();
+        assert!(m.contains("radius 0.2 differs from a's 0.1"), "{m}");
+        let mut all = base.clone();
+        all.absorb(&later);
+        assert_eq!(all.ranges_text(), "0-7");
+        assert_eq!(all.count(), 8);
+        all.absorb(&ShardInfo {
+            iterations: vec![[12, 16]],
+            ..base.clone()
+        });
+        assert_eq!(all.ranges_text(), "0-7, 12-15");
+        assert_eq!(all.count(), 12);
+    }
+}
