@@ -21,6 +21,35 @@ pub struct Reference {
     pub height: u32,
     pub y: Vec<f64>,
     pub var: Option<Vec<f64>>,
+    /// Linear RGB per pixel (what the viewer shows as image A).
+    pub rgb: Vec<[f32; 3]>,
+}
+
+impl Reference {
+    /// The current mean image of a run as a reference (the viewer's "pin"): its luminance,
+    /// its RGB and the variance of each pixel's mean, as a bdpm EXR of it would carry.
+    pub fn from_run(accum: &[PixelAccum], width: u32, height: u32) -> Reference {
+        let y = accum.iter().map(|a| a.totals().l()).collect();
+        let var = accum
+            .iter()
+            .map(|a| {
+                let t = a.totals();
+                let n = t.n[count::ALL];
+                t.var_measured().map_or(0.0, |v| v / n.max(1.0))
+            })
+            .collect();
+        let rgb = accum
+            .iter()
+            .map(|a| a.mean_rgb().map(|c| c as f32))
+            .collect();
+        Reference {
+            width,
+            height,
+            y,
+            var: Some(var),
+            rgb,
+        }
+    }
 }
 
 /// Read an RGB EXR of the render's size (any renderer's; a bdpm EXR also carries its noise).
@@ -41,6 +70,7 @@ pub fn load_reference(path: &Path, width: u32, height: u32) -> Result<Reference>
         );
     };
     let mut y = Vec::with_capacity(r.len());
+    let mut rgb = Vec::with_capacity(r.len());
     for p in 0..r.len() {
         let (cr, cg, cb) = (r[p], g[p], b[p]);
         if !(cr.is_finite() && cg.is_finite() && cb.is_finite()) || cr < 0.0 || cg < 0.0 || cb < 0.0
@@ -53,6 +83,7 @@ pub fn load_reference(path: &Path, width: u32, height: u32) -> Result<Reference>
             );
         }
         y.push(0.2126 * cr as f64 + 0.7152 * cg as f64 + 0.0722 * cb as f64);
+        rgb.push([cr, cg, cb]);
     }
     // bdpm's own EXR: the std of one iteration and the iterations, so Var(mean) is known.
     let var = match (get("sigma.measured"), get("count.iterations")) {
@@ -75,6 +106,7 @@ pub fn load_reference(path: &Path, width: u32, height: u32) -> Result<Reference>
         height,
         y,
         var,
+        rgb,
     })
 }
 
@@ -107,6 +139,18 @@ pub struct ReferenceError {
     /// The reference's own relative variance, subtracted from bias^2 (None: unknown, the
     /// split assumes a clean reference).
     pub reference_variance: Option<f64>,
+}
+
+impl ReferenceError {
+    /// What the split says to do, when it says something: bias^2 above the variance by more
+    /// than twice its standard error means the merge radius, not the ray counts, limits the
+    /// image.
+    pub fn verdict(&self) -> Option<&'static str> {
+        let (b, se, v) = (self.bias2.value?, self.bias2.se?, self.variance.value?);
+        (b - 2.0 * se > v).then_some(
+            "bias^2 exceeds the variance: more rays no longer help; a smaller radius does",
+        )
+    }
 }
 
 /// The error over the pixels `idx` (all of the region's).
@@ -163,7 +207,8 @@ pub fn reference_error(
             se: jackknife::jackknife(full, &minus).map(|j| j.se),
         }
     };
-    let rv = ref_var.unwrap_or(0.0);
+    // The accumulators are sums over pixels (est divides by their number): so is this.
+    let rv = ref_var.unwrap_or(0.0) * np;
     ReferenceError {
         pixels: idx.len(),
         eps,
@@ -171,5 +216,46 @@ pub fn reference_error(
         variance: est(&|a| a[1]),
         bias2: est(&|a| a[0] - a[1] - rv),
         reference_variance: ref_var,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_split_adds_up_and_takes_out_the_references_own_variance() {
+        // Four pixels, five iterations each of known values.
+        let mut accum = vec![PixelAccum::default(); 4];
+        for (p, a) in accum.iter_mut().enumerate() {
+            for i in 0..5u64 {
+                let s = 1.0 + 0.1 * p as f64 + 0.05 * i as f64;
+                a.add_image_only(i, [s; 3], s);
+            }
+        }
+        let var_ref = [0.01, 0.02, 0.0, 0.04];
+        let r = Reference {
+            width: 2,
+            height: 2,
+            y: vec![1.0, 1.2, 1.1, 1.5],
+            var: Some(var_ref.to_vec()),
+            rgb: vec![[0.0; 3]; 4],
+        };
+        let e = reference_error(&accum, 0..4, &r);
+        let eps = e.eps;
+        let (mut mse, mut var, mut rv) = (0.0, 0.0, 0.0);
+        for p in 0..4 {
+            let w = 1.0 / (r.y[p] * r.y[p] + eps);
+            let t = accum[p].totals();
+            let y = t.x[sum::S] / 5.0;
+            mse += (y - r.y[p]).powi(2) * w / 4.0;
+            var += t.var_measured().unwrap() / 5.0 * w / 4.0;
+            rv += var_ref[p] * w / 4.0;
+        }
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1e-300);
+        assert!(close(e.rel_mse.value.unwrap(), mse));
+        assert!(close(e.variance.value.unwrap(), var));
+        assert!(close(e.reference_variance.unwrap(), rv));
+        assert!(close(e.bias2.value.unwrap(), mse - var - rv));
     }
 }

@@ -30,6 +30,7 @@ fn error_at(radius: f32, iters: usize, seed: u64) -> ReferenceError {
         height: RES,
         y: analytic_image(1.0),
         var: None,
+        rgb: Vec::new(),
     };
     reference_error(&r.accum, r.roi_pixels([0, 0, RES, RES]), &reference)
 }

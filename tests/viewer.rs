@@ -439,3 +439,175 @@ fn escape_cancels_the_scene_field_edit() {
     assert_eq!(h.state().scene_path, before);
     assert!(h.state().error.is_none(), "nothing was loaded");
 }
+
+/// Image A pinned from the render: the error against it is charted, the difference views
+/// draw, A flips with the key A and sits beside B with the key B.
+#[test]
+fn a_pinned_image_is_compared_with_the_live_render() {
+    let mut h = harness();
+    wait(&mut h, "a few iterations", |a| iteration(a) >= 4);
+    h.state_mut().push(Command::PinReference);
+    wait(&mut h, "image A", |a| {
+        a.snapshot
+            .as_ref()
+            .is_some_and(|s| s.reference.is_some() && s.reference_error.is_some())
+    });
+    let name = h
+        .state()
+        .snapshot
+        .as_ref()
+        .unwrap()
+        .reference
+        .as_ref()
+        .unwrap()
+        .name
+        .clone();
+    assert!(name.starts_with("pinned at iteration"), "{name}");
+    // A new, independent run (another seed) against the pinned one: the error track grows,
+    // and the error splits.
+    let mut st = h.state().snapshot.as_ref().unwrap().settings.clone();
+    st.seed += 1;
+    h.state_mut().push(Command::Settings(st));
+    wait(&mut h, "two points of the error against A", |a| {
+        a.snapshot
+            .as_ref()
+            .is_some_and(|s| s.error_track.len() >= 2 && s.iteration >= 8 && s.settings.seed > 1)
+    });
+    let s = h.state().snapshot.clone().unwrap();
+    let e = s.reference_error.unwrap();
+    let (m, v, b) = (
+        e.rel_mse.value.unwrap(),
+        e.variance.value.unwrap(),
+        e.bias2.value.unwrap(),
+    );
+    assert!(m > 0.0 && v > 0.0);
+    assert!((m - v - b - e.reference_variance.unwrap()).abs() <= 1e-9 * m);
+    // The difference views: finite values where A has signal, their colour bars named.
+    for mode in [ViewMode::Difference, ViewMode::BiasZ] {
+        let vals: Vec<f32> = (0..s.noise.len())
+            .map(|p| bdpm::viewer::views::scalar(&s, mode, p))
+            .collect();
+        assert!(
+            vals.iter().filter(|x| x.is_finite()).count() > 500,
+            "{mode:?}"
+        );
+        let (_, bar, _) =
+            bdpm::viewer::views::render(&s, mode, 0.0, bdpm::viewer::views::ToneMap::Filmic);
+        assert!(bar.unwrap().unit.contains("B - A"), "{mode:?}");
+    }
+    // Same scene, same radius, independent runs: B - A is noise alone, and (B - A) / its
+    // estimated noise is about t-distributed with at least 7 degrees of freedom, within +-3
+    // for 98% of pixels; 90% leaves room for the non-normal tails of a few iterations.
+    let z: Vec<f32> = (0..s.noise.len())
+        .map(|p| bdpm::viewer::views::scalar(&s, ViewMode::BiasZ, p))
+        .filter(|x| x.is_finite())
+        .collect();
+    let inside = z.iter().filter(|x| x.abs() <= 3.0).count() as f64 / z.len() as f64;
+    assert!(inside > 0.9, "{inside}");
+    // Key A: the image view shows A's pixels; key A again: B's.
+    h.key_press(egui::Key::A);
+    h.step();
+    h.step();
+    let a = h.state();
+    assert!(a.showing_a());
+    let want = bdpm::viewer::views::image_rgba(
+        &a.snapshot
+            .as_ref()
+            .unwrap()
+            .reference
+            .as_ref()
+            .unwrap()
+            .data
+            .rgb,
+        a.exposure,
+        a.tone,
+    );
+    assert_eq!(a.rgba, want, "the texture is image A's");
+    h.key_press(egui::Key::A);
+    h.step();
+    assert!(!h.state().showing_a());
+    // Key B: side by side, B (where the region is dragged) in the right half.
+    let full = h.state().image_rect.unwrap();
+    h.key_press(egui::Key::B);
+    h.step();
+    h.step();
+    let a = h.state();
+    assert!(a.side_by_side && a.texture_a.is_some());
+    let r = a.image_rect.unwrap();
+    assert!(r.center().x > full.center().x + 10.0, "{r:?} vs {full:?}");
+}
+
+/// A reference EXR loads as image A; one of the wrong size is refused with its reason.
+#[test]
+fn a_reference_exr_loads_as_image_a() {
+    let dir = std::env::temp_dir().join(format!("bdpm-viewer-ref-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = std::sync::Arc::new(bdpm::scene::open_scene(TINY, None, None).unwrap());
+    let mut r =
+        bdpm::render::Renderer::new(scene.clone(), bdpm::render::Settings::from_scene(&scene))
+            .unwrap();
+    for _ in 0..6 {
+        r.iterate();
+    }
+    let good = dir.join("ref.exr");
+    bdpm::exr_io::write_exr(&r, &good, 1.0).unwrap();
+    let small = dir.join("small.exr");
+    let small_scene = std::sync::Arc::new(bdpm::scene::open_scene(TINY, Some(8), Some(8)).unwrap());
+    let mut r8 = bdpm::render::Renderer::new(
+        small_scene.clone(),
+        bdpm::render::Settings::from_scene(&small_scene),
+    )
+    .unwrap();
+    r8.iterate();
+    bdpm::exr_io::write_exr(&r8, &small, 1.0).unwrap();
+    let mut h = harness();
+    wait(&mut h, "a few iterations", |a| iteration(a) >= 2);
+    h.state_mut().push(Command::LoadReference(small.clone()));
+    wait(&mut h, "the size error", |a| {
+        a.error
+            .as_deref()
+            .is_some_and(|e| e.contains("the reference is 8x8"))
+    });
+    h.state_mut().push(Command::LoadReference(good.clone()));
+    wait(&mut h, "image A from the EXR", |a| {
+        a.snapshot.as_ref().is_some_and(|s| {
+            s.reference
+                .as_ref()
+                .is_some_and(|x| x.name == good.display().to_string())
+                && s.reference_error.is_some()
+        })
+    });
+    let s = h.state().snapshot.clone().unwrap();
+    let a = s.reference.as_ref().unwrap();
+    // A holds the EXR's pixels and, from a bdpm EXR, the variance of its mean.
+    let img = r.mean_image();
+    assert_eq!(a.data.rgb, img);
+    assert!(a.data.var.is_some());
+    assert!(s.reference_error.unwrap().reference_variance.is_some());
+}
+
+#[test]
+fn the_crossover_is_where_bias_stays_above_the_variance() {
+    use bdpm::viewer::worker::ErrorPoint;
+    let pt = |t: f64, v: f64, b: f64| ErrorPoint {
+        seconds: t,
+        rel_mse: v + b,
+        variance: v,
+        bias2: b,
+        bias2_se: 0.0,
+        predicted_variance: v,
+    };
+    let c = bdpm::viewer::charts::crossover;
+    assert_eq!(c(&[]), None);
+    assert_eq!(c(&[pt(1.0, 1.0, 0.1), pt(2.0, 0.5, 0.1)]), None);
+    // Above once, then below again, then above for good from t = 8.
+    let t = [
+        pt(1.0, 1.0, 0.1),
+        pt(2.0, 0.1, 0.5),
+        pt(4.0, 0.3, 0.2),
+        pt(8.0, 0.1, 0.2),
+        pt(16.0, 0.05, 0.2),
+    ];
+    assert_eq!(c(&t), Some(8.0));
+    assert_eq!(c(&t[3..]), Some(8.0));
+}

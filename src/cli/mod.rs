@@ -805,6 +805,9 @@ pub fn main() -> i32 {
                 }
                 if let Some(e) = &s.reference {
                     print!("{}", reference_line(e));
+                    if let Some(v) = e.verdict() {
+                        println!("{v}");
+                    }
                 }
                 if let Some(p) = &args.out {
                     println!("wrote {}", p.display());

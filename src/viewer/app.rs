@@ -29,7 +29,16 @@ pub struct App {
     pub worker: WorkerHandle,
     pub snapshot: Option<Arc<Snapshot>>,
     pub(super) texture: Option<egui::TextureHandle>,
-    pub(super) texture_key: (u64, ViewMode, u32, ToneMap),
+    pub(super) texture_key: (u64, ViewMode, u32, ToneMap, bool),
+    /// Image A's texture (side by side), with the key it was made for.
+    pub texture_a: Option<egui::TextureHandle>,
+    pub(super) texture_a_key: (u64, u32, ToneMap),
+    /// Show image A in place of the live render B (key A; image view).
+    pub show_a: bool,
+    /// A and B side by side (key B).
+    pub side_by_side: bool,
+    /// The reference field's text.
+    pub reference_path: String,
     pub rgba: Vec<u8>,
     pub bar: Option<ColourBar>,
     pub component_scale: f32,
@@ -142,7 +151,12 @@ impl App {
             worker,
             snapshot: None,
             texture: None,
-            texture_key: (u64::MAX, ViewMode::Image, 0, ToneMap::Filmic),
+            texture_key: (u64::MAX, ViewMode::Image, 0, ToneMap::Filmic, false),
+            texture_a: None,
+            texture_a_key: (u64::MAX, 0, ToneMap::Filmic),
+            show_a: false,
+            side_by_side: false,
+            reference_path: String::new(),
             rgba: Vec::new(),
             bar: None,
             component_scale: 0.0,
@@ -233,13 +247,31 @@ impl App {
         }
     }
 
+    /// Whether the image view shows A in place of B now.
+    pub fn showing_a(&self) -> bool {
+        self.show_a
+            && self.mode == ViewMode::Image
+            && self
+                .snapshot
+                .as_ref()
+                .is_some_and(|s| s.reference.is_some())
+    }
+
     pub(super) fn update_texture(&mut self, ctx: &egui::Context) {
         let Some(s) = &self.snapshot else { return };
-        let key = (s.seq, self.mode, self.exposure.to_bits(), self.tone);
+        let show_a = self.showing_a();
+        let key = (s.seq, self.mode, self.exposure.to_bits(), self.tone, show_a);
         if key == self.texture_key && self.texture.is_some() {
             return;
         }
-        let (rgba, bar, scale) = views::render(s, self.mode, self.exposure, self.tone);
+        let (rgba, bar, scale) = match (&s.reference, show_a) {
+            (Some(a), true) => (
+                views::image_rgba(&a.data.rgb, self.exposure, self.tone),
+                None,
+                0.0,
+            ),
+            _ => views::render(s, self.mode, self.exposure, self.tone),
+        };
         let img =
             egui::ColorImage::from_rgba_unmultiplied([s.width as usize, s.height as usize], &rgba);
         match &mut self.texture {
@@ -253,6 +285,30 @@ impl App {
         self.bar = bar;
         self.component_scale = scale;
         self.texture_key = key;
+    }
+
+    /// Image A's texture for the side-by-side view (remade when A, exposure or tone change).
+    pub(super) fn update_texture_a(&mut self, ctx: &egui::Context) {
+        let Some(a) = self.snapshot.as_ref().and_then(|s| s.reference.clone()) else {
+            self.texture_a = None;
+            return;
+        };
+        let id = Arc::as_ptr(&a.data) as usize as u64;
+        let key = (id, self.exposure.to_bits(), self.tone);
+        if key == self.texture_a_key && self.texture_a.is_some() {
+            return;
+        }
+        let rgba = views::image_rgba(&a.data.rgb, self.exposure, self.tone);
+        let size = [a.data.width as usize, a.data.height as usize];
+        let img = egui::ColorImage::from_rgba_unmultiplied(size, &rgba);
+        match &mut self.texture_a {
+            Some(t) => t.set(img, egui::TextureOptions::NEAREST),
+            None => {
+                self.texture_a =
+                    Some(ctx.load_texture("bdpm-view-a", img, egui::TextureOptions::NEAREST))
+            }
+        }
+        self.texture_a_key = key;
     }
 
     fn shortcuts(&mut self, ctx: &egui::Context) {
@@ -306,6 +362,16 @@ impl App {
                 if i.key_pressed(egui::Key::C) {
                     self.show_charts = !self.show_charts;
                 }
+                // Compare: A flips between image A and the live render B, B shows both.
+                if i.key_pressed(egui::Key::A) {
+                    self.show_a = !self.show_a;
+                    if self.show_a {
+                        self.mode = ViewMode::Image;
+                    }
+                }
+                if i.key_pressed(egui::Key::B) {
+                    self.side_by_side = !self.side_by_side;
+                }
                 let keys = [
                     egui::Key::Num0,
                     egui::Key::Num1,
@@ -336,7 +402,10 @@ more camera paths per pixel; blue: light-path (1 - 1/NB)(F - L²)/NF, falls only
 blue regions a larger NF; red regions are helped by either. The suggestions weigh this against the measured cost of \
 each ray kind. A term marked (!) is heavy-tailed: a few paths dominate it, its error bar understates the error, and \
 no change of counts is recommended until it settles; the reliability view shows where (tail shape k per 8x8 tile, \
-above 0.7 unreliable). Keys: 0-9 view modes, Space pause, R reset, F fit, Shift+1 1:1, C charts, H help, Ctrl+S save EXR, \
+above 0.7 unreliable). Compare: load a reference EXR or pin the render as image A (Reference panel); A flips \
+between A and the live render B, B shows them side by side, and the views B - A and B - A over its noise show where they \
+differ and whether by more than noise (bias); the error chart splits the error against A into variance and bias^2. \
+Keys: 0-9 view modes, Space pause, R reset, F fit, Shift+1 1:1, A flip A/B, B side by side, C charts, H help, Ctrl+S save EXR, \
 Ctrl+P save PNG. Mouse: left-drag a region, wheel zoom, right-drag pan, double-click whole image.";
 
 impl eframe::App for App {

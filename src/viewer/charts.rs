@@ -1,7 +1,7 @@
 //! The charts: measured against predicted noise, speed against accuracy, and the efficiency
 //! landscape over (NF, NB).
 
-use super::worker::Snapshot;
+use super::worker::{ErrorPoint, Snapshot};
 use crate::plan::Suggestion;
 use crate::timing::TimingModel;
 use eframe::egui::{self, Color32};
@@ -11,9 +11,79 @@ use egui_plot::{Heatmap, Legend, Line, Plot, PlotPoint, PlotPoints, Points};
 const MEASURED: Color32 = Color32::from_rgb(90, 160, 255);
 const PREDICTED: Color32 = Color32::from_rgb(255, 120, 90);
 
-/// The charts: speed against accuracy and the efficiency landscape.
+/// Bias^2 in the error chart.
+const BIAS: Color32 = Color32::from_rgb(200, 120, 255);
+
+/// When bias^2 overtook the variance for good: the time of the first point after which every
+/// point has bias^2 above the variance (None while the last point has it below).
+pub fn crossover(track: &[ErrorPoint]) -> Option<f64> {
+    let last_below = track.iter().rposition(|p| p.bias2 <= p.variance);
+    match last_below {
+        Some(i) => track.get(i + 1).map(|p| p.seconds),
+        None => track.first().map(|p| p.seconds),
+    }
+}
+
+/// The error of the image against A over the region, against wall time (log-log): relative
+/// MSE, its variance and bias^2 parts, the variance the components predict, and the moment
+/// bias^2 overtook the variance.
+fn error_chart(ui: &mut egui::Ui, s: &Snapshot) {
+    let name = s.reference.as_ref().map_or("", |a| a.name.as_str());
+    ui.label(format!(
+        "Error against A ({name}) over the region, against wall time (log-log)"
+    ));
+    let t = &s.error_track;
+    let line = |f: fn(&ErrorPoint) -> f64| -> PlotPoints {
+        t.iter()
+            .filter(|p| p.seconds > 0.0 && f(p) > 0.0)
+            .map(|p| [p.seconds.log10(), f(p).log10()])
+            .collect()
+    };
+    let cross = crossover(t);
+    Plot::new("error_time")
+        .height(170.0)
+        .legend(Legend::default().position(egui_plot::Corner::LeftBottom))
+        .x_axis_label("log10 seconds")
+        .y_axis_label("log10 relative MSE")
+        .show(ui, |p| {
+            p.line(Line::new("rel MSE", line(|e| e.rel_mse)).color(Color32::WHITE));
+            p.line(Line::new("variance", line(|e| e.variance)).color(MEASURED));
+            p.line(
+                Line::new("predicted variance", line(|e| e.predicted_variance))
+                    .color(PREDICTED)
+                    .style(egui_plot::LineStyle::dashed_loose()),
+            );
+            p.line(Line::new("bias^2", line(|e| e.bias2)).color(BIAS));
+            if let Some(c) = cross.filter(|c| *c > 0.0) {
+                p.vline(egui_plot::VLine::new("bias^2 > variance", c.log10()).color(BIAS));
+            }
+        });
+    match cross {
+        Some(c) => {
+            ui.colored_label(
+                BIAS,
+                format!(
+                    "bias^2 overtook the variance at {c:.1} s: more rays no longer help; a smaller radius does"
+                ),
+            );
+        }
+        None if !t.is_empty() => {
+            ui.small("variance above bias^2: more rays still help");
+        }
+        None => {
+            ui.small("the first error against A comes with the next statistics");
+        }
+    }
+}
+
+/// The charts: speed against accuracy and the efficiency landscape (and, with an image A,
+/// the error against it).
 pub(super) fn charts(ui: &mut egui::Ui, s: &Snapshot) {
-    ui.columns(2, |cols| {
+    let n = if s.reference.is_some() { 3 } else { 2 };
+    ui.columns(n, |cols| {
+        if n == 3 {
+            error_chart(&mut cols[2], s);
+        }
         cols[0].label("Region rms of the image against wall time (log-log)");
         let meas: PlotPoints = s
             .rms_track

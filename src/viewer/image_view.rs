@@ -61,6 +61,7 @@ impl App {
             return;
         };
         self.update_texture(ui.ctx());
+        self.update_texture_a(ui.ctx());
         let Some(tex) = &self.texture else { return };
         let avail = ui.available_rect_before_wrap();
         let bar_h = if self.bar.is_some() || self.mode == ViewMode::Components {
@@ -68,7 +69,21 @@ impl App {
         } else {
             0.0
         };
-        let area = Rect::from_min_max(avail.min, Pos2::new(avail.max.x, avail.max.y - bar_h));
+        let full = Rect::from_min_max(avail.min, Pos2::new(avail.max.x, avail.max.y - bar_h));
+        // Side by side: A on the left, the live render B (and all interaction) on the right.
+        let (area, area_a) = match (&self.texture_a, self.side_by_side) {
+            (Some(_), true) => {
+                let mid = full.center().x;
+                (
+                    Rect::from_min_max(Pos2::new(mid + 2.0, full.min.y), full.max),
+                    Some(Rect::from_min_max(
+                        full.min,
+                        Pos2::new(mid - 2.0, full.max.y),
+                    )),
+                )
+            }
+            _ => (full, None),
+        };
         let (w, h) = (snap.width as f32, snap.height as f32);
         let fit = (area.width() / w).min(area.height() / h).max(0.01);
         let zoom = self.zoom.unwrap_or(fit);
@@ -84,6 +99,44 @@ impl App {
             Color32::WHITE,
         );
         self.image_rect = Some(rect);
+        let caption = |p: &egui::Painter, at: Rect, text: String| {
+            p.text(
+                at.min + Vec2::new(8.0, 6.0),
+                egui::Align2::LEFT_TOP,
+                text,
+                egui::FontId::proportional(14.0),
+                Color32::from_rgb(255, 230, 120),
+            );
+        };
+        let a_name = snap.reference.as_ref().map(|a| a.name.clone());
+        if let (Some(aa), Some(ta), Some(name)) = (area_a, &self.texture_a, &a_name) {
+            let pa = ui.painter_at(aa);
+            pa.rect_filled(aa, 0.0, Color32::from_gray(24));
+            pa.image(
+                ta.id(),
+                Rect::from_center_size(aa.center() + self.pan, size),
+                Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
+                Color32::WHITE,
+            );
+            caption(&pa, aa, format!("A: {name}"));
+            caption(
+                &painter,
+                area,
+                format!("B: live render ({})", self.mode.label()),
+            );
+        } else if let (true, Some(name)) = (self.showing_a(), &a_name) {
+            caption(
+                &painter,
+                area,
+                format!("A: {name} (A: back to the live render)"),
+            );
+        } else if self.show_a && a_name.is_none() {
+            caption(
+                &painter,
+                area,
+                "no image A: load a reference or pin the render".into(),
+            );
+        }
         let to_px = |p: Pos2| ((p.x - rect.min.x) / zoom, (p.y - rect.min.y) / zoom);
         let to_screen = |x: f32, y: f32| Pos2::new(rect.min.x + x * zoom, rect.min.y + y * zoom);
         // Zoom with the wheel about the cursor; pan with the right or middle button.

@@ -250,9 +250,93 @@ impl App {
                 .on_hover_text("How to read the maps, and every shortcut (H or F1)");
         });
         ui.separator();
+        self.reference_controls(ui, &snap);
+        ui.separator();
         self.suggestions(ui, &snap);
         ui.separator();
         region_table(ui, &snap);
+    }
+
+    /// Image A: load a reference EXR or pin the render; flip, side by side; the error.
+    fn reference_controls(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
+        ui.label("Reference (image A)");
+        ui.horizontal(|ui| {
+            let l = ui.label("EXR");
+            let field = ui
+                .add(
+                    egui::TextEdit::singleline(&mut self.reference_path)
+                        .desired_width(150.0)
+                        .hint_text("reference.exr"),
+                )
+                .labelled_by(l.id)
+                .on_hover_text(
+                    "An RGB EXR of the image's size: a long render of bdpm or of another \
+                     renderer, or an earlier `bdpm render --out`",
+                );
+            let enter = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+            if ui
+                .button("Load reference...")
+                .on_hover_text("Load the EXR named in the field as image A (Enter does the same)")
+                .clicked()
+                || enter
+            {
+                let p = PathBuf::from(self.reference_path.trim());
+                let p = if p.is_relative() {
+                    self.exr_dir.join(p)
+                } else {
+                    p
+                };
+                self.push(Command::LoadReference(p));
+            }
+        });
+        ui.horizontal(|ui| {
+            if ui
+                .button("Pin as A")
+                .on_hover_text("The current mean image becomes A: change a setting and compare the new run against it")
+                .clicked()
+            {
+                self.push(Command::PinReference);
+            }
+            let has_a = snap.reference.is_some();
+            ui.add_enabled_ui(has_a, |ui| {
+                ui.checkbox(&mut self.show_a, "Show A (A)")
+                    .on_hover_text("Flip the image view between A and the live render B (key A)");
+                ui.checkbox(&mut self.side_by_side, "Side by side (B)")
+                    .on_hover_text("A on the left, the live render B on the right (key B)");
+                if ui.button("Clear").on_hover_text("Forget image A").clicked() {
+                    self.push(Command::ClearReference);
+                    self.show_a = false;
+                }
+            });
+        });
+        let Some(a) = &snap.reference else {
+            ui.small("no image A");
+            return;
+        };
+        ui.small(format!("A: {}", a.name));
+        let g = snap.region;
+        let (mut la, mut lb, mut n) = (0.0, 0.0, 0usize);
+        for y in g[1]..g[3] {
+            for x in g[0]..g[2] {
+                let p = (y * snap.width + x) as usize;
+                la += a.data.y[p];
+                lb += snap.noise[p].l;
+                n += 1;
+            }
+        }
+        let n = n.max(1) as f64;
+        ui.label(format!(
+            "region mean L: A {:.5}, B {:.5} (B/A {:.4})",
+            la / n,
+            lb / n,
+            lb / la.max(f64::MIN_POSITIVE)
+        ));
+        if let Some(e) = &snap.reference_error {
+            ui.label(crate::cli::reference_line(e).trim_end());
+            if let Some(v) = e.verdict() {
+                ui.colored_label(Color32::from_rgb(255, 200, 90), v);
+            }
+        }
     }
 
     pub(super) fn suggestions(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {

@@ -18,10 +18,14 @@ pub enum ViewMode {
     Camera,
     Light,
     Tails,
+    /// B - A over A, per pixel (A: the reference or pinned image).
+    Difference,
+    /// (B - A) over the noise of that difference: beyond +-2, more than noise (a bias).
+    BiasZ,
 }
 
 impl ViewMode {
-    pub const ALL: [ViewMode; 11] = [
+    pub const ALL: [ViewMode; 13] = [
         ViewMode::Image,
         ViewMode::Components,
         ViewMode::SigmaMeasured,
@@ -33,6 +37,8 @@ impl ViewMode {
         ViewMode::Camera,
         ViewMode::Light,
         ViewMode::Tails,
+        ViewMode::Difference,
+        ViewMode::BiasZ,
     ];
 
     pub fn label(&self) -> &'static str {
@@ -48,6 +54,8 @@ impl ViewMode {
             ViewMode::Camera => "Camera term",
             ViewMode::Light => "Light term",
             ViewMode::Tails => "Reliability (tail shape k)",
+            ViewMode::Difference => "B - A (relative)",
+            ViewMode::BiasZ => "B - A over its noise (bias)",
         }
     }
 
@@ -154,8 +162,37 @@ pub fn scalar(s: &Snapshot, mode: ViewMode, p: usize) -> f32 {
                 .filter(|k| !k.is_nan())
                 .fold(f32::NAN, f32::max)
         }),
+        ViewMode::Difference => s.reference.as_ref().map_or(f32::NAN, |a| {
+            let ya = a.data.y[p];
+            if ya > 0.0 {
+                ((n.l - ya) / ya) as f32
+            } else {
+                f32::NAN
+            }
+        }),
+        ViewMode::BiasZ => s.reference.as_ref().map_or(f32::NAN, |a| {
+            let vb = n.var_measured.map(|v| v / n.iterations.max(1.0));
+            let va = a.data.var.as_ref().map_or(0.0, |v| v[p]);
+            match vb {
+                Some(vb) if vb + va > 0.0 => ((n.l - a.data.y[p]) / (vb + va).sqrt()) as f32,
+                _ => f32::NAN,
+            }
+        }),
         ViewMode::Image | ViewMode::Components => f32::NAN,
     }
+}
+
+/// RGBA8 of a linear RGB image, exposed and tone mapped.
+pub fn image_rgba(image: &[[f32; 3]], exposure_stops: f32, tm: ToneMap) -> Vec<u8> {
+    let k = 2f32.powf(exposure_stops);
+    let mut out = Vec::with_capacity(image.len() * 4);
+    for c in image {
+        for x in c {
+            out.push(srgb8(tone(x * k, tm)));
+        }
+        out.push(255);
+    }
+    out
 }
 
 /// RGBA8 pixels of a view, with its colour bar (scalar views) and the component scale.
@@ -168,16 +205,7 @@ pub fn render(
     let n = s.image.len();
     let mut out = Vec::with_capacity(n * 4);
     match mode {
-        ViewMode::Image => {
-            let k = 2f32.powf(exposure_stops);
-            for c in &s.image {
-                for x in c {
-                    out.push(srgb8(tone(x * k, tm)));
-                }
-                out.push(255);
-            }
-            (out, None, 0.0)
-        }
+        ViewMode::Image => (image_rgba(&s.image, exposure_stops, tm), None, 0.0),
         ViewMode::Components => {
             // One shared scale for the three terms, as in the paper's Fig. 3.
             let scale = percentile(
@@ -217,6 +245,31 @@ pub fn render(
                     diverging: false,
                     log2: false,
                     unit: "tail shape k of the heaviest term, 8x8 tiles (above 0.7: the estimate is dominated by a few paths; grey: too few draws)",
+                },
+                ViewMode::Difference => {
+                    let m = percentile(vals.iter().map(|v| v.abs()), 0.98).max(1e-3);
+                    ColourBar {
+                        lo: -m,
+                        hi: m,
+                        diverging: true,
+                        log2: false,
+                        unit: if s.reference.is_some() {
+                            "(B - A) / A: the live render's difference from image A (noise plus bias; grey: no value)"
+                        } else {
+                            "no image A: load a reference or pin the render (Reference panel)"
+                        },
+                    }
+                }
+                ViewMode::BiasZ => ColourBar {
+                    lo: -4.0,
+                    hi: 4.0,
+                    diverging: true,
+                    log2: false,
+                    unit: if s.reference.is_some() {
+                        "(B - A) / sqrt(Var B + Var A): noise alone stays within +-2; coherent colour beyond it is bias"
+                    } else {
+                        "no image A: load a reference or pin the render (Reference panel)"
+                    },
                 },
                 ViewMode::NbMap => {
                     let lo = vals.iter().copied().fold(f32::INFINITY, f32::min);

@@ -34,7 +34,33 @@ pub enum Command {
     /// Render until this goal, then pause.
     Goal(Goal),
     SaveExr(PathBuf),
+    /// Load an RGB EXR of the image's size as image A, the reference the error is measured
+    /// against (the same loading as `render --reference`).
+    LoadReference(PathBuf),
+    /// The current mean image becomes A (compare a later run against this one).
+    PinReference,
+    ClearReference,
     Shutdown,
+}
+
+/// Image A: a reference loaded from an EXR or a pinned earlier state of the render.
+#[derive(Clone)]
+pub struct RefImage {
+    /// Where it came from, for the UI ("ref.exr", "pinned at iteration 40").
+    pub name: String,
+    pub data: Arc<crate::reference::Reference>,
+}
+
+/// The error of the image against A over the region at a moment of the render: relative MSE
+/// and its split (reference.rs), and the variance the components predict for the image.
+#[derive(Clone, Copy, Debug)]
+pub struct ErrorPoint {
+    pub seconds: f64,
+    pub rel_mse: f64,
+    pub variance: f64,
+    pub bias2: f64,
+    pub bias2_se: f64,
+    pub predicted_variance: f64,
 }
 
 /// When a render pauses by itself: after a number of iterations, of seconds, or when the region's measured
@@ -107,6 +133,10 @@ pub struct Snapshot {
     pub memory_bytes: u64,
     pub paused: bool,
     pub goal: GoalState,
+    pub reference: Option<RefImage>,
+    /// The error against A over the region (None without A).
+    pub reference_error: Option<crate::reference::ReferenceError>,
+    pub error_track: Vec<ErrorPoint>,
 }
 
 #[derive(Default)]
@@ -205,6 +235,9 @@ struct Worker {
     goal_start: (u64, Instant),
     rms_track: Vec<RmsPoint>,
     sigma_track: Vec<SigmaPoint>,
+    reference: Option<RefImage>,
+    reference_error: Option<crate::reference::ReferenceError>,
+    error_track: Vec<ErrorPoint>,
 }
 
 /// Lower the calling thread's scheduling priority a little (Linux: threads have their own nice
@@ -254,6 +287,9 @@ impl Worker {
             goal_start: (0, now),
             rms_track: Vec::new(),
             sigma_track: Vec::new(),
+            reference: None,
+            reference_error: None,
+            error_track: Vec::new(),
         };
         if let Some(scene) = scene {
             let s = settings.unwrap_or_else(|| Settings::from_scene(&scene));
@@ -282,6 +318,7 @@ impl Worker {
     fn restart_tracks(&mut self) {
         self.rms_track.clear();
         self.sigma_track.clear();
+        self.error_track.clear();
         self.started = Instant::now();
         self.plan = None;
         self.last_plan = Instant::now() - Duration::from_secs(10);
@@ -354,12 +391,52 @@ impl Worker {
                     }
                 }
             }
+            Command::LoadReference(path) => match &self.renderer {
+                Some(r) => match crate::reference::load_reference(&path, r.width, r.height) {
+                    Ok(rf) => {
+                        self.set_reference(RefImage {
+                            name: path.display().to_string(),
+                            data: Arc::new(rf),
+                        });
+                        self.message(format!("A: {}", path.display()));
+                    }
+                    Err(e) => self.error(format!("{e:#}")),
+                },
+                None => self.error("no image to compare with: no scene is loaded".into()),
+            },
+            Command::PinReference => match &self.renderer {
+                Some(r) if r.iteration > 0 => {
+                    let name = format!("pinned at iteration {}", r.iteration);
+                    let rf = crate::reference::Reference::from_run(&r.accum, r.width, r.height);
+                    self.set_reference(RefImage {
+                        name: name.clone(),
+                        data: Arc::new(rf),
+                    });
+                    self.message(format!("A: {name}"));
+                }
+                _ => self.error("nothing to pin yet: no iteration has finished".into()),
+            },
+            Command::ClearReference => {
+                self.reference = None;
+                self.reference_error = None;
+                self.error_track.clear();
+            }
             Command::LoadScene(name) => match crate::scene::open_scene(&name, None, None) {
                 Ok(scene) => {
                     let scene = Arc::new(scene);
                     let s = Settings::from_scene(&scene);
                     match Renderer::new(scene, s) {
                         Ok(r) => {
+                            // A stays if it fits the new image (the same scene reloaded).
+                            if self.reference.as_ref().is_some_and(|a| {
+                                (a.data.width, a.data.height) != (r.width, r.height)
+                            }) {
+                                self.reference = None;
+                                self.reference_error = None;
+                                self.message(
+                                    "A cleared: the new scene's image has another size".into(),
+                                );
+                            }
                             self.renderer = Some(r);
                             self.region = None;
                             self.restart_tracks();
@@ -384,6 +461,13 @@ impl Worker {
             },
         }
         true
+    }
+
+    fn set_reference(&mut self, a: RefImage) {
+        self.reference = Some(a);
+        self.error_track.clear();
+        // The statistics at once: the error against the new A.
+        self.last_plan = Instant::now() - Duration::from_secs(10);
     }
 
     fn run(mut self, rx: Receiver<Command>) {
@@ -495,6 +579,35 @@ impl Worker {
             self.stats_cost = t0.elapsed();
         }
         let elapsed = self.started.elapsed().as_secs_f64();
+        if due {
+            self.reference_error = None;
+            if let Some(a) = &self.reference {
+                let rf = &a.data;
+                let e = crate::reference::reference_error(&r.accum, r.roi_pixels(region), rf);
+                // The variance the components predict for the image, weighted as the error is.
+                let (mut pv, mut np) = (0.0, 0usize);
+                for q in r.roi_pixels(region) {
+                    let p = &noise[q];
+                    np += 1;
+                    if let (Some(v), true) = (p.var_predicted, p.iterations > 0.0) {
+                        pv += v.max(0.0) / p.iterations / (rf.y[q] * rf.y[q] + e.eps);
+                    }
+                }
+                if let (Some(m), Some(v), Some(b)) =
+                    (e.rel_mse.value, e.variance.value, e.bias2.value)
+                {
+                    self.error_track.push(ErrorPoint {
+                        seconds: elapsed,
+                        rel_mse: m,
+                        variance: v,
+                        bias2: b,
+                        bias2_se: e.bias2.se.unwrap_or(f64::NAN),
+                        predicted_variance: pv / np.max(1) as f64,
+                    });
+                }
+                self.reference_error = Some(e);
+            }
+        }
         let (g_it, g_t) = (
             r.iteration.saturating_sub(self.goal_start.0),
             self.goal_start.1.elapsed().as_secs_f64(),
@@ -579,6 +692,7 @@ impl Worker {
         for t in [
             &mut self.rms_track as &mut dyn TrackTrim,
             &mut self.sigma_track,
+            &mut self.error_track,
         ] {
             t.trim(2000);
         }
@@ -619,6 +733,9 @@ impl Worker {
             memory_bytes: memory,
             paused: self.paused,
             goal: self.goal.clone(),
+            reference: self.reference.clone(),
+            reference_error: self.reference_error,
+            error_track: self.error_track.clone(),
         };
         if let Ok(mut s) = self.shared.lock() {
             s.latest = Some(Arc::new(snap));
