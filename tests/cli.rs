@@ -695,6 +695,29 @@ fn the_error_against_a_reference() {
         e["reference_variance"].is_number(),
         "a bdpm reference carries its variance"
     );
+    // suggest measures its pilot against the reference and says which part counts change.
+    let sj = d.join("s.json");
+    let o = bdpm()
+        .args([
+            "suggest",
+            &good,
+            "--nf",
+            "2000",
+            "--nb",
+            "2",
+            "--pilot-iters",
+            "6",
+        ])
+        .args(["--reference", refp.to_str().unwrap(), "--summary"])
+        .arg(&sj)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("the counts change the variance part"), "{out}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&sj).unwrap()).unwrap();
+    assert!(v["reference"]["bias2"]["value"].is_number(), "{v}");
     // With --out, the EXR carries the signed per-pixel bias layer.
     let out = d.join("with-ref.exr");
     let o = quick(

@@ -610,4 +610,8 @@ fn the_crossover_is_where_bias_stays_above_the_variance() {
     ];
     assert_eq!(c(&t), Some(8.0));
     assert_eq!(c(&t[3..]), Some(8.0));
+    // Above by less than twice its standard error: not yet.
+    let mut u = t;
+    u[4].bias2_se = 0.1;
+    assert_eq!(c(&u), None);
 }

@@ -44,6 +44,9 @@ pub enum Command {
     View {
         /// Scene file (TOML), or `embedded:default`.
         scene: Option<String>,
+        /// Load this RGB EXR of the image's size as image A, the reference to compare with.
+        #[arg(long)]
+        reference: Option<PathBuf>,
     },
 }
 
@@ -121,7 +124,7 @@ pub struct RenderArgs {
     /// Write PNG figures (image, component map, predicted and measured sigma) into this folder.
     #[arg(long)]
     pub figures: Option<PathBuf>,
-    /// Measure the error over the region against this RGB EXR of the same size (render only).
+    /// Measure the error over the region against this RGB EXR of the same size (render and suggest).
     #[arg(long)]
     pub reference: Option<PathBuf>,
     /// Print nothing but errors.
@@ -712,8 +715,8 @@ fn exit_code_after(what: &str) -> i32 {
 }
 
 #[cfg(feature = "viewer")]
-fn view(scene: Option<String>) -> i32 {
-    match crate::viewer::run(scene) {
+fn view(scene: Option<String>, reference: Option<PathBuf>) -> i32 {
+    match crate::viewer::run(scene, reference) {
         Ok(()) => 0,
         Err(e) => {
             eprintln!("error: {e:#}");
@@ -724,7 +727,7 @@ fn view(scene: Option<String>) -> i32 {
 }
 
 #[cfg(not(feature = "viewer"))]
-fn view(_scene: Option<String>) -> i32 {
+fn view(_scene: Option<String>, _reference: Option<PathBuf>) -> i32 {
     eprintln!("error: this bdpm was built without the viewer (cargo feature `viewer`); `bdpm render SCENE` renders headless");
     1
 }
@@ -790,8 +793,8 @@ pub fn main() -> i32 {
                 }
             };
         }
-        Some(Command::View { scene }) => return view(scene),
-        None => return view(None),
+        Some(Command::View { scene, reference }) => return view(scene, reference),
+        None => return view(None, None),
     };
     match render(&args) {
         Ok((_, s)) => {

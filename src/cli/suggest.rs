@@ -70,6 +70,9 @@ pub struct SuggestSummary {
     pub timing_fit: &'static str,
     pub suggestion: Suggestion,
     pub validation: Option<Validation>,
+    /// The pilot's error against `--reference` over the region: what the counts can change
+    /// (the variance) and what they cannot (bias^2).
+    pub reference: Option<crate::reference::ReferenceError>,
 }
 
 fn measure(
@@ -147,7 +150,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         ("--seconds", r.seconds.is_some()),
         ("--nb-map", r.nb_map.is_some()),
         ("--no-stats", r.no_stats),
-        ("--reference", r.reference.is_some()),
+        ("--first-iteration", r.first_iteration.is_some()),
     ] {
         if unused {
             bail!("suggest does not use {flag} (the pilot's length is --pilot-iters; render takes {flag})");
@@ -182,6 +185,10 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     )?);
     let base = settings_for(&scene, &a.render)?;
     let (w, h) = (scene.camera.width, scene.camera.height);
+    let reference = match &a.render.reference {
+        Some(p) => Some(crate::reference::load_reference(p, w, h)?),
+        None => None,
+    };
     let roi = a.render.roi.unwrap_or([0, 0, w, h]);
     if roi[2] > w || roi[3] > h {
         bail!("--roi lies outside the {w}x{h} image");
@@ -197,6 +204,9 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
             per_pixel: want_map,
         };
         let plan = plan(&r, &model, &opts, &r.region(roi))?;
+        let reference = reference
+            .as_ref()
+            .map(|rf| crate::reference::reference_error(&r.accum, r.roi_pixels(roi), rf));
         let (suggestion, idx, weights) = (plan.suggestion, plan.idx, plan.weights);
         let map = plan.map;
         let mut pending = Vec::new();
@@ -254,6 +264,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
             },
             suggestion,
             validation,
+            reference,
         };
         if let Some(p) = &a.render.summary {
             pending.push(super::prepare_text(
@@ -300,6 +311,19 @@ pub fn report(s: &SuggestSummary) -> String {
             "per-pixel NF = {:>9}  mean NB = {:.1}   predicted speed-up {:.2}x\n",
             p.nf, p.nb_mean, p.predicted_speedup
         );
+    }
+    if let Some(e) = &s.reference {
+        t += &format!("pilot's {}", super::reference_line(e));
+        if let (Some(v), Some(b)) = (e.variance.value, e.bias2.value) {
+            t += &format!(
+                "  the counts change the variance part ({:.0}% of the error); bias^2 ({:.0}%) needs a smaller radius\n",
+                100.0 * v / (v + b.max(0.0)).max(f64::MIN_POSITIVE),
+                100.0 * b.max(0.0) / (v + b.max(0.0)).max(f64::MIN_POSITIVE)
+            );
+        }
+        if let Some(v) = e.verdict() {
+            t += &format!("  {v}\n");
+        }
     }
     if let Some(v) = &s.validation {
         t += &format!(

@@ -372,6 +372,9 @@ impl App {
                 if i.key_pressed(egui::Key::B) {
                     self.side_by_side = !self.side_by_side;
                 }
+                if i.key_pressed(egui::Key::P) {
+                    self.push(Command::PinReference);
+                }
                 let keys = [
                     egui::Key::Num0,
                     egui::Key::Num1,
@@ -405,7 +408,7 @@ no change of counts is recommended until it settles; the reliability view shows 
 above 0.7 unreliable). Compare: load a reference EXR or pin the render as image A (Reference panel); A flips \
 between A and the live render B, B shows them side by side, and the views B - A and B - A over its noise show where they \
 differ and whether by more than noise (bias); the error chart splits the error against A into variance and bias^2. \
-Keys: 0-9 view modes, Space pause, R reset, F fit, Shift+1 1:1, A flip A/B, B side by side, C charts, H help, Ctrl+S save EXR, \
+Keys: 0-9 view modes, Space pause, R reset, F fit, Shift+1 1:1, P pin the render as A, A flip A/B, B side by side, C charts, H help, Ctrl+S save EXR, \
 Ctrl+P save PNG. Mouse: left-drag a region, wheel zoom, right-drag pan, double-click whole image.";
 
 impl eframe::App for App {
@@ -455,7 +458,7 @@ impl eframe::App for App {
 }
 
 /// Open the viewer window (blocks until it is closed).
-pub fn run(scene: Option<String>) -> anyhow::Result<()> {
+pub fn run(scene: Option<String>, reference: Option<PathBuf>) -> anyhow::Result<()> {
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_inner_size([1500.0, 950.0])
@@ -476,6 +479,10 @@ pub fn run(scene: Option<String>) -> anyhow::Result<()> {
             let mut app = App::new(&cc.egui_ctx, scene);
             if let Some(p) = &prefs {
                 app.apply_prefs(p);
+            }
+            if let Some(r) = reference {
+                app.reference_path = r.display().to_string();
+                app.push(Command::LoadReference(r));
             }
             Ok(Box::new(app))
         }),

@@ -15,9 +15,11 @@ const PREDICTED: Color32 = Color32::from_rgb(255, 120, 90);
 const BIAS: Color32 = Color32::from_rgb(200, 120, 255);
 
 /// When bias^2 overtook the variance for good: the time of the first point after which every
-/// point has bias^2 above the variance (None while the last point has it below).
+/// point has bias^2 above the variance by more than twice its standard error (the rule of
+/// `ReferenceError::verdict`); None while the last point does not.
 pub fn crossover(track: &[ErrorPoint]) -> Option<f64> {
-    let last_below = track.iter().rposition(|p| p.bias2 <= p.variance);
+    let above = |p: &ErrorPoint| p.bias2 - 2.0 * p.bias2_se > p.variance;
+    let last_below = track.iter().rposition(|p| !above(p));
     match last_below {
         Some(i) => track.get(i + 1).map(|p| p.seconds),
         None => track.first().map(|p| p.seconds),

@@ -14,6 +14,7 @@ impl App {
             let l = ui.label("view");
             egui::ComboBox::from_id_salt("view")
                 .selected_text(self.mode.label())
+                .height(500.0)
                 .show_ui(ui, |ui| {
                     for m in ViewMode::ALL {
                         ui.selectable_value(

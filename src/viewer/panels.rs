@@ -291,8 +291,8 @@ impl App {
         });
         ui.horizontal(|ui| {
             if ui
-                .button("Pin as A")
-                .on_hover_text("The current mean image becomes A: change a setting and compare the new run against it")
+                .button("Pin as A (P)")
+                .on_hover_text("The current mean image becomes A: change a setting and compare the new run against it (P)")
                 .clicked()
             {
                 self.push(Command::PinReference);
