@@ -1,7 +1,12 @@
-//! The viewer's UI frame time while the worker renders (egui pass, CPU side, offscreen
-//! through egui_kittest), and the latency from a change of NB to the first snapshot rendered
-//! with it: `cargo bench --bench ui`.
+//! The viewer while its worker renders at full speed, offscreen through egui_kittest with
+//! wgpu (the frame drawn as on screen): the UI frame time, the latency from a key that
+//! switches the view to the end of the frame that shows it, the latency from a change of NB to
+//! the first snapshot rendered with it, and the render's seconds per iteration beside the UI
+//! against the same render alone: `cargo bench --bench ui`. (`benches/ui_latency.py` measures
+//! key to screen from outside, on a real window.)
 
+use bdpm::render::Renderer;
+use bdpm::viewer::views::ViewMode;
 use bdpm::viewer::worker::Command;
 use bdpm::viewer::App;
 use egui_kittest::Harness;
@@ -15,6 +20,7 @@ fn main() {
     let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/default.toml");
     let mut h = Harness::builder()
         .with_size(egui::Vec2::new(1500.0, 950.0))
+        .wgpu()
         .build_eframe(|cc| App::new(&cc.egui_ctx, Some(scene.to_string())));
     wait(&mut h, "a suggestion", |a| {
         a.snapshot.as_ref().is_some_and(|s| s.suggestion.is_some())
@@ -29,7 +35,28 @@ fn main() {
     }
     frames.sort_by(|a, b| a.total_cmp(b));
     let q = |f: f64| frames[((frames.len() - 1) as f64 * f) as usize];
-    println!("UI frame (CPU side, egui pass) while rendering: median {:.2} ms, p95 {:.2} ms over {} frames", q(0.5), q(0.95), frames.len());
+    println!("UI frame (egui pass and wgpu drawing) while rendering: median {:.2} ms, p95 {:.2} ms over {} frames", q(0.5), q(0.95), frames.len());
+    // A view key: from the event to the end of the frame whose texture shows the view.
+    let mut keys = Vec::new();
+    for k in 0..21 {
+        let (key, mode) = if k % 2 == 0 {
+            (egui::Key::Num2, ViewMode::SigmaMeasured)
+        } else {
+            (egui::Key::Num0, ViewMode::Image)
+        };
+        let t = Instant::now();
+        h.key_press(key);
+        while !(h.state().mode == mode && h.state().rgba_mode() == Some(mode)) {
+            h.step();
+        }
+        if k > 0 {
+            keys.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    keys.sort_by(|a, b| a.total_cmp(b));
+    let q = |f: f64| keys[((keys.len() - 1) as f64 * f).round() as usize];
+    println!("view key -> end of the frame showing it, while rendering: median {:.1} ms, p95 {:.1} ms over {} keys", q(0.5), q(0.95), keys.len());
     let mut lat = Vec::new();
     for nb in [5u32, 6, 5, 6, 5, 6, 5] {
         let mut s = h.state().snapshot.as_ref().unwrap().settings.clone();
@@ -49,4 +76,62 @@ fn main() {
     }
     lat.sort_by(|a, b| a.total_cmp(b));
     println!("NB change -> first snapshot rendered with it: median {:.0} ms (min {:.0}, max {:.0}) over {} changes", lat[lat.len() / 2], lat[0], lat[lat.len() - 1], lat.len());
+    // The render's speed beside the UI, against the same render alone (same scene, settings
+    // and thread count), each for 10 s, twice in turn.
+    let beside = |h: &mut Harness<'static, App>| {
+        let first = h.state().snapshot.as_ref().map_or(0, |s| s.iteration);
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_secs(10) {
+            h.step();
+            std::thread::sleep(Duration::from_millis(16));
+        }
+        let s = h.state().snapshot.clone().unwrap();
+        let per: Vec<f64> = s
+            .history
+            .iter()
+            .filter(|x| x.iteration >= first)
+            .map(|x| x.seconds.total)
+            .collect();
+        median(per)
+    };
+    let settings = h.state().snapshot.as_ref().unwrap().settings.clone();
+    let alone = || {
+        let scene = std::sync::Arc::new(bdpm::scene::open_scene(scene, None, None).unwrap());
+        let pool = bdpm::render::thread_pool(None, |_| {}).unwrap();
+        pool.install(|| {
+            let mut r = Renderer::new(scene, settings.clone()).unwrap();
+            let t = Instant::now();
+            let mut per = Vec::new();
+            while t.elapsed() < Duration::from_secs(10) {
+                per.push(r.iterate().seconds.total);
+            }
+            median(per)
+        })
+    };
+    let mut with_ui = Vec::new();
+    let mut without = Vec::new();
+    for _ in 0..2 {
+        with_ui.push(beside(&mut h));
+        h.state_mut().push(Command::Pause);
+        h.step();
+        without.push(alone());
+        h.state_mut().push(Command::Resume);
+        h.step();
+    }
+    println!(
+        "render s/iteration beside the UI {:.4} and {:.4}, alone {:.4} and {:.4}: the UI costs {:+.1}%",
+        with_ui[0],
+        with_ui[1],
+        without[0],
+        without[1],
+        100.0 * (median(with_ui.clone()) / median(without.clone()) - 1.0)
+    );
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v[v.len() / 2]
 }

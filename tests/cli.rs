@@ -1125,3 +1125,33 @@ fn shards_merge_into_the_long_run() {
         .unwrap();
     assert!(String::from_utf8_lossy(&o.stderr).contains("give --out SHARD.exr"));
 }
+
+#[test]
+fn a_term_whose_coefficient_vanishes_is_not_shown_as_measured() {
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tiny.toml");
+    for (args, want, unwanted) in [
+        (
+            ["--nb", "1", "--nf", "3000"],
+            "0 at NB = 1",
+            "light        sqrt((1-1/NB)(F-L^2)/NF)    0.0000",
+        ),
+        (
+            ["--nb", "4", "--nf", "1"],
+            "0 at NF = 1",
+            "camera       sqrt((1-1/NF)(B-L^2)/NB)    0.0000",
+        ),
+    ] {
+        let o = bdpm()
+            .args(["render", scene, "--iters", "4"])
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(out.contains(want) && !out.contains(unwanted), "{out}");
+        assert!(
+            out.contains("the prediction is the measured variance itself"),
+            "{out}"
+        );
+    }
+}

@@ -668,16 +668,34 @@ pub fn region_table(s: &Summary) -> String {
         "relative noise of one iteration (NF = {}, NB = {}):\n",
         s.nf, s.nb
     );
-    for (name, e) in [
+    for (k, (name, e)) in [
         ("interaction  sqrt((Cm-L^2)/(NF NB))", &r.term_interaction),
         ("camera       sqrt((1-1/NF)(B-L^2)/NB)", &r.term_camera),
         ("light        sqrt((1-1/NB)(F-L^2)/NF)", &r.term_light),
         ("predicted rms", &r.sigma_predicted),
         ("measured rms", &r.sigma_measured),
-    ] {
-        t += &format!("  {name:<40} {}\n", fmt_est(e));
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let cell = vanished_term(k, s.nf, s.nb as f64).unwrap_or_else(|| fmt_est(e));
+        t += &format!("  {name:<40} {cell}\n");
+    }
+    if s.nb == 1 || s.nf == 1 {
+        t += "  (at NB = 1 or NF = 1 the prediction is the measured variance itself: what more rays of the other kind would do cannot be estimated)\n";
     }
     t
+}
+
+/// A term whose coefficient vanishes at these counts (camera at NF = 1, light at NB = 1):
+/// what to show instead of "0 ± 0", which would read as measured. Terms: 0 interaction,
+/// 1 camera, 2 light.
+pub fn vanished_term(k: usize, nf: u64, nb: f64) -> Option<String> {
+    match k {
+        1 if nf <= 1 => Some("0 at NF = 1 (B is not estimable from one light path)".into()),
+        2 if nb <= 1.0 => Some("0 at NB = 1 (F is not estimable from one camera path)".into()),
+        _ => None,
+    }
 }
 
 /// The error against the reference, as the render prints it.

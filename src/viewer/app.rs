@@ -247,6 +247,11 @@ impl App {
         }
     }
 
+    /// The view mode the current texture was made for (None before the first).
+    pub fn rgba_mode(&self) -> Option<ViewMode> {
+        (self.texture.is_some() && self.texture_key.0 != u64::MAX).then_some(self.texture_key.1)
+    }
+
     /// Whether the image view shows A in place of B now.
     pub fn showing_a(&self) -> bool {
         self.show_a

@@ -582,17 +582,28 @@ fn region_table(ui: &mut egui::Ui, s: &Snapshot) {
         .num_columns(3)
         .striped(true)
         .show(ui, |ui| {
-            for (name, e) in [
+            for (k, (name, e)) in [
                 ("interaction", &r.term_interaction),
                 ("camera", &r.term_camera),
                 ("light", &r.term_light),
                 ("predicted rms", &r.sigma_predicted),
                 ("measured rms", &r.sigma_measured),
                 ("L", &r.l),
-            ] {
+            ]
+            .into_iter()
+            .enumerate()
+            {
                 ui.label(name);
-                ui.label(e.fmt_value());
-                tail_cell(ui, e);
+                match crate::cli::vanished_term(k, s.settings.nf, s.settings.mean_nb()) {
+                    Some(t) => {
+                        ui.label(t);
+                        ui.label("");
+                    }
+                    None => {
+                        ui.label(e.fmt_value());
+                        tail_cell(ui, e);
+                    }
+                }
                 ui.end_row();
             }
         });
