@@ -1,5 +1,5 @@
-//! The viewer while its worker renders at full speed, offscreen through egui_kittest with
-//! wgpu (the frame drawn as on screen): the UI frame time, the latency from a key that
+//! The viewer while its worker renders at full speed, offscreen through egui_kittest (the
+//! egui pass on the processor; drawing is the GPU's): the UI frame time, the latency from a key that
 //! switches the view to the end of the frame that shows it, the latency from a change of NB to
 //! the first snapshot rendered with it, and the render's seconds per iteration beside the UI
 //! against the same render alone: `cargo bench --bench ui`. (`benches/ui_latency.py` measures
@@ -20,7 +20,6 @@ fn main() {
     let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/default.toml");
     let mut h = Harness::builder()
         .with_size(egui::Vec2::new(1500.0, 950.0))
-        .wgpu()
         .build_eframe(|cc| App::new(&cc.egui_ctx, Some(scene.to_string())));
     wait(&mut h, "a suggestion", |a| {
         a.snapshot.as_ref().is_some_and(|s| s.suggestion.is_some())
@@ -35,7 +34,12 @@ fn main() {
     }
     frames.sort_by(|a, b| a.total_cmp(b));
     let q = |f: f64| frames[((frames.len() - 1) as f64 * f) as usize];
-    println!("UI frame (egui pass and wgpu drawing) while rendering: median {:.2} ms, p95 {:.2} ms over {} frames", q(0.5), q(0.95), frames.len());
+    println!(
+        "UI frame (egui pass) while rendering: median {:.2} ms, p95 {:.2} ms over {} frames",
+        q(0.5),
+        q(0.95),
+        frames.len()
+    );
     // A view key: from the event to the end of the frame whose texture shows the view.
     let mut keys = Vec::new();
     for k in 0..21 {
@@ -76,8 +80,9 @@ fn main() {
     }
     lat.sort_by(|a, b| a.total_cmp(b));
     println!("NB change -> first snapshot rendered with it: median {:.0} ms (min {:.0}, max {:.0}) over {} changes", lat[lat.len() / 2], lat[0], lat[lat.len() - 1], lat.len());
-    // The render's speed beside the UI, against the same render alone (same scene, settings
-    // and thread count), each for 10 s, twice in turn.
+    // The render's throughput (iterations per second of wall time: the worker's snapshots
+    // included) beside the UI, against the same render alone (same scene, settings and thread
+    // count, as `bdpm render` runs it), each for 10 s, twice in turn.
     let beside = |h: &mut Harness<'static, App>| {
         let first = h.state().snapshot.as_ref().map_or(0, |s| s.iteration);
         let t = Instant::now();
@@ -85,14 +90,8 @@ fn main() {
             h.step();
             std::thread::sleep(Duration::from_millis(16));
         }
-        let s = h.state().snapshot.clone().unwrap();
-        let per: Vec<f64> = s
-            .history
-            .iter()
-            .filter(|x| x.iteration >= first)
-            .map(|x| x.seconds.total)
-            .collect();
-        median(per)
+        let last = h.state().snapshot.as_ref().map_or(0, |s| s.iteration);
+        (last - first) as f64 / t.elapsed().as_secs_f64()
     };
     let settings = h.state().snapshot.as_ref().unwrap().settings.clone();
     let alone = || {
@@ -101,11 +100,10 @@ fn main() {
         pool.install(|| {
             let mut r = Renderer::new(scene, settings.clone()).unwrap();
             let t = Instant::now();
-            let mut per = Vec::new();
             while t.elapsed() < Duration::from_secs(10) {
-                per.push(r.iterate().seconds.total);
+                r.iterate();
             }
-            median(per)
+            r.iteration as f64 / t.elapsed().as_secs_f64()
         })
     };
     let mut with_ui = Vec::new();
@@ -119,7 +117,7 @@ fn main() {
         h.step();
     }
     println!(
-        "render s/iteration beside the UI {:.4} and {:.4}, alone {:.4} and {:.4}: the UI costs {:+.1}%",
+        "iterations per second beside the UI {:.1} and {:.1}, alone {:.1} and {:.1}: {:+.1}% beside the UI",
         with_ui[0],
         with_ui[1],
         without[0],

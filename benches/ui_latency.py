@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Key press to screen, measured from outside the viewer.
 
-    python3 benches/ui_latency.py BDPM_BINARY [TRIALS]
+    python3 benches/ui_latency.py BDPM_BINARY [TRIALS] [--paused]
 
 Starts Xvfb on :99 (1600x1000), opens the viewer on the default scene (its window at the top
 left, every core rendering), waits 15 s, then TRIALS times (default 20): sends the key that
@@ -9,9 +9,8 @@ switches the view between the image (0) and the measured sigma (2) through XTEST
 64x64 patch at the image's centre through XGetImage (about a millisecond a poll) until it
 shows the new view: the default scene is grey, the sigma view coloured, so the patch's mean
 |R - B| tells them apart whatever the render does meanwhile. Prints the median and p95 of key
-to screen, and the viewer's seconds per iteration while measured (the worker's, from its
-status line is not readable here: compare `bdpm render assets/default.toml --seconds 20
---summary s.json` run alone for the throughput). Needs Xvfb, libX11 and libXtst.
+to screen. `--paused` pauses the render first (Space): the floor that drawing alone sets.
+Needs Xvfb, xdotool, libX11 and libXtst.
 """
 
 import ctypes
@@ -45,10 +44,13 @@ class XImage(ctypes.Structure):
 def main():
     binary = sys.argv[1]
     trials = int(sys.argv[2]) if len(sys.argv) > 2 else 20
+    paused = "--paused" in sys.argv[3:]
     xvfb = subprocess.Popen(["Xvfb", DISPLAY, "-screen", "0", "1600x1000x24"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(1.5)
-    env = dict(os.environ, DISPLAY=DISPLAY, XDG_RUNTIME_DIR="/tmp", HOME="/tmp/bdpm-ui-latency")
+    home = "/tmp/bdpm-ui-latency"  # a fresh HOME: no remembered view or scene
+    subprocess.run(["rm", "-rf", home])
+    env = dict(os.environ, DISPLAY=DISPLAY, XDG_RUNTIME_DIR="/tmp", HOME=home)
     scene = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "assets", "default.toml")
     viewer = subprocess.Popen([binary, "view", scene], env=env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -61,7 +63,6 @@ def main():
         x11.XGetImage.restype = ctypes.POINTER(XImage)
         x11.XGetImage.argtypes = [ctypes.c_void_p, ctypes.c_ulong, ctypes.c_int, ctypes.c_int,
                                   ctypes.c_uint, ctypes.c_uint, ctypes.c_ulong, ctypes.c_int]
-        x11.XDestroyImage = x11.XDestroyImage if hasattr(x11, "XDestroyImage") else None
         x11.XKeysymToKeycode.argtypes = [ctypes.c_void_p, ctypes.c_ulong]
         x11.XFlush.argtypes = [ctypes.c_void_p]
         x11.XSetInputFocus.argtypes = [ctypes.c_void_p, ctypes.c_ulong, ctypes.c_int, ctypes.c_ulong]
@@ -93,6 +94,12 @@ def main():
             return s / ((n // 4) ** 2)
 
         keys = {"0": x11.XKeysymToKeycode(d, 0x30), "2": x11.XKeysymToKeycode(d, 0x32)}
+        if paused:  # Space pauses the render: the floor the drawing alone sets
+            space = x11.XKeysymToKeycode(d, 0x20)
+            xtst.XTestFakeKeyEvent(d, space, 1, 0)
+            xtst.XTestFakeKeyEvent(d, space, 0, 0)
+            x11.XFlush(d)
+            time.sleep(1)
         lat = []
         for k in range(trials + 1):
             key = "2" if k % 2 == 0 else "0"
@@ -113,7 +120,8 @@ def main():
             time.sleep(0.3)
         lat.sort()
         p95 = lat[min(len(lat) - 1, int(round(0.95 * (len(lat) - 1))))]
-        print(f"key to screen (external, XTEST + XGetImage): median {statistics.median(lat):.1f} ms, "
+        what = "render paused" if paused else "while rendering"
+        print(f"key to screen ({what}; XTEST + XGetImage): median {statistics.median(lat):.1f} ms, "
               f"p95 {p95:.1f} ms, max {lat[-1]:.1f} ms over {len(lat)} switches")
     finally:
         viewer.terminate()

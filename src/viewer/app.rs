@@ -81,6 +81,9 @@ pub struct Prefs {
     pub target_rms: f64,
 }
 
+/// The longest a new snapshot waits for its frame.
+pub const SNAPSHOT_FRAME: std::time::Duration = std::time::Duration::from_millis(250);
+
 const TONES: [ToneMap; 3] = [ToneMap::Filmic, ToneMap::Reinhard, ToneMap::Clamp];
 
 impl Prefs {
@@ -139,8 +142,12 @@ impl App {
             Some(Err(e)) => (crate::scene::default_scene().ok(), Some(format!("{e:#}"))),
         };
         let name = sc.as_ref().map(|s| s.name.clone()).unwrap_or_default();
+        // A new snapshot asks for a frame within SNAPSHOT_FRAME: requests coalesce, so the
+        // window is redrawn at most about 4 times a second for the render's progress (input
+        // is drawn at once). Drawing is the UI's main cost where the GPU is emulated on the
+        // processor (Mesa's llvmpipe took 1.4 cores at 10 frames a second beside the render).
         let worker = worker::spawn(sc.map(Arc::new), None, move || {
-            repaint_ctx.request_repaint()
+            repaint_ctx.request_repaint_after(SNAPSHOT_FRAME)
         });
         if let Some(e) = &err {
             if let Ok(mut s) = worker.shared.lock() {
@@ -423,6 +430,12 @@ impl eframe::App for App {
 
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
+        // SIGTERM, SIGINT or SIGHUP close the window as its close button does (preferences
+        // saved); the check runs at least once a second.
+        if crate::cli::interrupted().is_some() {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+        }
+        ctx.request_repaint_after(std::time::Duration::from_secs(1));
         self.poll();
         self.shortcuts(&ctx);
         egui::Panel::bottom("status").show(ui, |ui| self.status_bar(ui));

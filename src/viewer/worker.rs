@@ -1,6 +1,6 @@
 //! The render worker: owns the renderer and its accumulators on its own thread (with its
 //! rayon pool inside), takes commands over a channel, and after each iteration publishes an
-//! immutable snapshot (at most ~10 per second) into a slot the UI reads without waiting.
+//! immutable snapshot (at most 4 per second) into a slot the UI reads without waiting.
 //! A panic in an iteration or a bad scene becomes an error message; the worker lives on.
 
 use crate::noise::{PixelNoise, RawMoments, RegionStats};
@@ -13,6 +13,11 @@ use std::path::PathBuf;
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+
+/// The least time between two snapshots while rendering (a change publishes at once). A
+/// snapshot costs the worker about 20 ms at 160x160 (the per-pixel noise and moments, the
+/// image): at 10 a second the render lost 14% of its throughput, at 4 about 6% (README).
+pub const PUBLISH_EVERY: Duration = Duration::from_millis(250);
 
 /// What the worker is asked to do.
 #[derive(Debug, Clone)]
@@ -523,10 +528,7 @@ impl Worker {
                     (Goal::Seconds(t), _) => self.goal_start.1.elapsed().as_secs_f64() >= t,
                     _ => false,
                 };
-            if (iterated && self.last_publish.elapsed() >= Duration::from_millis(100))
-                || changed
-                || goal_due
-            {
+            if (iterated && self.last_publish.elapsed() >= PUBLISH_EVERY) || changed || goal_due {
                 self.publish(changed);
             }
         }
