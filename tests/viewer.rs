@@ -615,3 +615,38 @@ fn the_crossover_is_where_bias_stays_above_the_variance() {
     u[4].bias2_se = 0.1;
     assert_eq!(c(&u), None);
 }
+
+/// A middle-button pan follows the pointer from the press on, also when the press, a fast
+/// 120-pixel move and the release all fall within one frame (a slow frame under load).
+#[test]
+fn a_fast_middle_drag_pans_from_the_press() {
+    let mut h = harness();
+    wait(&mut h, "the image", |a| {
+        iteration(a) >= 2 && a.image_rect.is_some()
+    });
+    let c = h.state().image_rect.unwrap().center();
+    h.hover_at(c);
+    h.step();
+    let before = h.state().image_rect.unwrap();
+    h.event(egui::Event::PointerButton {
+        pos: c,
+        button: egui::PointerButton::Middle,
+        pressed: true,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.event(egui::Event::PointerMoved(c + egui::Vec2::new(120.0, 40.0)));
+    h.event(egui::Event::PointerButton {
+        pos: c + egui::Vec2::new(120.0, 40.0),
+        button: egui::PointerButton::Middle,
+        pressed: false,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.step();
+    h.step();
+    let after = h.state().image_rect.unwrap();
+    let moved = after.center() - before.center();
+    assert!(
+        (moved - egui::Vec2::new(120.0, 40.0)).length() < 1.0,
+        "the image moved by {moved:?}"
+    );
+}

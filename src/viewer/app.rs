@@ -49,6 +49,8 @@ pub struct App {
     pub zoom: Option<f32>,
     pub(super) pan: Vec2,
     pub(super) drag_start: Option<Pos2>,
+    /// Where the pointer was at the last pan event while a pan button is held.
+    pub(super) pan_from: Option<Pos2>,
     pub region_drag: Option<(Pos2, Pos2)>,
     pub scene_path: String,
     /// The scene field's text when its edit began (Escape restores it).
@@ -173,6 +175,7 @@ impl App {
             zoom: None,
             pan: Vec2::ZERO,
             drag_start: None,
+            pan_from: None,
             region_drag: None,
             scene_path: name,
             scene_path_before: None,

@@ -153,10 +153,43 @@ impl App {
                 self.zoom = Some(new);
             }
         }
-        if resp.dragged_by(egui::PointerButton::Secondary)
-            || resp.dragged_by(egui::PointerButton::Middle)
-        {
-            self.pan += resp.drag_delta();
+        // Pan with the right or middle button, from the button's events themselves: a press,
+        // a fast move and a release can all arrive within one slow frame, where the state at
+        // frame time shows no drag at all.
+        let events = ui.input(|i| i.events.clone());
+        let pan_button = |b: &egui::PointerButton| {
+            matches!(
+                b,
+                egui::PointerButton::Middle | egui::PointerButton::Secondary
+            )
+        };
+        for e in events {
+            match e {
+                egui::Event::PointerButton {
+                    pos,
+                    button,
+                    pressed: true,
+                    ..
+                } if pan_button(&button) && area.contains(pos) => self.pan_from = Some(pos),
+                egui::Event::PointerMoved(p) => {
+                    if let Some(last) = self.pan_from {
+                        self.pan += p - last;
+                        self.pan_from = Some(p);
+                    }
+                }
+                egui::Event::PointerButton {
+                    pos,
+                    button,
+                    pressed: false,
+                    ..
+                } if pan_button(&button) => {
+                    if let Some(last) = self.pan_from.take() {
+                        self.pan += pos - last;
+                    }
+                }
+                egui::Event::PointerGone => self.pan_from = None,
+                _ => {}
+            }
         }
         // Region: drag with the left button.
         if resp.drag_started_by(egui::PointerButton::Primary) {
