@@ -86,9 +86,10 @@ fn main() {
     let beside = |h: &mut Harness<'static, App>| {
         let first = h.state().snapshot.as_ref().map_or(0, |s| s.iteration);
         let t = Instant::now();
+        // Frames at the rate the app asks for them without input (a snapshot's frame).
         while t.elapsed() < Duration::from_secs(10) {
             h.step();
-            std::thread::sleep(Duration::from_millis(16));
+            std::thread::sleep(bdpm::viewer::app::SNAPSHOT_FRAME);
         }
         let last = h.state().snapshot.as_ref().map_or(0, |s| s.iteration);
         (last - first) as f64 / t.elapsed().as_secs_f64()

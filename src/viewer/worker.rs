@@ -535,15 +535,18 @@ impl Worker {
     }
 
     /// Publish a snapshot. The region statistics (jackknifed over blocks and pairs of
-    /// blocks), the suggestion and the tail map are recomputed about once a second, or at
-    /// once after a change (`changed`) or a new region.
+    /// blocks), the suggestion and the tail map are recomputed about once a second (less
+    /// often where they cost more than 50 ms), or at once after a change (`changed`) or a new
+    /// region.
     fn publish(&mut self, changed: bool) {
         let Some(r) = &self.renderer else { return };
         let (w, h) = (r.width, r.height);
         let region = self.region.unwrap_or([0, 0, w, h]);
         let noise = r.noise();
-        // At most a tenth of the worker's time goes to them.
-        let every = Duration::from_secs(1).max(self.stats_cost * 10);
+        // At most a twentieth of the worker's time goes to them (the render waits meanwhile;
+        // at 160x160 they take about 240 ms, and a tenth cost the render 10% of its
+        // throughput).
+        let every = Duration::from_secs(1).max(self.stats_cost * 20);
         let due = changed
             || self.last_plan.elapsed() >= every
             || self.stats.as_ref().is_none_or(|s| s.0 != region);
