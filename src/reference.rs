@@ -141,15 +141,36 @@ pub struct ReferenceError {
     pub reference_variance: Option<f64>,
 }
 
+/// Whether bias^2 stands above the variance by more than twice its standard error, and whether
+/// the reference is clean enough to call that bias: Some(true) when it is (its own variance,
+/// where known, under a third of bias^2), Some(false) when the reference's own noise could
+/// account for it, None when bias^2 does not stand above the variance. The margin of three:
+/// a heavy-tailed reference's sample variance understates its variance (a path tracer's
+/// fireflies that have not happened yet), and what it understates is left in bias^2.
+pub fn bias_over_variance(
+    bias2: f64,
+    se: f64,
+    variance: f64,
+    ref_var: Option<f64>,
+) -> Option<bool> {
+    (bias2 - 2.0 * se > variance).then(|| ref_var.is_none_or(|rv| bias2 > 3.0 * rv))
+}
+
 impl ReferenceError {
-    /// What the split says to do, when it says something: bias^2 above the variance by more
-    /// than twice its standard error means the merge radius, not the ray counts, limits the
-    /// image.
-    pub fn verdict(&self) -> Option<&'static str> {
+    /// What the split says to do, when it says something.
+    pub fn verdict(&self) -> Option<String> {
         let (b, se, v) = (self.bias2.value?, self.bias2.se?, self.variance.value?);
-        (b - 2.0 * se > v).then_some(
-            "bias^2 exceeds the variance: more rays no longer help; a smaller radius does",
-        )
+        match bias_over_variance(b, se, v, self.reference_variance)? {
+            true => Some(
+                "bias^2 exceeds the variance: more rays no longer help; a smaller radius does"
+                    .into(),
+            ),
+            false => Some(format!(
+                "bias^2 exceeds the variance, but the reference's own noise (its variance {:.1e} \
+                 against bias^2 {b:.1e}) could account for it: a longer reference tells",
+                self.reference_variance.unwrap_or(0.0)
+            )),
+        }
     }
 }
 
@@ -257,5 +278,16 @@ mod tests {
         assert!(close(e.variance.value.unwrap(), var));
         assert!(close(e.reference_variance.unwrap(), rv));
         assert!(close(e.bias2.value.unwrap(), mse - var - rv));
+    }
+
+    #[test]
+    fn bias_is_called_only_above_the_variance_and_the_references_noise() {
+        // Within two standard errors of the variance: nothing to say.
+        assert_eq!(bias_over_variance(1.1, 0.1, 1.0, None), None);
+        // Clearly above, a clean reference (or one assumed clean): bias.
+        assert_eq!(bias_over_variance(2.0, 0.1, 1.0, None), Some(true));
+        assert_eq!(bias_over_variance(2.0, 0.1, 1.0, Some(0.5)), Some(true));
+        // Above, but the reference's own variance is more than a third of it.
+        assert_eq!(bias_over_variance(2.0, 0.1, 1.0, Some(0.7)), Some(false));
     }
 }

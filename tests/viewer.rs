@@ -596,6 +596,7 @@ fn the_crossover_is_where_bias_stays_above_the_variance() {
         bias2: b,
         bias2_se: 0.0,
         predicted_variance: v,
+        reference_variance: None,
     };
     let c = bdpm::viewer::charts::crossover;
     assert_eq!(c(&[]), None);
@@ -613,6 +614,10 @@ fn the_crossover_is_where_bias_stays_above_the_variance() {
     // Above by less than twice its standard error: not yet.
     let mut u = t;
     u[4].bias2_se = 0.1;
+    assert_eq!(c(&u), None);
+    // Above, but a reference whose own variance could explain it: not called bias.
+    let mut u = t;
+    u[4].reference_variance = Some(0.1);
     assert_eq!(c(&u), None);
 }
 

@@ -15,10 +15,14 @@ const PREDICTED: Color32 = Color32::from_rgb(255, 120, 90);
 const BIAS: Color32 = Color32::from_rgb(200, 120, 255);
 
 /// When bias^2 overtook the variance for good: the time of the first point after which every
-/// point has bias^2 above the variance by more than twice its standard error (the rule of
-/// `ReferenceError::verdict`); None while the last point does not.
+/// point has bias^2 above the variance by more than twice its standard error and above what
+/// the reference's own noise could explain (`reference::bias_over_variance`, the verdict's
+/// rule); None while the last point does not.
 pub fn crossover(track: &[ErrorPoint]) -> Option<f64> {
-    let above = |p: &ErrorPoint| p.bias2 - 2.0 * p.bias2_se > p.variance;
+    let above = |p: &ErrorPoint| {
+        crate::reference::bias_over_variance(p.bias2, p.bias2_se, p.variance, p.reference_variance)
+            == Some(true)
+    };
     let last_below = track.iter().rposition(|p| !above(p));
     match last_below {
         Some(i) => track.get(i + 1).map(|p| p.seconds),
@@ -69,9 +73,15 @@ fn error_chart(ui: &mut egui::Ui, s: &Snapshot) {
                 ),
             );
         }
-        None if !t.is_empty() => {
-            ui.small("variance above bias^2: more rays still help");
-        }
+        None if !t.is_empty() => match s.reference_error.as_ref().and_then(|e| e.verdict()) {
+            // The verdict's other case: the reference is too noisy to call it bias.
+            Some(v) => {
+                ui.colored_label(BIAS, v);
+            }
+            None => {
+                ui.small("variance above bias^2: more rays still help");
+            }
+        },
         None => {
             ui.small("the first error against A comes with the next statistics");
         }

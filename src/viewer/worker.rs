@@ -66,6 +66,8 @@ pub struct ErrorPoint {
     pub bias2: f64,
     pub bias2_se: f64,
     pub predicted_variance: f64,
+    /// The reference's own relative variance (None: unknown, assumed clean).
+    pub reference_variance: Option<f64>,
 }
 
 /// When a render pauses by itself: after a number of iterations, of seconds, or when the region's measured
@@ -608,6 +610,7 @@ impl Worker {
                         bias2: b,
                         bias2_se: e.bias2.se.unwrap_or(f64::NAN),
                         predicted_variance: pv / np.max(1) as f64,
+                        reference_variance: e.reference_variance,
                     });
                 }
                 self.reference_error = Some(e);
