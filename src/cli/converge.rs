@@ -129,10 +129,7 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
     }
     let scene: Arc<Scene> = Arc::new(open_scene(&r.scene, r.width, r.height)?);
     let (w, h) = (scene.camera.width, scene.camera.height);
-    let roi = r.roi.unwrap_or([0, 0, w, h]);
-    if roi[2] > w || roi[3] > h {
-        bail!("--roi lies outside the {w}x{h} image");
-    }
+    let roi = super::region_of(r.roi, w, h)?;
     let reference = load_reference(ref_path, w, h)?;
     let base = settings_for(&scene, r)?;
     let pool = crate::render::thread_pool(r.threads, |_| {})?;

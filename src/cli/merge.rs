@@ -150,21 +150,12 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
         bail!("{first_name}: the shards hold no iterations");
     }
     let (w, h) = (info.width, info.height);
+    let roi = super::region_of(a.roi, w, h)?;
     let pool = crate::render::thread_pool(a.threads, |_| {})?;
     let mut accum: Vec<PixelAccum> =
         crate::arch::filled_vec(w as usize * h as usize, PixelAccum::default());
     for r in readers {
         r.for_each(|p, x| accum[p].merge(&x))?;
-    }
-    let roi = a.roi.unwrap_or([0, 0, w, h]);
-    if roi[2] > w || roi[3] > h {
-        bail!(
-            "--roi {},{},{},{} lies outside the {w}x{h} image",
-            roi[0],
-            roi[1],
-            roi[2],
-            roi[3]
-        );
     }
     let scene = crate::scene::Scene::placeholder(&info.scene, w, h)?;
     let first = info.iterations.first().map_or(0, |r| r[0]);

@@ -321,6 +321,21 @@ pub fn commit_all(pending: Vec<crate::atomic::Pending>) -> Result<()> {
     Ok(())
 }
 
+/// The region `--roi` names (the whole image without it), checked against the image's size.
+pub fn region_of(roi: Option<[u32; 4]>, w: u32, h: u32) -> Result<[u32; 4]> {
+    let r = roi.unwrap_or([0, 0, w, h]);
+    if r[2] > w || r[3] > h {
+        bail!(
+            "--roi {},{},{},{} lies outside the {w}x{h} image",
+            r[0],
+            r[1],
+            r[2],
+            r[3]
+        );
+    }
+    Ok(r)
+}
+
 /// Upper bounds of the counts that size buffers or threads (documented in README).
 pub const MAX_THREADS: usize = 1024;
 use crate::render::MAX_LENGTH;
@@ -476,16 +491,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     if let Some(p) = &a.nb_map {
         settings.nb_map = Some(Arc::new(crate::exr_io::read_nb_map(p, w, h)?));
     }
-    let roi = a.roi.unwrap_or([0, 0, w, h]);
-    if roi[2] > w || roi[3] > h {
-        bail!(
-            "--roi {},{},{},{} lies outside the {w}x{h} image",
-            roi[0],
-            roi[1],
-            roi[2],
-            roi[3]
-        );
-    }
+    let roi = region_of(a.roi, w, h)?;
     let pool = crate::render::thread_pool(a.threads, |_| {})?;
     let threads = pool.current_num_threads();
     let mut r = pool.install(|| Renderer::new(Arc::new(scene), settings))?;

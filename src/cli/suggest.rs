@@ -189,10 +189,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         Some(p) => Some(crate::reference::load_reference(p, w, h)?),
         None => None,
     };
-    let roi = a.render.roi.unwrap_or([0, 0, w, h]);
-    if roi[2] > w || roi[3] > h {
-        bail!("--roi lies outside the {w}x{h} image");
-    }
+    let roi = super::region_of(a.render.roi, w, h)?;
     let pool = crate::render::thread_pool(a.render.threads, |_| {})?;
     pool.install(|| {
         let (r, model) = pilot(&scene, &base, a.pilot_iters)?;
