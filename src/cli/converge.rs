@@ -205,9 +205,245 @@ pub fn report(rows: &[Row]) -> String {
     s
 }
 
+/// A 5x7 bitmap font for the chart's labels: each glyph is seven rows, the high bit of the
+/// five the leftmost pixel. Characters outside it draw as blanks.
+const FONT: [(char, [u8; 7]); 33] = [
+    (
+        '0',
+        [
+            0b01110, 0b10001, 0b10011, 0b10101, 0b11001, 0b10001, 0b01110,
+        ],
+    ),
+    (
+        '1',
+        [
+            0b00100, 0b01100, 0b00100, 0b00100, 0b00100, 0b00100, 0b01110,
+        ],
+    ),
+    (
+        '2',
+        [
+            0b01110, 0b10001, 0b00001, 0b00010, 0b00100, 0b01000, 0b11111,
+        ],
+    ),
+    (
+        '3',
+        [
+            0b11111, 0b00010, 0b00100, 0b00010, 0b00001, 0b10001, 0b01110,
+        ],
+    ),
+    (
+        '4',
+        [
+            0b00010, 0b00110, 0b01010, 0b10010, 0b11111, 0b00010, 0b00010,
+        ],
+    ),
+    (
+        '5',
+        [
+            0b11111, 0b10000, 0b11110, 0b00001, 0b00001, 0b10001, 0b01110,
+        ],
+    ),
+    (
+        '6',
+        [
+            0b00110, 0b01000, 0b10000, 0b11110, 0b10001, 0b10001, 0b01110,
+        ],
+    ),
+    (
+        '7',
+        [
+            0b11111, 0b00001, 0b00010, 0b00100, 0b01000, 0b01000, 0b01000,
+        ],
+    ),
+    (
+        '8',
+        [
+            0b01110, 0b10001, 0b10001, 0b01110, 0b10001, 0b10001, 0b01110,
+        ],
+    ),
+    (
+        '9',
+        [
+            0b01110, 0b10001, 0b10001, 0b01111, 0b00001, 0b00010, 0b01100,
+        ],
+    ),
+    (
+        '-',
+        [
+            0b00000, 0b00000, 0b00000, 0b11111, 0b00000, 0b00000, 0b00000,
+        ],
+    ),
+    (
+        '.',
+        [
+            0b00000, 0b00000, 0b00000, 0b00000, 0b00000, 0b01100, 0b01100,
+        ],
+    ),
+    (
+        'a',
+        [
+            0b00000, 0b00000, 0b01110, 0b00001, 0b01111, 0b10001, 0b01111,
+        ],
+    ),
+    (
+        'b',
+        [
+            0b10000, 0b10000, 0b10110, 0b11001, 0b10001, 0b10001, 0b11110,
+        ],
+    ),
+    (
+        'c',
+        [
+            0b00000, 0b00000, 0b01110, 0b10000, 0b10000, 0b10001, 0b01110,
+        ],
+    ),
+    (
+        'd',
+        [
+            0b00001, 0b00001, 0b01101, 0b10011, 0b10001, 0b10001, 0b01111,
+        ],
+    ),
+    (
+        'e',
+        [
+            0b00000, 0b00000, 0b01110, 0b10001, 0b11111, 0b10000, 0b01110,
+        ],
+    ),
+    (
+        'g',
+        [
+            0b00000, 0b01111, 0b10001, 0b10001, 0b01111, 0b00001, 0b01110,
+        ],
+    ),
+    (
+        'h',
+        [
+            0b10000, 0b10000, 0b10110, 0b11001, 0b10001, 0b10001, 0b10001,
+        ],
+    ),
+    (
+        'i',
+        [
+            0b00100, 0b00000, 0b01100, 0b00100, 0b00100, 0b00100, 0b01110,
+        ],
+    ),
+    (
+        'l',
+        [
+            0b01100, 0b00100, 0b00100, 0b00100, 0b00100, 0b00100, 0b01110,
+        ],
+    ),
+    (
+        'm',
+        [
+            0b00000, 0b00000, 0b11010, 0b10101, 0b10101, 0b10001, 0b10001,
+        ],
+    ),
+    (
+        'n',
+        [
+            0b00000, 0b00000, 0b10110, 0b11001, 0b10001, 0b10001, 0b10001,
+        ],
+    ),
+    (
+        'o',
+        [
+            0b00000, 0b00000, 0b01110, 0b10001, 0b10001, 0b10001, 0b01110,
+        ],
+    ),
+    (
+        'p',
+        [
+            0b00000, 0b00000, 0b11110, 0b10001, 0b11110, 0b10000, 0b10000,
+        ],
+    ),
+    (
+        'r',
+        [
+            0b00000, 0b00000, 0b10110, 0b11001, 0b10000, 0b10000, 0b10000,
+        ],
+    ),
+    (
+        's',
+        [
+            0b00000, 0b00000, 0b01110, 0b10000, 0b01110, 0b00001, 0b11110,
+        ],
+    ),
+    (
+        't',
+        [
+            0b01000, 0b01000, 0b11100, 0b01000, 0b01000, 0b01001, 0b00110,
+        ],
+    ),
+    (
+        'u',
+        [
+            0b00000, 0b00000, 0b10001, 0b10001, 0b10001, 0b10011, 0b01101,
+        ],
+    ),
+    (
+        'x',
+        [
+            0b00000, 0b00000, 0b10001, 0b01010, 0b00100, 0b01010, 0b10001,
+        ],
+    ),
+    (
+        'E',
+        [
+            0b11111, 0b10000, 0b10000, 0b11110, 0b10000, 0b10000, 0b11111,
+        ],
+    ),
+    (
+        'M',
+        [
+            0b10001, 0b11011, 0b10101, 0b10101, 0b10001, 0b10001, 0b10001,
+        ],
+    ),
+    (
+        'S',
+        [
+            0b01111, 0b10000, 0b10000, 0b01110, 0b00001, 0b00001, 0b11110,
+        ],
+    ),
+];
+
+/// Width in pixels of `text` drawn by `text_at` at `scale`.
+fn text_width(text: &str, scale: i64) -> i64 {
+    text.chars().count() as i64 * 6 * scale
+}
+
+/// Draw `text` with its top-left corner at (x, y), each font pixel `scale` pixels wide.
+fn text_at(
+    put: &mut impl FnMut(i64, i64, [u8; 3]),
+    text: &str,
+    x: i64,
+    y: i64,
+    scale: i64,
+    c: [u8; 3],
+) {
+    for (k, ch) in text.chars().enumerate() {
+        let Some((_, rows)) = FONT.iter().find(|(f, _)| *f == ch) else {
+            continue;
+        };
+        let gx = x + k as i64 * 6 * scale;
+        for (ry, bits) in rows.iter().enumerate() {
+            for rx in 0..5 {
+                if bits & (0b10000 >> rx) != 0 {
+                    for dy in 0..scale {
+                        for dx in 0..scale {
+                            put(gx + rx * scale + dx, y + ry as i64 * scale + dy, c);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// rel MSE against seconds, log-log, a polyline per method in its colour (`METHODS`), on a
-/// white field with a grid line at every power of ten; a colour key of squares in method
-/// order at the top left. Returns (width, height, RGB bytes).
+/// white field with a grid line at every power of ten labelled 1eN; a key of each method's
+/// colour and name at the top; the axes named. Returns (width, height, RGB bytes).
 pub fn plot(rows: &[Row], width: u32, height: u32) -> (u32, u32, Vec<u8>) {
     let (wi, hi) = (width as i64, height as i64);
     let mut img = vec![255u8; (width * height * 3) as usize];
@@ -230,26 +466,56 @@ pub fn plot(rows: &[Row], width: u32, height: u32) -> (u32, u32, Vec<u8>) {
         |v: fn(&(f64, f64)) -> f64| pts.iter().map(v).fold(f64::NEG_INFINITY, f64::max).ceil();
     let (x0, x1) = (lo(|p| p.0), hi_(|p| p.0).max(lo(|p| p.0) + 1.0));
     let (y0, y1) = (lo(|p| p.1), hi_(|p| p.1).max(lo(|p| p.1) + 1.0));
-    let m = 40i64;
-    let sx = |x: f64| m + ((x - x0) / (x1 - x0) * (wi - 2 * m) as f64).round() as i64;
-    let sy = |y: f64| hi - m - ((y - y0) / (y1 - y0) * (hi - 2 * m) as f64).round() as i64;
+    // Margins: the left for the y labels, the bottom for the x labels and the axis name,
+    // the top for the key.
+    let (ml, mr, mt, mb) = (64i64, 36i64, 44i64, 52i64);
+    let sx = |x: f64| ml + ((x - x0) / (x1 - x0) * (wi - ml - mr) as f64).round() as i64;
+    let sy = |y: f64| hi - mb - ((y - y0) / (y1 - y0) * (hi - mt - mb) as f64).round() as i64;
     let grid = [210, 210, 210];
+    let ink = [60, 60, 60];
     for d in x0 as i64..=x1 as i64 {
-        for y in m..=hi - m {
+        for y in mt..=hi - mb {
             put(sx(d as f64), y, grid);
         }
+        let label = format!("1e{d}");
+        let x = sx(d as f64) - text_width(&label, 2) / 2;
+        text_at(&mut put, &label, x, hi - mb + 6, 2, ink);
     }
     for d in y0 as i64..=y1 as i64 {
-        for x in m..=wi - m {
+        for x in ml..=wi - mr {
             put(x, sy(d as f64), grid);
         }
+        let label = format!("1e{d}");
+        text_at(
+            &mut put,
+            &label,
+            ml - 6 - text_width(&label, 2),
+            sy(d as f64) - 7,
+            2,
+            ink,
+        );
     }
-    for (k, (name, c)) in METHODS.iter().enumerate() {
-        for dy in 0..10 {
-            for dx in 0..10 {
-                put(m + 16 * k as i64 + dx, 10 + dy, *c);
+    let title = "seconds";
+    text_at(
+        &mut put,
+        title,
+        (ml + wi - mr - text_width(title, 2)) / 2,
+        hi - 22,
+        2,
+        ink,
+    );
+    text_at(&mut put, "rel MSE", ml + 4, mt - 18, 2, ink);
+    let mut kx = ml + 40;
+    for (name, c) in METHODS.iter() {
+        for dy in 0..12 {
+            for dx in 0..12 {
+                put(kx + dx, 8 + dy, *c);
             }
         }
+        text_at(&mut put, name, kx + 16, 8, 2, *c);
+        kx += 16 + text_width(name, 2) + 14;
+    }
+    for (name, c) in METHODS.iter() {
         let p: Vec<(i64, i64)> = rows
             .iter()
             .filter(|r| r.method == *name && r.seconds > 0.0 && r.rel_mse > 0.0)
@@ -275,4 +541,24 @@ pub fn plot(rows: &[Row], width: u32, height: u32) -> (u32, u32, Vec<u8>) {
         }
     }
     (width, height, img)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_label_of_the_chart_has_its_glyphs() {
+        let labels = ["seconds", "rel MSE", "1e-3", "1e0", "1e12", "-."];
+        for text in METHODS.iter().map(|m| m.0).chain(labels) {
+            for ch in text.chars().filter(|c| *c != ' ') {
+                assert!(FONT.iter().any(|(f, _)| *f == ch), "{ch:?} of {text:?}");
+            }
+        }
+        // A glyph draws inside its 6 x 7 cell and at least one pixel.
+        let mut lit = Vec::new();
+        text_at(&mut |x, y, _| lit.push((x, y)), "1e-2", 10, 20, 1, [0; 3]);
+        assert!(!lit.is_empty());
+        assert!(lit.iter().all(|&(x, y)| (10..10 + 24).contains(&x) && (20..27).contains(&y)));
+    }
 }
