@@ -559,6 +559,8 @@ mod tests {
         let mut lit = Vec::new();
         text_at(&mut |x, y, _| lit.push((x, y)), "1e-2", 10, 20, 1, [0; 3]);
         assert!(!lit.is_empty());
-        assert!(lit.iter().all(|&(x, y)| (10..10 + 24).contains(&x) && (20..27).contains(&y)));
+        assert!(lit
+            .iter()
+            .all(|&(x, y)| (10..10 + 24).contains(&x) && (20..27).contains(&y)));
     }
 }
