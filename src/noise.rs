@@ -347,8 +347,10 @@ impl PixelAccum {
 
     /// Add another accumulator of the same pixel, filled by other iterations (a shard of the
     /// same render): sums and counts add block by block, the tails keep the largest of both.
-    /// Blocks that only one side filled come out bit for bit as that side's.
-    pub fn merge(&mut self, o: &PixelAccum) {
+    /// Blocks that only one side filled come out bit for bit as that side's. False (and the
+    /// accumulator partly merged) where a block's count would overflow.
+    #[must_use]
+    pub fn merge(&mut self, o: &PixelAccum) -> bool {
         for k in 0..3 {
             self.rgb[k] += o.rgb[k];
         }
@@ -358,7 +360,10 @@ impl PixelAccum {
                 continue;
             }
             for k in 0..6 {
-                b.n[k] += ob.n[k];
+                match b.n[k].checked_add(ob.n[k]) {
+                    Some(n) => b.n[k] = n,
+                    None => return false,
+                }
             }
             for k in 0..9 {
                 b.x[k] += ob.x[k];
@@ -374,6 +379,7 @@ impl PixelAccum {
         t.camera_draws = t.camera_draws.saturating_add(u.camera_draws);
         t.pair_draws = t.pair_draws.saturating_add(u.pair_draws);
         t.s_draws = t.s_draws.saturating_add(u.s_draws);
+        true
     }
 
     /// Forget what depends on the counts: the measured variance. The tails are kept: each

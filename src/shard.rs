@@ -51,6 +51,11 @@ pub struct ShardInfo {
     pub seed: u64,
     pub estimator: String,
     pub integrator: String,
+    /// When the noise components were gathered ("every" or "thinned"; the iterations a
+    /// thinned schedule skips hold no components, so schedules must agree).
+    pub components: String,
+    /// Whether the noise components were gathered at all (`--no-stats`: false).
+    pub stats: bool,
     /// Half-open ranges [first, end) of the iterations held, sorted, disjoint.
     pub iterations: Vec<[u64; 2]>,
     /// Render seconds, summed over the shards.
@@ -73,6 +78,8 @@ impl ShardInfo {
             seed: s.seed,
             estimator: format!("{:?}", s.estimator).to_lowercase(),
             integrator: format!("{:?}", s.integrator).to_lowercase(),
+            components: format!("{:?}", s.schedule).to_lowercase(),
+            stats: s.stats,
             iterations: if r.iteration > r.first_iteration {
                 vec![[r.first_iteration, r.iteration]]
             } else {
@@ -80,6 +87,65 @@ impl ShardInfo {
             },
             seconds,
         }
+    }
+
+    /// Why the header cannot be a render's (values `render` refuses), if it cannot.
+    fn implausible(&self) -> Option<String> {
+        let max = crate::render::MAX_LENGTH;
+        let checks = [
+            (
+                self.width == 0 || self.height == 0,
+                format!("size {}x{}", self.width, self.height),
+            ),
+            (
+                self.width > 16384 || self.height > 16384,
+                format!("size {}x{}", self.width, self.height),
+            ),
+            (
+                self.nf == 0 || self.nf > u32::MAX as u64,
+                format!("NF {}", self.nf),
+            ),
+            (self.nb == 0 || self.nb > 1 << 24, format!("NB {}", self.nb)),
+            (
+                !(self.radius > 0.0 && self.radius.is_finite()),
+                format!("radius {}", self.radius),
+            ),
+            (
+                self.max_length > max,
+                format!("max length {}", self.max_length),
+            ),
+            (
+                self.diffuse_depth > max,
+                format!("diffuse depth {}", self.diffuse_depth),
+            ),
+            (
+                !(self.seconds >= 0.0 && self.seconds.is_finite()),
+                format!("seconds {}", self.seconds),
+            ),
+            (self.iterations.is_empty(), "no iterations".to_string()),
+            (
+                self.iterations
+                    .iter()
+                    .any(|r| r[1] > MAX_FIRST_ITERATION.saturating_mul(2)),
+                format!("iterations {}", self.ranges_text()),
+            ),
+            (
+                !matches!(self.estimator.as_str(), "u" | "split"),
+                format!("estimator {:?}", self.estimator),
+            ),
+            (
+                !matches!(self.integrator.as_str(), "bdpm" | "path"),
+                format!("integrator {:?}", self.integrator),
+            ),
+            (
+                !matches!(self.components.as_str(), "every" | "thinned"),
+                format!("components {:?}", self.components),
+            ),
+        ];
+        checks
+            .into_iter()
+            .find(|c| c.0)
+            .map(|c| format!("its header says {}, which no render writes", c.1))
     }
 
     /// Iterations held.
@@ -101,17 +167,18 @@ impl ShardInfo {
 
     /// Why `o` (from `o_name`) cannot be merged with this shard (from `name`), if it cannot.
     pub fn mismatch(&self, name: &str, o: &ShardInfo, o_name: &str) -> Option<String> {
-        let fields: [(&str, String, String); 11] = [
-            ("scene", self.scene.clone(), o.scene.clone()),
-            (
-                "scene contents (fingerprint)",
-                self.scene_fingerprint.clone(),
-                o.scene_fingerprint.clone(),
-            ),
+        // The scene is identified by its contents (the fingerprint), not by the path it was
+        // named by: the same file reached from another folder or machine is the same scene.
+        let fields: [(&str, String, String); 12] = [
             (
                 "size",
                 format!("{}x{}", self.width, self.height),
                 format!("{}x{}", o.width, o.height),
+            ),
+            (
+                "scene contents (fingerprint)",
+                format!("{} of {}", self.scene_fingerprint, self.scene),
+                format!("{} of {}", o.scene_fingerprint, o.scene),
             ),
             ("NF", self.nf.to_string(), o.nf.to_string()),
             ("NB", self.nb.to_string(), o.nb.to_string()),
@@ -129,12 +196,18 @@ impl ShardInfo {
             ("seed", self.seed.to_string(), o.seed.to_string()),
             ("estimator", self.estimator.clone(), o.estimator.clone()),
             ("integrator", self.integrator.clone(), o.integrator.clone()),
+            ("components", self.components.clone(), o.components.clone()),
+            ("stats", self.stats.to_string(), o.stats.to_string()),
         ];
         for (what, a, b) in fields {
+            if what.starts_with("scene") && self.scene_fingerprint == o.scene_fingerprint {
+                continue;
+            }
             if a != b {
                 return Some(format!(
-                    "{o_name}: {what} {b} differs from {name}'s {a} (shards of one render share \
-                     the scene, size, counts, radius, depths, seed, estimator and integrator)"
+                    "{o_name}: {what} {b} differs from {a} in {name} (shards of one render share \
+                     the scene, size, counts, radius, depths, seed, estimator, integrator and \
+                     component schedule)"
                 ));
             }
         }
@@ -143,7 +216,7 @@ impl ShardInfo {
                 let (lo, hi) = (ra[0].max(rb[0]), ra[1].min(rb[1]));
                 if lo < hi {
                     return Some(format!(
-                        "{o_name} holds iterations {} and {name} holds {}: both hold {}-{} \
+                        "{o_name} holds iterations {} and {name} hold(s) {}: both hold {}-{} \
                          (merge shards of disjoint iterations)",
                         o.ranges_text(),
                         self.ranges_text(),
@@ -311,13 +384,28 @@ fn decode(b: &[u8]) -> Option<PixelAccum> {
         t.s,
     ] = tops;
     [t.camera_draws, t.pair_draws, t.s_draws] = [c.u32()?, c.u32()?, c.u32()?];
-    let finite = a
-        .rgb
+    (c.at == RECORD_BYTES && finite(&a)).then_some(a)
+}
+
+/// Every sum, count and tail value of an accumulator is finite.
+pub fn finite(a: &PixelAccum) -> bool {
+    let t = &a.tails;
+    a.rgb
         .iter()
         .chain(&a.total.n)
         .chain(&a.total.x)
-        .all(|x| x.is_finite());
-    (c.at == RECORD_BYTES && finite).then_some(a)
+        .chain(a.blocks.iter().flat_map(|b| b.x.iter()))
+        .all(|x| x.is_finite())
+        && [
+            t.camera,
+            t.light[0],
+            t.light[1],
+            t.interaction[0],
+            t.interaction[1],
+            t.s,
+        ]
+        .iter()
+        .all(|top| top.values().iter().all(|x| x.is_finite()))
 }
 
 /// Write the state file of `info` and the accumulators to its temporary file, to be
@@ -354,6 +442,9 @@ pub struct StateReader {
 
 /// Open the state file beside the EXR `exr` and read its header.
 pub fn open_state(exr: &Path) -> Result<StateReader> {
+    if exr.is_dir() {
+        bail!("{}: a folder, not a shard's EXR", exr.display());
+    }
     if !exr.is_file() {
         bail!("{}: no such file", exr.display());
     }
@@ -389,14 +480,16 @@ pub fn open_state(exr: &Path) -> Result<StateReader> {
         .map_err(|_| bad("too short"))?;
     let info: ShardInfo =
         serde_json::from_slice(&header).map_err(|e| bad(&format!("header: {e}")))?;
-    let pixels = info.width as u64 * info.height as u64;
-    if len != 16 + n + pixels * RECORD_BYTES as u64 {
+    // In u128: a header may claim any size, and the product must not wrap.
+    let want = 16 + n as u128 + info.width as u128 * info.height as u128 * RECORD_BYTES as u128;
+    if len as u128 != want {
         return Err(bad(&format!(
             "{len} bytes, where a {}x{} shard has {}: truncated or not of this version",
-            info.width,
-            info.height,
-            16 + n + pixels * RECORD_BYTES as u64
+            info.width, info.height, want
         )));
+    }
+    if let Some(why) = info.implausible() {
+        return Err(bad(&why));
     }
     let sorted = info.iterations.windows(2).all(|w| w[0][1] <= w[1][0]);
     if !sorted || info.iterations.iter().any(|r| r[0] >= r[1]) {
@@ -482,6 +575,14 @@ mod tests {
         let mut nan = buf.clone();
         nan[..8].copy_from_slice(&f64::NAN.to_le_bytes());
         assert!(decode(&nan).is_none());
+        // So is a NaN in a block's sums, or an infinite tail value.
+        let block0 = 3 * 8 + 15 * 8 + 6 * 4;
+        let mut nan = buf.clone();
+        nan[block0..block0 + 8].copy_from_slice(&f64::NAN.to_le_bytes());
+        assert!(decode(&nan).is_none());
+        let mut inf = buf.clone();
+        inf[first_top..first_top + 4].copy_from_slice(&f32::INFINITY.to_le_bytes());
+        assert!(decode(&inf).is_none());
     }
 
     #[test]
@@ -499,6 +600,8 @@ mod tests {
             seed: 1,
             estimator: "u".into(),
             integrator: "bdpm".into(),
+            components: "thinned".into(),
+            stats: true,
             iterations: vec![[0, 4]],
             seconds: 1.0,
         };
@@ -518,7 +621,74 @@ mod tests {
             ..later.clone()
         };
         let m = base.mismatch("a", &radius, "b").unwrap();
-        assert!(m.contains("radius 0.2 differs from a's 0.1"), "{m}");
+        assert!(m.contains("radius 0.2 differs from 0.1 in a"), "{m}");
+        // The same contents under another name are the same scene; other contents are not.
+        let renamed = ShardInfo {
+            scene: "../s.toml".into(),
+            ..later.clone()
+        };
+        assert_eq!(base.mismatch("a", &renamed, "b"), None);
+        let other = ShardInfo {
+            scene_fingerprint: "01".into(),
+            ..later.clone()
+        };
+        assert!(base
+            .mismatch("a", &other, "b")
+            .unwrap()
+            .contains("scene contents"));
+        for (what, o) in [
+            (
+                "components",
+                ShardInfo {
+                    components: "every".into(),
+                    ..later.clone()
+                },
+            ),
+            (
+                "stats",
+                ShardInfo {
+                    stats: false,
+                    ..later.clone()
+                },
+            ),
+            (
+                "size",
+                ShardInfo {
+                    width: 8,
+                    scene_fingerprint: "02".into(),
+                    ..later.clone()
+                },
+            ),
+        ] {
+            let m = base.mismatch("a", &o, "b").unwrap();
+            assert!(m.contains(what), "{what}: {m}");
+        }
+        // Headers no render writes.
+        for bad in [
+            ShardInfo {
+                nf: 0,
+                ..base.clone()
+            },
+            ShardInfo {
+                radius: -1.0,
+                ..base.clone()
+            },
+            ShardInfo {
+                iterations: vec![],
+                ..base.clone()
+            },
+            ShardInfo {
+                seconds: f64::NAN,
+                ..base.clone()
+            },
+            ShardInfo {
+                iterations: vec![[0, u64::MAX]],
+                ..base.clone()
+            },
+        ] {
+            assert!(bad.implausible().is_some(), "{bad:?}");
+        }
+        assert_eq!(base.implausible(), None);
         let mut all = base.clone();
         all.absorb(&later);
         assert_eq!(all.ranges_text(), "0-7");

@@ -1083,11 +1083,13 @@ fn shards_merge_into_the_long_run() {
     assert_eq!(summary["iteration_count"], 8);
     // Refused, each with its reason, and nothing written.
     let c = shard("c.exr", "4", "4", "2", &["--radius", "0.05"]);
+    let every = shard("every.exr", "4", "4", "2", &["--components", "every"]);
     let x = d.join("x.exr");
     for (inputs, want) in [
         (vec![&a, &a], "given twice"),
         (vec![&a, &full], "both hold 0-3"),
         (vec![&a, &c], "radius 0.05 differs"),
+        (vec![&a, &every], "components every differs from thinned"),
         (vec![&a, &d.join("none.exr")], "no such file"),
         (vec![&a, &d.join("m.json")], "no state file beside it"),
     ] {
@@ -1111,6 +1113,43 @@ fn shards_merge_into_the_long_run() {
         .output()
         .unwrap();
     assert!(String::from_utf8_lossy(&o.stderr).contains("one of the shards"));
+    let o = bdpm()
+        .arg("merge")
+        .args([&a, &b])
+        .arg("--out")
+        .arg(&x)
+        .arg("--summary")
+        .arg(bdpm::shard::state_path(&x))
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&o.stderr).contains("name the same file"));
+    assert!(!x.exists());
+    // The same scene named from another folder is the same scene (its contents decide).
+    let there = d.join("there.exr");
+    let o = bdpm()
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/assets"))
+        .args([
+            "render",
+            "paper_cornell.toml",
+            "--width",
+            "24",
+            "--height",
+            "20",
+        ])
+        .args(["--nf", "5000", "--nb", "3", "--seed", "7", "-q"])
+        .args(["--first-iteration", "8", "--iters", "2", "--out"])
+        .arg(&there)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = bdpm()
+        .arg("merge")
+        .args([&m, &there])
+        .arg("--out")
+        .arg(&x)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let o = bdpm()
         .args([
             "render",

@@ -49,16 +49,19 @@ pub struct MergeSummary {
     pub roi_stats: RegionStats,
 }
 
-fn parse_estimator(s: &str) -> Result<crate::noise::Estimator> {
-    super::parse_estimator(s).map_err(|e| anyhow::anyhow!(e))
-}
-
 /// Settings equal to the shards' (what the derived quantities read).
 fn settings_of(info: &ShardInfo, shown: &str) -> Result<Settings> {
     let integrator = match info.integrator.as_str() {
         "bdpm" => Integrator::Bdpm,
         "path" => Integrator::Path,
         other => bail!("{shown}: unknown integrator {other:?}"),
+    };
+    let estimator = super::parse_estimator(&info.estimator)
+        .map_err(|e| anyhow::anyhow!("{shown}: estimator {:?}: {e}", info.estimator))?;
+    let schedule = match info.components.as_str() {
+        "every" => Schedule::Every,
+        "thinned" => Schedule::Thinned,
+        other => bail!("{shown}: unknown component schedule {other:?}"),
     };
     Ok(Settings {
         nf: info.nf,
@@ -70,9 +73,9 @@ fn settings_of(info: &ShardInfo, shown: &str) -> Result<Settings> {
         max_length: info.max_length,
         seed: info.seed,
         integrator,
-        estimator: parse_estimator(&info.estimator)?,
-        stats: true,
-        schedule: Schedule::Thinned,
+        estimator,
+        stats: info.stats,
+        schedule,
     })
 }
 
@@ -83,6 +86,23 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
     {
         bail!("--out {}: an EXR is written; name it .exr", a.out.display());
     }
+    if let Some(t) = a.threads {
+        if t == 0 || t > super::MAX_THREADS {
+            bail!(
+                "--threads must be between 1 and {} (got {t})",
+                super::MAX_THREADS
+            );
+        }
+    }
+    if matches!(
+        crate::atomic::target(&a.out)?,
+        crate::atomic::Target::Stream(_)
+    ) {
+        bail!(
+            "--out {}: the merge is written with its state file beside it, so --out must be a file",
+            a.out.display()
+        );
+    }
     let out_state = state_path(&a.out);
     let mut outputs = vec![
         ("--out", a.out.clone()),
@@ -90,6 +110,17 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
     ];
     if let Some(s) = &a.summary {
         outputs.push(("--summary", s.clone()));
+    }
+    for (i, (flag, p)) in outputs.iter().enumerate() {
+        if let Some((other, _)) = outputs[..i]
+            .iter()
+            .find(|(_, q)| canonical_output(q) == canonical_output(p))
+        {
+            bail!(
+                "{flag} and {other} name the same file ({}): each output needs its own",
+                p.display()
+            );
+        }
     }
     for (flag, p) in &outputs {
         let key = canonical_output(p);
@@ -104,12 +135,6 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
         }
         check_writable(p)?;
     }
-    if a.summary
-        .as_ref()
-        .is_some_and(|s| canonical_output(s) == canonical_output(&a.out))
-    {
-        bail!("--out and --summary name the same file");
-    }
     for (k, p) in a.shards.iter().enumerate() {
         if p.to_string_lossy().ends_with(".state") {
             bail!("{}: name the shard's EXR, not its state file", p.display());
@@ -121,15 +146,15 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
             bail!("{} is given twice (as {} too)", p.display(), q.display());
         }
     }
-    // Every header first: a mismatch is refused before any pixel is read.
-    let mut readers = Vec::new();
+    // Every header first: a mismatch is refused before any pixel is read. (Each file is
+    // opened again for its pixels: a merge of many shards holds one open at a time.)
     let mut merged: Option<ShardInfo> = None;
     let first_name = a.shards[0].display().to_string();
-    for p in &a.shards {
+    for (k, p) in a.shards.iter().enumerate() {
         let r = open_state(p)?;
         let name = p.display().to_string();
         if let Some(m) = &mut merged {
-            let before = if readers.len() == 1 {
+            let before = if k == 1 {
                 first_name.clone()
             } else {
                 "the shards before it".to_string()
@@ -141,7 +166,6 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
         } else {
             merged = Some(r.info.clone());
         }
-        readers.push(r);
     }
     let Some(info) = merged else {
         bail!("no shards given");
@@ -154,8 +178,25 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
     let pool = crate::render::thread_pool(a.threads, |_| {})?;
     let mut accum: Vec<PixelAccum> =
         crate::arch::filled_vec(w as usize * h as usize, PixelAccum::default());
-    for r in readers {
-        r.for_each(|p, x| accum[p].merge(&x))?;
+    for shard in &a.shards {
+        let mut overflow = None;
+        open_state(shard)?.for_each(|p, x| {
+            if !accum[p].merge(&x) || !crate::shard::finite(&accum[p]) {
+                overflow.get_or_insert(p);
+            }
+        })?;
+        if let Some(p) = overflow {
+            bail!(
+                "{}: pixel {p}'s sums or counts overflow when added to the shards before it",
+                shard.display()
+            );
+        }
+        if let Some(sig) = super::interrupted() {
+            bail!(
+                "interrupted by {}: nothing written",
+                super::signal_name(sig)
+            );
+        }
     }
     let scene = crate::scene::Scene::placeholder(&info.scene, w, h)?;
     let first = info.iterations.first().map_or(0, |r| r[0]);
