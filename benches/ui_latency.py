@@ -16,9 +16,11 @@ Needs Xvfb, xdotool, libX11 and libXtst.
 import ctypes
 import ctypes.util
 import os
+import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 DISPLAY = ":99"
@@ -48,9 +50,8 @@ def main():
     xvfb = subprocess.Popen(["Xvfb", DISPLAY, "-screen", "0", "1600x1000x24"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(1.5)
-    home = "/tmp/bdpm-ui-latency"  # a fresh HOME: no remembered view or scene
-    subprocess.run(["rm", "-rf", home])
-    env = dict(os.environ, DISPLAY=DISPLAY, XDG_RUNTIME_DIR="/tmp", HOME=home)
+    home = tempfile.mkdtemp(prefix="bdpm-ui-latency-")  # a fresh HOME: no remembered view
+    env = dict(os.environ, DISPLAY=DISPLAY, XDG_RUNTIME_DIR=home, HOME=home)
     scene = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "assets", "default.toml")
     viewer = subprocess.Popen([binary, "view", scene], env=env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -127,6 +128,7 @@ def main():
         viewer.terminate()
         viewer.wait()
         xvfb.terminate()
+        shutil.rmtree(home, ignore_errors=True)
 
 
 if __name__ == "__main__":
