@@ -109,7 +109,11 @@ fn main() {
     };
     let mut with_ui = Vec::new();
     let mut without = Vec::new();
-    for _ in 0..2 {
+    let rounds: usize = std::env::var("BDPM_ROUNDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2);
+    for _ in 0..rounds {
         with_ui.push(beside(&mut h));
         h.state_mut().push(Command::Pause);
         h.step();
@@ -117,13 +121,17 @@ fn main() {
         h.state_mut().push(Command::Resume);
         h.step();
     }
+    let pairs: Vec<String> = with_ui
+        .iter()
+        .zip(&without)
+        .map(|(a, b)| format!("{:+.1}%", 100.0 * (a / b - 1.0)))
+        .collect();
     println!(
-        "iterations per second beside the UI {:.1} and {:.1}, alone {:.1} and {:.1}: {:+.1}% beside the UI",
-        with_ui[0],
-        with_ui[1],
-        without[0],
-        without[1],
-        100.0 * (median(with_ui.clone()) / median(without.clone()) - 1.0)
+        "iterations per second beside the UI {:?}, alone {:?}, in turn: median {:+.1}% beside the UI (pairs {})",
+        with_ui.iter().map(|x| (x * 10.0).round() / 10.0).collect::<Vec<_>>(),
+        without.iter().map(|x| (x * 10.0).round() / 10.0).collect::<Vec<_>>(),
+        100.0 * (median(with_ui.clone()) / median(without.clone()) - 1.0),
+        pairs.join(", ")
     );
 }
 
