@@ -70,7 +70,16 @@ impl App {
         } else {
             0.0
         };
-        let full = Rect::from_min_max(avail.min, Pos2::new(avail.max.x, avail.max.y - bar_h));
+        // A strip above the image for the captions of A and B, when they are shown.
+        let caption_h = if self.show_a || (self.side_by_side && self.texture_a.is_some()) {
+            22.0
+        } else {
+            0.0
+        };
+        let full = Rect::from_min_max(
+            avail.min + Vec2::new(0.0, caption_h),
+            Pos2::new(avail.max.x, avail.max.y - bar_h),
+        );
         // Side by side: A on the left, the live render B (and all interaction) on the right.
         let (area, area_a) = match (&self.texture_a, self.side_by_side) {
             (Some(_), true) => {
@@ -100,9 +109,9 @@ impl App {
             Color32::WHITE,
         );
         self.image_rect = Some(rect);
-        let caption = |p: &egui::Painter, at: Rect, text: String| {
-            p.text(
-                at.min + Vec2::new(8.0, 6.0),
+        let caption = |at: Rect, text: String| {
+            ui.painter().text(
+                at.min + Vec2::new(8.0, 3.0 - caption_h),
                 egui::Align2::LEFT_TOP,
                 text,
                 egui::FontId::proportional(14.0),
@@ -119,21 +128,12 @@ impl App {
                 Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
                 Color32::WHITE,
             );
-            caption(&pa, aa, format!("A: {name}"));
-            caption(
-                &painter,
-                area,
-                format!("B: live render ({})", self.mode.label()),
-            );
+            caption(aa, format!("A: {name}"));
+            caption(area, format!("B: live render ({})", self.mode.label()));
         } else if let (true, Some(name)) = (self.showing_a(), &a_name) {
-            caption(
-                &painter,
-                area,
-                format!("A: {name} (A: back to the live render)"),
-            );
+            caption(area, format!("A: {name} (A: back to the live render)"));
         } else if self.show_a && a_name.is_none() {
             caption(
-                &painter,
                 area,
                 "no image A: load a reference or pin the render".into(),
             );
