@@ -250,6 +250,28 @@ pub struct Tails {
     pub s_draws: u32,
 }
 
+impl Tails {
+    /// The six tail lists, in the state file's order: camera, light upper and lower,
+    /// interaction upper and lower, S.
+    pub fn tops(&self) -> [&tail::Top; 6] {
+        [
+            &self.camera,
+            &self.light[0],
+            &self.light[1],
+            &self.interaction[0],
+            &self.interaction[1],
+            &self.s,
+        ]
+    }
+
+    /// The six tail lists, mutable, in the order of `tops`.
+    pub fn tops_mut(&mut self) -> [&mut tail::Top; 6] {
+        let [l0, l1] = &mut self.light;
+        let [i0, i1] = &mut self.interaction;
+        [&mut self.camera, l0, l1, i0, i1, &mut self.s]
+    }
+}
+
 /// Everything accumulated for one pixel: the image, per-iteration estimates summed in
 /// [`BLOCKS`] interleaved blocks (block = iteration mod BLOCKS), and the tails.
 /// 24 + 120 + 16 x 96 + 228 = 1908 bytes, 1912 aligned (tested).
@@ -370,12 +392,9 @@ impl PixelAccum {
             }
         }
         let (t, u) = (&mut self.tails, &o.tails);
-        t.camera.merge(&u.camera);
-        for k in 0..2 {
-            t.light[k].merge(&u.light[k]);
-            t.interaction[k].merge(&u.interaction[k]);
+        for (a, b) in t.tops_mut().into_iter().zip(u.tops()) {
+            a.merge(b);
         }
-        t.s.merge(&u.s);
         t.camera_draws = t.camera_draws.saturating_add(u.camera_draws);
         t.pair_draws = t.pair_draws.saturating_add(u.pair_draws);
         t.s_draws = t.s_draws.saturating_add(u.s_draws);

@@ -309,14 +309,7 @@ fn encode(a: &PixelAccum, out: &mut Vec<u8>) {
         b.x.iter().for_each(|&x| put_f64(out, x));
     }
     let t = &a.tails;
-    for top in [
-        &t.camera,
-        &t.light[0],
-        &t.light[1],
-        &t.interaction[0],
-        &t.interaction[1],
-        &t.s,
-    ] {
+    for top in t.tops() {
         let v = top.values();
         out.push(v.len() as u8);
         for k in 0..TOP {
@@ -365,8 +358,7 @@ fn decode(b: &[u8]) -> Option<PixelAccum> {
             *x = c.f64()?;
         }
     }
-    let mut tops = [Top::default(); 6];
-    for top in tops.iter_mut() {
+    for top in a.tails.tops_mut() {
         let [len] = c.take::<1>()?;
         let mut v = [0f32; TOP];
         for x in v.iter_mut() {
@@ -375,14 +367,6 @@ fn decode(b: &[u8]) -> Option<PixelAccum> {
         *top = Top::from_values(v.get(..len as usize)?)?;
     }
     let t = &mut a.tails;
-    [
-        t.camera,
-        t.light[0],
-        t.light[1],
-        t.interaction[0],
-        t.interaction[1],
-        t.s,
-    ] = tops;
     [t.camera_draws, t.pair_draws, t.s_draws] = [c.u32()?, c.u32()?, c.u32()?];
     (c.at == RECORD_BYTES && finite(&a)).then_some(a)
 }
@@ -396,16 +380,9 @@ pub fn finite(a: &PixelAccum) -> bool {
         .chain(&a.total.x)
         .chain(a.blocks.iter().flat_map(|b| b.x.iter()))
         .all(|x| x.is_finite())
-        && [
-            t.camera,
-            t.light[0],
-            t.light[1],
-            t.interaction[0],
-            t.interaction[1],
-            t.s,
-        ]
-        .iter()
-        .all(|top| top.values().iter().all(|x| x.is_finite()))
+        && t.tops()
+            .iter()
+            .all(|top| top.values().iter().all(|x| x.is_finite()))
 }
 
 /// Write the state file of `info` and the accumulators to its temporary file, to be

@@ -81,19 +81,7 @@ fn settings_of(info: &ShardInfo, shown: &str) -> Result<Settings> {
 
 /// Merge per the arguments; returns what the merged state holds.
 pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
-    if a.out.extension().map(|e| e.to_ascii_lowercase()).as_deref()
-        != Some(std::ffi::OsStr::new("exr"))
-    {
-        bail!("--out {}: an EXR is written; name it .exr", a.out.display());
-    }
-    if let Some(t) = a.threads {
-        if t == 0 || t > super::MAX_THREADS {
-            bail!(
-                "--threads must be between 1 and {} (got {t})",
-                super::MAX_THREADS
-            );
-        }
-    }
+    super::check_threads(a.threads)?;
     if matches!(
         crate::atomic::target(&a.out)?,
         crate::atomic::Target::Stream(_)
@@ -111,17 +99,9 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
     if let Some(s) = &a.summary {
         outputs.push(("--summary", s.clone()));
     }
-    for (i, (flag, p)) in outputs.iter().enumerate() {
-        if let Some((other, _)) = outputs[..i]
-            .iter()
-            .find(|(_, q)| canonical_output(q) == canonical_output(p))
-        {
-            bail!(
-                "{flag} and {other} name the same file ({}): each output needs its own",
-                p.display()
-            );
-        }
-    }
+    let flagged: Vec<(&str, &std::path::Path)> =
+        outputs.iter().map(|(f, p)| (*f, p.as_path())).collect();
+    super::check_outputs(&flagged)?;
     for (flag, p) in &outputs {
         let key = canonical_output(p);
         for shard in &a.shards {

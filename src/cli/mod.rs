@@ -348,11 +348,7 @@ pub fn check_args(a: &RenderArgs, outputs: &[(&str, &Path)]) -> Result<()> {
             bail!("--seconds must be a positive number of seconds (got {s})");
         }
     }
-    if let Some(t) = a.threads {
-        if t == 0 || t > MAX_THREADS {
-            bail!("--threads must be between 1 and {MAX_THREADS} (got {t})");
-        }
-    }
+    check_threads(a.threads)?;
     if let Some(m) = a.max_length {
         if m > MAX_LENGTH {
             bail!("--max-length must be at most {MAX_LENGTH} segments (got {m})");
@@ -363,6 +359,22 @@ pub fn check_args(a: &RenderArgs, outputs: &[(&str, &Path)]) -> Result<()> {
             bail!("--diffuse-depth must be at most {MAX_LENGTH} (got {d})");
         }
     }
+    check_outputs(outputs)
+}
+
+/// `--threads`, where given, between 1 and MAX_THREADS.
+pub fn check_threads(threads: Option<usize>) -> Result<()> {
+    match threads {
+        Some(t) if t == 0 || t > MAX_THREADS => {
+            bail!("--threads must be between 1 and {MAX_THREADS} (got {t})")
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Outputs that are what their names say (`--out` and `--nb-map-out` end in .exr) and
+/// name files of their own.
+pub fn check_outputs(outputs: &[(&str, &Path)]) -> Result<()> {
     let mut seen: Vec<(PathBuf, &str)> = Vec::new();
     for &(flag, p) in outputs {
         if matches!(crate::atomic::target(p)?, crate::atomic::Target::Stream(_)) {
@@ -449,16 +461,14 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     let state = match (a.first_iteration, &a.out) {
         (None, _) => None,
         (Some(_), None) => bail!("--first-iteration renders a shard: give --out SHARD.exr (its state file is written beside it)"),
-        (Some(k), Some(out)) => {
+        (Some(_), Some(out)) => {
             if matches!(crate::atomic::target(out)?, crate::atomic::Target::Stream(_)) {
                 bail!("--first-iteration needs --out to be a file (its state file is written beside it), not {}", out.display());
             }
             if a.nb_map.is_some() {
                 bail!("--first-iteration renders shards at a uniform NB: the state file does not hold an NB map (drop --nb-map or render the map in one run)");
             }
-            if k > crate::shard::MAX_FIRST_ITERATION {
-                bail!("--first-iteration must be at most 2^62 (got {k})");
-            }
+            // The first iteration's range is Renderer::start_at's to check.
             Some(crate::shard::state_path(out))
         }
     };
