@@ -347,18 +347,8 @@ impl Renderer {
     pub fn new(scene: Arc<Scene>, settings: Settings) -> Result<Renderer> {
         let (width, height) = (scene.camera.width, scene.camera.height);
         validate(&scene, &settings, width, height)?;
-        Ok(Renderer {
-            accum: crate::arch::filled_vec((width * height) as usize, PixelAccum::default()),
-            scene,
-            settings,
-            width,
-            height,
-            iteration: 0,
-            first_iteration: 0,
-            counts_since: 0,
-            history: Vec::new(),
-            buffers: Buffers::default(),
-        })
+        let accum = crate::arch::filled_vec((width * height) as usize, PixelAccum::default());
+        Renderer::from_accum(scene, settings, accum, 0, 0)
     }
 
     /// Start at iteration `k` instead of 0 (a shard of a longer render, `shard.rs`): the
