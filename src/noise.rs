@@ -128,7 +128,7 @@ impl Moments {
 /// Sums of one block of iterations (or of several): counts and sums of the per-iteration
 /// estimates. Counts: all iterations (the image), those with estimates, those where B, F
 /// and L^2 were estimable, and those since the counts last changed (the measured variance).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Zeroable)]
 pub struct Sums {
     pub n: [f64; 6],
     pub x: [f64; 9],
@@ -218,7 +218,7 @@ impl Sums {
 }
 
 /// One block's sums, stored compactly: u32 counts, f64 sums (96 bytes).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Zeroable)]
 pub struct Block {
     pub n: [u32; 6],
     pub x: [f64; 9],
@@ -235,7 +235,7 @@ impl Block {
 
 /// The largest draws of what each term averages. Light and interaction values can be
 /// negative: both tails.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Zeroable)]
 pub struct Tails {
     /// Per-camera-path summands of B_U (the camera term's draws).
     pub camera: tail::Top,
@@ -275,7 +275,7 @@ impl Tails {
 /// Everything accumulated for one pixel: the image, per-iteration estimates summed in
 /// [`BLOCKS`] interleaved blocks (block = iteration mod BLOCKS), and the tails.
 /// 24 + 120 + 16 x 96 + 228 = 1908 bytes, 1912 aligned (tested).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Zeroable)]
 pub struct PixelAccum {
     pub rgb: [f64; 3],
     /// The sum of the blocks.
@@ -286,16 +286,20 @@ pub struct PixelAccum {
 
 impl Default for PixelAccum {
     fn default() -> Self {
-        PixelAccum {
-            rgb: [0.0; 3],
-            total: Sums::default(),
-            blocks: [Block::default(); BLOCKS],
-            tails: Tails::default(),
-        }
+        bytemuck::Zeroable::zeroed()
     }
 }
 
 impl PixelAccum {
+    /// `n` empty accumulators, from zeroed memory: the allocator hands a large zeroed
+    /// buffer over as untouched pages that the kernel zeroes at their first write, in the
+    /// render threads, rather than as a pass over hundreds of megabytes before the first
+    /// iteration. (An empty accumulator is all zero bits: every field is a count, a sum or
+    /// a zero-padded tail list.)
+    pub fn zeroed_vec(n: usize) -> Vec<PixelAccum> {
+        bytemuck::allocation::zeroed_vec(n)
+    }
+
     /// Add iteration `iteration`'s estimates.
     pub fn add(&mut self, iteration: u64, rgb: [f64; 3], e: &IterEstimates) {
         let mut d = Self::image_delta(e.s);

@@ -347,7 +347,7 @@ impl Renderer {
     pub fn new(scene: Arc<Scene>, settings: Settings) -> Result<Renderer> {
         let (width, height) = (scene.camera.width, scene.camera.height);
         validate(&scene, &settings, width, height)?;
-        let accum = crate::arch::filled_vec((width * height) as usize, PixelAccum::default());
+        let accum = PixelAccum::zeroed_vec((width * height) as usize);
         Renderer::from_accum(scene, settings, accum, 0, 0)
     }
 

@@ -510,7 +510,7 @@ impl StateReader {
     /// Read the accumulators.
     pub fn read_all(self) -> Result<Vec<PixelAccum>> {
         let n = self.info.width as usize * self.info.height as usize;
-        let mut v = crate::arch::filled_vec(n, PixelAccum::default());
+        let mut v = PixelAccum::zeroed_vec(n);
         self.for_each(|p, a| v[p] = a)?;
         Ok(v)
     }

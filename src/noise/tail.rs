@@ -25,37 +25,32 @@ pub const MIN_DRAWS: f64 = 50.0;
 /// tails end in a wall of ties that says nothing about the shape.
 pub const MIN_PIXEL_DRAWS: f64 = 16.0;
 
-/// The TOP largest values seen, in decreasing order.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// The TOP largest values seen, in decreasing order. All zero bits is the empty list (the
+/// accumulators of a large image come from zeroed memory, `PixelAccum::zeroed_vec`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Zeroable)]
 pub struct Top {
+    /// `v[..len]` are the values; the rest is 0.
     v: [f32; TOP],
     len: u8,
 }
 
-impl Default for Top {
-    fn default() -> Self {
-        Top {
-            v: [f32::NEG_INFINITY; TOP],
-            len: 0,
-        }
-    }
-}
-
 impl Top {
-    /// Offer one draw (NaN is ignored).
+    /// Offer one draw (NaN and -inf are ignored).
     #[inline]
     pub fn add(&mut self, x: f64) {
         let x = x as f32;
-        if x.is_nan() || x <= self.v[TOP - 1] {
+        let n = self.len as usize;
+        if x.is_nan() || x == f32::NEG_INFINITY || (n == TOP && x <= self.v[TOP - 1]) {
             return;
         }
-        let mut k = TOP - 1;
+        // Into the free slot, or over the smallest of a full list, then up into order.
+        let mut k = n.min(TOP - 1);
         while k > 0 && self.v[k - 1] < x {
             self.v[k] = self.v[k - 1];
             k -= 1;
         }
         self.v[k] = x;
-        self.len = (self.len + 1).min(TOP as u8);
+        self.len = (n + 1).min(TOP) as u8;
     }
 
     /// The values kept, largest first.
@@ -264,6 +259,20 @@ mod tests {
         few.add(3.0);
         few.add(-1.0);
         assert_eq!(few.values(), &[3.0, -1.0]);
+        // Every length up to past full, with ties, zeros and negatives (a list's empty slots
+        // are zeros, which must not pass for values), and -inf ignored.
+        for n in 0..TOP + 4 {
+            let mut t = Top::default();
+            let mut all = Vec::new();
+            for i in 0..n {
+                let x = [0.0, -2.0, 1.0, 0.0, -2.0, 5.0][i % 6] - (i / 6) as f64;
+                t.add(x);
+                all.push(x as f32);
+            }
+            t.add(f64::NEG_INFINITY);
+            all.sort_by(|a, b| b.total_cmp(a));
+            assert_eq!(t.values(), &all[..n.min(TOP)], "{n} draws");
+        }
     }
 
     /// Shape recovered within its sampling error: the estimator's standard deviation is

@@ -281,6 +281,21 @@ fn an_accumulator_is_the_size_the_docs_state() {
 }
 
 #[test]
+fn zeroed_accumulators_are_empty_ones() {
+    // Renderer and merge start from zeroed memory; an empty accumulator must be all zero bits.
+    let v = PixelAccum::zeroed_vec(3);
+    assert!(v.iter().all(|a| *a == PixelAccum::default()));
+    let mut a = v[0];
+    let e = IterEstimates {
+        s: 0.5,
+        ..Default::default()
+    };
+    a.add(0, [0.5; 3], &e);
+    assert_eq!(a.tails.s.values(), [0.5]);
+    assert_eq!(a.total.n[crate::noise::count::ALL], 1.0);
+}
+
+#[test]
 fn u_statistics_are_no_noisier_than_the_split() {
     // Halves of 2 camera paths: the case where noise-model.md reports ~15% less spread.
     let toy = Toy { h: 0.1 };
