@@ -1,8 +1,11 @@
 //! Everything that depends on the processor architecture, behind one portable interface.
 //!
-//! One hint, which results do not depend on: [`prefetch`], which on x86-64 asks the cache
+//! Two hints, which results do not depend on: [`prefetch`], which on x86-64 asks the cache
 //! to load a line that will be read soon (`_mm_prefetch`, SSE, part of every x86-64
-//! processor) and elsewhere does nothing. The cargo feature `portable` forces the portable
+//! processor) and elsewhere does nothing; and [`zeroed_vec`], which on Linux asks the kernel
+//! to back a large zeroed buffer with 2 MiB pages (`madvise(MADV_HUGEPAGE)`) before it is
+//! first written: one page fault per 2 MiB instead of per 4 KiB, taken by the threads that
+//! first write, and fewer TLB misses after. The cargo feature `portable` forces the portable
 //! fallback on every architecture, so the fallback is built and tested on x86-64 too
 //! (`cargo test --release --no-default-features --features portable --lib`).
 
@@ -27,6 +30,37 @@ pub fn prefetch<T>(x: &T) {
     let _ = x;
 }
 
+/// `n` zeroed values (`T`'s all-zero bit pattern is valid: `Zeroable`). A large zeroed
+/// allocation is fresh pages that nothing has touched; on Linux a buffer of 2 MiB or more is
+/// advised to use transparent huge pages before its first write (where the kernel's setting
+/// is `madvise`, the default of most distributions; a refused advice changes nothing).
+pub fn zeroed_vec<T: bytemuck::Zeroable>(n: usize) -> Vec<T> {
+    let mut v: Vec<T> = bytemuck::allocation::zeroed_vec(n);
+    #[cfg(target_os = "linux")]
+    {
+        let bytes = n.saturating_mul(std::mem::size_of::<T>());
+        if bytes >= 2 << 20 {
+            // madvise needs a page-aligned start: advise the whole pages inside the buffer.
+            let page = 4096usize;
+            let start = v.as_mut_ptr() as usize;
+            let aligned = start.next_multiple_of(page);
+            let end = start + bytes;
+            if end > aligned {
+                // SAFETY: the range lies inside the allocation `v` owns; MADV_HUGEPAGE only
+                // changes how the kernel backs those pages, never their contents.
+                unsafe {
+                    libc::madvise(
+                        aligned as *mut libc::c_void,
+                        end - aligned,
+                        libc::MADV_HUGEPAGE,
+                    );
+                }
+            }
+        }
+    }
+    v
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -44,5 +78,16 @@ mod tests {
         prefetch(&v[2]);
         prefetch(&v);
         assert_eq!(v, [1, 2, 3]);
+    }
+
+    #[test]
+    fn a_zeroed_vec_is_zeros_small_or_large() {
+        assert_eq!(zeroed_vec::<u8>(3), [0, 0, 0]);
+        assert!(zeroed_vec::<f64>(0).is_empty());
+        let mut big = zeroed_vec::<[f64; 2]>(1 << 20);
+        assert_eq!(big.len(), 1 << 20);
+        assert!(big.iter().all(|x| *x == [0.0, 0.0]));
+        big[12345] = [1.0, 2.0];
+        assert_eq!(big.iter().filter(|x| x[0] != 0.0).count(), 1);
     }
 }

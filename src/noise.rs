@@ -291,13 +291,13 @@ impl Default for PixelAccum {
 }
 
 impl PixelAccum {
-    /// `n` empty accumulators, from zeroed memory: the allocator hands a large zeroed
-    /// buffer over as untouched pages that the kernel zeroes at their first write, in the
-    /// render threads, rather than as a pass over hundreds of megabytes before the first
-    /// iteration. (An empty accumulator is all zero bits: every field is a count, a sum or
+    /// `n` empty accumulators, from zeroed memory (`arch::zeroed_vec`): the allocator hands
+    /// a large zeroed buffer over as untouched pages that the kernel zeroes at their first
+    /// write, in the render threads, rather than as a pass over hundreds of megabytes before
+    /// the first iteration. (An empty accumulator is all zero bits: every field is a count, a sum or
     /// a zero-padded tail list.)
     pub fn zeroed_vec(n: usize) -> Vec<PixelAccum> {
-        bytemuck::allocation::zeroed_vec(n)
+        crate::arch::zeroed_vec(n)
     }
 
     /// Add iteration `iteration`'s estimates.
