@@ -12,7 +12,7 @@
 
 use super::jackknife::{jackknife, BLOCKS};
 use super::tail::{Diagnosis, Pool};
-use super::{count, Estimator, PixelAccum, Sums};
+use super::{count, sum, Estimator, PixelAccum, Sums};
 use rayon::prelude::*;
 
 /// A value with its standard error, the shape of its tail and whether it can be trusted
@@ -284,11 +284,18 @@ pub fn region_stats<'a>(
             _ => {}
         }
     }
+    // Each replicate's mean L: the arithmetic of `without(..).l()`, on S and its count alone.
     let mut lbar = vec![0.0; dels.len()];
     for &(a, _) in &lit {
         let t = a.totals();
+        let (ts, tn) = (t.x[sum::S], t.n[count::ALL]);
         for (r, d) in dels.iter().enumerate() {
-            lbar[r] += without(a, &t, d).l();
+            let (mut s, mut n) = (ts, tn);
+            for g in d.iter().flatten() {
+                s -= a.blocks[*g].x[sum::S];
+                n -= a.blocks[*g].n[count::ALL] as f64;
+            }
+            lbar[r] += if n > 0.0 { s / n } else { 0.0 };
         }
     }
     lbar.iter_mut().for_each(|x| *x /= lit.len().max(1) as f64);
@@ -307,6 +314,22 @@ pub fn region_stats<'a>(
             .collect();
         (c0, reps)
     });
+    // Whether each quantity is estimable in every single-deletion replicate, and in every
+    // pair, for pixels with the shared counts: `quantities_fixed` is None exactly where a
+    // count it divides by is too small, so this depends on the counts and on whether the
+    // camera or light coefficient vanishes, not on the sums.
+    let shared_masks = |reps: &[RepCounts], k3: &Coefs| {
+        let some = |c: &RepCounts| {
+            let t = (k3.no_camera || c.n[count::B] > 0.0) && (k3.no_light || c.n[count::F] > 0.0);
+            [true, t, t, t, t, c.n[count::MEAS] >= 2.0]
+        };
+        let all = |rs: &[RepCounts]| {
+            rs.iter()
+                .map(some)
+                .fold([true; Q], |acc, m| std::array::from_fn(|k| acc[k] && m[k]))
+        };
+        (all(&reps[..singles]), all(&reps[singles..]))
+    };
     let part = |chunk: &[(&PixelAccum, f64)]| {
         let mut acc = vec![[0.0f64; Q]; dels.len()];
         let mut cnt = [0usize; Q];
@@ -317,6 +340,9 @@ pub fn region_stats<'a>(
             let k3 = Coefs::new(nf, n);
             match &shared {
                 Some((c0, reps)) if a.blocks.iter().zip(c0).all(|(b, c)| b.n == *c) => {
+                    // What the general path below decides from the replicates' values,
+                    // decided from the counts: no per-replicate values kept.
+                    let (valid, pairs_some) = shared_masks(reps, &k3);
                     for (r, d) in dels.iter().enumerate() {
                         let mut x = t.x;
                         for g in d.iter().flatten() {
@@ -325,8 +351,20 @@ pub fn region_stats<'a>(
                                 x[j] -= bx[j];
                             }
                         }
-                        v[r] = quantities_fixed(&x, &reps[r], est, &k3, lbar[r]);
+                        let q = quantities_fixed(&x, &reps[r], est, &k3, lbar[r]);
+                        for k in 0..Q {
+                            if valid[k] {
+                                acc[r][k] += q[k].unwrap_or(0.0);
+                            }
+                        }
                     }
+                    for k in 0..Q {
+                        if valid[k] {
+                            cnt[k] += 1;
+                            pairs_ok[k] &= pairs_some[k];
+                        }
+                    }
+                    continue;
                 }
                 _ => {
                     for (r, d) in dels.iter().enumerate() {
@@ -574,6 +612,73 @@ pub fn weighted_sums<'a>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn shared_count_path_equals_the_general_one() {
+        // 300 pixels of 12 iterations, and one odd pixel that missed an iteration. First in
+        // the list, the odd pixel's counts are the ones shared, so every other pixel takes the
+        // general path; last, they all take the shared-count path. Same statistics either way
+        // (to rounding: the pixels' order of addition differs).
+        use crate::noise::IterEstimates;
+        let mut seed = 99u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut est = |x: f64| IterEstimates {
+            s: x,
+            cm: x * x * 1.5,
+            b_u: Some(x * x * 1.2),
+            f_u: Some(x * x * 1.1),
+            l2_u: Some(x * x * 0.9),
+            b_split: Some(x * x * 1.25),
+            f_split: Some(x * x * 1.05),
+            camera_paths: 4,
+            ..Default::default()
+        };
+        let mut pixels = Vec::new();
+        for p in 0..301 {
+            let mut a = PixelAccum::default();
+            for it in 0..12u64 {
+                if p == 300 && it == 5 {
+                    continue;
+                }
+                let x = 0.5 + next();
+                a.add(it, [x; 3], &est(x));
+            }
+            pixels.push(a);
+        }
+        let odd_first: Vec<&PixelAccum> = std::iter::once(&pixels[300])
+            .chain(&pixels[..300])
+            .collect();
+        let odd_last: Vec<&PixelAccum> = pixels.iter().collect();
+        for e in [Estimator::U, Estimator::Split] {
+            let a = region_stats(odd_first.iter().map(|&p| (p, 4.0)), e, 1000.0);
+            let b = region_stats(odd_last.iter().map(|&p| (p, 4.0)), e, 1000.0);
+            assert_eq!(a.pixels, 301);
+            for (x, y) in [
+                (a.l, b.l),
+                (a.term_interaction, b.term_interaction),
+                (a.term_camera, b.term_camera),
+                (a.term_light, b.term_light),
+                (a.sigma_predicted, b.sigma_predicted),
+                (a.sigma_measured, b.sigma_measured),
+            ] {
+                let close = |u: Option<f64>, v: Option<f64>| match (u, v) {
+                    (Some(u), Some(v)) => (u - v).abs() <= 1e-10 * u.abs().max(1e-300),
+                    (None, None) => true,
+                    _ => false,
+                };
+                assert!(
+                    close(x.value, y.value) && x.value.is_some(),
+                    "{x:?} vs {y:?}"
+                );
+                assert!(close(x.se, y.se) && x.se.is_some(), "{x:?} vs {y:?}");
+            }
+        }
+    }
 
     #[test]
     fn shared_count_arithmetic_equals_the_general_one() {
