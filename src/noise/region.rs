@@ -63,14 +63,32 @@ impl RegionStats {
 
 /// Iterations per block over the given pixels: [all iterations, since the counts changed].
 fn block_sizes(pixels: &[(&PixelAccum, f64)]) -> [[f64; BLOCKS]; 2] {
-    let mut m = [[0.0; BLOCKS]; 2];
-    for (a, _) in pixels {
-        for g in 0..BLOCKS {
-            m[0][g] = f64::max(m[0][g], a.blocks[g].n[count::ALL] as f64);
-            m[1][g] = f64::max(m[1][g], a.blocks[g].n[count::MEAS] as f64);
+    let part = |chunk: &[(&PixelAccum, f64)]| {
+        let mut m = [[0.0; BLOCKS]; 2];
+        for (a, _) in chunk {
+            for g in 0..BLOCKS {
+                m[0][g] = f64::max(m[0][g], a.blocks[g].n[count::ALL] as f64);
+                m[1][g] = f64::max(m[1][g], a.blocks[g].n[count::MEAS] as f64);
+            }
         }
-    }
-    m
+        m
+    };
+    let max = |a: [[f64; BLOCKS]; 2], b: [[f64; BLOCKS]; 2]| {
+        std::array::from_fn(|i| std::array::from_fn(|g| f64::max(a[i][g], b[i][g])))
+    };
+    pixels
+        .par_chunks(CHUNK)
+        .map(part)
+        .reduce(|| [[0.0; BLOCKS]; 2], max)
+}
+
+/// Pixels per parallel chunk of a pass over a region. Chunks are fixed and their sums are
+/// added in chunk order, so every sum is the same at any thread count.
+const CHUNK: usize = 256;
+
+/// `f` of each fixed chunk of `pixels`, in parallel, collected in chunk order.
+fn per_chunk<T: Send, P: Sync>(pixels: &[P], f: impl Fn(&[P]) -> T + Sync + Send) -> Vec<T> {
+    pixels.par_chunks(CHUNK).map(f).collect()
 }
 
 /// `f(r, sums)` of a pixel's sums: from all blocks (r = 0) and without block g (r = g + 1,
@@ -106,10 +124,19 @@ pub fn rel_weight(l: f64, lbar: f64) -> f64 {
 /// The region's mean L from all blocks and without each block (indexed as `replicates`),
 /// over the pixels lit in the whole run.
 fn mean_l(pixels: &[(&PixelAccum, f64)], used: &[bool; BLOCKS]) -> [f64; BLOCKS + 1] {
+    let parts = per_chunk(pixels, |chunk| {
+        let mut sum = [0.0; BLOCKS + 1];
+        for &(a, _) in chunk {
+            for (r, l) in replicates(a, used, |_, s| s.l()).iter().enumerate() {
+                sum[r] += l.unwrap_or(0.0);
+            }
+        }
+        sum
+    });
     let mut sum = [0.0; BLOCKS + 1];
-    for &(a, _) in pixels {
-        for (r, l) in replicates(a, used, |_, s| s.l()).iter().enumerate() {
-            sum[r] += l.unwrap_or(0.0);
+    for p in parts {
+        for r in 0..=BLOCKS {
+            sum[r] += p[r];
         }
     }
     sum.map(|x| x / pixels.len().max(1) as f64)
@@ -286,16 +313,25 @@ pub fn region_stats<'a>(
     }
     // Each replicate's mean L: the arithmetic of `without(..).l()`, on S and its count alone.
     let mut lbar = vec![0.0; dels.len()];
-    for &(a, _) in &lit {
-        let t = a.totals();
-        let (ts, tn) = (t.x[sum::S], t.n[count::ALL]);
-        for (r, d) in dels.iter().enumerate() {
-            let (mut s, mut n) = (ts, tn);
-            for g in d.iter().flatten() {
-                s -= a.blocks[*g].x[sum::S];
-                n -= a.blocks[*g].n[count::ALL] as f64;
+    let parts = per_chunk(&lit, |chunk| {
+        let mut lbar = vec![0.0; dels.len()];
+        for &(a, _) in chunk {
+            let t = a.totals();
+            let (ts, tn) = (t.x[sum::S], t.n[count::ALL]);
+            for (r, d) in dels.iter().enumerate() {
+                let (mut s, mut n) = (ts, tn);
+                for g in d.iter().flatten() {
+                    s -= a.blocks[*g].x[sum::S];
+                    n -= a.blocks[*g].n[count::ALL] as f64;
+                }
+                lbar[r] += if n > 0.0 { s / n } else { 0.0 };
             }
-            lbar[r] += if n > 0.0 { s / n } else { 0.0 };
+        }
+        lbar
+    });
+    for p in parts {
+        for (l, x) in lbar.iter_mut().zip(p) {
+            *l += x;
         }
     }
     lbar.iter_mut().for_each(|x| *x /= lit.len().max(1) as f64);
@@ -384,7 +420,7 @@ pub fn region_stats<'a>(
         }
         (acc, cnt, pairs_ok)
     };
-    let parts: Vec<_> = lit.par_chunks(256).map(part).collect();
+    let parts = per_chunk(&lit, part);
     let mut acc = vec![[0.0f64; Q]; dels.len()];
     let mut cnt = [0usize; Q];
     let mut pairs_ok = [true; Q];
@@ -481,26 +517,40 @@ pub fn region_stats<'a>(
 /// Each pixel's draws are scaled by what one draw weighs in the region's mean: the term's
 /// coefficient, the pixel's weight and 1/(its number of draws); L's draws by 1/L.
 pub fn diagnose(pixels: &[(&PixelAccum, f64)], nf: f64, lbar: f64) -> [Diagnosis; 6] {
-    let mut pools: [Pool; 6] = std::array::from_fn(|_| Pool::new());
-    for &(a, n) in pixels {
-        let l = a.totals().l();
-        if l.is_nan() || l <= 0.0 {
-            continue;
+    let fill = |chunk: &[(&PixelAccum, f64)]| {
+        let mut pools: [Pool; 6] = std::array::from_fn(|_| Pool::new());
+        for &(a, n) in chunk {
+            let l = a.totals().l();
+            if l.is_nan() || l <= 0.0 {
+                continue;
+            }
+            let t = &a.tails;
+            let w = rel_weight(l, lbar);
+            let (cd, pd, sd) = (t.camera_draws as f64, t.pair_draws as f64, t.s_draws as f64);
+            let cam = (1.0 - 1.0 / nf) / n * w / cd;
+            let light = (1.0 - 1.0 / n) / nf * w / pd;
+            let inter = w / (nf * n * pd);
+            pools[0].add(&t.s, sd, 1.0 / (l * sd));
+            pools[1].add(&t.interaction[0], pd, inter);
+            pools[2].add(&t.interaction[1], pd, inter);
+            pools[3].add(&t.camera, cd, cam);
+            pools[4].add(&t.light[0], pd, light);
+            pools[5].add(&t.light[1], pd, light);
         }
-        let t = &a.tails;
-        let w = rel_weight(l, lbar);
-        let (cd, pd, sd) = (t.camera_draws as f64, t.pair_draws as f64, t.s_draws as f64);
-        let cam = (1.0 - 1.0 / nf) / n * w / cd;
-        let light = (1.0 - 1.0 / n) / nf * w / pd;
-        let inter = w / (nf * n * pd);
-        pools[0].add(&t.s, sd, 1.0 / (l * sd));
-        pools[1].add(&t.interaction[0], pd, inter);
-        pools[2].add(&t.interaction[1], pd, inter);
-        pools[3].add(&t.camera, cd, cam);
-        pools[4].add(&t.light[0], pd, light);
-        pools[5].add(&t.light[1], pd, light);
+        pools
+    };
+    // A tile of the tail map is one chunk: no parallel work to split.
+    let mut pools: [Pool; 6] = std::array::from_fn(|_| Pool::new());
+    if pixels.len() <= CHUNK {
+        pools = fill(pixels);
+    } else {
+        for part in per_chunk(pixels, fill) {
+            for (p, q) in pools.iter_mut().zip(part) {
+                p.absorb(q);
+            }
+        }
     }
-    let d: Vec<Diagnosis> = pools.iter_mut().map(|p| p.diagnose()).collect();
+    let d: Vec<Diagnosis> = pools.par_iter_mut().map(|p| p.diagnose()).collect();
     let l = d[0];
     let interaction = d[1].heavier(d[2]);
     let camera = d[3];
@@ -523,21 +573,30 @@ pub fn tail_map(
     height: u32,
     tile: u32,
     nf: f64,
-    nb_of: impl Fn(usize) -> u32,
+    nb_of: impl Fn(usize) -> u32 + Sync,
 ) -> Vec<[f32; 3]> {
     let mut out = vec![[f32::NAN; 3]; accum.len()];
-    for ty in (0..height).step_by(tile as usize) {
-        for tx in (0..width).step_by(tile as usize) {
-            let idx: Vec<usize> = (ty..(ty + tile).min(height))
-                .flat_map(|y| (tx..(tx + tile).min(width)).map(move |x| (y * width + x) as usize))
-                .collect();
-            let px = lit(idx.iter().map(|&p| (&accum[p], nb_of(p) as f64)));
+    let tiles: Vec<(u32, u32)> = (0..height)
+        .step_by(tile as usize)
+        .flat_map(|ty| (0..width).step_by(tile as usize).map(move |tx| (tx, ty)))
+        .collect();
+    let pixels_of = |(tx, ty): (u32, u32)| {
+        (ty..(ty + tile).min(height))
+            .flat_map(move |y| (tx..(tx + tile).min(width)).map(move |x| (y * width + x) as usize))
+    };
+    // Tiles are independent: diagnosed in parallel (each tile's result is its own).
+    let shapes: Vec<[f32; 3]> = tiles
+        .par_iter()
+        .map(|&t| {
+            let px = lit(pixels_of(t).map(|p| (&accum[p], nb_of(p) as f64)));
             let lbar = px.iter().map(|(a, _)| a.totals().l()).sum::<f64>() / px.len().max(1) as f64;
             let d = diagnose(&px, nf, lbar);
-            let k = [d[1].khat, d[2].khat, d[3].khat].map(|k| k.map_or(f32::NAN, |k| k as f32));
-            for &p in &idx {
-                out[p] = k;
-            }
+            [d[1].khat, d[2].khat, d[3].khat].map(|k| k.map_or(f32::NAN, |k| k as f32))
+        })
+        .collect();
+    for (&t, k) in tiles.iter().zip(shapes) {
+        for p in pixels_of(t) {
+            out[p] = k;
         }
     }
     out
@@ -568,27 +627,40 @@ pub fn weighted_sums<'a>(
     let m = block_sizes(&pixels);
     let used: [bool; BLOCKS] = std::array::from_fn(|g| m[0][g] > 0.0);
     let lbar = mean_l(&pixels, &used);
+    let parts = per_chunk(&pixels, |chunk| {
+        let mut acc = [[0.0f64; 3]; BLOCKS + 1];
+        let mut count = 0;
+        for &(a, _) in chunk {
+            let v = replicates(a, &used, |r, s| {
+                let abp = s.moments(est).abp()?;
+                let w = if absolute {
+                    1.0
+                } else {
+                    rel_weight(s.l(), lbar[r])
+                };
+                Some(abp.map(|x| w * x.max(0.0)))
+            });
+            if v.iter().flatten().any(|q| q.is_none()) {
+                continue;
+            }
+            count += 1;
+            for (r, q) in v.iter().enumerate() {
+                if let Some(Some(q)) = q {
+                    for k in 0..3 {
+                        acc[r][k] += q[k];
+                    }
+                }
+            }
+        }
+        (acc, count)
+    });
     let mut acc = [[0.0f64; 3]; BLOCKS + 1];
     let mut count = 0;
-    for &(a, _) in &pixels {
-        let v = replicates(a, &used, |r, s| {
-            let abp = s.moments(est).abp()?;
-            let w = if absolute {
-                1.0
-            } else {
-                rel_weight(s.l(), lbar[r])
-            };
-            Some(abp.map(|x| w * x.max(0.0)))
-        });
-        if v.iter().flatten().any(|q| q.is_none()) {
-            continue;
-        }
-        count += 1;
-        for (r, q) in v.iter().enumerate() {
-            if let Some(Some(q)) = q {
-                for k in 0..3 {
-                    acc[r][k] += q[k];
-                }
+    for (a, c) in parts {
+        count += c;
+        for r in 0..=BLOCKS {
+            for k in 0..3 {
+                acc[r][k] += a[r][k];
             }
         }
     }

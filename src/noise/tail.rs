@@ -196,6 +196,15 @@ impl Pool {
         self.fewest = self.fewest.min(draws);
     }
 
+    /// Add everything another pool holds (pools of parts of a region, joined: the same
+    /// diagnosis as one pool filled with all their pixels, whatever the order).
+    pub fn absorb(&mut self, o: Pool) {
+        self.values.extend(o.values);
+        self.exact_above = self.exact_above.max(o.exact_above);
+        self.draws += o.draws;
+        self.fewest = self.fewest.min(o.fewest);
+    }
+
     pub fn diagnose(&mut self) -> Diagnosis {
         let draws = self.draws;
         let none = Diagnosis { khat: None, draws };
@@ -350,6 +359,37 @@ mod tests {
             pool.add(&t, 15.0, 1.0);
         }
         assert_eq!(pool.diagnose().khat, None);
+    }
+
+    #[test]
+    fn pools_joined_diagnose_as_one() {
+        // A region's pool built in parts and joined (`absorb`) equals one pool of all pixels.
+        let mut r = rng(40);
+        let tops: Vec<(Top, f64, f64)> = (0..600)
+            .map(|i| {
+                let mut t = Top::default();
+                let draws = 20 + i % 40;
+                for _ in 0..draws {
+                    t.add(gpd(&mut r, 0.4));
+                }
+                (t, draws as f64, 0.5 + (i % 7) as f64)
+            })
+            .collect();
+        let mut one = Pool::new();
+        for (t, d, s) in &tops {
+            one.add(t, *d, *s);
+        }
+        let mut joined = Pool::new();
+        for part in tops.chunks(256) {
+            let mut p = Pool::new();
+            for (t, d, s) in part {
+                p.add(t, *d, *s);
+            }
+            joined.absorb(p);
+        }
+        let (a, b) = (one.diagnose(), joined.diagnose());
+        assert!(a.khat.is_some());
+        assert_eq!(a, b);
     }
 
     #[test]
