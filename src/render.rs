@@ -575,7 +575,7 @@ impl Renderer {
 
     pub fn mean_image(&self) -> Vec<[f32; 3]> {
         self.accum
-            .iter()
+            .par_iter()
             .map(|a| a.mean_rgb().map(|x| x as f32))
             .collect()
     }

@@ -8,6 +8,7 @@ use crate::plan::{self, Suggestion};
 use crate::render::{IterationStats, Renderer, Settings};
 use crate::scene::Scene;
 use crate::timing::{self, TimingModel};
+use rayon::prelude::*;
 use std::panic::AssertUnwindSafe;
 use std::path::PathBuf;
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
@@ -538,17 +539,17 @@ impl Worker {
 
     /// Publish a snapshot. The region statistics (jackknifed over blocks and pairs of
     /// blocks), the suggestion and the tail map are recomputed about once a second (less
-    /// often where they cost more than 50 ms), or at once after a change (`changed`) or a new
+    /// often where they cost more than 25 ms), or at once after a change (`changed`) or a new
     /// region.
     fn publish(&mut self, changed: bool) {
         let Some(r) = &self.renderer else { return };
         let (w, h) = (r.width, r.height);
         let region = self.region.unwrap_or([0, 0, w, h]);
         let noise = r.noise();
-        // At most a twentieth of the worker's time goes to them (the render waits meanwhile;
-        // at 160x160 they take about 240 ms, and a tenth cost the render 10% of its
-        // throughput).
-        let every = Duration::from_secs(1).max(self.stats_cost * 20);
+        // At most a fortieth of the worker's time goes to them: the render waits meanwhile
+        // (at 160x160 they take about 150 ms on two cores, so they are recomputed about
+        // every 6 s; a change or a new region recomputes them at once).
+        let every = Duration::from_secs(1).max(self.stats_cost * 40);
         let due = changed
             || self.last_plan.elapsed() >= every
             || self.stats.as_ref().is_none_or(|s| s.0 != region);
@@ -565,7 +566,7 @@ impl Worker {
         let region_stats = self.stats.as_ref().map(|s| s.1).unwrap_or_default();
         let moments: Vec<RawMoments> = r
             .accum
-            .iter()
+            .par_iter()
             .map(|a| a.moments(r.settings.estimator))
             .collect();
         let model = timing::fit(&r.history[r.history.len().saturating_sub(64)..]);
