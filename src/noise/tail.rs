@@ -185,6 +185,13 @@ impl Pool {
         if scale.is_nan() || scale <= 0.0 || scale.is_infinite() || draws <= 0.0 {
             return;
         }
+        self.draws += draws;
+        self.fewest = self.fewest.min(draws);
+        if self.fewest < MIN_PIXEL_DRAWS {
+            // Not diagnosable whatever else comes (`diagnose`): no values need keeping.
+            self.values = Vec::new();
+            return;
+        }
         let v = top.values();
         self.values.extend(v.iter().map(|&x| x as f64 * scale));
         if draws > v.len() as f64 {
@@ -192,17 +199,19 @@ impl Pool {
             let floor = v.last().map_or(f64::INFINITY, |&x| x as f64 * scale);
             self.exact_above = self.exact_above.max(floor);
         }
-        self.draws += draws;
-        self.fewest = self.fewest.min(draws);
     }
 
     /// Add everything another pool holds (pools of parts of a region, joined: the same
     /// diagnosis as one pool filled with all their pixels, whatever the order).
     pub fn absorb(&mut self, o: Pool) {
-        self.values.extend(o.values);
         self.exact_above = self.exact_above.max(o.exact_above);
         self.draws += o.draws;
         self.fewest = self.fewest.min(o.fewest);
+        if self.fewest < MIN_PIXEL_DRAWS {
+            self.values = Vec::new();
+        } else {
+            self.values.extend(o.values);
+        }
     }
 
     pub fn diagnose(&mut self) -> Diagnosis {
