@@ -66,9 +66,21 @@ fn block_sizes(pixels: &[(&PixelAccum, f64)]) -> [[f64; BLOCKS]; 2] {
     let part = |chunk: &[(&PixelAccum, f64)]| {
         let mut m = [[0.0; BLOCKS]; 2];
         for (a, _) in chunk {
+            // Counts are never negative: once the blocks read hold the pixel's totals, the
+            // rest are empty and need not be read (a short run fills few blocks).
+            let t = a.totals();
+            let (mut all, mut meas) = (0.0, 0.0);
             for g in 0..BLOCKS {
-                m[0][g] = f64::max(m[0][g], a.blocks[g].n[count::ALL] as f64);
-                m[1][g] = f64::max(m[1][g], a.blocks[g].n[count::MEAS] as f64);
+                if all == t.n[count::ALL] && meas == t.n[count::MEAS] {
+                    break;
+                }
+                let (na, nm) = (
+                    a.blocks[g].n[count::ALL] as f64,
+                    a.blocks[g].n[count::MEAS] as f64,
+                );
+                (all, meas) = (all + na, meas + nm);
+                m[0][g] = f64::max(m[0][g], na);
+                m[1][g] = f64::max(m[1][g], nm);
             }
         }
         m
@@ -375,7 +387,9 @@ pub fn region_stats<'a>(
             let t = a.totals();
             let k3 = Coefs::new(nf, n);
             match &shared {
-                Some((c0, reps)) if a.blocks.iter().zip(c0).all(|(b, c)| b.n == *c) => {
+                // Blocks no pixel used hold no counts anywhere (every count is at most the
+                // block's iteration count): only the used blocks need comparing.
+                Some((c0, reps)) if (0..BLOCKS).all(|g| !used[g] || a.blocks[g].n == c0[g]) => {
                     // What the general path below decides from the replicates' values,
                     // decided from the counts: no per-replicate values kept.
                     let (valid, pairs_some) = shared_masks(reps, &k3);
