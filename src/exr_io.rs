@@ -29,66 +29,68 @@ impl ExrCompression {
     }
 }
 
-/// All channels of a snapshot, by name.
+/// The per-pixel channels of a snapshot, in file order (the tail map's follow).
+const PIXEL_CHANNELS: [&str; 15] = [
+    "R",
+    "G",
+    "B",
+    "count.nb",
+    "count.iterations",
+    "raw.L",
+    "raw.Cm",
+    "raw.B",
+    "raw.F",
+    "raw.L2",
+    "terms.interaction",
+    "terms.camera",
+    "terms.light",
+    "sigma.predicted",
+    "sigma.measured",
+];
+
+/// All channels of a snapshot, by name. Every per-pixel value comes from one parallel pass
+/// over the accumulators (each pixel's record is read once).
 pub fn channels(r: &Renderer) -> Vec<(String, Vec<f32>)> {
-    let n = r.accum.len();
-    let img = r.mean_image();
-    let mut out: Vec<(String, Vec<f32>)> = vec![
-        ("R".into(), img.iter().map(|c| c[0]).collect()),
-        ("G".into(), img.iter().map(|c| c[1]).collect()),
-        ("B".into(), img.iter().map(|c| c[2]).collect()),
-        (
-            "count.nb".into(),
-            (0..n).map(|p| r.nb_at(p) as f32).collect(),
-        ),
-        (
-            "count.iterations".into(),
-            r.accum.iter().map(|a| a.iterations() as f32).collect(),
-        ),
-    ];
-    let est = r.settings.estimator;
-    let moments: Vec<_> = r.accum.iter().map(|a| a.moments(est)).collect();
+    use rayon::prelude::*;
+    let s = &r.settings;
+    let (est, nf) = (s.estimator, s.nf as f64);
     let nan = f32::NAN;
-    out.push(("raw.L".into(), moments.iter().map(|m| m.l as f32).collect()));
-    out.push((
-        "raw.Cm".into(),
-        moments.iter().map(|m| m.cm as f32).collect(),
-    ));
-    out.push((
-        "raw.B".into(),
-        moments
-            .iter()
-            .map(|m| m.b.map_or(nan, |x| x as f32))
-            .collect(),
-    ));
-    out.push((
-        "raw.F".into(),
-        moments
-            .iter()
-            .map(|m| m.f.map_or(nan, |x| x as f32))
-            .collect(),
-    ));
-    out.push((
-        "raw.L2".into(),
-        moments.iter().map(|m| m.l2 as f32).collect(),
-    ));
-    let noise = r.noise();
     let root = |v: Option<f64>| v.map_or(nan, |x| x.max(0.0).sqrt() as f32);
-    let names = ["terms.interaction", "terms.camera", "terms.light"];
-    for (k, name) in names.iter().enumerate() {
-        out.push((
-            name.to_string(),
-            noise.iter().map(|p| root(p.terms.map(|t| t[k]))).collect(),
-        ));
-    }
-    out.push((
-        "sigma.predicted".into(),
-        noise.iter().map(|p| root(p.var_predicted)).collect(),
-    ));
-    out.push((
-        "sigma.measured".into(),
-        noise.iter().map(|p| root(p.var_measured)).collect(),
-    ));
+    let rows: Vec<[f32; 15]> = r
+        .accum
+        .par_iter()
+        .enumerate()
+        .map(|(p, a)| {
+            let nb = r.nb_at(p);
+            let rgb = a.mean_rgb();
+            let m = a.moments(est);
+            let v = a.values(est, nf, nb as f64);
+            let term = |k: usize| root(v.terms.map(|t| t[k]));
+            [
+                rgb[0] as f32,
+                rgb[1] as f32,
+                rgb[2] as f32,
+                nb as f32,
+                a.iterations() as f32,
+                m.l as f32,
+                m.cm as f32,
+                m.b.map_or(nan, |x| x as f32),
+                m.f.map_or(nan, |x| x as f32),
+                m.l2 as f32,
+                term(0),
+                term(1),
+                term(2),
+                root(v.var_predicted),
+                root(v.var_measured),
+            ]
+        })
+        .collect();
+    let mut out: Vec<(String, Vec<f32>)> = PIXEL_CHANNELS
+        .iter()
+        .enumerate()
+        .map(|(k, name)| (name.to_string(), rows.iter().map(|row| row[k]).collect()))
+        .collect();
+    drop(rows);
     let tails = r.tail_map();
     for (k, name) in ["tail.interaction", "tail.camera", "tail.light"]
         .iter()
