@@ -713,7 +713,7 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             (seed >> 11) as f64 / (1u64 << 53) as f64
         };
-        let mut est = |x: f64| IterEstimates {
+        let est = |x: f64| IterEstimates {
             s: x,
             cm: x * x * 1.5,
             b_u: Some(x * x * 1.2),
