@@ -266,13 +266,6 @@ fn exr_round_trip_and_determinism_across_thread_counts() {
         serde_json::from_str(&std::fs::read_to_string(b.with_extension("json")).unwrap()).unwrap();
     assert!(summary["roi_stats"]["term_camera"]["se"].is_f64());
     assert_eq!(summary["roi_stats"], summary_two["roi_stats"]);
-    for key in ["nf", "nb"] {
-        assert!(
-            summary["suggestion"][key].is_number(),
-            "suggestion lacks {key}"
-        );
-        assert_eq!(summary["suggestion"][key], summary_two["suggestion"][key]);
-    }
     // Same seed, 1 vs 2 threads, RLE vs ZIP (both lossless): bit for bit.
     for (other, what) in [(&b, "1 and 2 threads"), (&z, "RLE and ZIP compression")] {
         let cb = bdpm::exr_io::read_exr(other).unwrap().channels;

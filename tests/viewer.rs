@@ -655,3 +655,26 @@ fn a_fast_middle_drag_pans_from_the_press() {
         "the image moved by {moved:?}"
     );
 }
+
+#[test]
+fn the_tail_map_is_kept_only_while_it_is_shown() {
+    let mut h = harness();
+    wait(&mut h, "statistics", |a| {
+        a.snapshot
+            .as_ref()
+            .is_some_and(|s| s.suggestion.is_some() && s.iteration >= 4)
+    });
+    assert!(h.state().snapshot.as_ref().unwrap().tail_map.is_none());
+    // Switching to the view asks the worker for it: it comes at once, for every pixel.
+    h.state_mut().mode = ViewMode::Tails;
+    wait(&mut h, "the tail map", |a| {
+        a.snapshot.as_ref().is_some_and(|s| s.tail_map.is_some())
+    });
+    let s = h.state().snapshot.clone().unwrap();
+    assert_eq!(s.tail_map.as_ref().unwrap().len(), s.image.len());
+    // Leaving the view drops it.
+    h.state_mut().mode = ViewMode::Image;
+    wait(&mut h, "no tail map", |a| {
+        a.snapshot.as_ref().is_some_and(|s| s.tail_map.is_none())
+    });
+}

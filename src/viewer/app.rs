@@ -37,6 +37,8 @@ pub struct App {
     pub show_a: bool,
     /// A and B side by side (key B).
     pub side_by_side: bool,
+    /// Whether the worker was last told that the tail map is shown.
+    tails_sent: bool,
     /// The reference field's text.
     pub reference_path: String,
     pub rgba: Vec<u8>,
@@ -182,6 +184,7 @@ impl App {
             target_rms: 0.01,
             show_charts: true,
             show_help: false,
+            tails_sent: false,
             goal_kind: 0,
             goal_value: 100.0,
             status: String::new(),
@@ -441,6 +444,12 @@ impl eframe::App for App {
         ctx.request_repaint_after(std::time::Duration::from_secs(1));
         self.poll();
         self.shortcuts(&ctx);
+        // The worker keeps the tail map current only while it is on screen.
+        let tails = self.mode == ViewMode::Tails;
+        if tails != self.tails_sent {
+            self.tails_sent = tails;
+            self.worker.send(Command::ShowTails(tails));
+        }
         egui::Panel::bottom("status").show(ui, |ui| self.status_bar(ui));
         if let Some(e) = self.error.clone() {
             egui::Panel::top("error").show(ui, |ui| {

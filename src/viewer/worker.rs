@@ -46,6 +46,9 @@ pub enum Command {
     /// The current mean image becomes A (compare a later run against this one).
     PinReference,
     ClearReference,
+    /// Whether the tail map is on screen: it is kept current only then (it costs about a
+    /// third of the periodic statistics).
+    ShowTails(bool),
     Shutdown,
 }
 
@@ -230,6 +233,8 @@ struct Worker {
     last_plan: Instant,
     plan: Option<(Suggestion, Option<plan::PixelPlan>)>,
     tail_map: Option<Arc<Vec<[f32; 3]>>>,
+    /// Whether the tail map is shown (`Command::ShowTails`).
+    tails_shown: bool,
     /// The region statistics of the last `due` publish, with their region.
     stats: Option<([u32; 4], RegionStats)>,
     /// What computing them took last time.
@@ -287,6 +292,7 @@ impl Worker {
             last_plan: now - Duration::from_secs(10),
             plan: None,
             tail_map: None,
+            tails_shown: false,
             stats: None,
             stats_cost: Duration::ZERO,
             flagged: false,
@@ -428,6 +434,12 @@ impl Worker {
                 self.reference = None;
                 self.reference_error = None;
                 self.error_track.clear();
+            }
+            Command::ShowTails(shown) => {
+                self.tails_shown = shown;
+                if !shown {
+                    self.tail_map = None;
+                }
             }
             Command::LoadScene(name) => match crate::scene::open_scene(&name, None, None) {
                 Ok(scene) => {
@@ -582,7 +594,9 @@ impl Worker {
                     .ok()
                     .map(|p| (p.suggestion, p.map));
             }
-            self.tail_map = Some(Arc::new(r.tail_map()));
+            if self.tails_shown {
+                self.tail_map = Some(Arc::new(r.tail_map()));
+            }
             self.last_plan = Instant::now();
             self.stats_cost = t0.elapsed();
         }
