@@ -8,6 +8,7 @@ use crate::optimise::{self, Bounds, Component};
 use crate::render::{Renderer, MEMORY_LIMIT};
 use crate::timing::TimingModel;
 use anyhow::{bail, Result};
+use rayon::prelude::*;
 use serde::Serialize;
 
 #[derive(Serialize, Clone, Debug)]
@@ -174,22 +175,41 @@ pub fn components(
         }
     };
     let score = |c: [f64; 3]| c[0] / nf + c[1];
-    let mut full = Vec::with_capacity(w * h);
-    let (mut odd, mut even) = (Vec::with_capacity(w * h), Vec::with_capacity(w * h));
-    let mut halves = [false; 2];
-    for p in r.roi_pixels(roi) {
-        let a = &r.accum[p];
-        let mut hs = [Sums::default(); 2];
-        for (g, b) in a.blocks.iter().enumerate() {
-            hs[g % 2].add(&b.sums());
-        }
-        for k in 0..2 {
-            halves[k] |= hs[k].n[crate::noise::count::ALL] > 0.0;
-        }
-        full.push(wabp(&a.totals()));
-        odd.push(score(wabp(&hs[1])));
-        even.push(score(wabp(&hs[0])));
-    }
+    // Per pixel, in parallel (in pixel order): the components from all blocks and from the
+    // odd and the even blocks.
+    let all = crate::noise::count::ALL;
+    let pixels: Vec<usize> = r.roi_pixels(roi).collect();
+    let rows: Vec<([f64; 3], f64, f64, [bool; 2])> = pixels
+        .par_iter()
+        .map(|&p| {
+            let a = &r.accum[p];
+            let t = a.totals();
+            let mut hs = [Sums::default(); 2];
+            let mut seen = 0.0;
+            for (g, b) in a.blocks.iter().enumerate() {
+                // Once the blocks read hold all the pixel's iterations, the rest are empty
+                // (zero counts and sums): adding them changes nothing.
+                if seen == t.n[all] {
+                    break;
+                }
+                seen += b.n[all] as f64;
+                hs[g % 2].add(&b.sums());
+            }
+            (
+                wabp(&t),
+                score(wabp(&hs[1])),
+                score(wabp(&hs[0])),
+                [hs[0].n[all] > 0.0, hs[1].n[all] > 0.0],
+            )
+        })
+        .collect();
+    let full: Vec<[f64; 3]> = rows.iter().map(|r| r.0).collect();
+    let odd: Vec<f64> = rows.iter().map(|r| r.1).collect();
+    let even: Vec<f64> = rows.iter().map(|r| r.2).collect();
+    let halves = rows
+        .iter()
+        .fold([false; 2], |h, r| [h[0] || r.3[0], h[1] || r.3[1]]);
+    drop(rows);
     let smoothing = if halves[0] && halves[1] {
         choose_smoothing(&odd, &even, w, h)
     } else {
