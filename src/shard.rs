@@ -368,7 +368,15 @@ fn decode(b: &[u8]) -> Option<PixelAccum> {
     }
     let t = &mut a.tails;
     [t.camera_draws, t.pair_draws, t.s_draws] = [c.u32()?, c.u32()?, c.u32()?];
-    (c.at == RECORD_BYTES && finite(&a)).then_some(a)
+    (c.at == RECORD_BYTES && finite(&a) && counts_consistent(&a)).then_some(a)
+}
+
+/// The counts a render writes: each total is the sum of the blocks' counts, and no count of
+/// a block exceeds its iterations (the region statistics skip blocks on both grounds).
+pub fn counts_consistent(a: &PixelAccum) -> bool {
+    use crate::noise::count::ALL;
+    (0..6).all(|k| a.total.n[k] == a.blocks.iter().map(|b| b.n[k] as f64).sum::<f64>())
+        && a.blocks.iter().all(|b| b.n.iter().all(|&c| c <= b.n[ALL]))
 }
 
 /// Every sum, count and tail value of an accumulator is finite.
@@ -494,8 +502,8 @@ impl StateReader {
             for (j, rec) in b.chunks_exact(RECORD_BYTES).enumerate() {
                 let a = decode(rec).with_context(|| {
                     format!(
-                        "{}: pixel {} holds values no render writes (a non-finite sum or a \
-                         tail list out of order)",
+                        "{}: pixel {} holds values no render writes (a non-finite sum, \
+                         counts that do not add up or a tail list out of order)",
                         self.shown.display(),
                         p + j
                     )
@@ -529,6 +537,7 @@ mod tests {
         a.total.n = [4.0, 3.0, 2.0, 1.0, 0.0, 4.0];
         a.total.x = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9];
         a.blocks[3].n = [1, 1, 1, 0, 0, 1];
+        a.blocks[5].n = [3, 2, 1, 1, 0, 3];
         a.blocks[3].x[2] = std::f64::consts::PI;
         for x in [5.0, 1.0, 9.0, -2.0] {
             a.tails.camera.add(x);
@@ -552,6 +561,15 @@ mod tests {
         let mut nan = buf.clone();
         nan[..8].copy_from_slice(&f64::NAN.to_le_bytes());
         assert!(decode(&nan).is_none());
+        // So are counts that do not add up to their total, or a block count above the
+        // block's iterations.
+        let mut sum = buf.clone();
+        sum[3 * 8..3 * 8 + 8].copy_from_slice(&5.0f64.to_le_bytes());
+        assert!(decode(&sum).is_none());
+        let block3 = 3 * 8 + 15 * 8 + 3 * (6 * 4 + 9 * 8);
+        let mut over = buf.clone();
+        over[block3..block3 + 4].copy_from_slice(&0u32.to_le_bytes());
+        assert!(decode(&over).is_none());
         // So is a NaN in a block's sums, or an infinite tail value.
         let block0 = 3 * 8 + 15 * 8 + 6 * 4;
         let mut nan = buf.clone();

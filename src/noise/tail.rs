@@ -135,8 +135,8 @@ pub fn tail_length(draws: f64) -> usize {
     }
 }
 
-/// One tail pooled over pixels.
-#[derive(Clone, Debug, Default)]
+/// One tail pooled over pixels (empty: `Pool::new`).
+#[derive(Clone, Debug)]
 pub struct Pool {
     values: Vec<f64>,
     /// Below this, pooled values may be missing (a pixel dropped draws under it).
@@ -167,6 +167,12 @@ impl Diagnosis {
             },
             draws: self.draws.min(o.draws),
         }
+    }
+}
+
+impl Default for Pool {
+    fn default() -> Self {
+        Pool::new()
     }
 }
 
