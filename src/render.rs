@@ -429,9 +429,11 @@ impl Renderer {
     }
 
     pub fn reset(&mut self) {
-        self.accum
-            .iter_mut()
-            .for_each(|a| *a = PixelAccum::default());
+        // Fresh zeroed memory rather than writing every accumulator: untouched pages cost
+        // nothing until the next iteration writes them (500 MB at 512x512).
+        let n = self.accum.len();
+        self.accum = Vec::new();
+        self.accum = PixelAccum::zeroed_vec(n);
         self.iteration = 0;
         self.first_iteration = 0;
         self.counts_since = 0;
