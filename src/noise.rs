@@ -272,15 +272,14 @@ impl Tails {
     }
 }
 
-/// Everything accumulated for one pixel: the image, per-iteration estimates summed in
-/// [`BLOCKS`] interleaved blocks (block = iteration mod BLOCKS), and the tails.
-/// 24 + 120 + 16 x 96 + 228 = 1908 bytes, 1912 aligned (tested).
+/// Everything accumulated for one pixel but its blocks: the image, the running total of its
+/// blocks, and the tails. 24 + 120 + 228 = 372 bytes, 376 aligned; with its [`BLOCKS`]
+/// blocks of 96 bytes (kept in [`Accum`]'s planes) 1912 bytes a pixel (tested).
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Zeroable)]
 pub struct PixelAccum {
     pub rgb: [f64; 3],
     /// The sum of the blocks.
     pub total: Sums,
-    pub blocks: [Block; BLOCKS],
     pub tails: Tails,
 }
 
@@ -291,17 +290,8 @@ impl Default for PixelAccum {
 }
 
 impl PixelAccum {
-    /// `n` empty accumulators, from zeroed memory (`arch::zeroed_vec`): the allocator hands
-    /// a large zeroed buffer over as untouched pages that the kernel zeroes at their first
-    /// write, in the render threads, rather than as a pass over hundreds of megabytes before
-    /// the first iteration. (An empty accumulator is all zero bits: every field is a count, a sum or
-    /// a zero-padded tail list.)
-    pub fn zeroed_vec(n: usize) -> Vec<PixelAccum> {
-        crate::arch::zeroed_vec(n)
-    }
-
-    /// Add iteration `iteration`'s estimates.
-    pub fn add(&mut self, iteration: u64, rgb: [f64; 3], e: &IterEstimates) {
+    /// Add one iteration's estimates; `block` is the iteration's block of this pixel.
+    pub fn add(&mut self, block: &mut Block, rgb: [f64; 3], e: &IterEstimates) {
         let mut d = Self::image_delta(e.s);
         d.n[count::EST] = 1.0;
         d.x[sum::CM] = e.cm;
@@ -320,7 +310,7 @@ impl PixelAccum {
             d.x[sum::F_U] = u;
             d.x[sum::F_SPLIT] = sp;
         }
-        self.apply(iteration, rgb, &d, e.s);
+        self.apply(block, rgb, &d, e.s);
         let t = &mut self.tails;
         if e.b_u.is_some() {
             t.camera_draws = t.camera_draws.saturating_add(e.camera_paths);
@@ -336,9 +326,9 @@ impl PixelAccum {
     }
 
     /// Add the image only (the reference path tracer, or stats switched off).
-    pub fn add_image_only(&mut self, iteration: u64, rgb: [f64; 3], s: f64) {
+    pub fn add_image_only(&mut self, block: &mut Block, rgb: [f64; 3], s: f64) {
         let d = Self::image_delta(s);
-        self.apply(iteration, rgb, &d, s);
+        self.apply(block, rgb, &d, s);
     }
 
     /// One iteration's image part: its count and S, S, S^2 since the counts changed.
@@ -355,11 +345,10 @@ impl PixelAccum {
 
     /// Add one iteration's sums `d` to its block and to the running total.
     #[inline(always)]
-    fn apply(&mut self, iteration: u64, rgb: [f64; 3], d: &Sums, s: f64) {
+    fn apply(&mut self, b: &mut Block, rgb: [f64; 3], d: &Sums, s: f64) {
         for k in 0..3 {
             self.rgb[k] += rgb[k];
         }
-        let b = &mut self.blocks[(iteration % BLOCKS as u64) as usize];
         for k in 0..6 {
             b.n[k] += d.n[k] as u32;
         }
@@ -369,55 +358,6 @@ impl PixelAccum {
         self.total.add(d);
         self.tails.s.add(s);
         self.tails.s_draws = self.tails.s_draws.saturating_add(1);
-    }
-
-    /// Add another accumulator of the same pixel, filled by other iterations (a shard of the
-    /// same render): sums and counts add block by block, the tails keep the largest of both.
-    /// Blocks that only one side filled come out bit for bit as that side's. False (and the
-    /// accumulator partly merged) where a block's count would overflow.
-    #[must_use]
-    pub fn merge(&mut self, o: &PixelAccum) -> bool {
-        for k in 0..3 {
-            self.rgb[k] += o.rgb[k];
-        }
-        self.total.add(&o.total);
-        for (b, ob) in self.blocks.iter_mut().zip(&o.blocks) {
-            if ob.n.iter().all(|&c| c == 0) && ob.x.iter().all(|&x| x == 0.0) {
-                continue;
-            }
-            for k in 0..6 {
-                match b.n[k].checked_add(ob.n[k]) {
-                    Some(n) => b.n[k] = n,
-                    None => return false,
-                }
-            }
-            for k in 0..9 {
-                b.x[k] += ob.x[k];
-            }
-        }
-        let (t, u) = (&mut self.tails, &o.tails);
-        for (a, b) in t.tops_mut().into_iter().zip(u.tops()) {
-            a.merge(b);
-        }
-        t.camera_draws = t.camera_draws.saturating_add(u.camera_draws);
-        t.pair_draws = t.pair_draws.saturating_add(u.pair_draws);
-        t.s_draws = t.s_draws.saturating_add(u.s_draws);
-        true
-    }
-
-    /// Forget what depends on the counts: the measured variance. The tails are kept: each
-    /// draw is an unbiased estimate of a count-independent moment, and draws taken at other
-    /// counts differ in spread, not in tail shape (a scale mixture has its parts' shape).
-    /// `suggest`'s pilot changes the counts every iteration.
-    pub fn restart_measured(&mut self) {
-        for b in &mut self.blocks {
-            b.n[count::MEAS] = 0;
-            b.x[sum::S_MEAS] = 0.0;
-            b.x[sum::S2_MEAS] = 0.0;
-        }
-        self.total.n[count::MEAS] = 0.0;
-        self.total.x[sum::S_MEAS] = 0.0;
-        self.total.x[sum::S2_MEAS] = 0.0;
     }
 
     /// All blocks summed (kept as a running total: every statistic starts from it, and
@@ -458,11 +398,108 @@ impl PixelAccum {
             iterations: t.n[count::ALL],
         }
     }
+}
+
+/// The block of iteration `iteration`.
+#[inline]
+pub fn block_of(iteration: u64) -> usize {
+    (iteration % BLOCKS as u64) as usize
+}
+
+/// Forget what depends on the counts in a block: its part of the measured variance.
+fn restart_block(b: &mut Block) {
+    b.n[count::MEAS] = 0;
+    b.x[sum::S_MEAS] = 0.0;
+    b.x[sum::S2_MEAS] = 0.0;
+}
+
+/// One pixel's accumulator with its blocks, held by value: a record of a state file, or a
+/// pixel accumulated alone (tests).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PixelRecord {
+    pub core: PixelAccum,
+    pub blocks: [Block; BLOCKS],
+}
+
+impl PixelRecord {
+    /// Add iteration `iteration`'s estimates.
+    pub fn add(&mut self, iteration: u64, rgb: [f64; 3], e: &IterEstimates) {
+        self.core.add(&mut self.blocks[block_of(iteration)], rgb, e);
+    }
+
+    /// Add iteration `iteration`'s image only.
+    pub fn add_image_only(&mut self, iteration: u64, rgb: [f64; 3], s: f64) {
+        self.core
+            .add_image_only(&mut self.blocks[block_of(iteration)], rgb, s);
+    }
+
+    /// The record read as the statistics read a pixel.
+    pub fn view(&self) -> Pixel<'_> {
+        Pixel {
+            core: &self.core,
+            base: &self.blocks,
+            stride: 1,
+        }
+    }
+
+    /// Forget what depends on the counts: the measured variance (`Accum::restart_measured`).
+    pub fn restart_measured(&mut self) {
+        self.blocks.iter_mut().for_each(restart_block);
+        self.core.total.n[count::MEAS] = 0.0;
+        self.core.total.x[sum::S_MEAS] = 0.0;
+        self.core.total.x[sum::S2_MEAS] = 0.0;
+    }
+}
+
+impl std::ops::Deref for PixelRecord {
+    type Target = PixelAccum;
+    fn deref(&self) -> &PixelAccum {
+        &self.core
+    }
+}
+
+/// A pixel's accumulator and its blocks, as the statistics read them. It reads as its
+/// [`PixelAccum`] (`Deref`), and [`Pixel::block`] gives block g.
+#[derive(Clone, Copy, Debug)]
+pub struct Pixel<'a> {
+    core: &'a PixelAccum,
+    /// Block g is `base[g * stride]`.
+    base: &'a [Block],
+    stride: usize,
+}
+
+impl std::ops::Deref for Pixel<'_> {
+    type Target = PixelAccum;
+    fn deref(&self) -> &PixelAccum {
+        self.core
+    }
+}
+
+impl<'a> Pixel<'a> {
+    /// The pixel's sums of the iterations i with i mod BLOCKS = g.
+    #[inline(always)]
+    pub fn block(&self, g: usize) -> &'a Block {
+        &self.base[g * self.stride]
+    }
+
+    /// The pixel's accumulator alone.
+    pub fn core(&self) -> &'a PixelAccum {
+        self.core
+    }
+
+    /// A copy of the accumulator and its blocks.
+    pub fn record(&self) -> PixelRecord {
+        PixelRecord {
+            core: *self.core,
+            blocks: std::array::from_fn(|g| *self.block(g)),
+        }
+    }
 
     /// Derived quantities at the counts (nf, n), with delete-one-block jackknife standard
     /// errors (jackknife.rs).
     pub fn derive(&self, est: Estimator, nf: f64, n: f64) -> PixelNoise {
-        let t = self.totals();
+        let core = self.core;
+        let t = core.totals();
         let m = t.moments(est);
         let terms = m.terms(nf, n);
         let measured = t.var_measured();
@@ -478,9 +515,8 @@ impl PixelAccum {
             ]
         };
         let full = theta(&t);
-        let minus: Vec<(f64, f64, [Option<f64>; 5])> = self
-            .blocks
-            .iter()
+        let minus: Vec<(f64, f64, [Option<f64>; 5])> = (0..BLOCKS)
+            .map(|g| self.block(g))
             .map(|b| {
                 (
                     b.n[count::ALL] as f64,
@@ -514,6 +550,178 @@ impl PixelAccum {
             var_measured_se: se(4),
             iterations: t.n[count::ALL],
         }
+    }
+}
+
+/// The accumulators of an image: every pixel's [`PixelAccum`], and the [`BLOCKS`] blocks of
+/// every pixel stored block-major (block g of all pixels together, a plane). Iteration i
+/// writes plane i mod BLOCKS only, so a run of fewer iterations than BLOCKS never touches
+/// the planes it has not reached (zeroed memory: pages cost nothing until written), and a
+/// pass that reads only the accumulators reads 376 bytes a pixel, not 1912.
+#[derive(Clone, Debug, Default)]
+pub struct Accum {
+    pixels: Vec<PixelAccum>,
+    planes: Vec<Block>,
+    /// The planes written so far (the others are still zero, and untouched).
+    written: [bool; BLOCKS],
+}
+
+impl Accum {
+    /// `n` empty pixels, from zeroed memory (`arch::zeroed_vec`): the allocator hands a
+    /// large zeroed buffer over as untouched pages that the kernel zeroes at their first
+    /// write, in the render threads, rather than as a pass over hundreds of megabytes before
+    /// the first iteration. (Empty is all zero bits: every field is a count, a sum or a
+    /// zero-padded tail list.)
+    pub fn new(n: usize) -> Accum {
+        Accum {
+            pixels: crate::arch::zeroed_vec(n),
+            planes: crate::arch::zeroed_vec(n.saturating_mul(BLOCKS)),
+            written: [false; BLOCKS],
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.pixels.len()
+    }
+
+    /// How many of the BLOCKS planes have been written.
+    pub fn planes_written(&self) -> usize {
+        self.written.iter().filter(|&&w| w).count()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.pixels.is_empty()
+    }
+
+    /// Pixel `p` with its blocks.
+    #[inline]
+    pub fn pixel(&self, p: usize) -> Pixel<'_> {
+        Pixel {
+            core: &self.pixels[p],
+            base: &self.planes[p..],
+            stride: self.pixels.len(),
+        }
+    }
+
+    /// Every pixel in order.
+    pub fn iter(&self) -> impl ExactSizeIterator<Item = Pixel<'_>> + '_ {
+        (0..self.len()).map(move |p| self.pixel(p))
+    }
+
+    /// Every pixel, in parallel (collected in order).
+    pub fn par_iter(&self) -> impl rayon::iter::IndexedParallelIterator<Item = Pixel<'_>> + '_ {
+        use rayon::prelude::*;
+        (0..self.len()).into_par_iter().map(move |p| self.pixel(p))
+    }
+
+    /// Add iteration `iteration`'s estimates to pixel `p`.
+    pub fn add(&mut self, p: usize, iteration: u64, rgb: [f64; 3], e: &IterEstimates) {
+        let n = self.len();
+        let g = block_of(iteration);
+        self.written[g] = true;
+        self.pixels[p].add(&mut self.planes[g * n + p], rgb, e);
+    }
+
+    /// Add iteration `iteration`'s image only to pixel `p`.
+    pub fn add_image_only(&mut self, p: usize, iteration: u64, rgb: [f64; 3], s: f64) {
+        let n = self.len();
+        let g = block_of(iteration);
+        self.written[g] = true;
+        self.pixels[p].add_image_only(&mut self.planes[g * n + p], rgb, s);
+    }
+
+    /// The pixels in rows of `width`, each with the same row of iteration `iteration`'s
+    /// plane, in parallel: how an iteration writes its results.
+    pub fn rows_mut(
+        &mut self,
+        width: usize,
+        iteration: u64,
+    ) -> impl rayon::iter::IndexedParallelIterator<Item = (&mut [PixelAccum], &mut [Block])> + '_
+    {
+        use rayon::prelude::*;
+        let n = self.pixels.len();
+        let g = block_of(iteration);
+        self.written[g] = true;
+        self.pixels
+            .par_chunks_mut(width)
+            .zip(self.planes[g * n..(g + 1) * n].par_chunks_mut(width))
+    }
+
+    /// Overwrite pixel `p` with a record.
+    pub fn set(&mut self, p: usize, r: &PixelRecord) {
+        let n = self.len();
+        self.pixels[p] = r.core;
+        for (g, b) in r.blocks.iter().enumerate() {
+            if *b != Block::default() {
+                self.written[g] = true;
+                self.planes[g * n + p] = *b;
+            } else if self.written[g] {
+                self.planes[g * n + p] = *b;
+            }
+        }
+    }
+
+    /// Add another accumulator of pixel `p`, filled by other iterations (a shard of the
+    /// same render): sums and counts add block by block, the tails keep the largest of both.
+    /// Blocks that only one side filled come out bit for bit as that side's. False (and the
+    /// pixel partly merged) where a block's count would overflow.
+    #[must_use]
+    pub fn merge(&mut self, p: usize, o: &PixelRecord) -> bool {
+        let n = self.len();
+        let a = &mut self.pixels[p];
+        for k in 0..3 {
+            a.rgb[k] += o.core.rgb[k];
+        }
+        a.total.add(&o.core.total);
+        for (g, ob) in o.blocks.iter().enumerate() {
+            if ob.n.iter().all(|&c| c == 0) && ob.x.iter().all(|&x| x == 0.0) {
+                continue;
+            }
+            self.written[g] = true;
+            let b = &mut self.planes[g * n + p];
+            for k in 0..6 {
+                match b.n[k].checked_add(ob.n[k]) {
+                    Some(c) => b.n[k] = c,
+                    None => return false,
+                }
+            }
+            for k in 0..9 {
+                b.x[k] += ob.x[k];
+            }
+        }
+        let (t, u) = (&mut a.tails, &o.core.tails);
+        for (x, y) in t.tops_mut().into_iter().zip(u.tops()) {
+            x.merge(y);
+        }
+        t.camera_draws = t.camera_draws.saturating_add(u.camera_draws);
+        t.pair_draws = t.pair_draws.saturating_add(u.pair_draws);
+        t.s_draws = t.s_draws.saturating_add(u.s_draws);
+        true
+    }
+
+    /// Forget what depends on the counts: the measured variance. The tails are kept: each
+    /// draw is an unbiased estimate of a count-independent moment, and draws taken at other
+    /// counts differ in spread, not in tail shape (a scale mixture has its parts' shape).
+    /// `suggest`'s pilot changes the counts every iteration.
+    pub fn restart_measured(&mut self) {
+        let n = self.len();
+        for g in (0..BLOCKS).filter(|&g| self.written[g]) {
+            self.planes[g * n..(g + 1) * n]
+                .iter_mut()
+                .for_each(restart_block);
+        }
+        for a in &mut self.pixels {
+            a.total.n[count::MEAS] = 0.0;
+            a.total.x[sum::S_MEAS] = 0.0;
+            a.total.x[sum::S2_MEAS] = 0.0;
+        }
+    }
+}
+
+impl std::ops::Index<usize> for Accum {
+    type Output = PixelAccum;
+    fn index(&self, p: usize) -> &PixelAccum {
+        &self.pixels[p]
     }
 }
 

@@ -4,6 +4,7 @@
 
 use crate::noise::region::rel_weight;
 use crate::noise::Sums;
+use crate::noise::BLOCKS;
 use crate::optimise::{self, Bounds, Component};
 use crate::render::{Renderer, MEMORY_LIMIT};
 use crate::timing::TimingModel;
@@ -182,11 +183,11 @@ pub fn components(
     let rows: Vec<([f64; 3], f64, f64, [bool; 2])> = pixels
         .par_iter()
         .map(|&p| {
-            let a = &r.accum[p];
+            let a = r.accum.pixel(p);
             let t = a.totals();
             let mut hs = [Sums::default(); 2];
             let mut seen = 0.0;
-            for (g, b) in a.blocks.iter().enumerate() {
+            for (g, b) in (0..BLOCKS).map(|g| (g, a.block(g))) {
                 // Once the blocks read hold all the pixel's iterations, the rest are empty
                 // (zero counts and sums): adding them changes nothing.
                 if seen == t.n[all] {
@@ -333,7 +334,7 @@ pub fn plan(
     } = *o;
     let base = &r.settings;
     let ws = crate::noise::region::weighted_sums(
-        r.roi_pixels(roi).map(|p| &r.accum[p]),
+        r.roi_pixels(roi).map(|p| r.accum.pixel(p)),
         base.estimator,
         absolute,
     );

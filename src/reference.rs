@@ -10,7 +10,7 @@
 //! Each is the plug-in value with a standard error from the jackknife over the iteration
 //! blocks; bias^2 is reported as computed, also when noise makes it negative.
 
-use crate::noise::{count, jackknife, sum, PixelAccum, BLOCKS};
+use crate::noise::{count, jackknife, sum, Accum, BLOCKS};
 use anyhow::{bail, Result};
 use serde::Serialize;
 use std::path::Path;
@@ -28,7 +28,7 @@ pub struct Reference {
 impl Reference {
     /// The current mean image of a run as a reference (the viewer's "pin"): its luminance,
     /// its RGB and the variance of each pixel's mean, as a bdpm EXR of it would carry.
-    pub fn from_run(accum: &[PixelAccum], width: u32, height: u32) -> Reference {
+    pub fn from_run(accum: &Accum, width: u32, height: u32) -> Reference {
         let y = accum.iter().map(|a| a.totals().l()).collect();
         let var = accum
             .iter()
@@ -112,7 +112,7 @@ pub fn load_reference(path: &Path, width: u32, height: u32) -> Result<Reference>
 
 /// Per pixel, the mean luminance less the reference's (the `error.bias` EXR layer; its
 /// expectation is the pixel's bias, its noise that of the pixel's mean).
-pub fn bias_layer(accum: &[PixelAccum], r: &Reference) -> Vec<f32> {
+pub fn bias_layer(accum: &Accum, r: &Reference) -> Vec<f32> {
     accum
         .iter()
         .zip(&r.y)
@@ -176,7 +176,7 @@ impl ReferenceError {
 
 /// The error over the pixels `idx` (all of the region's).
 pub fn reference_error(
-    accum: &[PixelAccum],
+    accum: &Accum,
     idx: impl Iterator<Item = usize>,
     r: &Reference,
 ) -> ReferenceError {
@@ -186,19 +186,19 @@ pub fn reference_error(
     let mut sizes = [0.0f64; BLOCKS];
     for &p in &idx {
         for g in 0..BLOCKS {
-            sizes[g] = sizes[g].max(accum[p].blocks[g].n[count::ALL] as f64);
+            sizes[g] = sizes[g].max(accum.pixel(p).block(g).n[count::ALL] as f64);
         }
     }
     // [mse, variance] from all blocks (index 0) and without block g (g + 1).
     let mut acc = [[0.0f64; 2]; BLOCKS + 1];
     let mut ref_var = 0.0;
     for &p in &idx {
-        let a = &accum[p];
+        let a = accum.pixel(p);
         let t = a.totals();
         let w = 1.0 / (r.y[p] * r.y[p] + eps);
         ref_var += r.var.as_ref().map_or(0.0, |v| v[p]) * w;
         for (k, s) in std::iter::once(t)
-            .chain((0..BLOCKS).map(|g| t.minus(&a.blocks[g].sums())))
+            .chain((0..BLOCKS).map(|g| t.minus(&a.block(g).sums())))
             .enumerate()
         {
             let n = s.n[count::ALL];
@@ -247,11 +247,11 @@ mod tests {
     #[test]
     fn the_split_adds_up_and_takes_out_the_references_own_variance() {
         // Four pixels, five iterations each of known values.
-        let mut accum = vec![PixelAccum::default(); 4];
-        for (p, a) in accum.iter_mut().enumerate() {
+        let mut accum = Accum::new(4);
+        for p in 0..4 {
             for i in 0..5u64 {
                 let s = 1.0 + 0.1 * p as f64 + 0.05 * i as f64;
-                a.add_image_only(i, [s; 3], s);
+                accum.add_image_only(p, i, [s; 3], s);
             }
         }
         let var_ref = [0.01, 0.02, 0.0, 0.04];

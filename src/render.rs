@@ -3,7 +3,7 @@
 
 use crate::camera_pass::{render_pixel, CameraSettings, PassCounters, Scratch};
 use crate::light_paths::{trace_light_paths_into, LightPaths, LightSettings, Photon};
-use crate::noise::{Estimator, PixelAccum, PixelNoise, RegionStats};
+use crate::noise::{Accum, Block, Estimator, PixelAccum, PixelNoise, RegionStats, BLOCKS};
 use crate::path_tracer;
 use crate::photon_map::{MergeRecord, PhotonMap};
 use crate::scene::{luminance, Scene};
@@ -227,16 +227,25 @@ pub fn camera_path_bytes(diffuse_depth: u32) -> u64 {
             * std::mem::size_of::<crate::camera_pass::CameraVertex>() as u64
 }
 
-/// Bytes a pixel holds: its accumulator and NB, and at the end the outputs (the mean image,
-/// the moments and noise derived from the accumulator, the EXR's samples and their
-/// compressed copy).
-fn pixel_bytes() -> u64 {
+/// Bytes a pixel holds: its accumulator, its blocks in the `planes` block planes written, and
+/// NB, and at the end the outputs (the mean image, and the EXR's per-pixel values gathered in
+/// one pass and then its channels: `exr_io::channels`).
+fn pixel_bytes(planes: u64) -> u64 {
     std::mem::size_of::<PixelAccum>() as u64
+        + planes * std::mem::size_of::<Block>() as u64
         + 8
         + 12
-        + std::mem::size_of::<crate::noise::RawMoments>() as u64
+        + 4 * 15
+        + 4 * OUTPUT_CHANNELS
+}
+
+/// Bytes a pixel of the viewer's snapshots holds beyond `pixel_bytes`: the moments, the noise
+/// and the NB of each pixel, in the snapshot being drawn and in the one being published.
+pub fn snapshot_pixel_bytes() -> u64 {
+    2 * (std::mem::size_of::<crate::noise::RawMoments>() as u64
         + std::mem::size_of::<PixelNoise>() as u64
-        + 2 * 4 * OUTPUT_CHANNELS
+        + 12
+        + 4)
 }
 
 /// What a renderer holds, once it has run (`Renderer::held`).
@@ -246,13 +255,17 @@ pub struct Held {
     pub photons: u64,
     /// Bytes the camera-pass scratch of every thread has reserved.
     pub scratch: u64,
+    /// Block planes of the accumulators written (`Accum::planes_written`).
+    pub planes: u64,
 }
 
 /// Memory a run needs: the program, the photons, every pixel's accumulator and outputs, and
 /// the camera-pass scratch. Before the first iteration (`held` None; what the limit is
 /// checked against) the photons are NF times `photons_per_path` and the scratch holds the
 /// camera paths of one pixel per thread at the largest NB (`camera_path_bytes`, and their
-/// expected merges); after, what the renderer holds. Checked against measured peak RSS in tests/cli.rs.
+/// expected merges), and a run of `iterations` writes min(iterations, BLOCKS) block planes
+/// (u64::MAX: a run of unknown length, all of them); after, what the renderer holds.
+/// Checked against measured peak RSS in tests/cli.rs.
 pub fn memory_estimate(
     scene: &Scene,
     s: &Settings,
@@ -260,7 +273,12 @@ pub fn memory_estimate(
     height: u32,
     threads: usize,
     held: Option<Held>,
+    iterations: u64,
 ) -> u64 {
+    let planes = match held {
+        Some(h) => h.planes,
+        None => iterations.min(BLOCKS as u64),
+    };
     let photon_count = match held {
         Some(h) => h.photons as f64,
         None => s.nf as f64 * photons_per_path(scene, s),
@@ -288,7 +306,7 @@ pub fn memory_estimate(
     };
     PROCESS_BYTES
         .saturating_add(photons)
-        .saturating_add(pixels.saturating_mul(pixel_bytes()))
+        .saturating_add(pixels.saturating_mul(pixel_bytes(planes)))
         .saturating_add(scratch)
 }
 
@@ -306,7 +324,7 @@ pub struct Renderer {
     pub settings: Settings,
     pub width: u32,
     pub height: u32,
-    pub accum: Vec<PixelAccum>,
+    pub accum: Accum,
     /// The next iteration's number (it keys the random streams and the blocks).
     pub iteration: u64,
     /// The number of the first iteration this renderer ran (`start_at`; 0 unless a shard).
@@ -341,13 +359,17 @@ impl Renderer {
             .iter()
             .map(|s| s.lock().map_or(0, |s| s.bytes()))
             .sum();
-        Some(Held { photons, scratch })
+        Some(Held {
+            photons,
+            scratch,
+            planes: self.accum.planes_written() as u64,
+        })
     }
 
     pub fn new(scene: Arc<Scene>, settings: Settings) -> Result<Renderer> {
         let (width, height) = (scene.camera.width, scene.camera.height);
         validate(&scene, &settings, width, height)?;
-        let accum = PixelAccum::zeroed_vec((width * height) as usize);
+        let accum = Accum::new((width * height) as usize);
         Renderer::from_accum(scene, settings, accum, 0, 0)
     }
 
@@ -372,7 +394,7 @@ impl Renderer {
     pub fn from_accum(
         scene: Arc<Scene>,
         settings: Settings,
-        accum: Vec<PixelAccum>,
+        accum: Accum,
         first_iteration: u64,
         iterations: u64,
     ) -> Result<Renderer> {
@@ -412,9 +434,7 @@ impl Renderer {
         if reset {
             self.reset();
         } else if counts_changed || s.schedule != old.schedule {
-            for a in &mut self.accum {
-                a.restart_measured();
-            }
+            self.accum.restart_measured();
             self.counts_since = self.iteration;
         }
         self.settings = s;
@@ -432,8 +452,8 @@ impl Renderer {
         // Fresh zeroed memory rather than writing every accumulator: untouched pages cost
         // nothing until the next iteration writes them (500 MB at 512x512).
         let n = self.accum.len();
-        self.accum = Vec::new();
-        self.accum = PixelAccum::zeroed_vec(n);
+        self.accum = Accum::default();
+        self.accum = Accum::new(n);
         self.iteration = 0;
         self.first_iteration = 0;
         self.counts_since = 0;
@@ -501,22 +521,22 @@ impl Renderer {
                 let scratch = &buf.scratch;
                 let counters = self
                     .accum
-                    .par_chunks_mut(w as usize)
+                    .rows_mut(w as usize, it)
                     .with_max_len(1)
                     .enumerate()
-                    .map(|(y, row)| {
+                    .map(|(y, (row, blocks))| {
                         let worker = rayon::current_thread_index().unwrap_or(0) % scratch.len();
                         let mut guard = scratch[worker].lock().unwrap_or_else(|e| e.into_inner());
                         let scr = &mut *guard;
                         let mut c = PassCounters::default();
-                        for (x, acc) in row.iter_mut().enumerate() {
+                        for (x, (acc, b)) in row.iter_mut().zip(blocks).enumerate() {
                             let p = y * w as usize + x;
                             let n = nb_of(p);
                             let px =
                                 render_pixel(&scene, map, &cs, x as u32, y as u32, n, scr, &mut c);
                             match &px.estimates {
-                                Some(e) => acc.add(it, px.rgb, e),
-                                None => acc.add_image_only(it, px.rgb, lum3(px.rgb)),
+                                Some(e) => acc.add(b, px.rgb, e),
+                                None => acc.add_image_only(b, px.rgb, lum3(px.rgb)),
                             }
                         }
                         c
@@ -542,11 +562,11 @@ impl Renderer {
                 let t0 = Instant::now();
                 let paths: u64 = self
                     .accum
-                    .par_chunks_mut(w as usize)
+                    .rows_mut(w as usize, it)
                     .enumerate()
-                    .map(|(y, row)| {
+                    .map(|(y, (row, blocks))| {
                         let mut paths = 0u64;
-                        for (x, acc) in row.iter_mut().enumerate() {
+                        for (x, (acc, b)) in row.iter_mut().zip(blocks).enumerate() {
                             let n = nb_of(y * w as usize + x);
                             let c = path_tracer::render_pixel(
                                 &scene,
@@ -559,7 +579,7 @@ impl Renderer {
                             )
                             .as_dvec3()
                             .to_array();
-                            acc.add_image_only(it, c, lum3(c));
+                            acc.add_image_only(b, c, lum3(c));
                             paths += n as u64;
                         }
                         paths
@@ -584,7 +604,7 @@ impl Renderer {
 
     pub fn mean_rgb(&self) -> [f64; 3] {
         let mut s = [0.0f64; 3];
-        for a in &self.accum {
+        for a in self.accum.iter() {
             let m = a.mean_rgb();
             for k in 0..3 {
                 s[k] += m[k];
@@ -618,7 +638,8 @@ impl Renderer {
     /// Region statistics predicted at other counts (NF, NB per pixel).
     pub fn region_at(&self, roi: [u32; 4], nf: u64, nb: impl Fn(usize) -> u32) -> RegionStats {
         crate::noise::region_stats(
-            self.roi_pixels(roi).map(|p| (&self.accum[p], nb(p) as f64)),
+            self.roi_pixels(roi)
+                .map(|p| (self.accum.pixel(p), nb(p) as f64)),
             self.settings.estimator,
             nf as f64,
         )
@@ -683,7 +704,16 @@ fn validate(scene: &Scene, s: &Settings, width: u32, height: u32) -> Result<()> 
             s.diffuse_depth
         );
     }
-    let need = memory_estimate(scene, s, width, height, rayon::current_num_threads(), None);
+    // The render's length is not known here: every block plane counts.
+    let need = memory_estimate(
+        scene,
+        s,
+        width,
+        height,
+        rayon::current_num_threads(),
+        None,
+        u64::MAX,
+    );
     if need > MEMORY_LIMIT {
         bail!(
             "these counts would need about {:.1} GiB (NF = {}, {}x{} pixels); the limit is {} GiB",

@@ -19,7 +19,7 @@
 //! depth, seed, estimator, integrator) or whose iterations overlap.
 
 use crate::noise::tail::{Top, TOP};
-use crate::noise::{PixelAccum, BLOCKS};
+use crate::noise::{Accum, PixelRecord, BLOCKS};
 use crate::render::Renderer;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
@@ -299,11 +299,12 @@ fn put_f64(w: &mut Vec<u8>, x: f64) {
     w.extend_from_slice(&x.to_le_bytes());
 }
 
-fn encode(a: &PixelAccum, out: &mut Vec<u8>) {
+fn encode(r: &PixelRecord, out: &mut Vec<u8>) {
+    let a = &r.core;
     a.rgb.iter().for_each(|&x| put_f64(out, x));
     a.total.n.iter().for_each(|&x| put_f64(out, x));
     a.total.x.iter().for_each(|&x| put_f64(out, x));
-    for b in &a.blocks {
+    for b in &r.blocks {
         b.n.iter()
             .for_each(|&c| out.extend_from_slice(&c.to_le_bytes()));
         b.x.iter().for_each(|&x| put_f64(out, x));
@@ -344,13 +345,14 @@ impl Cursor<'_> {
     }
 }
 
-fn decode(b: &[u8]) -> Option<PixelAccum> {
+fn decode(b: &[u8]) -> Option<PixelRecord> {
     let mut c = Cursor { b, at: 0 };
-    let mut a = PixelAccum::default();
+    let mut r = PixelRecord::default();
+    let a = &mut r.core;
     for x in a.rgb.iter_mut().chain(&mut a.total.n).chain(&mut a.total.x) {
         *x = c.f64()?;
     }
-    for blk in a.blocks.iter_mut() {
+    for blk in r.blocks.iter_mut() {
         for n in blk.n.iter_mut() {
             *n = c.u32()?;
         }
@@ -358,7 +360,7 @@ fn decode(b: &[u8]) -> Option<PixelAccum> {
             *x = c.f64()?;
         }
     }
-    for top in a.tails.tops_mut() {
+    for top in r.core.tails.tops_mut() {
         let [len] = c.take::<1>()?;
         let mut v = [0f32; TOP];
         for x in v.iter_mut() {
@@ -366,27 +368,28 @@ fn decode(b: &[u8]) -> Option<PixelAccum> {
         }
         *top = Top::from_values(v.get(..len as usize)?)?;
     }
-    let t = &mut a.tails;
+    let t = &mut r.core.tails;
     [t.camera_draws, t.pair_draws, t.s_draws] = [c.u32()?, c.u32()?, c.u32()?];
-    (c.at == RECORD_BYTES && finite(&a) && counts_consistent(&a)).then_some(a)
+    (c.at == RECORD_BYTES && finite(&r) && counts_consistent(&r)).then_some(r)
 }
 
 /// The counts a render writes: each total is the sum of the blocks' counts, and no count of
 /// a block exceeds its iterations (the region statistics skip blocks on both grounds).
-pub fn counts_consistent(a: &PixelAccum) -> bool {
+pub fn counts_consistent(r: &PixelRecord) -> bool {
     use crate::noise::count::ALL;
-    (0..6).all(|k| a.total.n[k] == a.blocks.iter().map(|b| b.n[k] as f64).sum::<f64>())
-        && a.blocks.iter().all(|b| b.n.iter().all(|&c| c <= b.n[ALL]))
+    (0..6).all(|k| r.core.total.n[k] == r.blocks.iter().map(|b| b.n[k] as f64).sum::<f64>())
+        && r.blocks.iter().all(|b| b.n.iter().all(|&c| c <= b.n[ALL]))
 }
 
 /// Every sum, count and tail value of an accumulator is finite.
-pub fn finite(a: &PixelAccum) -> bool {
+pub fn finite(r: &PixelRecord) -> bool {
+    let a = &r.core;
     let t = &a.tails;
     a.rgb
         .iter()
         .chain(&a.total.n)
         .chain(&a.total.x)
-        .chain(a.blocks.iter().flat_map(|b| b.x.iter()))
+        .chain(r.blocks.iter().flat_map(|b| b.x.iter()))
         .all(|x| x.is_finite())
         && t.tops()
             .iter()
@@ -398,7 +401,7 @@ pub fn finite(a: &PixelAccum) -> bool {
 pub fn prepare_state(
     path: &Path,
     info: &ShardInfo,
-    accum: &[PixelAccum],
+    accum: &Accum,
 ) -> Result<crate::atomic::Pending> {
     crate::atomic::prepare(path, "state file", |tmp| {
         let f = std::fs::File::create(tmp)?;
@@ -408,9 +411,10 @@ pub fn prepare_state(
         w.write_all(&(header.len() as u64).to_le_bytes())?;
         w.write_all(&header)?;
         let mut rec = Vec::with_capacity(RECORD_BYTES * 64);
-        for chunk in accum.chunks(64) {
+        for start in (0..accum.len()).step_by(64) {
             rec.clear();
-            chunk.iter().for_each(|a| encode(a, &mut rec));
+            (start..(start + 64).min(accum.len()))
+                .for_each(|p| encode(&accum.pixel(p).record(), &mut rec));
             w.write_all(&rec)?;
         }
         w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
@@ -489,7 +493,7 @@ pub fn open_state(exr: &Path) -> Result<StateReader> {
 
 impl StateReader {
     /// Read every pixel and hand it to `f(pixel index, accumulator)`.
-    pub fn for_each(mut self, mut f: impl FnMut(usize, PixelAccum)) -> Result<()> {
+    pub fn for_each(mut self, mut f: impl FnMut(usize, PixelRecord)) -> Result<()> {
         let pixels = self.info.width as usize * self.info.height as usize;
         let mut buf = vec![0u8; RECORD_BYTES * 64];
         let mut p = 0;
@@ -516,10 +520,10 @@ impl StateReader {
     }
 
     /// Read the accumulators.
-    pub fn read_all(self) -> Result<Vec<PixelAccum>> {
+    pub fn read_all(self) -> Result<Accum> {
         let n = self.info.width as usize * self.info.height as usize;
-        let mut v = PixelAccum::zeroed_vec(n);
-        self.for_each(|p, a| v[p] = a)?;
+        let mut v = Accum::new(n);
+        self.for_each(|p, a| v.set(p, &a))?;
         Ok(v)
     }
 }
@@ -530,21 +534,19 @@ mod tests {
 
     #[test]
     fn a_record_round_trips_bit_for_bit() {
-        let mut a = PixelAccum {
-            rgb: [1.5, -0.0, 3.25e-300],
-            ..Default::default()
-        };
-        a.total.n = [4.0, 3.0, 2.0, 1.0, 0.0, 4.0];
-        a.total.x = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9];
+        let mut a = PixelRecord::default();
+        a.core.rgb = [1.5, -0.0, 3.25e-300];
+        a.core.total.n = [4.0, 3.0, 2.0, 1.0, 0.0, 4.0];
+        a.core.total.x = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9];
         a.blocks[3].n = [1, 1, 1, 0, 0, 1];
         a.blocks[5].n = [3, 2, 1, 1, 0, 3];
         a.blocks[3].x[2] = std::f64::consts::PI;
         for x in [5.0, 1.0, 9.0, -2.0] {
-            a.tails.camera.add(x);
-            a.tails.interaction[1].add(-x);
+            a.core.tails.camera.add(x);
+            a.core.tails.interaction[1].add(-x);
         }
-        a.tails.camera_draws = 7;
-        a.tails.s_draws = u32::MAX;
+        a.core.tails.camera_draws = 7;
+        a.core.tails.s_draws = u32::MAX;
         let mut buf = Vec::new();
         encode(&a, &mut buf);
         assert_eq!(buf.len(), RECORD_BYTES);
@@ -552,7 +554,7 @@ mod tests {
         let mut again = Vec::new();
         encode(&b, &mut again);
         assert_eq!(buf, again);
-        assert_eq!(b.tails.camera.values(), [9.0, 5.0, 1.0, -2.0]);
+        assert_eq!(b.core.tails.camera.values(), [9.0, 5.0, 1.0, -2.0]);
         // A tail list out of order, or a NaN sum, is refused.
         let mut bad = buf.clone();
         let first_top = 3 * 8 + 15 * 8 + BLOCKS * (6 * 4 + 9 * 8) + 1;

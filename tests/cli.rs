@@ -1046,7 +1046,8 @@ fn shards_merge_into_the_long_run() {
     // Each block holds iterations of one shard only (block = iteration mod 16), so the blocks
     // and the tail lists are the long run's bit for bit. The running totals and the RGB sums
     // add the shards' totals, a different order of additions: equal within f64 rounding.
-    for (p, (x, y)) in sf.iter().zip(&sm).enumerate() {
+    for (p, (x, y)) in sf.iter().zip(sm.iter()).enumerate() {
+        let (x, y) = (x.record(), y.record());
         assert_eq!(x.blocks, y.blocks, "pixel {p}: blocks differ");
         assert_eq!(x.tails, y.tails, "pixel {p}: tails differ");
         for (u, v) in x

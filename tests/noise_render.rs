@@ -131,10 +131,10 @@ fn the_components_do_not_change_the_image() {
     }
     // The image bit for bit (its luminance S agrees only to f32 rounding: with the components
     // it is summed from each merge's luminance).
-    for (a, b) in with.accum.iter().zip(&without.accum) {
+    for (a, b) in with.accum.iter().zip(without.accum.iter()) {
         assert_eq!(a.mean_rgb(), b.mean_rgb());
     }
-    let est = |a: &bdpm::noise::PixelAccum| a.totals().n[count::EST];
+    let est = |a: bdpm::noise::Pixel| a.totals().n[count::EST];
     assert!(with.accum.iter().any(|a| est(a) > 0.0) && without.accum.iter().all(|a| est(a) == 0.0));
 }
 

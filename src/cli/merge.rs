@@ -1,7 +1,7 @@
 //! `bdpm merge`: shards of one render, added into one snapshot (`shard.rs`).
 
 use super::{canonical_output, check_writable, commit_all, parse_roi, prepare_text};
-use crate::noise::{PixelAccum, RegionStats};
+use crate::noise::{Accum, RegionStats};
 use crate::render::{Integrator, Renderer, Schedule, Settings};
 use crate::shard::{open_state, state_path, ShardInfo};
 use anyhow::{bail, Result};
@@ -156,11 +156,11 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
     let (w, h) = (info.width, info.height);
     let roi = super::region_of(a.roi, w, h)?;
     let pool = crate::render::thread_pool(a.threads, |_| {})?;
-    let mut accum: Vec<PixelAccum> = PixelAccum::zeroed_vec(w as usize * h as usize);
+    let mut accum = Accum::new(w as usize * h as usize);
     for shard in &a.shards {
         let mut overflow = None;
         open_state(shard)?.for_each(|p, x| {
-            if !accum[p].merge(&x) || !crate::shard::finite(&accum[p]) {
+            if !accum.merge(p, &x) || !crate::shard::finite(&accum.pixel(p).record()) {
                 overflow.get_or_insert(p);
             }
         })?;

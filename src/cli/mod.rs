@@ -605,8 +605,18 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         suggestion,
         reference,
         memory: Memory {
-            estimate_before_bytes: crate::render::memory_estimate(&r.scene, s, w, h, threads, None),
-            estimate_bytes: crate::render::memory_estimate(&r.scene, s, w, h, threads, r.held()),
+            estimate_before_bytes: crate::render::memory_estimate(
+                &r.scene, s, w, h, threads, None, iters,
+            ),
+            estimate_bytes: crate::render::memory_estimate(
+                &r.scene,
+                s,
+                w,
+                h,
+                threads,
+                r.held(),
+                iters,
+            ),
             peak_rss_bytes: None,
         },
     };

@@ -12,7 +12,7 @@
 
 use super::jackknife::{jackknife, BLOCKS};
 use super::tail::{Diagnosis, Pool};
-use super::{count, sum, Estimator, PixelAccum, Sums};
+use super::{count, sum, Accum, Estimator, Pixel, Sums};
 use rayon::prelude::*;
 
 /// A value with its standard error, the shape of its tail and whether it can be trusted
@@ -62,8 +62,8 @@ impl RegionStats {
 }
 
 /// Iterations per block over the given pixels: [all iterations, since the counts changed].
-fn block_sizes(pixels: &[(&PixelAccum, f64)]) -> [[f64; BLOCKS]; 2] {
-    let part = |chunk: &[(&PixelAccum, f64)]| {
+fn block_sizes(pixels: &[(Pixel<'_>, f64)]) -> [[f64; BLOCKS]; 2] {
+    let part = |chunk: &[(Pixel<'_>, f64)]| {
         let mut m = [[0.0; BLOCKS]; 2];
         for (a, _) in chunk {
             // Counts are never negative: once the blocks read hold the pixel's totals, the
@@ -75,8 +75,8 @@ fn block_sizes(pixels: &[(&PixelAccum, f64)]) -> [[f64; BLOCKS]; 2] {
                     break;
                 }
                 let (na, nm) = (
-                    a.blocks[g].n[count::ALL] as f64,
-                    a.blocks[g].n[count::MEAS] as f64,
+                    a.block(g).n[count::ALL] as f64,
+                    a.block(g).n[count::MEAS] as f64,
                 );
                 (all, meas) = (all + na, meas + nm);
                 m[0][g] = f64::max(m[0][g], na);
@@ -106,7 +106,7 @@ fn per_chunk<T: Send, P: Sync>(pixels: &[P], f: impl Fn(&[P]) -> T + Sync + Send
 /// `f(r, sums)` of a pixel's sums: from all blocks (r = 0) and without block g (r = g + 1,
 /// only for blocks that hold iterations; the others are None).
 fn replicates<R: Copy>(
-    a: &PixelAccum,
+    a: Pixel<'_>,
     used: &[bool; BLOCKS],
     f: impl Fn(usize, &Sums) -> R,
 ) -> [Option<R>; BLOCKS + 1] {
@@ -115,7 +115,7 @@ fn replicates<R: Copy>(
     out[0] = Some(f(0, &t));
     for g in 0..BLOCKS {
         if used[g] {
-            out[g + 1] = Some(f(g + 1, &t.minus(&a.blocks[g].sums())));
+            out[g + 1] = Some(f(g + 1, &t.minus(&a.block(g).sums())));
         }
     }
     out
@@ -135,7 +135,7 @@ pub fn rel_weight(l: f64, lbar: f64) -> f64 {
 
 /// The region's mean L from all blocks and without each block (indexed as `replicates`),
 /// over the pixels lit in the whole run.
-fn mean_l(pixels: &[(&PixelAccum, f64)], used: &[bool; BLOCKS]) -> [f64; BLOCKS + 1] {
+fn mean_l(pixels: &[(Pixel<'_>, f64)], used: &[bool; BLOCKS]) -> [f64; BLOCKS + 1] {
     let parts = per_chunk(pixels, |chunk| {
         let mut sum = [0.0; BLOCKS + 1];
         for &(a, _) in chunk {
@@ -155,7 +155,7 @@ fn mean_l(pixels: &[(&PixelAccum, f64)], used: &[bool; BLOCKS]) -> [f64; BLOCKS 
 }
 
 /// The pixels lit in the whole run (L > 0), with their camera paths per iteration.
-fn lit<'a>(pixels: impl Iterator<Item = (&'a PixelAccum, f64)>) -> Vec<(&'a PixelAccum, f64)> {
+fn lit<'a>(pixels: impl Iterator<Item = (Pixel<'a>, f64)>) -> Vec<(Pixel<'a>, f64)> {
     pixels.filter(|(a, _)| a.totals().l() > 0.0).collect()
 }
 
@@ -290,10 +290,10 @@ fn deletions(used: &[bool; BLOCKS], pairs: bool) -> Vec<Deletion> {
     d
 }
 
-fn without(a: &PixelAccum, t: &Sums, d: &Deletion) -> Sums {
+fn without(a: Pixel<'_>, t: &Sums, d: &Deletion) -> Sums {
     let mut s = *t;
     for g in d.iter().flatten() {
-        s = s.minus(&a.blocks[*g].sums());
+        s = s.minus(&a.block(*g).sums());
     }
     s
 }
@@ -305,7 +305,7 @@ fn without(a: &PixelAccum, t: &Sums, d: &Deletion) -> Sums {
 /// with one block left out: delete-two replicates), because the bias correction adds noise
 /// of its own where the weights' bias is large.
 pub fn region_stats<'a>(
-    pixels: impl Iterator<Item = (&'a PixelAccum, f64)>,
+    pixels: impl Iterator<Item = (Pixel<'a>, f64)>,
     est: Estimator,
     nf: f64,
 ) -> RegionStats {
@@ -333,8 +333,8 @@ pub fn region_stats<'a>(
             for (r, d) in dels.iter().enumerate() {
                 let (mut s, mut n) = (ts, tn);
                 for g in d.iter().flatten() {
-                    s -= a.blocks[*g].x[sum::S];
-                    n -= a.blocks[*g].n[count::ALL] as f64;
+                    s -= a.block(*g).x[sum::S];
+                    n -= a.block(*g).n[count::ALL] as f64;
                 }
                 lbar[r] += if n > 0.0 { s / n } else { 0.0 };
             }
@@ -353,12 +353,12 @@ pub fn region_stats<'a>(
     // thread count.
     // Where every pixel has the first one's block counts, the replicates' counts are shared.
     let shared = lit.first().map(|(a0, _)| {
-        let counts = |a: &PixelAccum| a.blocks.map(|b| b.n);
-        let c0 = counts(a0);
+        let counts = |a: Pixel<'_>| -> [[u32; 6]; BLOCKS] { std::array::from_fn(|g| a.block(g).n) };
+        let c0 = counts(*a0);
         let t0 = a0.totals();
         let reps: Vec<RepCounts> = dels
             .iter()
-            .map(|d| RepCounts::new(without(a0, &t0, d).n))
+            .map(|d| RepCounts::new(without(*a0, &t0, d).n))
             .collect();
         (c0, reps)
     });
@@ -378,7 +378,7 @@ pub fn region_stats<'a>(
         };
         (all(&reps[..singles]), all(&reps[singles..]))
     };
-    let part = |chunk: &[(&PixelAccum, f64)]| {
+    let part = |chunk: &[(Pixel<'_>, f64)]| {
         let mut acc = vec![[0.0f64; Q]; dels.len()];
         let mut cnt = [0usize; Q];
         let mut pairs_ok = [true; Q];
@@ -389,14 +389,14 @@ pub fn region_stats<'a>(
             match &shared {
                 // Blocks no pixel used hold no counts anywhere (every count is at most the
                 // block's iteration count): only the used blocks need comparing.
-                Some((c0, reps)) if (0..BLOCKS).all(|g| !used[g] || a.blocks[g].n == c0[g]) => {
+                Some((c0, reps)) if (0..BLOCKS).all(|g| !used[g] || a.block(g).n == c0[g]) => {
                     // What the general path below decides from the replicates' values,
                     // decided from the counts: no per-replicate values kept.
                     let (valid, pairs_some) = shared_masks(reps, &k3);
                     for (r, d) in dels.iter().enumerate() {
                         let mut x = t.x;
                         for g in d.iter().flatten() {
-                            let bx = &a.blocks[*g].x;
+                            let bx = &a.block(*g).x;
                             for j in 0..9 {
                                 x[j] -= bx[j];
                             }
@@ -530,8 +530,8 @@ pub fn region_stats<'a>(
 /// Tail diagnoses of [L, interaction, camera, light, predicted, measured] over `pixels`.
 /// Each pixel's draws are scaled by what one draw weighs in the region's mean: the term's
 /// coefficient, the pixel's weight and 1/(its number of draws); L's draws by 1/L.
-pub fn diagnose(pixels: &[(&PixelAccum, f64)], nf: f64, lbar: f64) -> [Diagnosis; 6] {
-    let fill = |chunk: &[(&PixelAccum, f64)]| {
+pub fn diagnose(pixels: &[(Pixel<'_>, f64)], nf: f64, lbar: f64) -> [Diagnosis; 6] {
+    let fill = |chunk: &[(Pixel<'_>, f64)]| {
         let mut pools: [Pool; 6] = std::array::from_fn(|_| Pool::new());
         for &(a, n) in chunk {
             let l = a.totals().l();
@@ -582,7 +582,7 @@ pub fn diagnose(pixels: &[(&PixelAccum, f64)], nf: f64, lbar: f64) -> [Diagnosis
 /// Per-pixel shape of each term's tail [interaction, camera, light], each pooled over the
 /// `tile` x `tile` tile that holds the pixel (NaN: not diagnosable).
 pub fn tail_map(
-    accum: &[PixelAccum],
+    accum: &Accum,
     width: u32,
     height: u32,
     tile: u32,
@@ -602,7 +602,7 @@ pub fn tail_map(
     let shapes: Vec<[f32; 3]> = tiles
         .par_iter()
         .map(|&t| {
-            let px = lit(pixels_of(t).map(|p| (&accum[p], nb_of(p) as f64)));
+            let px = lit(pixels_of(t).map(|p| (accum.pixel(p), nb_of(p) as f64)));
             let lbar = px.iter().map(|(a, _)| a.totals().l()).sum::<f64>() / px.len().max(1) as f64;
             let d = diagnose(&px, nf, lbar);
             [d[1].khat, d[2].khat, d[3].khat].map(|k| k.map_or(f32::NAN, |k| k as f32))
@@ -633,7 +633,7 @@ pub struct WeightedSums {
 }
 
 pub fn weighted_sums<'a>(
-    pixels: impl Iterator<Item = &'a PixelAccum>,
+    pixels: impl Iterator<Item = Pixel<'a>>,
     est: Estimator,
     absolute: bool,
 ) -> WeightedSums {
@@ -726,7 +726,7 @@ mod tests {
         };
         let mut pixels = Vec::new();
         for p in 0..301 {
-            let mut a = PixelAccum::default();
+            let mut a = crate::noise::PixelRecord::default();
             for it in 0..12u64 {
                 if p == 300 && it == 5 {
                     continue;
@@ -736,10 +736,10 @@ mod tests {
             }
             pixels.push(a);
         }
-        let odd_first: Vec<&PixelAccum> = std::iter::once(&pixels[300])
-            .chain(&pixels[..300])
+        let odd_first: Vec<Pixel> = std::iter::once(pixels[300].view())
+            .chain(pixels[..300].iter().map(|r| r.view()))
             .collect();
-        let odd_last: Vec<&PixelAccum> = pixels.iter().collect();
+        let odd_last: Vec<Pixel> = pixels.iter().map(|r| r.view()).collect();
         for e in [Estimator::U, Estimator::Split] {
             let a = region_stats(odd_first.iter().map(|&p| (p, 4.0)), e, 1000.0);
             let b = region_stats(odd_last.iter().map(|&p| (p, 4.0)), e, 1000.0);

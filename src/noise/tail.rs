@@ -26,7 +26,7 @@ pub const MIN_DRAWS: f64 = 50.0;
 pub const MIN_PIXEL_DRAWS: f64 = 16.0;
 
 /// The TOP largest values seen, in decreasing order. All zero bits is the empty list (the
-/// accumulators of a large image come from zeroed memory, `PixelAccum::zeroed_vec`).
+/// accumulators of a large image come from zeroed memory, `Accum::new`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Zeroable)]
 pub struct Top {
     /// `v[..len]` are the values; the rest is 0.

@@ -195,7 +195,7 @@ fn estimators_match_exact_moments_and_the_law_matches_the_variance() {
     .enumerate()
     {
         let mut rng = Rng::new(42, k as u64, Purpose::CameraPath, 0);
-        let mut acc = PixelAccum::default();
+        let mut acc = PixelRecord::default();
         let mut s4 = Moments::default();
         // L, Cm, B_U, F_U, B_split, F_split, L2_U
         let mut ms = [Moments::default(); 7];
@@ -264,7 +264,7 @@ fn estimators_match_exact_moments_and_the_law_matches_the_variance() {
             "({nf},{n}) variance {var_meas} vs law {var_law} (se {se_var})"
         );
         // The predicted variance from the estimated moments agrees too.
-        let noise = acc.derive(Estimator::U, nf as f64, n as f64);
+        let noise = acc.view().derive(Estimator::U, nf as f64, n as f64);
         let pred = noise.var_predicted.unwrap();
         let se_pred = noise.var_predicted_se.unwrap();
         assert!(
@@ -277,22 +277,75 @@ fn estimators_match_exact_moments_and_the_law_matches_the_variance() {
 #[test]
 fn an_accumulator_is_the_size_the_docs_state() {
     // docs/noise-model.md §6.1 and README state it; memory estimates use it.
-    assert_eq!(std::mem::size_of::<PixelAccum>(), 1912);
+    assert_eq!(std::mem::size_of::<PixelAccum>(), 376);
+    assert_eq!(
+        std::mem::size_of::<PixelAccum>() + BLOCKS * std::mem::size_of::<Block>(),
+        1912
+    );
 }
 
 #[test]
 fn zeroed_accumulators_are_empty_ones() {
-    // Renderer and merge start from zeroed memory; an empty accumulator must be all zero bits.
-    let v = PixelAccum::zeroed_vec(3);
-    assert!(v.iter().all(|a| *a == PixelAccum::default()));
-    let mut a = v[0];
+    // Renderers and merges start from zeroed memory; an empty accumulator must be all zero
+    // bits, and so must a block.
+    let mut v = Accum::new(3);
+    assert!(v.iter().all(|a| a.record() == PixelRecord::default()));
     let e = IterEstimates {
         s: 0.5,
         ..Default::default()
     };
-    a.add(0, [0.5; 3], &e);
+    v.add(1, 17, [0.5; 3], &e);
+    let a = v.pixel(1);
     assert_eq!(a.tails.s.values(), [0.5]);
     assert_eq!(a.total.n[crate::noise::count::ALL], 1.0);
+    assert_eq!(a.block(1).n[crate::noise::count::ALL], 1);
+    assert_eq!(v.pixel(0).record(), PixelRecord::default());
+    assert_eq!(v.pixel(2).record(), PixelRecord::default());
+}
+
+#[test]
+fn an_image_of_accumulators_adds_as_its_pixels_alone() {
+    // The planes of `Accum` hold what each pixel's own blocks hold, whatever the iteration,
+    // and merging, restarting and setting work pixel by pixel.
+    let mut rng = Rng::new(8, 0, Purpose::CameraPath, 0);
+    let mut image = Accum::new(5);
+    let mut alone = vec![PixelRecord::default(); 5];
+    for it in 0..37u64 {
+        for p in 0..5 {
+            let x = rng.uniform() as f64;
+            let e = IterEstimates {
+                s: x,
+                cm: x * x,
+                b_u: Some(x),
+                b_split: Some(x),
+                camera_paths: 2,
+                ..Default::default()
+            };
+            if p == 3 && it % 3 == 0 {
+                image.add_image_only(p, it, [x; 3], x);
+                alone[p].add_image_only(it, [x; 3], x);
+            } else {
+                image.add(p, it, [x; 3], &e);
+                alone[p].add(it, [x; 3], &e);
+            }
+        }
+        if it == 20 {
+            image.restart_measured();
+            alone.iter_mut().for_each(|a| a.restart_measured());
+        }
+    }
+    for p in 0..5 {
+        assert_eq!(image.pixel(p).record(), alone[p]);
+    }
+    let mut merged = Accum::new(5);
+    for p in 0..5 {
+        assert!(merged.merge(p, &alone[p]));
+    }
+    merged.set(4, &PixelRecord::default());
+    for p in 0..4 {
+        assert_eq!(merged.pixel(p).record(), alone[p]);
+    }
+    assert_eq!(merged.pixel(4).record(), PixelRecord::default());
 }
 
 #[test]
@@ -320,13 +373,13 @@ fn a_single_camera_path_leaves_f_unestimable_but_sigma_predictable() {
     let exact = toy.exact();
     let mut g = PixelGather::new();
     let mut rng = Rng::new(6, 0, Purpose::CameraPath, 0);
-    let mut acc = PixelAccum::default();
+    let mut acc = PixelRecord::default();
     for it in 0..3000 {
         let e = toy.iterate(&mut g, &mut rng, 300, 1);
         assert!(e.f_u.is_none() && e.f_split.is_none() && e.l2_u.is_none());
         acc.add(it, [e.s; 3], &e);
     }
-    let noise = acc.derive(Estimator::U, 300.0, 1.0);
+    let noise = acc.view().derive(Estimator::U, 300.0, 1.0);
     let t = noise.terms.expect("terms at n = 1 need no F");
     assert_eq!(t[2], 0.0, "light term vanishes at n = 1");
     assert!(t.iter().all(|x| x.is_finite()));
@@ -353,14 +406,14 @@ fn a_single_light_path_leaves_b_unestimable() {
     let toy = Toy { h: 0.3 };
     let mut g = PixelGather::new();
     let mut rng = Rng::new(7, 0, Purpose::CameraPath, 0);
-    let mut acc = PixelAccum::default();
+    let mut acc = PixelRecord::default();
     for it in 0..50 {
         let e = toy.iterate(&mut g, &mut rng, 1, 8);
         assert!(e.b_u.is_none() && e.b_split.is_none() && e.l2_u.is_none());
         assert!(e.f_u.is_some());
         acc.add(it, [e.s; 3], &e);
     }
-    let noise = acc.derive(Estimator::U, 1.0, 8.0);
+    let noise = acc.view().derive(Estimator::U, 1.0, 8.0);
     let t = noise.terms.expect("camera term vanishes at NF = 1");
     assert_eq!(t[1], 0.0);
     assert!(t.iter().all(|x| x.is_finite()));
@@ -373,9 +426,9 @@ fn unreached_pixels_and_single_iterations_give_no_nan() {
     let e = g.finish();
     assert_eq!(e.s, 0.0);
     assert_eq!(e.b_u, Some(0.0));
-    let mut acc = PixelAccum::default();
+    let mut acc = PixelRecord::default();
     acc.add(0, [0.0; 3], &e);
-    let noise = acc.derive(Estimator::U, 1000.0, 10.0);
+    let noise = acc.view().derive(Estimator::U, 1000.0, 10.0);
     assert!(
         noise.var_measured.is_none(),
         "one iteration: no measured variance"
@@ -386,7 +439,7 @@ fn unreached_pixels_and_single_iterations_give_no_nan() {
     );
     assert!(noise.terms.unwrap().iter().all(|x| *x == 0.0));
     // Region statistics leave the L = 0 pixel out.
-    let r = region_stats([(&acc, 10.0)].into_iter(), Estimator::U, 1000.0);
+    let r = region_stats([(acc.view(), 10.0)].into_iter(), Estimator::U, 1000.0);
     assert_eq!(r.pixels, 0);
     assert!(r.term_camera.value.is_none());
 }
@@ -394,7 +447,7 @@ fn unreached_pixels_and_single_iterations_give_no_nan() {
 #[test]
 fn negative_estimates_are_kept_raw_and_clamped_only_under_roots() {
     // Two iterations whose B estimates fall below L^2 (pure noise).
-    let mut acc = PixelAccum::default();
+    let mut acc = PixelRecord::default();
     let e = IterEstimates {
         s: 1.0,
         cm: 1.5,
@@ -410,9 +463,9 @@ fn negative_estimates_are_kept_raw_and_clamped_only_under_roots() {
     let m = acc.moments(Estimator::U);
     let abp = m.abp().unwrap();
     assert!(abp[1] < 0.0, "raw beta stays negative: {abp:?}");
-    let noise = acc.derive(Estimator::U, 10.0, 4.0);
+    let noise = acc.view().derive(Estimator::U, 10.0, 4.0);
     assert!(noise.terms.unwrap()[1] < 0.0);
-    let r = region_stats([(&acc, 4.0)].into_iter(), Estimator::U, 10.0);
+    let r = region_stats([(acc.view(), 4.0)].into_iter(), Estimator::U, 10.0);
     assert_eq!(
         r.term_camera.value,
         Some(0.0),
@@ -441,7 +494,7 @@ fn standard_errors_are_calibrated_even_with_heavy_tails() {
                 Purpose::CameraPath,
                 0,
             );
-            let mut acc = PixelAccum::default();
+            let mut acc = PixelRecord::default();
             for it in 0..iters {
                 let mut e = toy.iterate(&mut g, &mut rng, nf, n);
                 if heavy && rng.uniform() < 0.02 {
@@ -451,7 +504,7 @@ fn standard_errors_are_calibrated_even_with_heavy_tails() {
                 acc.add(it as u64, [e.s; 3], &e);
             }
             // The camera term and its jackknife standard error over the blocks.
-            let noise = acc.derive(Estimator::U, nf as f64, n as f64);
+            let noise = acc.view().derive(Estimator::U, nf as f64, n as f64);
             means.push(noise.terms.unwrap()[1]);
             se2 += noise.terms_se[1].unwrap().powi(2);
         }

@@ -727,7 +727,8 @@ impl Worker {
             h,
             rayon::current_num_threads(),
             r.held(),
-        );
+            u64::MAX,
+        ) + (w as u64 * h as u64) * crate::render::snapshot_pixel_bytes();
         self.seq += 1;
         let snap = Snapshot {
             seq: self.seq,
