@@ -564,7 +564,12 @@ pub fn diagnose(pixels: &[(Pixel<'_>, f64)], nf: f64, lbar: f64) -> [Diagnosis; 
             }
         }
     }
-    let d: Vec<Diagnosis> = pools.par_iter_mut().map(|p| p.diagnose()).collect();
+    // The six fits in parallel for a region; a tile's are too small to be worth a task each.
+    let d: Vec<Diagnosis> = if pixels.len() <= CHUNK {
+        pools.iter_mut().map(|p| p.diagnose()).collect()
+    } else {
+        pools.par_iter_mut().map(|p| p.diagnose()).collect()
+    };
     let l = d[0];
     let interaction = d[1].heavier(d[2]);
     let camera = d[3];
