@@ -584,6 +584,11 @@ impl Accum {
         self.pixels.len()
     }
 
+    /// Whether plane `g` has been written (an unwritten one holds only zeros).
+    pub fn written(&self, g: usize) -> bool {
+        self.written[g]
+    }
+
     /// How many of the BLOCKS planes have been written.
     pub fn planes_written(&self) -> usize {
         self.written.iter().filter(|&&w| w).count()

@@ -12,6 +12,7 @@
 
 use crate::noise::{count, jackknife, sum, Accum, BLOCKS};
 use anyhow::{bail, Result};
+use rayon::prelude::*;
 use serde::Serialize;
 use std::path::Path;
 
@@ -183,31 +184,51 @@ pub fn reference_error(
     let idx: Vec<usize> = idx.collect();
     let mean_ref = idx.iter().map(|&p| r.y[p]).sum::<f64>() / idx.len().max(1) as f64;
     let eps = (0.01 * mean_ref).powi(2).max(f64::MIN_POSITIVE);
+    // Planes never written hold nothing: they are neither read nor left out.
+    let written: Vec<usize> = (0..BLOCKS).filter(|&g| accum.written(g)).collect();
     let mut sizes = [0.0f64; BLOCKS];
     for &p in &idx {
-        for g in 0..BLOCKS {
+        for &g in &written {
             sizes[g] = sizes[g].max(accum.pixel(p).block(g).n[count::ALL] as f64);
         }
     }
-    // [mse, variance] from all blocks (index 0) and without block g (g + 1).
+    // [mse, variance] from all blocks (index 0) and without block g (g + 1), and the
+    // reference's variance; over fixed chunks of pixels in parallel, added in order (the
+    // same at any thread count).
+    let parts: Vec<([[f64; 2]; BLOCKS + 1], f64)> = idx
+        .par_chunks(256)
+        .map(|chunk| {
+            let mut acc = [[0.0f64; 2]; BLOCKS + 1];
+            let mut ref_var = 0.0;
+            for &p in chunk {
+                let a = accum.pixel(p);
+                let t = a.totals();
+                let w = 1.0 / (r.y[p] * r.y[p] + eps);
+                ref_var += r.var.as_ref().map_or(0.0, |v| v[p]) * w;
+                for (k, s) in std::iter::once((0, t)).chain(
+                    written
+                        .iter()
+                        .map(|&g| (g + 1, t.minus(&a.block(g).sums()))),
+                ) {
+                    let n = s.n[count::ALL];
+                    if n <= 0.0 {
+                        continue;
+                    }
+                    let y = s.x[sum::S] / n;
+                    acc[k][0] += (y - r.y[p]).powi(2) * w;
+                    acc[k][1] += s.var_measured().map_or(0.0, |v| v / n) * w;
+                }
+            }
+            (acc, ref_var)
+        })
+        .collect();
     let mut acc = [[0.0f64; 2]; BLOCKS + 1];
     let mut ref_var = 0.0;
-    for &p in &idx {
-        let a = accum.pixel(p);
-        let t = a.totals();
-        let w = 1.0 / (r.y[p] * r.y[p] + eps);
-        ref_var += r.var.as_ref().map_or(0.0, |v| v[p]) * w;
-        for (k, s) in std::iter::once(t)
-            .chain((0..BLOCKS).map(|g| t.minus(&a.block(g).sums())))
-            .enumerate()
-        {
-            let n = s.n[count::ALL];
-            if n <= 0.0 {
-                continue;
-            }
-            let y = s.x[sum::S] / n;
-            acc[k][0] += (y - r.y[p]).powi(2) * w;
-            acc[k][1] += s.var_measured().map_or(0.0, |v| v / n) * w;
+    for (a, v) in parts {
+        ref_var += v;
+        for k in 0..=BLOCKS {
+            acc[k][0] += a[k][0];
+            acc[k][1] += a[k][1];
         }
     }
     let np = idx.len().max(1) as f64;
