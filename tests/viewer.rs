@@ -664,7 +664,21 @@ fn the_tail_map_is_kept_only_while_it_is_shown() {
             .as_ref()
             .is_some_and(|s| s.suggestion.is_some() && s.iteration >= 4)
     });
-    assert!(h.state().snapshot.as_ref().unwrap().tail_map.is_none());
+    let before = h.state().snapshot.clone().unwrap();
+    assert!(before.tail_map.is_none());
+    // Until it comes, the view says so rather than drawing every tile as undiagnosable.
+    let bar = |s: &bdpm::viewer::worker::Snapshot| {
+        bdpm::viewer::views::render(
+            s,
+            ViewMode::Tails,
+            0.0,
+            bdpm::viewer::views::ToneMap::Filmic,
+        )
+        .1
+        .unwrap()
+        .unit
+    };
+    assert!(bar(&before).starts_with("computing"), "{}", bar(&before));
     // Switching to the view asks the worker for it: it comes at once, for every pixel.
     h.state_mut().mode = ViewMode::Tails;
     wait(&mut h, "the tail map", |a| {
@@ -672,6 +686,7 @@ fn the_tail_map_is_kept_only_while_it_is_shown() {
     });
     let s = h.state().snapshot.clone().unwrap();
     assert_eq!(s.tail_map.as_ref().unwrap().len(), s.image.len());
+    assert!(bar(&s).starts_with("tail shape"), "{}", bar(&s));
     // Leaving the view drops it.
     h.state_mut().mode = ViewMode::Image;
     wait(&mut h, "no tail map", |a| {

@@ -244,7 +244,11 @@ pub fn render(
                     hi: 1.0,
                     diverging: false,
                     log2: false,
-                    unit: "tail shape k of the heaviest term, 8x8 tiles (above 0.7: the estimate is dominated by a few paths; grey: too few draws)",
+                    unit: if s.tail_map.is_some() {
+                        "tail shape k of the heaviest term, 8x8 tiles (above 0.7: the estimate is dominated by a few paths; grey: too few draws)"
+                    } else {
+                        "computing the tail shapes (kept current only while this view is shown)..."
+                    },
                 },
                 ViewMode::Difference => {
                     let m = percentile(vals.iter().map(|v| v.abs()), 0.98).max(1e-3);
