@@ -11,7 +11,7 @@ use exr::prelude::*;
 use std::path::Path;
 
 /// How the EXR's pixels are compressed (both lossless). RLE writes the 512x512 snapshot of
-/// 19 float channels in about 0.04 s on one core, ZIP (16 scanlines) in 0.25 s, for a file
+/// 18 float channels in about 0.04 s on one core, ZIP (16 scanlines) in 0.25 s, for a file
 /// about 45% smaller (README, "EXR channels").
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
 pub enum ExrCompression {

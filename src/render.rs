@@ -613,8 +613,8 @@ impl Renderer {
         s.map(|x| x / self.accum.len() as f64)
     }
 
-    /// Per-pixel noise at the current counts (values only; `PixelAccum::derive` adds the
-    /// per-pixel standard errors).
+    /// Per-pixel noise at the current counts (values only; `Pixel::derive` adds the per-pixel
+    /// standard errors).
     pub fn noise(&self) -> Vec<PixelNoise> {
         let s = &self.settings;
         (0..self.accum.len())

@@ -16,7 +16,9 @@
 //!   length and 8 f32 each, largest first) and the three draw counts (u32).
 //!
 //! `bdpm merge` refuses shards that are not of one render (scene, size, counts, radius,
-//! depth, seed, estimator, integrator) or whose iterations overlap.
+//! depth, seed, estimator, integrator, component schedule) or whose iterations overlap, and
+//! records no render writes: non-finite sums, tail lists out of order, counts that do not
+//! add up to their totals or exceed their block's iterations.
 
 use crate::noise::tail::{Top, TOP};
 use crate::noise::{Accum, PixelRecord, BLOCKS};

@@ -255,8 +255,8 @@ pub struct Summary {
 /// What the run was estimated to need and what it held at its peak.
 #[derive(Serialize, Clone, Debug)]
 pub struct Memory {
-    /// `render::memory_estimate` before the first iteration: what the limit was checked
-    /// against.
+    /// `render::memory_estimate` before the first iteration, for the planned iterations (the
+    /// limit itself is checked before the run's length is known: with every block plane).
     pub estimate_before_bytes: u64,
     /// `render::memory_estimate` from what the renderer held after its iterations.
     pub estimate_bytes: u64,

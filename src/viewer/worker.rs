@@ -550,9 +550,9 @@ impl Worker {
     }
 
     /// Publish a snapshot. The region statistics (jackknifed over blocks and pairs of
-    /// blocks), the suggestion and the tail map are recomputed about once a second (less
-    /// often where they cost more than 25 ms), or at once after a change (`changed`) or a new
-    /// region.
+    /// blocks), the suggestion and (while its view is shown) the tail map are recomputed
+    /// about once a second (less often where they cost more than 25 ms), or at once after
+    /// any command (`changed`) or a new region.
     fn publish(&mut self, changed: bool) {
         let Some(r) = &self.renderer else { return };
         let (w, h) = (r.width, r.height);
