@@ -121,17 +121,21 @@ fn main() {
         h.state_mut().push(Command::Resume);
         h.step();
     }
-    let pairs: Vec<String> = with_ui
+    // Each pair is measured back to back: their median is robust to the machine's drift
+    // between rounds, which the ratio of the two medians is not.
+    let ratios: Vec<f64> = with_ui
         .iter()
         .zip(&without)
-        .map(|(a, b)| format!("{:+.1}%", 100.0 * (a / b - 1.0)))
+        .map(|(a, b)| 100.0 * (a / b - 1.0))
         .collect();
+    let pairs: Vec<String> = ratios.iter().map(|r| format!("{r:+.1}%")).collect();
     println!(
-        "iterations per second beside the UI {:?}, alone {:?}, in turn: median {:+.1}% beside the UI (pairs {})",
+        "iterations per second beside the UI {:?}, alone {:?}, in turn: median of the pairs {:+.1}% beside the UI (pairs {}; ratio of the medians {:+.1}%)",
         with_ui.iter().map(|x| (x * 10.0).round() / 10.0).collect::<Vec<_>>(),
         without.iter().map(|x| (x * 10.0).round() / 10.0).collect::<Vec<_>>(),
+        median(ratios.clone()),
+        pairs.join(", "),
         100.0 * (median(with_ui.clone()) / median(without.clone()) - 1.0),
-        pairs.join(", ")
     );
 }
 
