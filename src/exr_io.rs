@@ -63,8 +63,7 @@ pub fn channels(r: &Renderer) -> Vec<(String, Vec<f32>)> {
         .map(|(p, a)| {
             let nb = r.nb_at(p);
             let rgb = a.mean_rgb();
-            let m = a.moments(est);
-            let v = a.values(est, nf, nb as f64);
+            let (m, v) = a.moments_and_values(est, nf, nb as f64);
             let term = |k: usize| root(v.terms.map(|t| t[k]));
             [
                 rgb[0] as f32,

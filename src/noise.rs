@@ -225,6 +225,11 @@ pub struct Block {
 }
 
 impl Block {
+    /// Nothing added: every count and sum zero.
+    pub fn is_empty(&self) -> bool {
+        *self == Block::default()
+    }
+
     pub fn sums(&self) -> Sums {
         Sums {
             n: self.n.map(|c| c as f64),
@@ -384,10 +389,15 @@ impl PixelAccum {
     /// Derived quantities at the counts (nf, n) without their standard errors (the maps,
     /// the EXR layers and the probe need only the values).
     pub fn values(&self, est: Estimator, nf: f64, n: f64) -> PixelNoise {
+        self.moments_and_values(est, nf, n).1
+    }
+
+    /// `moments` and `values` together (the EXR writes both; they share the moments).
+    pub fn moments_and_values(&self, est: Estimator, nf: f64, n: f64) -> (RawMoments, PixelNoise) {
         let t = self.totals();
         let m = t.moments(est);
         let terms = m.terms(nf, n);
-        PixelNoise {
+        let v = PixelNoise {
             l: m.l,
             terms,
             terms_se: [None; 3],
@@ -396,7 +406,8 @@ impl PixelAccum {
             var_measured: t.var_measured(),
             var_measured_se: None,
             iterations: t.n[count::ALL],
-        }
+        };
+        (m, v)
     }
 }
 
@@ -411,6 +422,13 @@ fn restart_block(b: &mut Block) {
     b.n[count::MEAS] = 0;
     b.x[sum::S_MEAS] = 0.0;
     b.x[sum::S2_MEAS] = 0.0;
+}
+
+/// Forget what depends on the counts in a pixel's running total (`restart_block`'s part).
+fn restart_total(a: &mut PixelAccum) {
+    a.total.n[count::MEAS] = 0.0;
+    a.total.x[sum::S_MEAS] = 0.0;
+    a.total.x[sum::S2_MEAS] = 0.0;
 }
 
 /// One pixel's accumulator with its blocks, held by value: a record of a state file, or a
@@ -445,9 +463,7 @@ impl PixelRecord {
     /// Forget what depends on the counts: the measured variance (`Accum::restart_measured`).
     pub fn restart_measured(&mut self) {
         self.blocks.iter_mut().for_each(restart_block);
-        self.core.total.n[count::MEAS] = 0.0;
-        self.core.total.x[sum::S_MEAS] = 0.0;
-        self.core.total.x[sum::S2_MEAS] = 0.0;
+        restart_total(&mut self.core);
     }
 }
 
@@ -482,9 +498,19 @@ impl<'a> Pixel<'a> {
         &self.base[g * self.stride]
     }
 
-    /// The pixel's accumulator alone.
-    pub fn core(&self) -> &'a PixelAccum {
-        self.core
+    /// The blocks that hold the pixel's iterations, with their numbers, in order: reading
+    /// stops once the blocks read hold its total count (the rest are empty: every count of a
+    /// block is at most its iterations, and an empty block adds nothing).
+    pub fn filled_blocks(&self) -> impl Iterator<Item = (usize, &'a Block)> + 'a {
+        let (this, total) = (*self, self.total.n[count::ALL]);
+        let mut seen = 0.0;
+        (0..BLOCKS).map_while(move |g| {
+            (seen != total).then(|| {
+                let b = this.block(g);
+                seen += b.n[count::ALL] as f64;
+                (g, b)
+            })
+        })
     }
 
     /// A copy of the accumulator and its blocks.
@@ -619,20 +645,24 @@ impl Accum {
         (0..self.len()).into_par_iter().map(move |p| self.pixel(p))
     }
 
-    /// Add iteration `iteration`'s estimates to pixel `p`.
-    pub fn add(&mut self, p: usize, iteration: u64, rgb: [f64; 3], e: &IterEstimates) {
+    /// Pixel `p` and its block of iteration `iteration`, to be written.
+    fn slot(&mut self, p: usize, iteration: u64) -> (&mut PixelAccum, &mut Block) {
         let n = self.len();
         let g = block_of(iteration);
         self.written[g] = true;
-        self.pixels[p].add(&mut self.planes[g * n + p], rgb, e);
+        (&mut self.pixels[p], &mut self.planes[g * n + p])
+    }
+
+    /// Add iteration `iteration`'s estimates to pixel `p`.
+    pub fn add(&mut self, p: usize, iteration: u64, rgb: [f64; 3], e: &IterEstimates) {
+        let (a, b) = self.slot(p, iteration);
+        a.add(b, rgb, e);
     }
 
     /// Add iteration `iteration`'s image only to pixel `p`.
     pub fn add_image_only(&mut self, p: usize, iteration: u64, rgb: [f64; 3], s: f64) {
-        let n = self.len();
-        let g = block_of(iteration);
-        self.written[g] = true;
-        self.pixels[p].add_image_only(&mut self.planes[g * n + p], rgb, s);
+        let (a, b) = self.slot(p, iteration);
+        a.add_image_only(b, rgb, s);
     }
 
     /// The pixels in rows of `width`, each with the same row of iteration `iteration`'s
@@ -657,10 +687,9 @@ impl Accum {
         let n = self.len();
         self.pixels[p] = r.core;
         for (g, b) in r.blocks.iter().enumerate() {
-            if *b != Block::default() {
-                self.written[g] = true;
-                self.planes[g * n + p] = *b;
-            } else if self.written[g] {
+            // An empty block over an unwritten plane is already there: leave its page alone.
+            self.written[g] |= !b.is_empty();
+            if self.written[g] {
                 self.planes[g * n + p] = *b;
             }
         }
@@ -679,7 +708,7 @@ impl Accum {
         }
         a.total.add(&o.core.total);
         for (g, ob) in o.blocks.iter().enumerate() {
-            if ob.n.iter().all(|&c| c == 0) && ob.x.iter().all(|&x| x == 0.0) {
+            if ob.is_empty() {
                 continue;
             }
             self.written[g] = true;
@@ -715,11 +744,7 @@ impl Accum {
                 .iter_mut()
                 .for_each(restart_block);
         }
-        for a in &mut self.pixels {
-            a.total.n[count::MEAS] = 0.0;
-            a.total.x[sum::S_MEAS] = 0.0;
-            a.total.x[sum::S2_MEAS] = 0.0;
-        }
+        self.pixels.iter_mut().for_each(restart_total);
     }
 }
 

@@ -4,7 +4,6 @@
 
 use crate::noise::region::rel_weight;
 use crate::noise::Sums;
-use crate::noise::BLOCKS;
 use crate::optimise::{self, Bounds, Component};
 use crate::render::{Renderer, MEMORY_LIMIT};
 use crate::timing::TimingModel;
@@ -186,14 +185,7 @@ pub fn components(
             let a = r.accum.pixel(p);
             let t = a.totals();
             let mut hs = [Sums::default(); 2];
-            let mut seen = 0.0;
-            for (g, b) in (0..BLOCKS).map(|g| (g, a.block(g))) {
-                // Once the blocks read hold all the pixel's iterations, the rest are empty
-                // (zero counts and sums): adding them changes nothing.
-                if seen == t.n[all] {
-                    break;
-                }
-                seen += b.n[all] as f64;
+            for (g, b) in a.filled_blocks() {
                 hs[g % 2].add(&b.sums());
             }
             (

@@ -12,7 +12,6 @@
 
 use crate::noise::{count, jackknife, sum, Accum, BLOCKS};
 use anyhow::{bail, Result};
-use rayon::prelude::*;
 use serde::Serialize;
 use std::path::Path;
 
@@ -195,9 +194,8 @@ pub fn reference_error(
     // [mse, variance] from all blocks (index 0) and without block g (g + 1), and the
     // reference's variance; over fixed chunks of pixels in parallel, added in order (the
     // same at any thread count).
-    let parts: Vec<([[f64; 2]; BLOCKS + 1], f64)> = idx
-        .par_chunks(256)
-        .map(|chunk| {
+    let parts: Vec<([[f64; 2]; BLOCKS + 1], f64)> =
+        crate::noise::region::per_chunk(&idx, |chunk| {
             let mut acc = [[0.0f64; 2]; BLOCKS + 1];
             let mut ref_var = 0.0;
             for &p in chunk {
@@ -220,8 +218,7 @@ pub fn reference_error(
                 }
             }
             (acc, ref_var)
-        })
-        .collect();
+        });
     let mut acc = [[0.0f64; 2]; BLOCKS + 1];
     let mut ref_var = 0.0;
     for (a, v) in parts {

@@ -452,7 +452,7 @@ impl Renderer {
         // Fresh zeroed memory rather than writing every accumulator: untouched pages cost
         // nothing until the next iteration writes them (500 MB at 512x512).
         let n = self.accum.len();
-        self.accum = Accum::default();
+        self.accum = Accum::default(); // the old buffers freed before the new are taken
         self.accum = Accum::new(n);
         self.iteration = 0;
         self.first_iteration = 0;

@@ -21,7 +21,7 @@
 //! add up to their totals or exceed their block's iterations.
 
 use crate::noise::tail::{Top, TOP};
-use crate::noise::{Accum, PixelRecord, BLOCKS};
+use crate::noise::{Accum, Pixel, PixelRecord, BLOCKS};
 use crate::render::Renderer;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
@@ -301,12 +301,11 @@ fn put_f64(w: &mut Vec<u8>, x: f64) {
     w.extend_from_slice(&x.to_le_bytes());
 }
 
-fn encode(r: &PixelRecord, out: &mut Vec<u8>) {
-    let a = &r.core;
+fn encode(a: Pixel<'_>, out: &mut Vec<u8>) {
     a.rgb.iter().for_each(|&x| put_f64(out, x));
     a.total.n.iter().for_each(|&x| put_f64(out, x));
     a.total.x.iter().for_each(|&x| put_f64(out, x));
-    for b in &r.blocks {
+    for b in (0..BLOCKS).map(|g| a.block(g)) {
         b.n.iter()
             .for_each(|&c| out.extend_from_slice(&c.to_le_bytes()));
         b.x.iter().for_each(|&x| put_f64(out, x));
@@ -372,26 +371,26 @@ fn decode(b: &[u8]) -> Option<PixelRecord> {
     }
     let t = &mut r.core.tails;
     [t.camera_draws, t.pair_draws, t.s_draws] = [c.u32()?, c.u32()?, c.u32()?];
-    (c.at == RECORD_BYTES && finite(&r) && counts_consistent(&r)).then_some(r)
+    (c.at == RECORD_BYTES && finite(r.view()) && counts_consistent(r.view())).then_some(r)
 }
 
 /// The counts a render writes: each total is the sum of the blocks' counts, and no count of
 /// a block exceeds its iterations (the region statistics skip blocks on both grounds).
-pub fn counts_consistent(r: &PixelRecord) -> bool {
+pub fn counts_consistent(a: Pixel<'_>) -> bool {
     use crate::noise::count::ALL;
-    (0..6).all(|k| r.core.total.n[k] == r.blocks.iter().map(|b| b.n[k] as f64).sum::<f64>())
-        && r.blocks.iter().all(|b| b.n.iter().all(|&c| c <= b.n[ALL]))
+    let blocks = || (0..BLOCKS).map(|g| a.block(g));
+    (0..6).all(|k| a.total.n[k] == blocks().map(|b| b.n[k] as f64).sum::<f64>())
+        && blocks().all(|b| b.n.iter().all(|&c| c <= b.n[ALL]))
 }
 
 /// Every sum, count and tail value of an accumulator is finite.
-pub fn finite(r: &PixelRecord) -> bool {
-    let a = &r.core;
+pub fn finite(a: Pixel<'_>) -> bool {
     let t = &a.tails;
     a.rgb
         .iter()
         .chain(&a.total.n)
         .chain(&a.total.x)
-        .chain(r.blocks.iter().flat_map(|b| b.x.iter()))
+        .chain((0..BLOCKS).flat_map(|g| a.block(g).x.iter()))
         .all(|x| x.is_finite())
         && t.tops()
             .iter()
@@ -415,8 +414,7 @@ pub fn prepare_state(
         let mut rec = Vec::with_capacity(RECORD_BYTES * 64);
         for start in (0..accum.len()).step_by(64) {
             rec.clear();
-            (start..(start + 64).min(accum.len()))
-                .for_each(|p| encode(&accum.pixel(p).record(), &mut rec));
+            (start..(start + 64).min(accum.len())).for_each(|p| encode(accum.pixel(p), &mut rec));
             w.write_all(&rec)?;
         }
         w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
@@ -550,11 +548,11 @@ mod tests {
         a.core.tails.camera_draws = 7;
         a.core.tails.s_draws = u32::MAX;
         let mut buf = Vec::new();
-        encode(&a, &mut buf);
+        encode(a.view(), &mut buf);
         assert_eq!(buf.len(), RECORD_BYTES);
         let b = decode(&buf).unwrap();
         let mut again = Vec::new();
-        encode(&b, &mut again);
+        encode(b.view(), &mut again);
         assert_eq!(buf, again);
         assert_eq!(b.core.tails.camera.values(), [9.0, 5.0, 1.0, -2.0]);
         // A tail list out of order, or a NaN sum, is refused.

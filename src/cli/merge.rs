@@ -160,7 +160,7 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
     for shard in &a.shards {
         let mut overflow = None;
         open_state(shard)?.for_each(|p, x| {
-            if !accum.merge(p, &x) || !crate::shard::finite(&accum.pixel(p).record()) {
+            if !accum.merge(p, &x) || !crate::shard::finite(accum.pixel(p)) {
                 overflow.get_or_insert(p);
             }
         })?;

@@ -66,21 +66,10 @@ fn block_sizes(pixels: &[(Pixel<'_>, f64)]) -> [[f64; BLOCKS]; 2] {
     let part = |chunk: &[(Pixel<'_>, f64)]| {
         let mut m = [[0.0; BLOCKS]; 2];
         for (a, _) in chunk {
-            // Counts are never negative: once the blocks read hold the pixel's totals, the
-            // rest are empty and need not be read (a short run fills few blocks).
-            let t = a.totals();
-            let (mut all, mut meas) = (0.0, 0.0);
-            for g in 0..BLOCKS {
-                if all == t.n[count::ALL] && meas == t.n[count::MEAS] {
-                    break;
-                }
-                let (na, nm) = (
-                    a.block(g).n[count::ALL] as f64,
-                    a.block(g).n[count::MEAS] as f64,
-                );
-                (all, meas) = (all + na, meas + nm);
-                m[0][g] = f64::max(m[0][g], na);
-                m[1][g] = f64::max(m[1][g], nm);
+            // A short run fills few blocks: the empty rest are not read.
+            for (g, b) in a.filled_blocks() {
+                m[0][g] = f64::max(m[0][g], b.n[count::ALL] as f64);
+                m[1][g] = f64::max(m[1][g], b.n[count::MEAS] as f64);
             }
         }
         m
@@ -96,10 +85,13 @@ fn block_sizes(pixels: &[(Pixel<'_>, f64)]) -> [[f64; BLOCKS]; 2] {
 
 /// Pixels per parallel chunk of a pass over a region. Chunks are fixed and their sums are
 /// added in chunk order, so every sum is the same at any thread count.
-const CHUNK: usize = 256;
+pub(crate) const CHUNK: usize = 256;
 
 /// `f` of each fixed chunk of `pixels`, in parallel, collected in chunk order.
-fn per_chunk<T: Send, P: Sync>(pixels: &[P], f: impl Fn(&[P]) -> T + Sync + Send) -> Vec<T> {
+pub(crate) fn per_chunk<T: Send, P: Sync>(
+    pixels: &[P],
+    f: impl Fn(&[P]) -> T + Sync + Send,
+) -> Vec<T> {
     pixels.par_chunks(CHUNK).map(f).collect()
 }
 
@@ -553,21 +545,17 @@ pub fn diagnose(pixels: &[(Pixel<'_>, f64)], nf: f64, lbar: f64) -> [Diagnosis; 
         }
         pools
     };
-    // A tile of the tail map is one chunk: no parallel work to split.
-    let mut pools: [Pool; 6] = std::array::from_fn(|_| Pool::new());
-    if pixels.len() <= CHUNK {
-        pools = fill(pixels);
+    // A tile of the tail map is one chunk, its six fits too small to be worth a task each; a
+    // region's chunks are filled and its fits run in parallel.
+    let d: Vec<Diagnosis> = if pixels.len() <= CHUNK {
+        fill(pixels).iter_mut().map(|p| p.diagnose()).collect()
     } else {
+        let mut pools: [Pool; 6] = std::array::from_fn(|_| Pool::new());
         for part in per_chunk(pixels, fill) {
             for (p, q) in pools.iter_mut().zip(part) {
                 p.absorb(q);
             }
         }
-    }
-    // The six fits in parallel for a region; a tile's are too small to be worth a task each.
-    let d: Vec<Diagnosis> = if pixels.len() <= CHUNK {
-        pools.iter_mut().map(|p| p.diagnose()).collect()
-    } else {
         pools.par_iter_mut().map(|p| p.diagnose()).collect()
     };
     let l = d[0];
@@ -704,6 +692,16 @@ pub fn weighted_sums<'a>(
 mod tests {
     use super::*;
 
+    /// Uniform draws in [0, 1) from a 64-bit LCG started at `seed` (fixed synthetic data).
+    fn uniforms(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
     #[test]
     fn shared_count_path_equals_the_general_one() {
         // 300 pixels of 12 iterations, and one odd pixel that missed an iteration. First in
@@ -711,13 +709,7 @@ mod tests {
         // general path; last, they all take the shared-count path. Same statistics either way
         // (to rounding: the pixels' order of addition differs).
         use crate::noise::IterEstimates;
-        let mut seed = 99u64;
-        let mut next = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = uniforms(99);
         let est = |x: f64| IterEstimates {
             s: x,
             cm: x * x * 1.5,
@@ -773,13 +765,7 @@ mod tests {
 
     #[test]
     fn shared_count_arithmetic_equals_the_general_one() {
-        let mut seed = 12345u64;
-        let mut next = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = uniforms(12345);
         for case in 0..200 {
             let mut s = Sums::default();
             for k in 0..6 {

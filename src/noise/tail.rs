@@ -193,9 +193,7 @@ impl Pool {
         }
         self.draws += draws;
         self.fewest = self.fewest.min(draws);
-        if self.fewest < MIN_PIXEL_DRAWS {
-            // Not diagnosable whatever else comes (`diagnose`): no values need keeping.
-            self.values = Vec::new();
+        if self.undiagnosable() {
             return;
         }
         let v = top.values();
@@ -213,11 +211,19 @@ impl Pool {
         self.exact_above = self.exact_above.max(o.exact_above);
         self.draws += o.draws;
         self.fewest = self.fewest.min(o.fewest);
-        if self.fewest < MIN_PIXEL_DRAWS {
-            self.values = Vec::new();
-        } else {
+        if !self.undiagnosable() {
             self.values.extend(o.values);
         }
+    }
+
+    /// True once a pixel with too few draws has joined: then nothing else can make the pool
+    /// diagnosable (`diagnose`), and its values are dropped rather than kept.
+    fn undiagnosable(&mut self) -> bool {
+        let dead = self.fewest < MIN_PIXEL_DRAWS;
+        if dead {
+            self.values = Vec::new();
+        }
+        dead
     }
 
     pub fn diagnose(&mut self) -> Diagnosis {
