@@ -35,8 +35,8 @@ pub struct PassCounters {
     pub camera_paths: u64,
     pub merge_queries: u64,
     pub photons_found: u64,
-    /// Seconds in camera tracing and in merging, summed over the timed (every 8th) pixels:
-    /// only their ratio is used, to split the wall time of the phase.
+    /// Seconds in camera tracing and in merging, summed over the groups of pixels: only
+    /// their ratio is used, to split the wall time of the phase.
     pub camera_seconds: f64,
     pub merge_seconds: f64,
 }
@@ -70,6 +70,7 @@ pub struct Scratch {
     chain: Vec<(bool, f32)>,
     queries: Vec<Query>,
     found: GatherScratch,
+    spans: Vec<Span>,
 }
 
 impl Scratch {
@@ -82,11 +83,12 @@ impl Scratch {
             + bytes_of(&self.chain)
             + bytes_of(&self.queries)
             + self.found.bytes()
+            + bytes_of(&self.spans)
     }
 }
 
 /// Merge queries gathered together, so that their memory reads overlap (`PhotonMap::gather`).
-const QUERY_BATCH: usize = 32;
+const QUERY_BATCH: usize = 64;
 
 /// The result of one pixel in one iteration.
 pub struct PixelSample {
@@ -179,9 +181,10 @@ fn trace_camera_path(
     emission
 }
 
-/// The merges of one batch of queries: their sum, and (STATS) each handed to the pixel's
-/// gather. Its own function, its sums local: in the loop of `render_pixel`, whose calls they
-/// would live across, the compiler keeps them in memory.
+/// The merges of one pixel's hits in one batch of queries, added to `sum` one by one in
+/// their order (so a pixel's sum does not depend on where the batches split its hits), and
+/// (STATS) each handed to the pixel's gather. Its own function, its sums local: in the loop
+/// of `render_pixels`, whose calls they would live across, the compiler keeps them in memory.
 #[inline(never)]
 fn merge_batch<const STATS: bool>(
     map: &PhotonMap,
@@ -190,8 +193,8 @@ fn merge_batch<const STATS: bool>(
     hits: &[Hit],
     inv_area: f32,
     gather: &mut PixelGather,
+    mut sum: DVec3,
 ) -> DVec3 {
-    let mut sum = DVec3::ZERO;
     let mut sink = gather.sink(if STATS { hits.len() } else { 0 });
     for h in hits {
         let (q, k) = (h.query(), h.photon());
@@ -216,75 +219,220 @@ fn merge_batch<const STATS: bool>(
     sum
 }
 
-/// Render one pixel of one iteration with `n` camera paths.
-pub fn render_pixel(
+/// Camera paths per group of pixels: a row's pixels are rendered in groups of at least this
+/// many camera paths (or the rest of the row), whose merge queries share batches. At NB = 1 a
+/// pixel has about three queries, too few alone for their reads to overlap.
+pub const GROUP_PATHS: u32 = 32;
+
+/// One pixel of a group: its column, camera paths, and where its merge vertices and
+/// emissions end in the scratch.
+#[derive(Clone, Copy)]
+struct Span {
+    x: u32,
+    n: u32,
+    verts_end: usize,
+    emission_end: usize,
+}
+
+/// Render the pixels `xs` of row `y` of one iteration, `nb(x)` camera paths each, handing
+/// each pixel's result to `out(x, ..)` in order of x. The camera paths of the group are traced
+/// first; their merge queries then go to the photon map in batches of `QUERY_BATCH`, which
+/// may span pixels. Each pixel's result is the same as if it were rendered alone.
+#[allow(clippy::too_many_arguments)]
+pub fn render_pixels(
     scene: &Scene,
     map: &PhotonMap,
     s: &CameraSettings,
-    x: u32,
     y: u32,
-    n: u32,
+    xs: std::ops::Range<u32>,
+    nb: impl Fn(u32) -> u32,
     scr: &mut Scratch,
     counters: &mut PassCounters,
-) -> PixelSample {
-    let pixel = y as u64 * scene.camera.width as u64 + x as u64;
-    // Every 8th pixel is timed: the camera/merge split of the phase is a ratio, and the clock
-    // read costs as much as a merge query.
-    let timed = x.is_multiple_of(8);
-    let t0 = timed.then(Instant::now);
-    scr.verts.clear();
-    scr.emission.clear();
-    for j in 0..n {
-        let e = trace_camera_path(scene, s, x, y, j, pixel, &mut scr.verts, &mut scr.chain);
-        scr.emission.push(e);
+    mut out: impl FnMut(u32, PixelSample),
+) {
+    let Scratch {
+        gather,
+        verts,
+        emission,
+        chain,
+        queries,
+        found,
+        spans,
+    } = scr;
+    let t0 = Instant::now();
+    verts.clear();
+    emission.clear();
+    spans.clear();
+    for x in xs {
+        let n = nb(x);
+        let pixel = y as u64 * scene.camera.width as u64 + x as u64;
+        for j in 0..n {
+            let e = trace_camera_path(scene, s, x, y, j, pixel, verts, chain);
+            emission.push(e);
+        }
+        spans.push(Span {
+            x,
+            n,
+            verts_end: verts.len(),
+            emission_end: emission.len(),
+        });
+        counters.camera_paths += n as u64;
     }
-    let t1 = timed.then(Instant::now);
+    counters.merge_queries += verts.len() as u64;
+    let t1 = Instant::now();
     let inv_area = 1.0 / (PI * map.radius() * map.radius());
-    let mut rgb_e = Vec3::ZERO.as_dvec3();
-    let mut rgb_m = Vec3::ZERO.as_dvec3();
-    if s.stats {
-        scr.gather.begin(s.nf, n as usize);
-    }
-    for (j, e) in scr.emission.iter().enumerate() {
-        if *e != Vec3::ZERO {
-            rgb_e += e.as_dvec3();
-            if s.stats {
-                scr.gather.emission(j, luminance(*e) as f64);
+    // The batch in `queries` / `found`: verts[batch..batch_end], its hits from `next` on
+    // not yet merged.
+    let (mut batch, mut batch_end, mut next) = (0, 0, 0);
+    let (mut vs, mut es) = (0, 0);
+    for span in spans.iter() {
+        let (ve, ee) = (span.verts_end, span.emission_end);
+        let mut rgb_e = DVec3::ZERO;
+        if s.stats {
+            gather.begin(s.nf, span.n as usize);
+        }
+        for (j, e) in emission[es..ee].iter().enumerate() {
+            if *e != Vec3::ZERO {
+                rgb_e += e.as_dvec3();
+                if s.stats {
+                    gather.emission(j, luminance(*e) as f64);
+                }
             }
         }
-    }
-    let mut found = 0u64;
-    for verts in scr.verts.chunks(QUERY_BATCH) {
-        scr.queries.clear();
-        scr.queries.extend(verts.iter().map(|v| {
-            let slot = mis::light_slot(v.m, s.diffuse_depth, map.stride());
-            Query {
-                pos: v.pos,
-                budget: s.max_length - v.segments,
-                slot,
+        let mut rgb_m = DVec3::ZERO;
+        let mut q = vs;
+        while q < ve {
+            if q == batch_end {
+                (batch, batch_end, next) = (q, (q + QUERY_BATCH).min(verts.len()), 0);
+                queries.clear();
+                queries.extend(verts[batch..batch_end].iter().map(|v| Query {
+                    pos: v.pos,
+                    budget: s.max_length - v.segments,
+                    slot: mis::light_slot(v.m, s.diffuse_depth, map.stride()),
+                }));
+                map.gather(queries, found);
+                counters.photons_found += found.hits().len() as u64;
             }
-        }));
-        map.gather(&scr.queries, &mut scr.found);
-        let (hits, queries) = (scr.found.hits(), &scr.queries);
-        found += hits.len() as u64;
-        rgb_m += if s.stats {
-            merge_batch::<true>(map, verts, queries, hits, inv_area, &mut scr.gather)
-        } else {
-            merge_batch::<false>(map, verts, queries, hits, inv_area, &mut scr.gather)
+            // this pixel's hits in the batch: those of its queries below `end`
+            let end = ve.min(batch_end);
+            let hits = found.hits();
+            let lim = (end - batch) as u32;
+            let stop = next + hits[next..].partition_point(|h| h.query() < lim);
+            let (v, qs, h) = (&verts[batch..batch_end], &queries[..], &hits[next..stop]);
+            rgb_m = if s.stats {
+                merge_batch::<true>(map, v, qs, h, inv_area, gather, rgb_m)
+            } else {
+                merge_batch::<false>(map, v, qs, h, inv_area, gather, rgb_m)
+            };
+            next = stop;
+            q = end;
+        }
+        let estimates = s.stats.then(|| gather.finish());
+        let n = span.n as f64;
+        let rgb = rgb_e / n + rgb_m / (s.nf as f64 * n);
+        out(
+            span.x,
+            PixelSample {
+                rgb: rgb.to_array(),
+                estimates,
+            },
+        );
+        (vs, es) = (ve, ee);
+    }
+    let t2 = Instant::now();
+    counters.camera_seconds += (t1 - t0).as_secs_f64();
+    counters.merge_seconds += (t2 - t1).as_secs_f64();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::light_paths::{trace_light_paths_into, LightPaths, LightSettings};
+
+    /// Pixels rendered in groups, their queries in batches spanning pixels, give every pixel
+    /// bit for bit what it gives rendered alone: image and per-iteration estimates. NB varies
+    /// from pixel to pixel (1 to 6, some pixels with no paths' merges at all), and the diffuse
+    /// depth is 3, so batches split pixels' hits at many places.
+    #[test]
+    fn a_group_of_pixels_gives_each_pixel_what_it_gives_alone() {
+        let mut scene = crate::scene::load_scene(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/assets/paper_cornell.toml"
+        )))
+        .unwrap();
+        scene.camera = scene.camera.with_resolution(16, 16);
+        let (nf, diffuse_depth, max_length, radius) = (4000, 3, 8, 0.02);
+        let mut paths = LightPaths::default();
+        let ls = LightSettings {
+            nf,
+            max_length,
+            diffuse_depth,
+            seed: 7,
+            iteration: 2,
         };
-    }
-    let estimates = s.stats.then(|| scr.gather.finish());
-    counters.camera_paths += n as u64;
-    counters.merge_queries += scr.verts.len() as u64;
-    counters.photons_found += found;
-    if let (Some(t0), Some(t1)) = (t0, t1) {
-        let t2 = Instant::now();
-        counters.camera_seconds += (t1 - t0).as_secs_f64();
-        counters.merge_seconds += (t2 - t1).as_secs_f64();
-    }
-    let rgb = rgb_e / n as f64 + rgb_m / (s.nf as f64 * n as f64);
-    PixelSample {
-        rgb: rgb.to_array(),
-        estimates,
+        trace_light_paths_into(&scene, &ls, &mut paths);
+        let mut map = PhotonMap::default();
+        map.rebuild(&paths, radius);
+        let cs = CameraSettings {
+            nf,
+            diffuse_depth,
+            max_length,
+            seed: 7,
+            iteration: 2,
+            stats: true,
+        };
+        let nb = |x: u32| 1 + (x * 7) % 6;
+        let mut scr = Scratch::default();
+        let mut counters = PassCounters::default();
+        let (mut queries, mut merges) = (0, 0);
+        for y in 0..16 {
+            let mut alone = Vec::new();
+            for x in 0..16 {
+                render_pixels(
+                    &scene,
+                    &map,
+                    &cs,
+                    y,
+                    x..x + 1,
+                    nb,
+                    &mut scr,
+                    &mut counters,
+                    |_, px| alone.push(px),
+                );
+            }
+            let (q0, f0) = (counters.merge_queries, counters.photons_found);
+            let mut grouped = Vec::new();
+            for (a, b) in [(0, 5), (5, 6), (6, 16)] {
+                render_pixels(
+                    &scene,
+                    &map,
+                    &cs,
+                    y,
+                    a..b,
+                    nb,
+                    &mut scr,
+                    &mut counters,
+                    |x, px| grouped.push((x, px)),
+                );
+            }
+            queries += counters.merge_queries - q0;
+            merges += counters.photons_found - f0;
+            assert_eq!(grouped.len(), 16);
+            for (x, (gx, g)) in grouped.iter().enumerate() {
+                assert_eq!(*gx, x as u32);
+                let a = &alone[x];
+                assert_eq!(
+                    g.rgb.map(f64::to_bits),
+                    a.rgb.map(f64::to_bits),
+                    "({x}, {y})"
+                );
+                assert_eq!(g.estimates, a.estimates, "({x}, {y})");
+            }
+        }
+        // enough queries that the batches of QUERY_BATCH span pixels, and merges found
+        assert!(
+            queries > 8 * QUERY_BATCH as u64 && merges > 1000,
+            "{queries} {merges}"
+        );
     }
 }

@@ -1,7 +1,9 @@
 //! One progressive renderer: settings, per-pixel accumulators, and the iteration that runs
 //! the four timed phases (light tracing, photon-map build, camera tracing, merging).
 
-use crate::camera_pass::{render_pixel, CameraSettings, PassCounters, Scratch};
+use crate::camera_pass::{
+    render_pixels, CameraSettings, PassCounters, PixelSample, Scratch, GROUP_PATHS,
+};
 use crate::light_paths::{trace_light_paths_into, LightPaths, LightSettings, Photon};
 use crate::noise::{Accum, Block, Estimator, PixelAccum, PixelNoise, RegionStats, BLOCKS};
 use crate::path_tracer;
@@ -216,7 +218,7 @@ pub fn expected_merges_per_camera_path(scene: &Scene, s: &Settings, photons: f64
     (s.diffuse_depth as f64 + 1.0) * photons * std::f64::consts::PI * r * r / area.max(1e-30)
 }
 
-/// Bytes a camera path holds in its thread's scratch while its pixel is rendered: four f64
+/// Bytes a camera path holds in its thread's scratch while its group of pixels is rendered: four f64
 /// sums of the gather, its emission, and up to D + 1 merge vertices. Its merges are counted
 /// apart (`expected_merges_per_camera_path`, `MERGE_BYTES`): their number depends on the
 /// scene's photon density.
@@ -262,8 +264,9 @@ pub struct Held {
 /// Memory a run needs: the program, the photons, every pixel's accumulator and outputs, and
 /// the camera-pass scratch. Before the first iteration (`held` None; what the limit is
 /// checked against) the photons are NF times `photons_per_path` and the scratch holds the
-/// camera paths of one pixel per thread at the largest NB (`camera_path_bytes`, and their
-/// expected merges), and a run of `iterations` writes min(iterations, BLOCKS) block planes
+/// camera paths of one group of pixels per thread (`camera_path_bytes`, and the merges
+/// expected of a pixel at the largest NB), and a run of `iterations` writes min(iterations,
+/// BLOCKS) block planes
 /// (u64::MAX: a run of unknown length, all of them); after, what the renderer holds.
 /// Checked against measured peak RSS in tests/cli.rs.
 pub fn memory_estimate(
@@ -294,7 +297,10 @@ pub fn memory_estimate(
                 .as_ref()
                 .and_then(|m| m.iter().max().copied())
                 .unwrap_or(s.nb) as f64;
-            let mut pixel = nb * camera_path_bytes(s.diffuse_depth) as f64;
+            // the camera paths of a group of pixels (`GROUP_PATHS`), the last of them at the
+            // largest NB
+            let group = nb + (GROUP_PATHS - 1) as f64;
+            let mut pixel = group * camera_path_bytes(s.diffuse_depth) as f64;
             if s.stats && s.integrator == Integrator::Bdpm {
                 let merges = nb * expected_merges_per_camera_path(scene, s, photon_count);
                 // The merge lists grow by doubling: up to twice their length reserved.
@@ -529,15 +535,24 @@ impl Renderer {
                         let mut guard = scratch[worker].lock().unwrap_or_else(|e| e.into_inner());
                         let scr = &mut *guard;
                         let mut c = PassCounters::default();
-                        for (x, (acc, b)) in row.iter_mut().zip(blocks).enumerate() {
-                            let p = y * w as usize + x;
-                            let n = nb_of(p);
-                            let px =
-                                render_pixel(&scene, map, &cs, x as u32, y as u32, n, scr, &mut c);
-                            match &px.estimates {
-                                Some(e) => acc.add(b, px.rgb, e),
-                                None => acc.add_image_only(b, px.rgb, lum3(px.rgb)),
+                        let nb = |x: u32| nb_of(y * w as usize + x as usize);
+                        let mut x0 = 0;
+                        while x0 < w {
+                            // a group: pixels until GROUP_PATHS camera paths, or the row's end
+                            let (mut x1, mut paths) = (x0, 0);
+                            while x1 < w && paths < GROUP_PATHS {
+                                paths += nb(x1);
+                                x1 += 1;
                             }
+                            let out = |x: u32, px: PixelSample| {
+                                let (acc, b) = (&mut row[x as usize], &mut blocks[x as usize]);
+                                match &px.estimates {
+                                    Some(e) => acc.add(b, px.rgb, e),
+                                    None => acc.add_image_only(b, px.rgb, lum3(px.rgb)),
+                                }
+                            };
+                            render_pixels(&scene, map, &cs, y as u32, x0..x1, nb, scr, &mut c, out);
+                            x0 = x1;
                         }
                         c
                     })
