@@ -56,40 +56,55 @@ pub fn channels(r: &Renderer) -> Vec<(String, Vec<f32>)> {
     let (est, nf) = (s.estimator, s.nf as f64);
     let nan = f32::NAN;
     let root = |v: Option<f64>| v.map_or(nan, |x| x.max(0.0).sqrt() as f32);
-    let rows: Vec<[f32; 15]> = r
-        .accum
-        .par_iter()
+    // Each channel filled in place, pixel chunks in parallel: no per-pixel rows to transpose
+    // (a buffer as large as the channels, in fresh pages, and a pass over it).
+    const CHUNK: usize = 4096;
+    let n = r.accum.len();
+    let mut cols: Vec<Vec<f32>> = (0..PIXEL_CHANNELS.len()).map(|_| vec![0.0; n]).collect();
+    let mut chunks: Vec<Vec<&mut [f32]>> = (0..n.div_ceil(CHUNK)).map(|_| Vec::new()).collect();
+    for col in cols.iter_mut() {
+        for (c, part) in col.chunks_mut(CHUNK).enumerate() {
+            chunks[c].push(part);
+        }
+    }
+    chunks
+        .into_par_iter()
         .enumerate()
-        .map(|(p, a)| {
-            let nb = r.nb_at(p);
-            let rgb = a.mean_rgb();
-            let (m, v) = a.moments_and_values(est, nf, nb as f64);
-            let term = |k: usize| root(v.terms.map(|t| t[k]));
-            [
-                rgb[0] as f32,
-                rgb[1] as f32,
-                rgb[2] as f32,
-                nb as f32,
-                a.iterations() as f32,
-                m.l as f32,
-                m.cm as f32,
-                m.b.map_or(nan, |x| x as f32),
-                m.f.map_or(nan, |x| x as f32),
-                m.l2 as f32,
-                term(0),
-                term(1),
-                term(2),
-                root(v.var_predicted),
-                root(v.var_measured),
-            ]
-        })
-        .collect();
+        .for_each(|(c, mut outs)| {
+            for i in 0..outs[0].len() {
+                let p = c * CHUNK + i;
+                let a = r.accum.pixel(p);
+                let nb = r.nb_at(p);
+                let rgb = a.mean_rgb();
+                let (m, v) = a.moments_and_values(est, nf, nb as f64);
+                let term = |k: usize| root(v.terms.map(|t| t[k]));
+                let row = [
+                    rgb[0] as f32,
+                    rgb[1] as f32,
+                    rgb[2] as f32,
+                    nb as f32,
+                    a.iterations() as f32,
+                    m.l as f32,
+                    m.cm as f32,
+                    m.b.map_or(nan, |x| x as f32),
+                    m.f.map_or(nan, |x| x as f32),
+                    m.l2 as f32,
+                    term(0),
+                    term(1),
+                    term(2),
+                    root(v.var_predicted),
+                    root(v.var_measured),
+                ];
+                for (out, x) in outs.iter_mut().zip(row) {
+                    out[i] = x;
+                }
+            }
+        });
     let mut out: Vec<(String, Vec<f32>)> = PIXEL_CHANNELS
         .iter()
-        .enumerate()
-        .map(|(k, name)| (name.to_string(), rows.iter().map(|row| row[k]).collect()))
+        .zip(cols)
+        .map(|(name, col)| (name.to_string(), col))
         .collect();
-    drop(rows);
     let tails = r.tail_map();
     for (k, name) in ["tail.interaction", "tail.camera", "tail.light"]
         .iter()

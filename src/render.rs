@@ -639,10 +639,13 @@ impl Renderer {
     }
 
     /// The pixel indices of [x0, x1) x [y0, y1).
-    pub fn roi_pixels(&self, roi: [u32; 4]) -> impl Iterator<Item = usize> {
+    pub fn roi_pixels(&self, roi: [u32; 4]) -> impl ExactSizeIterator<Item = usize> {
         let [x0, y0, x1, y1] = roi;
-        let w = self.width;
-        (y0..y1).flat_map(move |y| (x0..x1).map(move |x| (y * w + x) as usize))
+        let (w, rw) = (self.width as usize, x1.saturating_sub(x0) as usize);
+        let n = rw * y1.saturating_sub(y0) as usize;
+        // One range, not a flat map: its exact length lets a collection reserve its memory
+        // once (`region::lit`) instead of growing by copies into fresh pages.
+        (0..n).map(move |k| (y0 as usize + k / rw) * w + x0 as usize + k % rw)
     }
 
     /// Region statistics over [x0, x1) x [y0, y1) at the current counts.

@@ -202,7 +202,9 @@ fn render_to(dir: &Path, name: &str, threads: &str, extra: &[&str]) -> PathBuf {
 #[test]
 fn exr_round_trip_and_determinism_across_thread_counts() {
     let d = tmpdir("exr");
+    let started = std::time::Instant::now();
     let a = render_to(&d, "one.exr", "1", &[]);
+    let wall = started.elapsed().as_secs_f64();
     let b = render_to(&d, "two.exr", "2", &[]);
     let z = render_to(&d, "zip.exr", "1", &["--compression", "zip"]);
     let e = bdpm::exr_io::read_exr(&a).unwrap();
@@ -259,6 +261,15 @@ fn exr_round_trip_and_determinism_across_thread_counts() {
     for key in ["seconds_per_iteration", "counts_per_iteration", "roi_stats"] {
         assert!(summary.get(key).is_some(), "summary lacks {key}");
     }
+    // The time outside the iterations, by phase: each measured, and with the iterations
+    // no more than the whole process took.
+    let mut total = summary["seconds"].as_f64().unwrap();
+    for phase in ["setup", "statistics", "suggestion", "outputs"] {
+        let t = summary["outside"][phase].as_f64();
+        assert!(t.is_some_and(|t| t >= 0.0), "outside.{phase}: {t:?}");
+        total += t.unwrap_or(0.0);
+    }
+    assert!(total <= wall, "phases {total} s, process {wall} s");
     // The region statistics (passes over fixed chunks of pixels, in parallel) are the same
     // at 1 and 2 threads, to the last digit. (The suggestion is not: it rests on the timing
     // measured at each thread count.)

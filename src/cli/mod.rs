@@ -250,6 +250,23 @@ pub struct Summary {
     /// The error against `--reference`, over the region.
     pub reference: Option<crate::reference::ReferenceError>,
     pub memory: Memory,
+    /// Where the time outside the iterations went.
+    pub outside: Outside,
+}
+
+/// Seconds of a run outside its iterations (`seconds`).
+#[derive(Serialize, Clone, Copy, Debug, Default)]
+pub struct Outside {
+    /// From the start of the command to the first iteration: arguments, scene, reference,
+    /// NB map, accumulators.
+    pub setup: f64,
+    /// The region's statistics and the error against the reference.
+    pub statistics: f64,
+    /// The timing model and the optimiser's suggestion.
+    pub suggestion: f64,
+    /// The EXR, the state file and the figures, each computed and written to its temporary
+    /// file (the summary's own writing and the files' renaming into place are not counted).
+    pub outputs: f64,
 }
 
 /// What the run was estimated to need and what it held at its peak.
@@ -451,6 +468,8 @@ pub fn signal_name(s: i32) -> &'static str {
 
 /// Render per the arguments; returns the renderer and the summary (used by tests too).
 pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
+    let entered = Instant::now();
+    let mut outside = Outside::default();
     let mut outputs: Vec<(&str, &Path)> = Vec::new();
     if let Some(p) = &a.out {
         outputs.push(("--out", p));
@@ -536,6 +555,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         b
     };
     let start = Instant::now();
+    outside.setup = (start - entered).as_secs_f64();
     pool.install(|| {
         for _ in 0..iters {
             let st = r.iterate();
@@ -556,7 +576,10 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     });
     bar.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();
+    let t = Instant::now();
     let roi_stats = pool.install(|| r.region(roi));
+    outside.statistics = t.elapsed().as_secs_f64();
+    let t = Instant::now();
     let (spi, cpi) = per_iteration(&r.history);
     let timing_model = crate::timing::fit(&r.history);
     let suggestion = match (&timing_model, r.settings.stats) {
@@ -574,10 +597,13 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
             .map(|p| p.suggestion),
         _ => None,
     };
+    outside.suggestion = t.elapsed().as_secs_f64();
+    let t = Instant::now();
     let reference_image = reference;
     let reference = reference_image
         .as_ref()
         .map(|rf| crate::reference::reference_error(&r.accum, r.roi_pixels(roi), rf));
+    outside.statistics += t.elapsed().as_secs_f64();
     let s = &r.settings;
     let mut summary = Summary {
         scene: r.scene.name.clone(),
@@ -619,8 +645,10 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
             ),
             peak_rss_bytes: None,
         },
+        outside,
     };
     // Every output to its temporary file first; all put in place only when all are written.
+    let t = Instant::now();
     let mut pending = Vec::new();
     if let Some(p) = &a.out {
         let extra = match &reference_image {
@@ -645,6 +673,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         pending.extend(figs);
         scale = Some(sc);
     }
+    summary.outside.outputs = t.elapsed().as_secs_f64();
     summary.memory.peak_rss_bytes = peak_rss();
     if let Some(p) = &a.summary {
         pending.push(prepare_text(p, &serde_json::to_string_pretty(&summary)?)?);

@@ -148,7 +148,12 @@ fn mean_l(pixels: &[(Pixel<'_>, f64)], used: &[bool; BLOCKS]) -> [f64; BLOCKS + 
 
 /// The pixels lit in the whole run (L > 0), with their camera paths per iteration.
 fn lit<'a>(pixels: impl Iterator<Item = (Pixel<'a>, f64)>) -> Vec<(Pixel<'a>, f64)> {
-    pixels.filter(|(a, _)| a.totals().l() > 0.0).collect()
+    // Reserved at the most the pixels can give: pages a Vec grows into by doubling are
+    // copied into and faulted in afresh, which at 262144 pixels cost more than the filter.
+    let (lo, hi) = pixels.size_hint();
+    let mut v = Vec::with_capacity(hi.unwrap_or(lo));
+    v.extend(pixels.filter(|(a, _)| a.totals().l() > 0.0));
+    v
 }
 
 /// Quantities per pixel: L, then term / L^2 for interaction, camera, light, predicted and
@@ -631,6 +636,14 @@ pub fn weighted_sums<'a>(
     absolute: bool,
 ) -> WeightedSums {
     let pixels = lit(pixels.map(|a| (a, 0.0)));
+    // A pixel counts only where its totals give the three moments (at NB = 1 no pixel's
+    // do): where none does, nothing counts, and the passes below are spared.
+    if !pixels
+        .iter()
+        .any(|(a, _)| a.totals().moments(est).abp().is_some())
+    {
+        return WeightedSums::default();
+    }
     let m = block_sizes(&pixels);
     let used: [bool; BLOCKS] = std::array::from_fn(|g| m[0][g] > 0.0);
     let lbar = mean_l(&pixels, &used);
