@@ -10,14 +10,15 @@ use anyhow::{bail, Context, Result};
 use exr::prelude::*;
 use std::path::Path;
 
-/// How the EXR's pixels are compressed (both lossless). RLE writes the 512x512 snapshot of
-/// 18 float channels in about 0.04 s on one core, ZIP (16 scanlines) in 0.25 s, for a file
-/// about 45% smaller (README, "EXR channels").
+/// How the EXR's pixels are compressed (all lossless). The 512x512 snapshot of 18 float
+/// channels, on one core: RLE 15.4 MB, ZIP (16 scanlines) 8.7 MB and about 0.22 s longer to
+/// write, none 18.9 MB and about 0.02 s shorter (README, "EXR channels").
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
 pub enum ExrCompression {
     #[default]
     Rle,
     Zip,
+    None,
 }
 
 impl ExrCompression {
@@ -25,6 +26,7 @@ impl ExrCompression {
         match self {
             ExrCompression::Rle => Compression::RLE,
             ExrCompression::Zip => Compression::ZIP16,
+            ExrCompression::None => Compression::Uncompressed,
         }
     }
 }

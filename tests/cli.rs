@@ -207,6 +207,7 @@ fn exr_round_trip_and_determinism_across_thread_counts() {
     let wall = started.elapsed().as_secs_f64();
     let b = render_to(&d, "two.exr", "2", &[]);
     let z = render_to(&d, "zip.exr", "1", &["--compression", "zip"]);
+    let u = render_to(&d, "none.exr", "1", &["--compression", "none"]);
     let e = bdpm::exr_io::read_exr(&a).unwrap();
     let (w, h, ca, attrs) = (e.width, e.height, e.channels, e.attributes);
     assert_eq!((w, h), (24, 20));
@@ -277,8 +278,12 @@ fn exr_round_trip_and_determinism_across_thread_counts() {
         serde_json::from_str(&std::fs::read_to_string(b.with_extension("json")).unwrap()).unwrap();
     assert!(summary["roi_stats"]["term_camera"]["se"].is_f64());
     assert_eq!(summary["roi_stats"], summary_two["roi_stats"]);
-    // Same seed, 1 vs 2 threads, RLE vs ZIP (both lossless): bit for bit.
-    for (other, what) in [(&b, "1 and 2 threads"), (&z, "RLE and ZIP compression")] {
+    // Same seed, 1 vs 2 threads, RLE vs ZIP vs none (all lossless): bit for bit.
+    for (other, what) in [
+        (&b, "1 and 2 threads"),
+        (&z, "RLE and ZIP compression"),
+        (&u, "RLE and no compression"),
+    ] {
         let cb = bdpm::exr_io::read_exr(other).unwrap().channels;
         assert_eq!(ca.len(), cb.len());
         for (x, y) in ca.iter().zip(cb.iter()) {

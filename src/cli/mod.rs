@@ -108,7 +108,8 @@ pub struct RenderArgs {
     /// Write the EXR snapshot (image, noise layers) here (render only).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// How the EXR is compressed (lossless either way): rle writes fast, zip a smaller file.
+    /// How the EXR is compressed (lossless every way): rle writes fast, zip a file about half
+    /// the size, none fastest and a fifth larger than rle.
     #[arg(long, value_enum, default_value = "rle")]
     pub compression: crate::exr_io::ExrCompression,
     /// Write the JSON summary here.
