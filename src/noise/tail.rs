@@ -234,12 +234,19 @@ impl Pool {
         }
         let v = &mut self.values;
         v.retain(|x| x.is_finite());
-        v.sort_unstable_by(|a, b| b.total_cmp(a));
-        let exact = v.iter().take_while(|&&x| x >= self.exact_above).count();
+        // The values at or above `exact_above` (the first of them in decreasing order), and
+        // of those the largest m + 1 in decreasing order: selected, then only they sorted (a
+        // region's pool holds every pixel's kept draws, its tail a few thousand of them).
+        let exact = v.iter().filter(|&&x| x >= self.exact_above).count();
         let m = tail_length(draws).min(exact.saturating_sub(1));
         if m < 10 {
             return none;
         }
+        let desc = |a: &f64, b: &f64| b.total_cmp(a);
+        if m + 1 < v.len() {
+            v.select_nth_unstable_by(m, desc);
+        }
+        v[..m].sort_unstable_by(desc);
         let u = v[m];
         let mut x: Vec<f64> = v[..m].iter().map(|&a| a - u).collect();
         x.reverse();
@@ -303,6 +310,58 @@ mod tests {
             all.sort_by(|a, b| b.total_cmp(a));
             assert_eq!(t.values(), &all[..n.min(TOP)], "{n} draws");
         }
+    }
+
+    /// The diagnosis selects its tail (the largest m + 1 values) instead of sorting the whole
+    /// pool: the same shape, bit for bit, as from the fully sorted pool, with ties (values
+    /// rounded to a grid), pixels that dropped draws (`exact_above`) and pools of every size.
+    #[test]
+    fn the_selected_tail_is_the_sorted_pools_tail() {
+        let mut r = rng(5);
+        let mut checked = 0;
+        for (pixels, draws) in [(40usize, 8.0), (300, 40.0), (3000, 20.0), (2000, 100.0)] {
+            let mut pool = Pool::new();
+            for p in 0..pixels {
+                let mut t = Top::default();
+                for _ in 0..draws as usize {
+                    // ties: a fifth of the draws on a coarse grid
+                    let x = gpd(&mut r, 0.4);
+                    t.add(if p % 5 == 0 {
+                        (x * 4.0).round() / 4.0
+                    } else {
+                        x
+                    });
+                }
+                pool.add(&t, draws, 1.0 + (p % 3) as f64);
+            }
+            // the reference: sort everything, as the diagnosis did before
+            let mut v: Vec<f64> = pool
+                .values
+                .iter()
+                .copied()
+                .filter(|x| x.is_finite())
+                .collect();
+            v.sort_unstable_by(|a, b| b.total_cmp(a));
+            let exact = v.iter().take_while(|&&x| x >= pool.exact_above).count();
+            let m = tail_length(pool.draws).min(exact.saturating_sub(1));
+            let want = (m >= 10).then(|| {
+                let mut x: Vec<f64> = v[..m].iter().map(|&a| a - v[m]).collect();
+                x.reverse();
+                if x[m - 1] <= 0.0 {
+                    -1.0
+                } else {
+                    gpd_shape(&x)
+                }
+            });
+            let got = pool.diagnose().khat;
+            assert_eq!(
+                got.map(f64::to_bits),
+                want.map(f64::to_bits),
+                "{pixels} pixels"
+            );
+            checked += got.is_some() as usize;
+        }
+        assert!(checked >= 3, "{checked} pools diagnosed");
     }
 
     /// Shape recovered within its sampling error: the estimator's standard deviation is
