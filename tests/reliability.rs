@@ -174,3 +174,50 @@ fn pilots_do_not_contradict_each_other_while_claiming_reliability() {
         }
     }
 }
+
+/// The tail map: each 8x8 tile's shapes are the diagnosis of its lit pixels pooled (the
+/// region's `diagnose` on the tile), NaN where not diagnosable. Checked where a short run
+/// has too few draws for any tile (the map's shortcut: every tile NaN), and after enough
+/// camera paths for the camera term's tails to be diagnosed in tiles.
+#[test]
+fn the_tail_map_is_each_tiles_diagnosis() {
+    let tile = bdpm::render::TAIL_TILE;
+    let reference = |r: &Renderer| -> Vec<[f32; 3]> {
+        let (w, h) = (r.width, r.height);
+        let mut out = vec![[f32::NAN; 3]; (w * h) as usize];
+        for ty in (0..h).step_by(tile as usize) {
+            for tx in (0..w).step_by(tile as usize) {
+                let ps: Vec<usize> = (ty..(ty + tile).min(h))
+                    .flat_map(|y| (tx..(tx + tile).min(w)).map(move |x| (y * w + x) as usize))
+                    .collect();
+                let lit: Vec<_> = ps
+                    .iter()
+                    .map(|&p| (r.accum.pixel(p), r.nb_at(p) as f64))
+                    .filter(|(a, _)| a.totals().l() > 0.0)
+                    .collect();
+                let lbar =
+                    lit.iter().map(|(a, _)| a.totals().l()).sum::<f64>() / lit.len().max(1) as f64;
+                let d = bdpm::noise::region::diagnose(&lit, r.settings.nf as f64, lbar);
+                let k = [d[1].khat, d[2].khat, d[3].khat].map(|k| k.map_or(f32::NAN, |k| k as f32));
+                for p in ps {
+                    out[p] = k;
+                }
+            }
+        }
+        out
+    };
+    let bits =
+        |m: &[[f32; 3]]| -> Vec<[u32; 3]> { m.iter().map(|k| k.map(f32::to_bits)).collect() };
+    let s = scene(false, 24);
+    // NB = 2, 5 iterations: 10 camera draws and 5 pair draws a pixel, below 16 everywhere.
+    let short = render(&s, 2000, 2, 3, 5);
+    let map = short.tail_map();
+    assert!(map.iter().all(|k| k.iter().all(|x| x.is_nan())));
+    assert_eq!(bits(&map), bits(&reference(&short)));
+    // NB = 8, 4 iterations: 32 camera draws a pixel, 2048 a tile; pair draws still 4.
+    let camera = render(&s, 2000, 8, 3, 4);
+    let map = camera.tail_map();
+    let finite = map.iter().filter(|k| k[1].is_finite()).count();
+    assert!(finite > map.len() / 2, "{finite} of {} pixels", map.len());
+    assert_eq!(bits(&map), bits(&reference(&camera)));
+}

@@ -588,6 +588,17 @@ pub fn tail_map(
     nb_of: impl Fn(usize) -> u32 + Sync,
 ) -> Vec<[f32; 3]> {
     let mut out = vec![[f32::NAN; 3]; accum.len()];
+    // A pool that a pixel with fewer than MIN_PIXEL_DRAWS draws joins is not diagnosable, and
+    // one that none joins has no draws: where no pixel has that many draws of the three terms
+    // (a short run), every tile is NaN. One read of the counts, stopping at the first pixel
+    // with enough (at once in a long run).
+    let enough = |a: Pixel<'_>| {
+        let t = &a.tails;
+        t.pair_draws.max(t.camera_draws) as f64 >= super::tail::MIN_PIXEL_DRAWS
+    };
+    if !accum.par_iter().any(enough) {
+        return out;
+    }
     let tiles: Vec<(u32, u32)> = (0..height)
         .step_by(tile as usize)
         .flat_map(|ty| (0..width).step_by(tile as usize).map(move |tx| (tx, ty)))
