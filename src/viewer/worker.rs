@@ -559,8 +559,8 @@ impl Worker {
         let region = self.region.unwrap_or([0, 0, w, h]);
         let noise = r.noise();
         // At most a fortieth of the worker's time goes to them: the render waits meanwhile
-        // (at 160x160 they take about 100 ms on two cores, 150 ms with the tail map, so
-        // they are recomputed every 4-6 s; a change or a new region recomputes them at once).
+        // (at 160x160 they take about 85 ms on two cores, 120 ms with the tail map, so
+        // they are recomputed every 3-5 s; a change or a new region recomputes them at once).
         let every = Duration::from_secs(1).max(self.stats_cost * 40);
         let due = changed
             || self.last_plan.elapsed() >= every
