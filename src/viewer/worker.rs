@@ -551,17 +551,17 @@ impl Worker {
 
     /// Publish a snapshot. The region statistics (jackknifed over blocks and pairs of
     /// blocks), the suggestion and (while its view is shown) the tail map are recomputed
-    /// about once a second (less often where they cost more than 25 ms), or at once after
+    /// about once a second (less often where they cost more than 12.5 ms), or at once after
     /// any command (`changed`) or a new region.
     fn publish(&mut self, changed: bool) {
         let Some(r) = &self.renderer else { return };
         let (w, h) = (r.width, r.height);
         let region = self.region.unwrap_or([0, 0, w, h]);
         let noise = r.noise();
-        // At most a fortieth of the worker's time goes to them: the render waits meanwhile
+        // At most an eightieth of the worker's time goes to them: the render waits meanwhile
         // (at 160x160 they take about 85 ms on two cores, 120 ms with the tail map, so
-        // they are recomputed every 3-5 s; a change or a new region recomputes them at once).
-        let every = Duration::from_secs(1).max(self.stats_cost * 40);
+        // they are recomputed every 7-10 s; a change or a new region recomputes them at once).
+        let every = Duration::from_secs(1).max(self.stats_cost * 80);
         let due = changed
             || self.last_plan.elapsed() >= every
             || self.stats.as_ref().is_none_or(|s| s.0 != region);
