@@ -74,7 +74,7 @@ pub struct Scratch {
 }
 
 impl Scratch {
-    /// Bytes this scratch has reserved (it grows to the largest pixel met).
+    /// Bytes this scratch has reserved (it grows to the largest group of pixels met).
     pub fn bytes(&self) -> u64 {
         use crate::render::bytes_of;
         self.gather.bytes()
@@ -351,8 +351,9 @@ mod tests {
 
     /// Pixels rendered in groups, their queries in batches spanning pixels, give every pixel
     /// bit for bit what it gives rendered alone: image and per-iteration estimates. NB varies
-    /// from pixel to pixel (1 to 6, some pixels with no paths' merges at all), and the diffuse
-    /// depth is 3, so batches split pixels' hits at many places.
+    /// from pixel to pixel (1 to 6, some pixels with no paths' merges at all, and one pixel of
+    /// 100 paths whose queries fill several batches), and the diffuse depth is 3: batches split
+    /// pixels' hits at many places (counted below).
     #[test]
     fn a_group_of_pixels_gives_each_pixel_what_it_gives_alone() {
         let mut scene = crate::scene::load_scene(std::path::Path::new(concat!(
@@ -381,13 +382,17 @@ mod tests {
             iteration: 2,
             stats: true,
         };
-        let nb = |x: u32| 1 + (x * 7) % 6;
+        let nb = |x: u32| if x == 9 { 100 } else { 1 + (x * 7) % 6 };
         let mut scr = Scratch::default();
         let mut counters = PassCounters::default();
         let (mut queries, mut merges) = (0, 0);
+        // pixels whose queries a batch boundary splits, and pixels spanning three batches
+        let (mut split, mut three) = (0, 0);
         for y in 0..16 {
             let mut alone = Vec::new();
+            let mut per_pixel = Vec::new();
             for x in 0..16 {
+                let q = counters.merge_queries;
                 render_pixels(
                     &scene,
                     &map,
@@ -399,10 +404,20 @@ mod tests {
                     &mut counters,
                     |_, px| alone.push(px),
                 );
+                per_pixel.push((counters.merge_queries - q) as usize);
             }
             let (q0, f0) = (counters.merge_queries, counters.photons_found);
             let mut grouped = Vec::new();
             for (a, b) in [(0, 5), (5, 6), (6, 16)] {
+                let mut start = 0;
+                for &n in &per_pixel[a as usize..b as usize] {
+                    let (first, last) = (start / QUERY_BATCH, (start + n).max(1) - 1);
+                    if n > 0 && last / QUERY_BATCH > first {
+                        split += 1;
+                        three += (last / QUERY_BATCH >= first + 2) as usize;
+                    }
+                    start += n;
+                }
                 render_pixels(
                     &scene,
                     &map,
@@ -429,10 +444,9 @@ mod tests {
                 assert_eq!(g.estimates, a.estimates, "({x}, {y})");
             }
         }
-        // enough queries that the batches of QUERY_BATCH span pixels, and merges found
         assert!(
-            queries > 8 * QUERY_BATCH as u64 && merges > 1000,
-            "{queries} {merges}"
+            split > 10 && three > 5 && merges > 1000,
+            "{split} pixels split, {three} over three batches, {queries} queries, {merges} merges"
         );
     }
 }

@@ -230,14 +230,13 @@ pub fn camera_path_bytes(diffuse_depth: u32) -> u64 {
 }
 
 /// Bytes a pixel holds: its accumulator, its blocks in the `planes` block planes written, and
-/// NB, and at the end the outputs (the mean image, and the EXR's per-pixel values gathered in
-/// one pass and then its channels: `exr_io::channels`).
+/// NB, and at the end the outputs (the mean image, and the EXR's channels, filled in place:
+/// `exr_io::channels`).
 fn pixel_bytes(planes: u64) -> u64 {
     std::mem::size_of::<PixelAccum>() as u64
         + planes * std::mem::size_of::<Block>() as u64
         + 8
         + 12
-        + 4 * 15
         + 4 * OUTPUT_CHANNELS
 }
 

@@ -208,6 +208,15 @@ fn exr_round_trip_and_determinism_across_thread_counts() {
     let b = render_to(&d, "two.exr", "2", &[]);
     let z = render_to(&d, "zip.exr", "1", &["--compression", "zip"]);
     let u = render_to(&d, "none.exr", "1", &["--compression", "none"]);
+    // Uncompressed is the largest of the three, ZIP the smallest.
+    let size = |p: &PathBuf| std::fs::metadata(p).unwrap().len();
+    assert!(
+        size(&u) > size(&a) && size(&a) > size(&z),
+        "{} {} {}",
+        size(&u),
+        size(&a),
+        size(&z)
+    );
     let e = bdpm::exr_io::read_exr(&a).unwrap();
     let (w, h, ca, attrs) = (e.width, e.height, e.channels, e.attributes);
     assert_eq!((w, h), (24, 20));

@@ -177,8 +177,9 @@ fn pilots_do_not_contradict_each_other_while_claiming_reliability() {
 
 /// The tail map: each 8x8 tile's shapes are the diagnosis of its lit pixels pooled (the
 /// region's `diagnose` on the tile), NaN where not diagnosable. Checked where a short run
-/// has too few draws for any tile (the map's shortcut: every tile NaN), and after enough
-/// camera paths for the camera term's tails to be diagnosed in tiles.
+/// has too few draws for any tile (the map's shortcut: every tile NaN), after enough camera
+/// paths for the camera term's tails to be diagnosed in tiles, and at exactly the fewest
+/// draws a diagnosis takes.
 #[test]
 fn the_tail_map_is_each_tiles_diagnosis() {
     let tile = bdpm::render::TAIL_TILE;
@@ -220,4 +221,9 @@ fn the_tail_map_is_each_tiles_diagnosis() {
     let finite = map.iter().filter(|k| k[1].is_finite()).count();
     assert!(finite > map.len() / 2, "{finite} of {} pixels", map.len());
     assert_eq!(bits(&map), bits(&reference(&camera)));
+    // NB = 4, 4 iterations: exactly 16 camera draws a pixel, the fewest a diagnosis takes.
+    let edge = render(&s, 2000, 4, 3, 4);
+    let map = edge.tail_map();
+    assert!(map.iter().any(|k| k[1].is_finite()));
+    assert_eq!(bits(&map), bits(&reference(&edge)));
 }

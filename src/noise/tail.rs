@@ -243,9 +243,8 @@ impl Pool {
             return none;
         }
         let desc = |a: &f64, b: &f64| b.total_cmp(a);
-        if m + 1 < v.len() {
-            v.select_nth_unstable_by(m, desc);
-        }
+        // m < exact <= v.len(): the (m + 1)-th largest exists.
+        v.select_nth_unstable_by(m, desc);
         v[..m].sort_unstable_by(desc);
         let u = v[m];
         let mut x: Vec<f64> = v[..m].iter().map(|&a| a - u).collect();
