@@ -174,6 +174,10 @@ fn quantities(s: &Sums, est: Estimator, nf: f64, n: f64, lbar: f64) -> [Option<f
     ]
 }
 
+/// Which quantities are estimable in every single-deletion replicate and in every pair, for
+/// pixels with the shared counts (`region_stats`).
+type Masks = ([bool; Q], [bool; Q]);
+
 /// The counts of a replicate, shared by every pixel when all pixels received the same
 /// iterations (the usual case), with their reciprocals: `quantities_fixed` then needs no
 /// division but the weight's.
@@ -380,16 +384,23 @@ pub fn region_stats<'a>(
         let mut cnt = [0usize; Q];
         let mut pairs_ok = [true; Q];
         let mut v = vec![[None; Q]; dels.len()];
+        // The coefficients and the shared masks depend on the pixel's NB alone: kept from
+        // the last pixel with the same NB (every pixel, at a uniform NB).
+        let mut last: Option<(f64, Coefs, Option<Masks>)> = None;
         for &(a, n) in chunk {
             let t = a.totals();
-            let k3 = Coefs::new(nf, n);
+            if last.as_ref().is_none_or(|l| l.0 != n) {
+                last = Some((n, Coefs::new(nf, n), None));
+            }
+            let (_, k3, masks) = last.as_mut().expect("set for this NB just above");
+            let k3 = *k3;
             match &shared {
                 // Blocks no pixel used hold no counts anywhere (every count is at most the
                 // block's iteration count): only the used blocks need comparing.
                 Some((c0, reps)) if (0..BLOCKS).all(|g| !used[g] || a.block(g).n == c0[g]) => {
                     // What the general path below decides from the replicates' values,
                     // decided from the counts: no per-replicate values kept.
-                    let (valid, pairs_some) = shared_masks(reps, &k3);
+                    let (valid, pairs_some) = *masks.get_or_insert_with(|| shared_masks(reps, &k3));
                     for (r, d) in dels.iter().enumerate() {
                         let mut x = t.x;
                         for g in d.iter().flatten() {
