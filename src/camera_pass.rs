@@ -224,14 +224,40 @@ fn merge_batch<const STATS: bool>(
 /// pixel has about three queries, too few alone for their reads to overlap.
 pub const GROUP_PATHS: u32 = 32;
 
-/// One pixel of a group: its column, camera paths, and where its merge vertices and
-/// emissions end in the scratch.
+/// One pixel of a group: its column, and where its merge vertices and emissions (one per
+/// camera path) end in the scratch.
 #[derive(Clone, Copy)]
 struct Span {
     x: u32,
-    n: u32,
     verts_end: usize,
     emission_end: usize,
+}
+
+/// Render row `y` of one iteration (`width` pixels, `nb(x)` camera paths each) in groups of
+/// pixels of at least `GROUP_PATHS` camera paths, or the rest of the row (`render_pixels`),
+/// handing each pixel's result to `out(x, ..)` in order of x.
+#[allow(clippy::too_many_arguments)]
+pub fn render_row(
+    scene: &Scene,
+    map: &PhotonMap,
+    s: &CameraSettings,
+    y: u32,
+    width: u32,
+    nb: impl Fn(u32) -> u32,
+    scr: &mut Scratch,
+    counters: &mut PassCounters,
+    mut out: impl FnMut(u32, PixelSample),
+) {
+    let mut x0 = 0;
+    while x0 < width {
+        let (mut x1, mut paths) = (x0, 0);
+        while x1 < width && paths < GROUP_PATHS {
+            paths += nb(x1);
+            x1 += 1;
+        }
+        render_pixels(scene, map, s, y, x0..x1, &nb, scr, counters, &mut out);
+        x0 = x1;
+    }
 }
 
 /// Render the pixels `xs` of row `y` of one iteration, `nb(x)` camera paths each, handing
@@ -272,7 +298,6 @@ pub fn render_pixels(
         }
         spans.push(Span {
             x,
-            n,
             verts_end: verts.len(),
             emission_end: emission.len(),
         });
@@ -287,9 +312,10 @@ pub fn render_pixels(
     let (mut vs, mut es) = (0, 0);
     for span in spans.iter() {
         let (ve, ee) = (span.verts_end, span.emission_end);
+        let n = ee - es;
         let mut rgb_e = DVec3::ZERO;
         if s.stats {
-            gather.begin(s.nf, span.n as usize);
+            gather.begin(s.nf, n);
         }
         for (j, e) in emission[es..ee].iter().enumerate() {
             if *e != Vec3::ZERO {
@@ -328,7 +354,7 @@ pub fn render_pixels(
             q = end;
         }
         let estimates = s.stats.then(|| gather.finish());
-        let n = span.n as f64;
+        let n = n as f64;
         let rgb = rgb_e / n + rgb_m / (s.nf as f64 * n);
         out(
             span.x,

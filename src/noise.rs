@@ -645,12 +645,17 @@ impl Accum {
         (0..self.len()).into_par_iter().map(move |p| self.pixel(p))
     }
 
-    /// Pixel `p` and its block of iteration `iteration`, to be written.
-    fn slot(&mut self, p: usize, iteration: u64) -> (&mut PixelAccum, &mut Block) {
-        let n = self.len();
+    /// The plane of iteration `iteration`, marked written: where its blocks start.
+    fn write_plane(&mut self, iteration: u64) -> usize {
         let g = block_of(iteration);
         self.written[g] = true;
-        (&mut self.pixels[p], &mut self.planes[g * n + p])
+        g * self.len()
+    }
+
+    /// Pixel `p` and its block of iteration `iteration`, to be written.
+    fn slot(&mut self, p: usize, iteration: u64) -> (&mut PixelAccum, &mut Block) {
+        let start = self.write_plane(iteration);
+        (&mut self.pixels[p], &mut self.planes[start + p])
     }
 
     /// Add iteration `iteration`'s estimates to pixel `p`.
@@ -674,12 +679,10 @@ impl Accum {
     ) -> impl rayon::iter::IndexedParallelIterator<Item = (&mut [PixelAccum], &mut [Block])> + '_
     {
         use rayon::prelude::*;
-        let n = self.pixels.len();
-        let g = block_of(iteration);
-        self.written[g] = true;
+        let (start, n) = (self.write_plane(iteration), self.len());
         self.pixels
             .par_chunks_mut(width)
-            .zip(self.planes[g * n..(g + 1) * n].par_chunks_mut(width))
+            .zip(self.planes[start..start + n].par_chunks_mut(width))
     }
 
     /// Overwrite pixel `p` with a record.

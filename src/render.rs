@@ -2,10 +2,12 @@
 //! the four timed phases (light tracing, photon-map build, camera tracing, merging).
 
 use crate::camera_pass::{
-    render_pixels, CameraSettings, PassCounters, PixelSample, Scratch, GROUP_PATHS,
+    render_row, CameraSettings, PassCounters, PixelSample, Scratch, GROUP_PATHS,
 };
 use crate::light_paths::{trace_light_paths_into, LightPaths, LightSettings, Photon};
-use crate::noise::{Accum, Block, Estimator, PixelAccum, PixelNoise, RegionStats, BLOCKS};
+use crate::noise::{
+    Accum, Block, Estimator, PixelAccum, PixelNoise, RawMoments, RegionStats, BLOCKS,
+};
 use crate::path_tracer;
 use crate::photon_map::{MergeRecord, PhotonMap};
 use crate::scene::{luminance, Scene};
@@ -535,24 +537,14 @@ impl Renderer {
                         let scr = &mut *guard;
                         let mut c = PassCounters::default();
                         let nb = |x: u32| nb_of(y * w as usize + x as usize);
-                        let mut x0 = 0;
-                        while x0 < w {
-                            // a group: pixels until GROUP_PATHS camera paths, or the row's end
-                            let (mut x1, mut paths) = (x0, 0);
-                            while x1 < w && paths < GROUP_PATHS {
-                                paths += nb(x1);
-                                x1 += 1;
+                        let out = |x: u32, px: PixelSample| {
+                            let (acc, b) = (&mut row[x as usize], &mut blocks[x as usize]);
+                            match &px.estimates {
+                                Some(e) => acc.add(b, px.rgb, e),
+                                None => acc.add_image_only(b, px.rgb, lum3(px.rgb)),
                             }
-                            let out = |x: u32, px: PixelSample| {
-                                let (acc, b) = (&mut row[x as usize], &mut blocks[x as usize]);
-                                match &px.estimates {
-                                    Some(e) => acc.add(b, px.rgb, e),
-                                    None => acc.add_image_only(b, px.rgb, lum3(px.rgb)),
-                                }
-                            };
-                            render_pixels(&scene, map, &cs, y as u32, x0..x1, nb, scr, &mut c, out);
-                            x0 = x1;
-                        }
+                        };
+                        render_row(&scene, map, &cs, y as u32, w, nb, scr, &mut c, out);
                         c
                     })
                     .reduce(PassCounters::default, PassCounters::merged);
@@ -635,6 +627,17 @@ impl Renderer {
             .into_par_iter()
             .map(|p| self.accum[p].values(s.estimator, s.nf as f64, self.nb_at(p) as f64))
             .collect()
+    }
+
+    /// Every pixel's raw moments and `noise`, from one pass (a snapshot shows both).
+    pub fn moments_and_noise(&self) -> (Vec<RawMoments>, Vec<PixelNoise>) {
+        let s = &self.settings;
+        (0..self.accum.len())
+            .into_par_iter()
+            .map(|p| {
+                self.accum[p].moments_and_values(s.estimator, s.nf as f64, self.nb_at(p) as f64)
+            })
+            .unzip()
     }
 
     /// The pixel indices of [x0, x1) x [y0, y1).

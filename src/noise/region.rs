@@ -605,7 +605,7 @@ pub fn tail_map(
     // with enough (at once in a long run).
     let enough = |a: Pixel<'_>| {
         let t = &a.tails;
-        t.pair_draws.max(t.camera_draws) as f64 >= super::tail::MIN_PIXEL_DRAWS
+        super::tail::enough_draws(t.pair_draws.max(t.camera_draws) as f64)
     };
     if !accum.par_iter().any(enough) {
         return out;

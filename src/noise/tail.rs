@@ -135,6 +135,11 @@ pub fn tail_length(draws: f64) -> usize {
     }
 }
 
+/// Whether a pixel with `draws` draws can join a diagnosable pool (`MIN_PIXEL_DRAWS`).
+pub fn enough_draws(draws: f64) -> bool {
+    draws >= MIN_PIXEL_DRAWS
+}
+
 /// One tail pooled over pixels (empty: `Pool::new`).
 #[derive(Clone, Debug)]
 pub struct Pool {
@@ -219,7 +224,7 @@ impl Pool {
     /// True once a pixel with too few draws has joined: then nothing else can make the pool
     /// diagnosable (`diagnose`), and its values are dropped rather than kept.
     fn undiagnosable(&mut self) -> bool {
-        let dead = self.fewest < MIN_PIXEL_DRAWS;
+        let dead = !enough_draws(self.fewest);
         if dead {
             self.values = Vec::new();
         }
@@ -229,7 +234,7 @@ impl Pool {
     pub fn diagnose(&mut self) -> Diagnosis {
         let draws = self.draws;
         let none = Diagnosis { khat: None, draws };
-        if draws < MIN_DRAWS || self.fewest < MIN_PIXEL_DRAWS {
+        if draws < MIN_DRAWS || !enough_draws(self.fewest) {
             return none;
         }
         let v = &mut self.values;

@@ -8,7 +8,6 @@ use crate::plan::{self, Suggestion};
 use crate::render::{IterationStats, Renderer, Settings};
 use crate::scene::Scene;
 use crate::timing::{self, TimingModel};
-use rayon::prelude::*;
 use std::panic::AssertUnwindSafe;
 use std::path::PathBuf;
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
@@ -557,7 +556,7 @@ impl Worker {
         let Some(r) = &self.renderer else { return };
         let (w, h) = (r.width, r.height);
         let region = self.region.unwrap_or([0, 0, w, h]);
-        let noise = r.noise();
+        let (moments, noise) = r.moments_and_noise();
         // At most an eightieth of the worker's time goes to them: the render waits meanwhile
         // (at 160x160 they take about 85 ms on two cores, 120 ms with the tail map, so
         // they are recomputed every 7-10 s; a change or a new region recomputes them at once).
@@ -576,11 +575,6 @@ impl Worker {
             self.flagged = flagged;
         }
         let region_stats = self.stats.as_ref().map(|s| s.1).unwrap_or_default();
-        let moments: Vec<RawMoments> = r
-            .accum
-            .par_iter()
-            .map(|a| a.moments(r.settings.estimator))
-            .collect();
         let model = timing::fit(&r.history[r.history.len().saturating_sub(64)..]);
         if due {
             if let (true, true, Some(m)) = (r.settings.stats, r.iteration >= 2, &model) {
