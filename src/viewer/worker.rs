@@ -15,8 +15,8 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// The least time between two snapshots while rendering (a change publishes at once). A
-/// snapshot costs the worker about 20 ms at 160x160 (the per-pixel noise and moments, the
-/// image): at 10 a second the render lost 14% of its throughput, at 4 about 6% (README).
+/// snapshot costs the worker about 1.5 ms at 160x160 (the per-pixel noise and moments in
+/// one parallel pass, the image), 4 a second (README).
 pub const PUBLISH_EVERY: Duration = Duration::from_millis(250);
 
 /// What the worker is asked to do.
