@@ -36,29 +36,48 @@ pub fn prefetch<T>(x: &T) {
 /// is `madvise`, the default of most distributions; a refused advice changes nothing).
 pub fn zeroed_vec<T: bytemuck::Zeroable>(n: usize) -> Vec<T> {
     let mut v: Vec<T> = bytemuck::allocation::zeroed_vec(n);
+    advise_huge_pages(
+        v.as_mut_ptr() as usize,
+        n.saturating_mul(std::mem::size_of::<T>()),
+    );
+    v
+}
+
+/// `v.resize(n, value)`, where a buffer that grows to 2 MiB or more is first reserved and
+/// advised to use transparent huge pages (on Linux) before its new part is written. For the
+/// large buffers read at random every iteration (the photon map): with 4 KiB pages nearly
+/// every read of one would also miss the TLB.
+pub fn resize_huge<T: Clone>(v: &mut Vec<T>, n: usize, value: T) {
+    if n > v.capacity() {
+        v.reserve_exact(n - v.len());
+        let bytes = v.capacity().saturating_mul(std::mem::size_of::<T>());
+        advise_huge_pages(v.as_mut_ptr() as usize, bytes);
+    }
+    v.resize(n, value);
+}
+
+/// Advise huge pages for the whole pages inside [start, start + bytes), if 2 MiB or more.
+fn advise_huge_pages(start: usize, bytes: usize) {
     #[cfg(target_os = "linux")]
-    {
-        let bytes = n.saturating_mul(std::mem::size_of::<T>());
-        if bytes >= 2 << 20 {
-            // madvise needs a page-aligned start: advise the whole pages inside the buffer.
-            let page = 4096usize;
-            let start = v.as_mut_ptr() as usize;
-            let aligned = start.next_multiple_of(page);
-            let end = start + bytes;
-            if end > aligned {
-                // SAFETY: the range lies inside the allocation `v` owns; MADV_HUGEPAGE only
-                // changes how the kernel backs those pages, never their contents.
-                unsafe {
-                    libc::madvise(
-                        aligned as *mut libc::c_void,
-                        end - aligned,
-                        libc::MADV_HUGEPAGE,
-                    );
-                }
+    if bytes >= 2 << 20 {
+        // madvise needs a page-aligned start: advise the whole pages inside the buffer.
+        let page = 4096usize;
+        let aligned = start.next_multiple_of(page);
+        let end = start + bytes;
+        if end > aligned {
+            // SAFETY: the caller passes a range inside an allocation it owns; MADV_HUGEPAGE
+            // only changes how the kernel backs those pages, never their contents.
+            unsafe {
+                libc::madvise(
+                    aligned as *mut libc::c_void,
+                    end - aligned,
+                    libc::MADV_HUGEPAGE,
+                );
             }
         }
     }
-    v
+    #[cfg(not(target_os = "linux"))]
+    let _ = (start, bytes);
 }
 
 #[cfg(test)]

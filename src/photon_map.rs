@@ -2,7 +2,7 @@
 //! the 2x2x2 cells that a sphere of radius r can touch (as SmallVCM's hashgrid does, but
 //! visiting each hash bucket once, so a bucket two cells share is not counted twice).
 
-use crate::arch::prefetch;
+use crate::arch::{prefetch, resize_huge};
 use crate::light_paths::{LightPaths, Part};
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
@@ -117,7 +117,7 @@ impl PhotonMap {
         // Each photon's bucket, part by part in parallel. (Buffers are resized, not cleared:
         // every element is overwritten, and only growth is zero-filled.)
         let buckets = &mut self.buckets;
-        buckets.resize(n, 0);
+        resize_huge(buckets, n, 0);
         let mut slices = Vec::with_capacity(paths.parts.len());
         let mut tail = &mut buckets[..];
         for part in &paths.parts {
@@ -135,7 +135,7 @@ impl PhotonMap {
             });
         let starts = &mut self.starts;
         starts.clear();
-        starts.resize(size as usize + 1, 0);
+        resize_huge(starts, size as usize + 1, 0);
         for &b in buckets.iter() {
             starts[b as usize + 1] += 1;
         }
@@ -154,7 +154,7 @@ impl PhotonMap {
         let stride = paths.stride;
         // Photons in bucket order, each as (part << 32) | index in the part.
         let order = &mut self.order;
-        order.resize(n, 0);
+        resize_huge(order, n, 0);
         let ids = paths.parts.iter().enumerate().flat_map(|(k, part)| {
             (0..part.photons.len() as u64).map(move |i| ((k as u64) << 32) | i)
         });
@@ -166,9 +166,9 @@ impl PhotonMap {
         // prefetched a few photons ahead.
         let rest = stride.saturating_sub(1);
         let (pos, recs, mis_rest) = (&mut self.pos, &mut self.recs, &mut self.mis_rest);
-        pos.resize(n.div_ceil(4), PosBlock::default());
-        recs.resize(n, MergeRecord::default());
-        mis_rest.resize(n * rest, 0.0);
+        resize_huge(pos, n.div_ceil(4), PosBlock::default());
+        resize_huge(recs, n, MergeRecord::default());
+        resize_huge(mis_rest, n * rest, 0.0);
         const CHUNK: usize = 8192;
         const AHEAD: usize = 16;
         let part = |id: u64| {
