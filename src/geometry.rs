@@ -1,4 +1,7 @@
-//! Triangles and the BVH (obvhs CWBVH): closest hit and occlusion.
+//! Triangles and the BVH (obvhs CWBVH): closest hit and occlusion. A scene of a few dozen
+//! triangles (a Cornell box) is instead intersected by testing every triangle, four at a time
+//! (`TriBlock`), as SmallVCM loops over its few objects: there a tree's traversal costs more
+//! than the tests it saves.
 //!
 //! Two problems of obvhs 0.4 are handled here and tested below:
 //! - its CWBVH builder makes a very slow tree when axis-aligned walls lie on the
@@ -7,7 +10,7 @@
 //! - its triangle test is not watertight, so rays leak through shared edges;
 //!   we intersect with our own test, which accepts hits a hair outside an edge.
 
-use glam::{Vec3, Vec3A};
+use glam::{Vec3, Vec3A, Vec4};
 use obvhs::{
     aabb::Aabb,
     cwbvh::{builder::build_cwbvh_from_tris, CwBvh},
@@ -34,6 +37,9 @@ pub struct Geometry {
     /// Original triangle index of each BVH-ordered triangle (u32::MAX for padding).
     original: Vec<u32>,
     bvh: CwBvh,
+    /// Every triangle, four to a block, where the scene has at most `ALL_TRIANGLES_MAX`;
+    /// empty otherwise (the BVH answers).
+    blocks: Vec<TriBlock>,
     pub bounds_min: Vec3,
     pub bounds_max: Vec3,
 }
@@ -72,6 +78,88 @@ fn intersect(tri: &Triangle, ray: &Ray) -> Option<(f32, f32, f32)> {
     } else {
         None
     }
+}
+
+/// Scenes of at most this many triangles are intersected by testing all of them.
+pub const ALL_TRIANGLES_MAX: usize = 32;
+
+/// Four triangles as the lane-wise test reads them: vertex 0 and the two edges from it, one
+/// lane per triangle. An unused lane is a degenerate triangle (zero edges), which never hits.
+#[derive(Clone, Copy, Debug, Default)]
+struct TriBlock {
+    v0: [Vec4; 3],
+    e1: [Vec4; 3],
+    e2: [Vec4; 3],
+    /// The triangles' indices in the input (lanes past the last: u32::MAX).
+    prim: [u32; 4],
+}
+
+impl TriBlock {
+    fn pack(input: &[[Vec3; 3]]) -> Vec<TriBlock> {
+        input
+            .chunks(4)
+            .enumerate()
+            .map(|(c, four)| {
+                let mut b = TriBlock {
+                    prim: [u32::MAX; 4],
+                    ..Default::default()
+                };
+                for (l, t) in four.iter().enumerate() {
+                    let (e1, e2) = (t[1] - t[0], t[2] - t[0]);
+                    for a in 0..3 {
+                        b.v0[a][l] = t[0][a];
+                        b.e1[a][l] = e1[a];
+                        b.e2[a][l] = e2[a];
+                    }
+                    b.prim[l] = (4 * c + l) as u32;
+                }
+                b
+            })
+            .collect()
+    }
+
+    /// `intersect` in four lanes: t, b1, b2 and the mask of lanes hit in (tmin, tmax). The
+    /// same f32 operations in the same order as `intersect` (glam's cross and dot), so each
+    /// lane's t and barycentrics are those the scalar test gives its triangle.
+    #[inline(always)]
+    fn test(&self, o: [Vec4; 3], d: [Vec4; 3], tmin: Vec4, tmax: Vec4) -> (Vec4, Vec4, Vec4, u32) {
+        let [e1x, e1y, e1z] = self.e1;
+        let [e2x, e2y, e2z] = self.e2;
+        let [dx, dy, dz] = d;
+        // p = d x e2, det = e1 . p
+        let (px, py, pz) = (
+            dy * e2z - dz * e2y,
+            dz * e2x - dx * e2z,
+            dx * e2y - dy * e2x,
+        );
+        let det = e1x * px + e1y * py + e1z * pz;
+        let inv = Vec4::ONE / det;
+        let (sx, sy, sz) = (o[0] - self.v0[0], o[1] - self.v0[1], o[2] - self.v0[2]);
+        let b1 = (sx * px + sy * py + sz * pz) * inv;
+        // q = s x e1
+        let (qx, qy, qz) = (
+            sy * e1z - sz * e1y,
+            sz * e1x - sx * e1z,
+            sx * e1y - sy * e1x,
+        );
+        let b2 = (dx * qx + dy * qy + dz * qz) * inv;
+        let t = (e2x * qx + e2y * qy + e2z * qz) * inv;
+        let (lo, hi) = (Vec4::splat(-EDGE_EPS), Vec4::splat(1.0 + EDGE_EPS));
+        let ok = det.abs().cmpge(Vec4::splat(1e-20))
+            & b1.cmpge(lo)
+            & b1.cmple(hi)
+            & b2.cmpge(lo)
+            & (b1 + b2).cmple(hi)
+            & t.cmpgt(tmin)
+            & t.cmplt(tmax);
+        (t, b1, b2, ok.bitmask())
+    }
+}
+
+/// A ray's origin and direction splatted over four lanes, by axis.
+#[inline(always)]
+fn lanes(v: Vec3) -> [Vec4; 3] {
+    [Vec4::splat(v.x), Vec4::splat(v.y), Vec4::splat(v.z)]
 }
 
 impl Geometry {
@@ -115,10 +203,16 @@ impl Geometry {
             .iter()
             .map(|&i| tris[i as usize])
             .collect();
+        let blocks = if input.len() <= ALL_TRIANGLES_MAX {
+            TriBlock::pack(input)
+        } else {
+            Vec::new()
+        };
         Geometry {
             tris: ordered,
             original,
             bvh,
+            blocks,
             bounds_min: lo,
             bounds_max: hi,
         }
@@ -131,6 +225,41 @@ impl Geometry {
     /// Closest hit along the ray in (tmin, tmax).
     #[inline]
     pub fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
+        if self.blocks.is_empty() {
+            self.closest_in_tree(origin, dir, tmin, tmax)
+        } else {
+            self.closest_of_all(origin, dir, tmin, tmax)
+        }
+    }
+
+    /// Closest hit, testing every triangle. Among hits at the same t the first triangle in
+    /// the input wins.
+    fn closest_of_all(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
+        let (o, d) = (lanes(origin), lanes(dir));
+        let tmin = Vec4::splat(tmin);
+        let mut best: Option<Hit> = None;
+        let mut best_t = tmax;
+        for b in &self.blocks {
+            let (t, b1, b2, mut m) = b.test(o, d, tmin, Vec4::splat(best_t));
+            while m != 0 {
+                let l = m.trailing_zeros() as usize;
+                m &= m - 1;
+                if t[l] < best_t {
+                    best_t = t[l];
+                    best = Some(Hit {
+                        t: t[l],
+                        prim: b.prim[l],
+                        b1: b1[l],
+                        b2: b2[l],
+                    });
+                }
+            }
+        }
+        best
+    }
+
+    /// Closest hit, through the BVH.
+    fn closest_in_tree(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
         let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
         let mut hit = RayHit::none();
         let mut best = (0.0f32, 0.0f32);
@@ -164,6 +293,11 @@ impl Geometry {
     /// True when nothing blocks the open segment (tmin, tmax).
     #[inline]
     pub fn unoccluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
+        if !self.blocks.is_empty() {
+            let (o, d) = (lanes(origin), lanes(dir));
+            let (tmin, tmax) = (Vec4::splat(tmin), Vec4::splat(tmax));
+            return self.blocks.iter().all(|b| b.test(o, d, tmin, tmax).3 == 0);
+        }
         let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
         let tris = &self.tris;
         self.bvh.ray_traverse_miss(ray, |r, id| {
@@ -248,6 +382,61 @@ pub(crate) mod tests {
         }
     }
 
+    /// The closest hit by `intersect`, one triangle after another in input order (the first
+    /// of equal t wins).
+    fn scalar_closest(tris: &[[Vec3; 3]], o: Vec3, d: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
+        let mut ray = Ray::new(o.into(), d.into(), tmin, tmax);
+        let mut best = None;
+        for (prim, t) in tris.iter().enumerate() {
+            if let Some((t, b1, b2)) = intersect(&to_triangle(t), &ray) {
+                ray.tmax = t;
+                let prim = prim as u32;
+                best = Some(Hit { t, prim, b1, b2 });
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn testing_every_triangle_is_the_scalar_test_of_each() {
+        // The embedded Cornell box, closed boxes of 11, 12 and 31 triangles (the last block
+        // full or not), and one of 48, past the limit, which keeps the tree.
+        let scene = crate::scene::default_scene().unwrap();
+        let cases = [
+            scene.tri_vertices.clone(),
+            closed_box(1),
+            closed_box(1)[..11].to_vec(),
+            closed_box(2)[..ALL_TRIANGLES_MAX - 1].to_vec(),
+        ];
+        let mut rng = Rng::new(6, 0, Purpose::PathTracer, 0);
+        for tris in &cases {
+            assert!(tris.len() <= ALL_TRIANGLES_MAX);
+            let geo = Geometry::build(tris, true);
+            assert_eq!(geo.blocks.len(), tris.len().div_ceil(4));
+            let (lo, ext) = (geo.bounds_min, geo.bounds_max - geo.bounds_min);
+            let mut hits = 0;
+            for i in 0..20_000 {
+                let o = lo + ext * Vec3::new(rng.uniform(), rng.uniform(), rng.uniform());
+                let d = uniform_sphere(rng.uniform2());
+                let (tmin, tmax) = if i % 2 == 0 {
+                    (0.0, f32::INFINITY)
+                } else {
+                    (0.05 * rng.uniform(), 0.5 * rng.uniform())
+                };
+                let got = geo.closest(o, d, tmin, tmax);
+                let want = scalar_closest(tris, o, d, tmin, tmax);
+                let key = |h: Option<Hit>| h.map(|h| (h.t, h.prim, h.b1, h.b2));
+                assert_eq!(key(got), key(want), "from {o} along {d}");
+                assert_eq!(geo.unoccluded(o, d, tmin, tmax), want.is_none());
+                hits += want.is_some() as usize;
+            }
+            // Open boxes let some rays out, short segments miss; most hit.
+            assert!(hits > 8_000, "{hits} hits");
+        }
+        let big = Geometry::build(&closed_box(2), true);
+        assert!(big.blocks.is_empty());
+    }
+
     #[test]
     fn padding_keeps_the_tree_cheap_for_walls_on_the_bounds() {
         let tris = closed_box(16);
@@ -294,7 +483,7 @@ mod brute_force {
                 .filter_map(|t| intersect(t, &ray).map(|h| h.0))
                 .fold(f32::INFINITY, f32::min);
             let bvh = geo
-                .closest(o, d, 0.0, f32::INFINITY)
+                .closest_in_tree(o, d, 0.0, f32::INFINITY)
                 .map_or(f32::INFINITY, |h| h.t);
             if brute != bvh {
                 mismatches += 1;
