@@ -95,11 +95,15 @@ pub struct MergeRecord {
     pub mis_last: f32,
 }
 
+const HASH_X: u32 = 73_856_093;
+const HASH_Y: u32 = 19_349_663;
+const HASH_Z: u32 = 83_492_791;
+
 #[inline]
 fn hash(x: i32, y: i32, z: i32) -> u32 {
-    (x as u32).wrapping_mul(73_856_093)
-        ^ (y as u32).wrapping_mul(19_349_663)
-        ^ (z as u32).wrapping_mul(83_492_791)
+    (x as u32).wrapping_mul(HASH_X)
+        ^ (y as u32).wrapping_mul(HASH_Y)
+        ^ (z as u32).wrapping_mul(HASH_Z)
 }
 
 impl PhotonMap {
@@ -251,30 +255,38 @@ impl PhotonMap {
         }
     }
 
-    /// The occupied buckets a sphere of radius r around `p` can touch, each once, pushed
-    /// onto `out` tagged with `tag` (their bucket starts prefetched).
-    #[inline]
-    fn push_buckets(&self, p: Vec3, tag: u32, out: &mut Vec<(u32, u32)>) {
+    /// The occupied buckets a sphere of radius r around `p` can touch, each once, written
+    /// to `out[n..]` tagged with `tag` (their bucket starts prefetched); returns the new n.
+    /// `out` has room for 8 past n.
+    ///
+    /// Without a branch on the occupancy (half the 8 cells of a query on a wall are empty,
+    /// at random: a branch would be mispredicted about four times a query). The cells'
+    /// hashes are the XOR of one term per axis, two values each. Two cells of a query
+    /// sharing a bucket (a hash collision) visit it once: the later one is dropped.
+    #[inline(always)]
+    fn push_buckets(&self, p: Vec3, tag: u32, out: &mut [(u32, u32)], n: usize) -> usize {
         let lo = (p - Vec3::splat(self.radius)) * self.inv_cell;
         let (x0, y0, z0) = (floor_i32(lo.x), floor_i32(lo.y), floor_i32(lo.z));
-        let mut seen = [u32::MAX; 8];
-        let mut nseen = 0;
-        for dz in 0..2 {
-            for dy in 0..2 {
-                for dx in 0..2 {
-                    let b = hash(x0 + dx, y0 + dy, z0 + dz) & self.mask;
-                    if self.occupied[(b >> 6) as usize] & (1u64 << (b & 63)) == 0
-                        || seen[..nseen].contains(&b)
-                    {
-                        continue;
-                    }
-                    seen[nseen] = b;
-                    nseen += 1;
-                    prefetch(&self.starts[b as usize]);
-                    out.push((tag, b));
-                }
-            }
+        let term = |c: i32, k: u32| [(c as u32).wrapping_mul(k), ((c + 1) as u32).wrapping_mul(k)];
+        let (hx, hy, hz) = (term(x0, HASH_X), term(y0, HASH_Y), term(z0, HASH_Z));
+        let mut b = [0u32; 8];
+        for (k, b) in b.iter_mut().enumerate() {
+            *b = (hx[k & 1] ^ hy[(k >> 1) & 1] ^ hz[k >> 2]) & self.mask;
         }
+        let w: &mut [(u32, u32); 8] = (&mut out[n..n + 8]).try_into().unwrap();
+        let mut c = 0;
+        for k in 0..8 {
+            let bk = b[k];
+            let mut keep = (self.occupied[(bk >> 6) as usize] >> (bk & 63)) & 1 != 0;
+            for &bj in &b[..k] {
+                keep &= bj != bk;
+            }
+            // an empty bucket's start is not read: prefetch a line in cache instead
+            prefetch(&self.starts[if keep { bk as usize } else { 0 }]);
+            w[c] = (tag, bk);
+            c += keep as usize;
+        }
+        n + c
     }
 
     /// For every query, the photons within r whose light path
@@ -290,14 +302,18 @@ impl PhotonMap {
         if self.recs.is_empty() {
             return;
         }
-        scratch.buckets.clear();
+        let room = 8 * queries.len();
+        if scratch.buckets.len() < room {
+            scratch.buckets.resize(room, (0, 0));
+        }
+        let mut n = 0;
         for (q, &Query { pos: p, .. }) in queries.iter().enumerate() {
-            self.push_buckets(p, q as u32, &mut scratch.buckets);
+            n = self.push_buckets(p, q as u32, &mut scratch.buckets, n);
         }
         scratch.ranges.clear();
         // lanes scanned: whole blocks of four, those outside a range masked
         let mut lanes_scanned = 0;
-        for &(q, b) in &scratch.buckets {
+        for &(q, b) in &scratch.buckets[..n] {
             let (s, e) = (self.starts[b as usize], self.starts[b as usize + 1]);
             prefetch(&self.pos[s as usize / 4]);
             scratch.ranges.push((q, s, e));
@@ -582,38 +598,40 @@ mod tests {
     #[test]
     fn every_mis_slot_reads_the_photons_own_partial_sum() {
         let mut rng = Rng::new(5, 0, Purpose::LightPath, 2);
-        let stride = 3;
-        let n = 2000;
-        let photons: Vec<Photon> = (0..n)
-            .map(|i| Photon {
-                pos: Vec3::new(rng.uniform(), rng.uniform(), rng.uniform()),
-                path: i,
-                wi: Vec3::Z,
-                segments: 1 + i % 4,
-                power: Vec3::ONE,
-            })
-            .collect();
-        let mis: Vec<f32> = (0..n as usize * stride).map(|_| rng.uniform()).collect();
-        let map = build(
-            &LightPaths::from_photons(photons, mis.clone(), stride, n as u64),
-            0.05,
-        );
-        assert_eq!(map.stride(), stride);
-        let mut checked = 0;
-        for k in 0..n {
-            let i = map.record(k).path as usize;
-            let partial = &mis[i * stride..(i + 1) * stride];
-            for depth in 0..5 {
-                for m in 1..=depth + 1 {
-                    let slot = crate::mis::light_slot(m, depth, stride);
-                    assert_eq!(
-                        map.light_sum(k, slot),
-                        crate::mis::light_sum(partial, m, depth)
-                    );
-                    checked += 1;
+        for stride in [1usize, 3, 9, 14] {
+            let n = 2000;
+            let photons: Vec<Photon> = (0..n)
+                .map(|i| Photon {
+                    pos: Vec3::new(rng.uniform(), rng.uniform(), rng.uniform()),
+                    path: i,
+                    wi: Vec3::Z,
+                    segments: 1 + i % 4,
+                    power: Vec3::ONE,
+                })
+                .collect();
+            let mis: Vec<f32> = (0..n as usize * stride).map(|_| rng.uniform()).collect();
+            let map = build(
+                &LightPaths::from_photons(photons, mis.clone(), stride, n as u64),
+                0.05,
+            );
+            assert_eq!(map.stride(), stride);
+            let mut slots = vec![false; stride + 1];
+            for k in 0..n {
+                let i = map.record(k).path as usize;
+                let partial = &mis[i * stride..(i + 1) * stride];
+                for depth in 0..stride as u32 + 2 {
+                    for m in 1..=depth + 1 {
+                        let slot = crate::mis::light_slot(m, depth, stride);
+                        assert_eq!(
+                            map.light_sum(k, slot),
+                            crate::mis::light_sum(partial, m, depth),
+                            "stride {stride}, slot {slot}"
+                        );
+                        slots[slot as usize] = true;
+                    }
                 }
             }
+            assert!(slots.iter().all(|&s| s), "stride {stride}: every slot read");
         }
-        assert_eq!(checked, n * 15);
     }
 }
