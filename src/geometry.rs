@@ -8,7 +8,12 @@
 //!   max faces of the scene bounds (every Cornell box); a degenerate triangle
 //!   just outside the bounds restores a good tree;
 //! - its triangle test is not watertight, so rays leak through shared edges;
-//!   we intersect with our own test, which accepts hits a hair outside an edge.
+//!   we intersect with our own test, which accepts hits a hair outside an edge;
+//! - its traversal culls every node the ray leaves before t = 1e-4 (`EPSILON` in its
+//!   `cwbvh::node`, an absolute distance in place of the ray's tmin), so a hit closer than
+//!   that to the ray's origin is lost: a ray from near a corner passes through the
+//!   adjacent wall, and a scene 1e-4 wide is invisible. The tree is traversed from an origin
+//!   moved back along the ray (`TREE_BACKOFF`), the triangles tested from the true one.
 
 use glam::{Vec3, Vec3A, Vec4};
 use obvhs::{
@@ -22,6 +27,22 @@ use std::time::Duration;
 
 /// Barycentric slack that closes the cracks between triangles sharing an edge.
 const EDGE_EPS: f32 = 1e-6;
+
+/// How far back along the ray (in units of its parameter t) the tree's traversal starts, so
+/// that a node holding a hit at t >= 0 is left at t + TREE_BACKOFF, past obvhs's 1e-4.
+const TREE_BACKOFF: f32 = 1e-3;
+
+/// The traversal's ray for the interval (tmin, tmax) of the ray from `origin`: started
+/// `TREE_BACKOFF` back, its interval shifted by as much.
+fn tree_ray(origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Ray {
+    let back = origin - dir * TREE_BACKOFF;
+    Ray::new(
+        back.into(),
+        dir.into(),
+        tmin + TREE_BACKOFF,
+        tmax + TREE_BACKOFF,
+    )
+}
 
 #[derive(Clone, Copy, Debug)]
 pub struct Hit {
@@ -258,36 +279,31 @@ impl Geometry {
         best
     }
 
-    /// Closest hit, through the BVH.
+    /// Closest hit, through the BVH. The triangles are tested on the ray itself (`own`, its
+    /// tmax the closest hit so far); the traversal, on `tree_ray`, is told t + TREE_BACKOFF.
     fn closest_in_tree(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
-        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
+        let mut own = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
         let mut hit = RayHit::none();
-        let mut best = (0.0f32, 0.0f32);
+        let mut best = None;
         let tris = &self.tris;
-        let found = self
-            .bvh
-            .ray_traverse(ray, &mut hit, |r, id| match intersect(&tris[id], r) {
+        self.bvh.ray_traverse(
+            tree_ray(origin, dir, tmin, tmax),
+            &mut hit,
+            |_, id| match intersect(&tris[id], &own) {
                 Some((t, b1, b2)) => {
-                    if t < r.tmax {
-                        best = (b1, b2);
-                    }
-                    t
+                    own.tmax = t;
+                    best = Some((id, t, b1, b2));
+                    t + TREE_BACKOFF
                 }
                 None => f32::INFINITY,
-            });
-        if !found {
-            return None;
-        }
-        let prim = self.original[hit.primitive_id as usize];
+            },
+        );
+        let (id, t, b1, b2) = best?;
+        let prim = self.original[id];
         if prim == u32::MAX {
             return None;
         }
-        Some(Hit {
-            t: hit.t,
-            prim,
-            b1: best.0,
-            b2: best.1,
-        })
+        Some(Hit { t, prim, b1, b2 })
     }
 
     /// True when nothing blocks the open segment (tmin, tmax).
@@ -298,11 +314,13 @@ impl Geometry {
             let (tmin, tmax) = (Vec4::splat(tmin), Vec4::splat(tmax));
             return self.blocks.iter().all(|b| b.test(o, d, tmin, tmax).3 == 0);
         }
-        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
+        let own = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
         let tris = &self.tris;
-        self.bvh.ray_traverse_miss(ray, |r, id| {
-            intersect(&tris[id], r).map_or(f32::INFINITY, |h| h.0)
-        })
+        self.bvh
+            .ray_traverse_miss(tree_ray(origin, dir, tmin, tmax), |_, id| {
+                // any hit of the segment blocks it, whatever the shifted t rounds to
+                intersect(&tris[id], &own).map_or(f32::INFINITY, |_| f32::NEG_INFINITY)
+            })
     }
 
     /// Number of triangle tests made by a closest-hit query (a tree-quality probe).
@@ -435,6 +453,45 @@ pub(crate) mod tests {
         }
         let big = Geometry::build(&closed_box(2), true);
         assert!(big.blocks.is_empty());
+    }
+
+    #[test]
+    fn the_tree_finds_hits_closer_than_its_traversal_epsilon() {
+        // obvhs culls nodes left before t = 1e-4. Rays from 1e-6 to 1e-4 off a wall of a
+        // 48-triangle box (past the limit: the tree), aimed at it; and the whole box scaled
+        // to 1e-4 across, from random points inside. Both against the scalar test of every
+        // triangle, and the shadow test against both.
+        let mut rng = Rng::new(7, 0, Purpose::PathTracer, 0);
+        let unit = closed_box(2);
+        let tiny: Vec<[Vec3; 3]> = unit.iter().map(|t| t.map(|v| v * 1e-4)).collect();
+        for (tris, scale) in [(&unit, 1.0f32), (&tiny, 1e-4)] {
+            let geo = Geometry::build(tris, true);
+            assert!(geo.blocks.is_empty());
+            let mut close = 0;
+            for i in 0..20_000 {
+                let p = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform());
+                let (o, d) = if scale == 1.0 {
+                    // off the x = 0 wall by 1e-6..1e-4, heading into it
+                    let o = Vec3::new(1e-6 + 1e-4 * rng.uniform(), p.y, p.z);
+                    let d = uniform_sphere(rng.uniform2());
+                    (o, Vec3::new(-d.x.abs().max(0.05), d.y, d.z).normalize())
+                } else {
+                    (p * 0.98e-4 + 1e-7, uniform_sphere(rng.uniform2()))
+                };
+                let tmax = if i % 3 == 0 {
+                    2e-5 * scale / 1e-4
+                } else {
+                    f32::INFINITY
+                };
+                let want = scalar_closest(tris, o, d, 0.0, tmax);
+                let got = geo.closest(o, d, 0.0, tmax);
+                let key = |h: Option<Hit>| h.map(|h| (h.t, h.prim, h.b1, h.b2));
+                assert_eq!(key(got), key(want), "from {o} along {d}");
+                assert_eq!(geo.unoccluded(o, d, 0.0, tmax), want.is_none());
+                close += want.is_some_and(|h| h.t < 1e-4) as usize;
+            }
+            assert!(close > 5_000, "{close} hits under 1e-4");
+        }
     }
 
     #[test]
