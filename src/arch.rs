@@ -49,7 +49,7 @@ pub fn zeroed_vec<T: bytemuck::Zeroable>(n: usize) -> Vec<T> {
 /// every read of one would also miss the TLB.
 pub fn resize_huge<T: Clone>(v: &mut Vec<T>, n: usize, value: T) {
     if n > v.capacity() {
-        v.reserve_exact(n - v.len());
+        v.reserve(n - v.len());
         let bytes = v.capacity().saturating_mul(std::mem::size_of::<T>());
         advise_huge_pages(v.as_mut_ptr() as usize, bytes);
     }
@@ -60,10 +60,12 @@ pub fn resize_huge<T: Clone>(v: &mut Vec<T>, n: usize, value: T) {
 fn advise_huge_pages(start: usize, bytes: usize) {
     #[cfg(target_os = "linux")]
     if bytes >= 2 << 20 {
-        // madvise needs a page-aligned start: advise the whole pages inside the buffer.
-        let page = 4096usize;
+        // madvise needs a page-aligned start and rounds the length up: advise the whole
+        // pages inside the buffer.
+        // SAFETY: sysconf has no preconditions.
+        let page = unsafe { libc::sysconf(libc::_SC_PAGESIZE) }.max(4096) as usize;
         let aligned = start.next_multiple_of(page);
-        let end = start + bytes;
+        let end = (start + bytes) / page * page;
         if end > aligned {
             // SAFETY: the caller passes a range inside an allocation it owns; MADV_HUGEPAGE
             // only changes how the kernel backs those pages, never their contents.
@@ -97,6 +99,25 @@ mod tests {
         prefetch(&v[2]);
         prefetch(&v);
         assert_eq!(v, [1, 2, 3]);
+    }
+
+    #[test]
+    fn resize_huge_is_vec_resize() {
+        // From empty, growing past 2 MiB with contents kept, shrinking, growing again.
+        let mut v: Vec<u32> = Vec::new();
+        let mut w: Vec<u32> = Vec::new();
+        for (n, x) in [
+            (10, 1u32),
+            (1 << 20, 2),
+            (5, 3),
+            (3 << 20, 4),
+            (0, 5),
+            (7, 6),
+        ] {
+            resize_huge(&mut v, n, x);
+            w.resize(n, x);
+            assert_eq!(v, w, "n = {n}");
+        }
     }
 
     #[test]

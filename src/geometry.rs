@@ -73,27 +73,45 @@ pub(crate) fn to_triangle(t: &[Vec3; 3]) -> Triangle {
     }
 }
 
+/// a x b, component by component: plain f32 products and differences, never fused (glam's
+/// `cross` becomes a fused multiply-subtract where the target has FMA), so that `TriBlock`'s
+/// lanes, which write the same expressions, give the same bits on any target.
+#[inline(always)]
+fn cross(a: Vec3A, b: Vec3A) -> Vec3A {
+    Vec3A::new(
+        a.y * b.z - a.z * b.y,
+        a.z * b.x - a.x * b.z,
+        a.x * b.y - a.y * b.x,
+    )
+}
+
+/// a . b as (x + y) + z, as `TriBlock`'s lanes sum it.
+#[inline(always)]
+fn dot(a: Vec3A, b: Vec3A) -> f32 {
+    a.x * b.x + a.y * b.y + a.z * b.z
+}
+
 #[inline]
 fn intersect(tri: &Triangle, ray: &Ray) -> Option<(f32, f32, f32)> {
     let e1 = tri.v1 - tri.v0;
     let e2 = tri.v2 - tri.v0;
-    let p = ray.direction.cross(e2);
-    let det = e1.dot(p);
+    let p = cross(ray.direction, e2);
+    let det = dot(e1, p);
     if det.abs() < 1e-20 {
         return None;
     }
     let inv = 1.0 / det;
     let s = ray.origin - tri.v0;
-    let b1 = s.dot(p) * inv;
+    let b1 = dot(s, p) * inv;
     if !(-EDGE_EPS..=1.0 + EDGE_EPS).contains(&b1) {
         return None;
     }
-    let q = s.cross(e1);
-    let b2 = ray.direction.dot(q) * inv;
-    if b2 < -EDGE_EPS || b1 + b2 > 1.0 + EDGE_EPS {
+    let q = cross(s, e1);
+    let b2 = dot(ray.direction, q) * inv;
+    if !(b2 >= -EDGE_EPS && b1 + b2 <= 1.0 + EDGE_EPS) {
         return None;
     }
-    let t = e2.dot(q) * inv;
+    let t = dot(e2, q) * inv;
     if t > ray.tmin && t < ray.tmax {
         Some((t, b1, b2))
     } else {
@@ -140,7 +158,7 @@ impl TriBlock {
     }
 
     /// `intersect` in four lanes: t, b1, b2 and the mask of lanes hit in (tmin, tmax). The
-    /// same f32 operations in the same order as `intersect` (glam's cross and dot), so each
+    /// same f32 operations in the same order as `intersect` (its `cross` and `dot`), so each
     /// lane's t and barycentrics are those the scalar test gives its triangle.
     #[inline(always)]
     fn test(&self, o: [Vec4; 3], d: [Vec4; 3], tmin: Vec4, tmax: Vec4) -> (Vec4, Vec4, Vec4, u32) {
@@ -309,11 +327,17 @@ impl Geometry {
     /// True when nothing blocks the open segment (tmin, tmax).
     #[inline]
     pub fn unoccluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
-        if !self.blocks.is_empty() {
+        if self.blocks.is_empty() {
+            self.unoccluded_in_tree(origin, dir, tmin, tmax)
+        } else {
             let (o, d) = (lanes(origin), lanes(dir));
             let (tmin, tmax) = (Vec4::splat(tmin), Vec4::splat(tmax));
-            return self.blocks.iter().all(|b| b.test(o, d, tmin, tmax).3 == 0);
+            self.blocks.iter().all(|b| b.test(o, d, tmin, tmax).3 == 0)
         }
+    }
+
+    /// `unoccluded` through the BVH.
+    fn unoccluded_in_tree(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
         let own = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
         let tris = &self.tris;
         self.bvh
@@ -325,13 +349,17 @@ impl Geometry {
 
     /// Number of triangle tests made by a closest-hit query (a tree-quality probe).
     pub fn count_tests(&self, origin: Vec3, dir: Vec3) -> usize {
-        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), 0.0, f32::INFINITY);
+        let mut own = Ray::new(Vec3A::from(origin), Vec3A::from(dir), 0.0, f32::INFINITY);
         let mut hit = RayHit::none();
         let mut n = 0;
         let tris = &self.tris;
-        self.bvh.ray_traverse(ray, &mut hit, |r, id| {
+        let ray = tree_ray(origin, dir, 0.0, f32::INFINITY);
+        self.bvh.ray_traverse(ray, &mut hit, |_, id| {
             n += 1;
-            intersect(&tris[id], r).map_or(f32::INFINITY, |h| h.0)
+            intersect(&tris[id], &own).map_or(f32::INFINITY, |h| {
+                own.tmax = h.0;
+                h.0 + TREE_BACKOFF
+            })
         });
         n
     }
@@ -385,18 +413,22 @@ pub(crate) mod tests {
 
     #[test]
     fn rays_aimed_at_shared_edges_still_hit() {
-        // Rays from the centre straight at the diagonal edge of each wall's quads.
-        let geo = Geometry::build(&closed_box(1), true);
-        let c = Vec3::splat(0.5);
-        let mut rng = Rng::new(4, 0, Purpose::PathTracer, 0);
-        for _ in 0..20_000 {
-            let t = rng.uniform();
-            let target = Vec3::new(0.0, t, t); // the x=0 wall's diagonal
-            let d = (target - c).normalize();
-            let h = geo
-                .closest(c, d, 0.0, f32::INFINITY)
-                .expect("leaked through an edge");
-            assert!((h.t - (target - c).length()).abs() < 1e-4);
+        // Rays from the centre straight at the diagonal edge of each wall's quads, in a box
+        // of 12 triangles (all tested) and one of 48 (the tree).
+        for divisions in [1, 2] {
+            let geo = Geometry::build(&closed_box(divisions), true);
+            assert_eq!(geo.blocks.is_empty(), divisions == 2);
+            let c = Vec3::new(0.5, 0.5, 0.25);
+            let mut rng = Rng::new(4, 0, Purpose::PathTracer, 0);
+            for _ in 0..20_000 {
+                let t = rng.uniform() / divisions as f32;
+                let target = Vec3::new(0.0, t, t); // the x=0 wall's diagonal
+                let d = (target - c).normalize();
+                let h = geo
+                    .closest(c, d, 0.0, f32::INFINITY)
+                    .expect("leaked through an edge");
+                assert!((h.t - (target - c).length()).abs() < 1e-4);
+            }
         }
     }
 
@@ -545,10 +577,15 @@ mod brute_force {
             if brute != bvh {
                 mismatches += 1;
             }
-            let occl = geo.unoccluded(o, d, 0.0, brute * 0.999);
+            let occl = geo.unoccluded_in_tree(o, d, 0.0, brute * 0.999);
             assert!(
                 occl || brute == f32::INFINITY,
                 "shadow ray blocked before the first hit"
+            );
+            assert_eq!(
+                geo.unoccluded_in_tree(o, d, 0.0, brute * 1.001),
+                brute == f32::INFINITY,
+                "shadow ray through the first hit"
             );
         }
         assert_eq!(mismatches, 0);

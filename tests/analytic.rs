@@ -46,3 +46,64 @@ fn bdpm_matches_the_analytic_plane() {
 fn path_tracer_matches_the_analytic_plane() {
     check(Integrator::Path, 8, 40);
 }
+
+/// The caustics scene (971 triangles: the BVH) scaled by `k` about the origin: its camera
+/// moved with it, its directions and radiances unchanged.
+fn scaled_caustics(k: f32, res: u32) -> std::sync::Arc<bdpm::scene::Scene> {
+    use bdpm::scene::{Light, MeshData, Scene};
+    let s = bdpm::scene::load_scene(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/caustics.toml"
+    )))
+    .unwrap();
+    let mesh = MeshData {
+        tris: s.tri_vertices.iter().map(|t| t.map(|v| v * k)).collect(),
+        normals: s.tri_normals.clone(),
+        material: s
+            .tri_material
+            .iter()
+            .map(|&m| s.materials[m as usize])
+            .collect(),
+        emission: s.tri_emission.clone(),
+    };
+    let points = s
+        .lights
+        .iter()
+        .filter_map(|l| match *l {
+            Light::Point {
+                position,
+                intensity,
+            } => Some((position * k, intensity * k * k)),
+            Light::Area { .. } => None,
+        })
+        .collect();
+    let mut camera = s.camera.with_resolution(res, res);
+    camera.eye *= k;
+    let scene = Scene::from_parts("caustics", camera, vec![mesh], points, s.defaults).unwrap();
+    std::sync::Arc::new(scene)
+}
+
+#[test]
+fn the_image_does_not_depend_on_the_scenes_size() {
+    // Radiance is scale-free: the same box 1e-4 and 1e3 times as large, with the radius
+    // scaled alike, gives the same mean image, within the sampling error of each (their
+    // difference's standard error is at most the sum of theirs, whatever their correlation).
+    // At 1e-4 the whole scene is smaller than the distance under which obvhs's traversal
+    // drops the tree's nodes.
+    let roi = [0, 0, 24, 24];
+    let mean = |k: f32| {
+        let mut s = settings(20_000, 2, 0.01 * k, Integrator::Bdpm);
+        s.stats = false;
+        let mut r = Renderer::new(scaled_caustics(k, 24), s).unwrap();
+        region_mean(&mut r, roi, 12)
+    };
+    let (m1, se1) = mean(1.0);
+    assert!(m1 > 0.01 && se1 < 0.1 * m1, "unit box: {m1} +- {se1}");
+    for k in [1e-4f32, 1e3] {
+        let (m, se) = mean(k);
+        assert!(
+            (m - m1).abs() < 4.0 * (se + se1),
+            "scale {k}: {m} +- {se} against {m1} +- {se1}"
+        );
+    }
+}
