@@ -297,31 +297,45 @@ impl Geometry {
         best
     }
 
-    /// Closest hit, through the BVH. The triangles are tested on the ray itself (`own`, its
-    /// tmax the closest hit so far); the traversal, on `tree_ray`, is told t + TREE_BACKOFF.
+    /// Closest hit, through the BVH.
     fn closest_in_tree(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
-        let mut own = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
-        let mut hit = RayHit::none();
-        let mut best = None;
-        let tris = &self.tris;
-        self.bvh.ray_traverse(
-            tree_ray(origin, dir, tmin, tmax),
-            &mut hit,
-            |_, id| match intersect(&tris[id], &own) {
-                Some((t, b1, b2)) => {
-                    own.tmax = t;
-                    best = Some((id, t, b1, b2));
-                    t + TREE_BACKOFF
-                }
-                None => f32::INFINITY,
-            },
-        );
-        let (id, t, b1, b2) = best?;
+        let (id, t, b1, b2) = self.traverse_closest(origin, dir, tmin, tmax, || {})?;
         let prim = self.original[id];
         if prim == u32::MAX {
             return None;
         }
         Some(Hit { t, prim, b1, b2 })
+    }
+
+    /// The closest hit through the BVH as (BVH-ordered triangle, t, b1, b2), calling
+    /// `on_test` for each triangle tested. The triangles are tested on the ray itself (`own`,
+    /// its tmax the closest hit so far); the traversal, on `tree_ray`, is told t + TREE_BACKOFF.
+    #[inline(always)]
+    fn traverse_closest(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        tmin: f32,
+        tmax: f32,
+        mut on_test: impl FnMut(),
+    ) -> Option<(usize, f32, f32, f32)> {
+        let mut own = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
+        let mut hit = RayHit::none();
+        let mut best = None;
+        let tris = &self.tris;
+        self.bvh
+            .ray_traverse(tree_ray(origin, dir, tmin, tmax), &mut hit, |_, id| {
+                on_test();
+                match intersect(&tris[id], &own) {
+                    Some((t, b1, b2)) => {
+                        own.tmax = t;
+                        best = Some((id, t, b1, b2));
+                        t + TREE_BACKOFF
+                    }
+                    None => f32::INFINITY,
+                }
+            });
+        best
     }
 
     /// True when nothing blocks the open segment (tmin, tmax).
@@ -349,18 +363,8 @@ impl Geometry {
 
     /// Number of triangle tests made by a closest-hit query (a tree-quality probe).
     pub fn count_tests(&self, origin: Vec3, dir: Vec3) -> usize {
-        let mut own = Ray::new(Vec3A::from(origin), Vec3A::from(dir), 0.0, f32::INFINITY);
-        let mut hit = RayHit::none();
         let mut n = 0;
-        let tris = &self.tris;
-        let ray = tree_ray(origin, dir, 0.0, f32::INFINITY);
-        self.bvh.ray_traverse(ray, &mut hit, |_, id| {
-            n += 1;
-            intersect(&tris[id], &own).map_or(f32::INFINITY, |h| {
-                own.tmax = h.0;
-                h.0 + TREE_BACKOFF
-            })
-        });
+        self.traverse_closest(origin, dir, 0.0, f32::INFINITY, || n += 1);
         n
     }
 }
@@ -434,7 +438,13 @@ pub(crate) mod tests {
 
     /// The closest hit by `intersect`, one triangle after another in input order (the first
     /// of equal t wins).
-    fn scalar_closest(tris: &[[Vec3; 3]], o: Vec3, d: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
+    pub(crate) fn scalar_closest(
+        tris: &[[Vec3; 3]],
+        o: Vec3,
+        d: Vec3,
+        tmin: f32,
+        tmax: f32,
+    ) -> Option<Hit> {
         let mut ray = Ray::new(o.into(), d.into(), tmin, tmax);
         let mut best = None;
         for (prim, t) in tris.iter().enumerate() {
@@ -557,7 +567,6 @@ mod brute_force {
     fn closest_hit_matches_brute_force_on_the_cornell_box() {
         let scene = crate::scene::default_scene().unwrap();
         let tris = &scene.tri_vertices;
-        let input: Vec<Triangle> = tris.iter().map(to_triangle).collect();
         let geo = &scene.geometry;
         let mut rng = Rng::new(8, 0, Purpose::PathTracer, 0);
         let lo = geo.bounds_min;
@@ -566,11 +575,8 @@ mod brute_force {
         for _ in 0..20_000 {
             let o = lo + ext * Vec3::new(rng.uniform(), rng.uniform(), rng.uniform());
             let d = uniform_sphere(rng.uniform2());
-            let ray = Ray::new(o.into(), d.into(), 0.0, f32::INFINITY);
-            let brute = input
-                .iter()
-                .filter_map(|t| intersect(t, &ray).map(|h| h.0))
-                .fold(f32::INFINITY, f32::min);
+            let brute = super::tests::scalar_closest(tris, o, d, 0.0, f32::INFINITY)
+                .map_or(f32::INFINITY, |h| h.t);
             let bvh = geo
                 .closest_in_tree(o, d, 0.0, f32::INFINITY)
                 .map_or(f32::INFINITY, |h| h.t);
