@@ -11,14 +11,16 @@ use exr::prelude::*;
 use std::path::Path;
 
 /// How the EXR's pixels are compressed (all lossless). The 512x512 snapshot of 18 float
-/// channels, on one core: RLE 15.4 MB, ZIP (16 scanlines) 8.7 MB and about 0.22 s longer to
-/// write, none 18.9 MB and about 0.02 s shorter (README, "EXR channels").
+/// channels after one iteration of SmallVCM's scene, computed and written on one core
+/// (`cargo bench --bench outputs`, 2026-12-21): none 18.9 MB in 45-53 ms, RLE 15.4 MB in
+/// 112-121 ms, ZIP (16 scanlines) 8.7 MB in 487-588 ms. Noise in float channels leaves RLE
+/// little to remove, so the snapshot is written uncompressed unless asked.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
 pub enum ExrCompression {
     #[default]
+    None,
     Rle,
     Zip,
-    None,
 }
 
 impl ExrCompression {
@@ -251,11 +253,17 @@ fn prepare_compressed(
         AnyChannels::sort(list),
     );
     let image = Image::from_layer(layer);
+    // exr compresses blocks on a thread pool of its own, as many threads as cores: where the
+    // caller's pool has one thread (`--threads 1`), it compresses on the calling thread.
+    let one_thread = rayon::current_num_threads() == 1;
     crate::atomic::prepare(path, "EXR", |tmp| {
-        image
-            .write()
-            .to_file(tmp)
-            .map_err(|e| anyhow::anyhow!("{e}"))
+        let w = image.write();
+        if one_thread {
+            w.non_parallel().to_file(tmp)
+        } else {
+            w.to_file(tmp)
+        }
+        .map_err(|e| anyhow::anyhow!("{e}"))
     })
 }
 

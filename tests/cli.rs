@@ -207,14 +207,14 @@ fn exr_round_trip_and_determinism_across_thread_counts() {
     let wall = started.elapsed().as_secs_f64();
     let b = render_to(&d, "two.exr", "2", &[]);
     let z = render_to(&d, "zip.exr", "1", &["--compression", "zip"]);
-    let u = render_to(&d, "none.exr", "1", &["--compression", "none"]);
-    // Uncompressed is the largest of the three, ZIP the smallest.
+    let u = render_to(&d, "rle.exr", "1", &["--compression", "rle"]);
+    // Uncompressed (the default) is the largest of the three, ZIP the smallest.
     let size = |p: &PathBuf| std::fs::metadata(p).unwrap().len();
     assert!(
-        size(&u) > size(&a) && size(&a) > size(&z),
-        "{} {} {}",
-        size(&u),
+        size(&a) > size(&u) && size(&u) > size(&z),
+        "none {} RLE {} ZIP {}",
         size(&a),
+        size(&u),
         size(&z)
     );
     let e = bdpm::exr_io::read_exr(&a).unwrap();
@@ -287,11 +287,11 @@ fn exr_round_trip_and_determinism_across_thread_counts() {
         serde_json::from_str(&std::fs::read_to_string(b.with_extension("json")).unwrap()).unwrap();
     assert!(summary["roi_stats"]["term_camera"]["se"].is_f64());
     assert_eq!(summary["roi_stats"], summary_two["roi_stats"]);
-    // Same seed, 1 vs 2 threads, RLE vs ZIP vs none (all lossless): bit for bit.
+    // Same seed, 1 vs 2 threads, none vs ZIP vs RLE (all lossless): bit for bit.
     for (other, what) in [
         (&b, "1 and 2 threads"),
-        (&z, "RLE and ZIP compression"),
-        (&u, "RLE and no compression"),
+        (&z, "no compression and ZIP"),
+        (&u, "no compression and RLE"),
     ] {
         let cb = bdpm::exr_io::read_exr(other).unwrap().channels;
         assert_eq!(ca.len(), cb.len());

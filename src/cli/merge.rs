@@ -25,8 +25,8 @@ pub struct MergeArgs {
     /// Region for the statistics: X0,Y0,X1,Y1 in pixels (X1, Y1 exclusive).
     #[arg(long, value_parser = parse_roi)]
     pub roi: Option<[u32; 4]>,
-    /// How the EXR is compressed (lossless either way).
-    #[arg(long, value_enum, default_value = "rle")]
+    /// How the EXR is compressed (lossless every way; as `render --compression`).
+    #[arg(long, value_enum, default_value = "none")]
     pub compression: crate::exr_io::ExrCompression,
     /// Worker threads for the statistics (default: all cores).
     #[arg(long)]

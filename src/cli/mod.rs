@@ -108,9 +108,9 @@ pub struct RenderArgs {
     /// Write the EXR snapshot (image, noise layers) here (render only).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// How the EXR is compressed (lossless every way): rle writes fast, zip a file about half
-    /// the size, none fastest and a fifth larger than rle.
-    #[arg(long, value_enum, default_value = "rle")]
+    /// How the EXR is compressed (lossless every way): none writes fastest, rle a file about a
+    /// fifth smaller in twice the time, zip about half the size and slower still.
+    #[arg(long, value_enum, default_value = "none")]
     pub compression: crate::exr_io::ExrCompression,
     /// Write the JSON summary here.
     #[arg(long)]
