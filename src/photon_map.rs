@@ -1,6 +1,11 @@
 //! The photon map: a hash grid with cells 2r wide, built by counting sort, queried over
 //! the 2x2x2 cells that a sphere of radius r can touch (as SmallVCM's hashgrid does, but
 //! visiting each hash bucket once, so a bucket two cells share is not counted twice).
+//!
+//! Cell (x, y, z) goes to bucket (h(y, z) + x) mod the table's size: the cells x and x + 1
+//! of a row are neighbouring buckets, so the photons of both are one range of the sorted
+//! photons, and a query reads at most four ranges where it would read eight (merging is bound
+//! by the latency of those reads).
 
 use crate::arch::{prefetch, resize_huge};
 use crate::light_paths::{LightPaths, Part};
@@ -95,15 +100,13 @@ pub struct MergeRecord {
     pub mis_last: f32,
 }
 
-const HASH_X: u32 = 73_856_093;
 const HASH_Y: u32 = 19_349_663;
 const HASH_Z: u32 = 83_492_791;
 
+/// The bucket of cell (x, y, z) before the mask: its row's hash, plus x.
 #[inline]
 fn hash(x: i32, y: i32, z: i32) -> u32 {
-    (x as u32).wrapping_mul(HASH_X)
-        ^ (y as u32).wrapping_mul(HASH_Y)
-        ^ (z as u32).wrapping_mul(HASH_Z)
+    ((y as u32).wrapping_mul(HASH_Y) ^ (z as u32).wrapping_mul(HASH_Z)).wrapping_add(x as u32)
 }
 
 impl PhotonMap {
@@ -255,36 +258,54 @@ impl PhotonMap {
         }
     }
 
-    /// The occupied buckets a sphere of radius r around `p` can touch, each once, written
-    /// to `out[n..]` tagged with `tag` (their bucket starts prefetched); returns the new n.
-    /// `out` has room for 8 past n.
+    /// The occupied buckets a sphere of radius r around `p` can touch, each once, as ranges
+    /// of buckets `(tag, first, end)` written to `out[n..]` (their first bucket's start
+    /// prefetched); returns the new n. `out` has room for 8 past n.
     ///
     /// Without a branch on the occupancy (half the 8 cells of a query on a wall are empty,
-    /// at random: a branch would be mispredicted about four times a query). The cells'
-    /// hashes are the XOR of one term per axis, two values each. Two cells of a query
-    /// sharing a bucket (a hash collision) visit it once: the later one is dropped.
+    /// at random: a branch would be mispredicted about four times a query). Two cells of a
+    /// query sharing a bucket (a hash collision) visit it once: the later one is dropped.
+    /// The two cells of a row (x0 and x0 + 1) are neighbouring buckets, one range where both
+    /// are kept; two where the table wraps between them.
     #[inline(always)]
-    fn push_buckets(&self, p: Vec3, tag: u32, out: &mut [(u32, u32)], n: usize) -> usize {
+    fn push_buckets(&self, p: Vec3, tag: u32, out: &mut [(u32, u32, u32)], n: usize) -> usize {
         let lo = (p - Vec3::splat(self.radius)) * self.inv_cell;
         let (x0, y0, z0) = (floor_i32(lo.x), floor_i32(lo.y), floor_i32(lo.z));
         let term = |c: i32, k: u32| [(c as u32).wrapping_mul(k), ((c + 1) as u32).wrapping_mul(k)];
-        let (hx, hy, hz) = (term(x0, HASH_X), term(y0, HASH_Y), term(z0, HASH_Z));
+        let (hy, hz) = (term(y0, HASH_Y), term(z0, HASH_Z));
+        // cell k: x0 + (k & 1), y0 + (k >> 1 & 1), z0 + (k >> 2)
         let mut b = [0u32; 8];
         for (k, b) in b.iter_mut().enumerate() {
-            *b = (hx[k & 1] ^ hy[(k >> 1) & 1] ^ hz[k >> 2]) & self.mask;
+            *b = (hy[(k >> 1) & 1] ^ hz[k >> 2])
+                .wrapping_add((x0 as u32).wrapping_add((k & 1) as u32))
+                & self.mask;
         }
-        let w: &mut [(u32, u32); 8] = (&mut out[n..n + 8]).try_into().unwrap();
-        let mut c = 0;
+        let mut keep = [false; 8];
         for k in 0..8 {
             let bk = b[k];
-            let mut keep = (self.occupied[(bk >> 6) as usize] >> (bk & 63)) & 1 != 0;
+            let mut kk = (self.occupied[(bk >> 6) as usize] >> (bk & 63)) & 1 != 0;
             for &bj in &b[..k] {
-                keep &= bj != bk;
+                kk &= bj != bk;
             }
-            // an empty bucket's start is not read: prefetch a line in cache instead
-            prefetch(&self.starts[if keep { bk as usize } else { 0 }]);
-            w[c] = (tag, bk);
-            c += keep as usize;
+            keep[k] = kk;
+        }
+        let w: &mut [(u32, u32, u32); 8] = (&mut out[n..n + 8]).try_into().unwrap();
+        let mut c = 0;
+        for row in 0..4 {
+            let (b0, b1) = (b[2 * row], b[2 * row + 1]);
+            let (k0, k1) = (keep[2 * row], keep[2 * row + 1]);
+            // b1 is b0 + 1 but where the table wraps (b0 the last bucket, b1 bucket 0)
+            let joined = k0 & k1 & (b1 == b0 + 1);
+            let first = if k0 { b0 } else { b1 };
+            let end = first + 1 + joined as u32;
+            let any = k0 | k1;
+            // an empty row's start is not read: prefetch a line in cache instead
+            prefetch(&self.starts[if any { first as usize } else { 0 }]);
+            w[c] = (tag, first, end);
+            c += any as usize;
+            // the second cell of a wrapped row, on its own
+            w[c] = (tag, b1, b1 + 1);
+            c += (k0 & k1 & !joined) as usize;
         }
         n + c
     }
@@ -304,7 +325,7 @@ impl PhotonMap {
         }
         let room = 8 * queries.len();
         if scratch.buckets.len() < room {
-            scratch.buckets.resize(room, (0, 0));
+            scratch.buckets.resize(room, (0, 0, 0));
         }
         let mut n = 0;
         for (q, &Query { pos: p, .. }) in queries.iter().enumerate() {
@@ -313,8 +334,8 @@ impl PhotonMap {
         scratch.ranges.clear();
         // lanes scanned: whole blocks of four, those outside a range masked
         let mut lanes_scanned = 0;
-        for &(q, b) in &scratch.buckets[..n] {
-            let (s, e) = (self.starts[b as usize], self.starts[b as usize + 1]);
+        for &(q, first, end) in &scratch.buckets[..n] {
+            let (s, e) = (self.starts[first as usize], self.starts[end as usize]);
             prefetch(&self.pos[s as usize / 4]);
             scratch.ranges.push((q, s, e));
             lanes_scanned += 4 * ((e as usize).div_ceil(4) - s as usize / 4);
@@ -428,7 +449,7 @@ impl Hit {
 /// Reusable buffers of `PhotonMap::gather`.
 #[derive(Default)]
 pub struct GatherScratch {
-    buckets: Vec<(u32, u32)>,
+    buckets: Vec<(u32, u32, u32)>,
     ranges: Vec<(u32, u32, u32)>,
     /// Every photon found in `hits[..n_hits]`; the rest is room for the branch-free writes.
     hits: Vec<Hit>,
@@ -575,6 +596,90 @@ mod tests {
                 let mut got = query(&map, q, 1);
                 got.sort();
                 assert_eq!(got, (0..n as u32).collect::<Vec<_>>(), "{n} photons");
+            }
+        }
+    }
+
+    #[test]
+    fn rows_split_where_the_table_wraps_find_each_photon_once() {
+        // A query whose first row starts in the last bucket and goes on in bucket 0, with a
+        // photon in each of its two cells, in tables of 4 to 64 buckets (the other photons
+        // far away, in cells of their own): both are found, each once.
+        let radius = 0.05f32;
+        let cell = 2.0 * radius;
+        let mut rng = Rng::new(13, 0, Purpose::LightPath, 4);
+        for n in [3u32, 4, 7, 8, 15, 16, 33, 64] {
+            let mask = n.next_power_of_two() - 1;
+            let (y, z) = (-2, 5);
+            let x = (-50..50)
+                .find(|&x| hash(x, y, z) & mask == mask)
+                .expect("some x of the row lands in the last bucket");
+            // on the face between cells x and x + 1, r inside cells y and z
+            let q = Vec3::new((x + 1) as f32, y as f32, z as f32) * cell
+                + Vec3::new(0.0, radius, radius) * 1.01;
+            let photons: Vec<Photon> = [-0.5f32, 0.5]
+                .iter()
+                .map(|&dx| q + Vec3::new(dx * radius, 0.0, 0.0))
+                .chain((2..n).map(|i| Vec3::new(40.0 + 3.0 * i as f32, rng.uniform(), 0.0) * cell))
+                .enumerate()
+                .map(|(i, pos)| Photon {
+                    pos,
+                    path: i as u32,
+                    wi: Vec3::Z,
+                    segments: 1,
+                    power: Vec3::ONE,
+                })
+                .collect();
+            let map = build(
+                &LightPaths::from_photons(photons, Vec::new(), 0, n as u64),
+                radius,
+            );
+            assert_eq!(map.mask, mask);
+            let lo = (q - Vec3::splat(radius)) * map.inv_cell;
+            assert_eq!(
+                (floor_i32(lo.x), floor_i32(lo.y), floor_i32(lo.z)),
+                (x, y, z)
+            );
+            let mut got = query(&map, q, 1);
+            got.sort();
+            assert_eq!(
+                got,
+                vec![0, 1],
+                "{n} photons: the two around the wrapped row"
+            );
+        }
+        // Random maps of 2..9 photons around one point, queried all about it: rows that wrap
+        // and rows sharing buckets, against the brute-force answer.
+        for n in 2..10u32 {
+            let centre = Vec3::new(3.0, -2.0, 5.0) * cell;
+            let photons: Vec<Photon> = (0..n)
+                .map(|i| {
+                    let d = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform()) - 0.5;
+                    Photon {
+                        pos: centre + d * (3.0 * radius),
+                        path: i,
+                        wi: Vec3::Z,
+                        segments: 1,
+                        power: Vec3::ONE,
+                    }
+                })
+                .collect();
+            let brute = photons.clone();
+            let map = build(
+                &LightPaths::from_photons(photons, Vec::new(), 0, n as u64),
+                radius,
+            );
+            for _ in 0..200 {
+                let d = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform()) - 0.5;
+                let q = centre + d * (3.0 * radius);
+                let mut got = query(&map, q, 1);
+                got.sort();
+                let want: Vec<u32> = brute
+                    .iter()
+                    .filter(|p| (p.pos - q).length_squared() <= radius * radius)
+                    .map(|p| p.path)
+                    .collect();
+                assert_eq!(got, want, "{n} photons, query at {q}");
             }
         }
     }
