@@ -1,7 +1,8 @@
-//! What a render does after its iterations, on SmallVCM's scene at 512x512 after one
-//! iteration, each part timed in one process: the region statistics, the suggestion, the
+//! What a render does after its iterations, on SmallVCM's scene at 512x512, each part timed
+//! in one process: the region statistics, the suggestion, the
 //! snapshot's channels and its EXR (RLE, uncompressed and ZIP, to a temporary file never put in
-//! place), the state file. `cargo bench --bench outputs` (one thread; `BDPM_THREADS=2`).
+//! place), the state file. `cargo bench --bench outputs` (one thread; `BDPM_THREADS=2`;
+//! `BDPM_ITERS=10` after 10 iterations).
 //! Prints the median of 7 rounds of each part, in ms.
 
 use bdpm::exr_io::ExrCompression;
@@ -14,10 +15,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
-    let threads = std::env::var("BDPM_THREADS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1);
+    let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse().ok());
+    let threads = env("BDPM_THREADS").unwrap_or(1);
+    let iters: usize = env("BDPM_ITERS").unwrap_or(1);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -31,7 +31,9 @@ fn main() {
     (s.nf, s.nb, s.max_length, s.diffuse_depth, s.radius) = (262_144, 1, 10, 9, 0.00665);
     let (w, h) = (scene.camera.width, scene.camera.height);
     let mut r = pool.install(|| Renderer::new(std::sync::Arc::new(scene), s).expect("renderer"));
-    pool.install(|| r.iterate());
+    for _ in 0..iters {
+        pool.install(|| r.iterate());
+    }
     let dir = std::env::temp_dir().join(format!("bdpm-outputs-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temporary folder");
     let roi = [0, 0, w, h];
@@ -86,7 +88,7 @@ fn main() {
         });
     }
     let _ = std::fs::remove_dir(&dir);
-    println!("after one iteration at {w}x{h}, {threads} thread(s), medians of 7 rounds:");
+    println!("after {iters} iteration(s) at {w}x{h}, {threads} thread(s), medians of 7 rounds:");
     for (n, v) in names.iter().zip(t) {
         println!("  {n:<18} {:7.1} ms", median(v));
     }

@@ -336,7 +336,9 @@ impl PhotonMap {
         let mut lanes_scanned = 0;
         for &(q, first, end) in &scratch.buckets[..n] {
             let (s, e) = (self.starts[first as usize], self.starts[end as usize]);
+            // a row's range often spans more than a line: its first and last ones
             prefetch(&self.pos[s as usize / 4]);
+            prefetch(&self.pos[(e as usize - 1) / 4]);
             scratch.ranges.push((q, s, e));
             lanes_scanned += 4 * ((e as usize).div_ceil(4) - s as usize / 4);
         }
