@@ -491,6 +491,28 @@ mod tests {
         map
     }
 
+    /// A map of one-segment photons at `positions`, photon i of light path i.
+    fn map_at(positions: &[Vec3], radius: f32) -> PhotonMap {
+        let photons: Vec<Photon> = positions
+            .iter()
+            .enumerate()
+            .map(|(i, &pos)| Photon {
+                pos,
+                path: i as u32,
+                wi: Vec3::Z,
+                segments: 1,
+                power: Vec3::ONE,
+            })
+            .collect();
+        let n = photons.len() as u64;
+        build(&LightPaths::from_photons(photons, Vec::new(), 0, n), radius)
+    }
+
+    /// A random point of the cube of side `side` centred on `c`.
+    fn near(rng: &mut Rng, c: Vec3, side: f32) -> Vec3 {
+        c + (Vec3::new(rng.uniform(), rng.uniform(), rng.uniform()) - 0.5) * side
+    }
+
     /// The light paths of every photon within r of `p` whose path has at most `budget`
     /// segments, one query at a time.
     fn query(map: &PhotonMap, p: Vec3, budget: u32) -> Vec<u32> {
@@ -578,22 +600,8 @@ mod tests {
         let corner = Vec3::new(10.0, 6.0, 4.0) * (2.0 * radius);
         let mut rng = Rng::new(11, 0, Purpose::LightPath, 3);
         for n in [1usize, 5, 13, 37, 101] {
-            let photons: Vec<Photon> = (0..n as u32)
-                .map(|i| {
-                    let d = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform()) - 0.5;
-                    Photon {
-                        pos: corner + d * radius,
-                        path: i,
-                        wi: Vec3::Z,
-                        segments: 1,
-                        power: Vec3::ONE,
-                    }
-                })
-                .collect();
-            let map = build(
-                &LightPaths::from_photons(photons, Vec::new(), 0, n as u64),
-                radius,
-            );
+            let at: Vec<Vec3> = (0..n).map(|_| near(&mut rng, corner, radius)).collect();
+            let map = map_at(&at, radius);
             for q in [corner, corner + Vec3::splat(0.1 * radius)] {
                 let mut got = query(&map, q, 1);
                 got.sort();
@@ -619,23 +627,12 @@ mod tests {
             // on the face between cells x and x + 1, r inside cells y and z
             let q = Vec3::new((x + 1) as f32, y as f32, z as f32) * cell
                 + Vec3::new(0.0, radius, radius) * 1.01;
-            let photons: Vec<Photon> = [-0.5f32, 0.5]
+            let at: Vec<Vec3> = [-0.5f32, 0.5]
                 .iter()
                 .map(|&dx| q + Vec3::new(dx * radius, 0.0, 0.0))
                 .chain((2..n).map(|i| Vec3::new(40.0 + 3.0 * i as f32, rng.uniform(), 0.0) * cell))
-                .enumerate()
-                .map(|(i, pos)| Photon {
-                    pos,
-                    path: i as u32,
-                    wi: Vec3::Z,
-                    segments: 1,
-                    power: Vec3::ONE,
-                })
                 .collect();
-            let map = build(
-                &LightPaths::from_photons(photons, Vec::new(), 0, n as u64),
-                radius,
-            );
+            let map = map_at(&at, radius);
             assert_eq!(map.mask, mask);
             let lo = (q - Vec3::splat(radius)) * map.inv_cell;
             assert_eq!(
@@ -654,32 +651,16 @@ mod tests {
         // and rows sharing buckets, against the brute-force answer.
         for n in 2..10u32 {
             let centre = Vec3::new(3.0, -2.0, 5.0) * cell;
-            let photons: Vec<Photon> = (0..n)
-                .map(|i| {
-                    let d = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform()) - 0.5;
-                    Photon {
-                        pos: centre + d * (3.0 * radius),
-                        path: i,
-                        wi: Vec3::Z,
-                        segments: 1,
-                        power: Vec3::ONE,
-                    }
-                })
+            let at: Vec<Vec3> = (0..n)
+                .map(|_| near(&mut rng, centre, 3.0 * radius))
                 .collect();
-            let brute = photons.clone();
-            let map = build(
-                &LightPaths::from_photons(photons, Vec::new(), 0, n as u64),
-                radius,
-            );
+            let map = map_at(&at, radius);
             for _ in 0..200 {
-                let d = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform()) - 0.5;
-                let q = centre + d * (3.0 * radius);
+                let q = near(&mut rng, centre, 3.0 * radius);
                 let mut got = query(&map, q, 1);
                 got.sort();
-                let want: Vec<u32> = brute
-                    .iter()
-                    .filter(|p| (p.pos - q).length_squared() <= radius * radius)
-                    .map(|p| p.path)
+                let want: Vec<u32> = (0..n)
+                    .filter(|&i| (at[i as usize] - q).length_squared() <= radius * radius)
                     .collect();
                 assert_eq!(got, want, "{n} photons, query at {q}");
             }
