@@ -4,8 +4,8 @@
 //!
 //! Cell (x, y, z) goes to bucket (h(y, z) + x) mod the table's size: the cells x and x + 1
 //! of a row are neighbouring buckets, so the photons of both are one range of the sorted
-//! photons, and a query reads at most four ranges where it would read eight (merging is bound
-//! by the latency of those reads).
+//! photons, and a query reads at most four ranges where it would read eight (five where the
+//! table wraps between a row's two cells; merging is bound by the latency of those reads).
 
 use crate::arch::{prefetch, resize_huge};
 use crate::light_paths::{LightPaths, Part};
@@ -271,7 +271,12 @@ impl PhotonMap {
     fn push_buckets(&self, p: Vec3, tag: u32, out: &mut [(u32, u32, u32)], n: usize) -> usize {
         let lo = (p - Vec3::splat(self.radius)) * self.inv_cell;
         let (x0, y0, z0) = (floor_i32(lo.x), floor_i32(lo.y), floor_i32(lo.z));
-        let term = |c: i32, k: u32| [(c as u32).wrapping_mul(k), ((c + 1) as u32).wrapping_mul(k)];
+        let term = |c: i32, k: u32| {
+            [
+                (c as u32).wrapping_mul(k),
+                (c as u32).wrapping_add(1).wrapping_mul(k),
+            ]
+        };
         let (hy, hz) = (term(y0, HASH_Y), term(z0, HASH_Z));
         // cell k: x0 + (k & 1), y0 + (k >> 1 & 1), z0 + (k >> 2)
         let mut b = [0u32; 8];
