@@ -271,20 +271,15 @@ impl PhotonMap {
     fn push_buckets(&self, p: Vec3, tag: u32, out: &mut [(u32, u32, u32)], n: usize) -> usize {
         let lo = (p - Vec3::splat(self.radius)) * self.inv_cell;
         let (x0, y0, z0) = (floor_i32(lo.x), floor_i32(lo.y), floor_i32(lo.z));
-        let term = |c: i32, k: u32| {
-            [
-                (c as u32).wrapping_mul(k),
-                (c as u32).wrapping_add(1).wrapping_mul(k),
-            ]
-        };
-        let (hy, hz) = (term(y0, HASH_Y), term(z0, HASH_Z));
-        // cell k: x0 + (k & 1), y0 + (k >> 1 & 1), z0 + (k >> 2)
-        let mut b = [0u32; 8];
-        for (k, b) in b.iter_mut().enumerate() {
-            *b = (hy[(k >> 1) & 1] ^ hz[k >> 2])
-                .wrapping_add((x0 as u32).wrapping_add((k & 1) as u32))
-                & self.mask;
-        }
+        // cell k: x0 + (k & 1), y0 + (k >> 1 & 1), z0 + (k >> 2), in the build's buckets
+        let b: [u32; 8] = std::array::from_fn(|k| {
+            let d = |bit: usize| ((k >> bit) & 1) as i32;
+            hash(
+                x0.wrapping_add(d(0)),
+                y0.wrapping_add(d(1)),
+                z0.wrapping_add(d(2)),
+            ) & self.mask
+        });
         let mut keep = [false; 8];
         for k in 0..8 {
             let bk = b[k];
