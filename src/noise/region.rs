@@ -218,9 +218,200 @@ impl Coefs {
     }
 }
 
+/// The sums `quantities_fixed` reads, in this order: S, Cm, L^2, B, F (of the estimator),
+/// S and S^2 since the counts changed.
+const LANE_SUMS: usize = 7;
+
+fn lane_sums(est: Estimator) -> [usize; LANE_SUMS] {
+    use super::sum as i;
+    let (b, f) = match est {
+        Estimator::U => (i::B_U, i::F_U),
+        Estimator::Split => (i::B_SPLIT, i::F_SPLIT),
+    };
+    [i::S, i::CM, i::L2, b, f, i::S_MEAS, i::S2_MEAS]
+}
+
+/// `quantities_fixed` for every replicate of a pixel with the shared counts, one lane per
+/// replicate: each lane's constants (the replicate's reciprocal counts, its weight's floor,
+/// which of its quantities exist) are laid out side by side, so that the loop over the
+/// replicates is straight-line arithmetic the compiler can vectorise. Its arithmetic is
+/// `quantities_fixed`'s, operation for operation (tested bit for bit).
+struct Lanes {
+    reps: usize,
+    /// The replicate's deleted blocks, as indices into a pixel's table of the used blocks'
+    /// sums, offset by one (0 is a row of zeros: subtracting it changes nothing).
+    del: Vec<[usize; 2]>,
+    inv_all: Vec<f64>,
+    inv_meas: Vec<f64>,
+    inv_meas1: Vec<f64>,
+    inv_l2: Vec<f64>,
+    inv_est: Vec<f64>,
+    inv_b: Vec<f64>,
+    inv_f: Vec<f64>,
+    /// (REL_FLOOR lbar)^2 of the replicate (`rel_weight`).
+    floor2: Vec<f64>,
+    has_l2: Vec<bool>,
+    has_var: Vec<bool>,
+    has_b: Vec<bool>,
+    has_f: Vec<bool>,
+}
+
+impl Lanes {
+    fn new(dels: &[Deletion], groups: &[usize], reps: &[RepCounts], lbar: &[f64]) -> Lanes {
+        use super::count as k;
+        let slot = |g: Option<usize>| {
+            g.map_or(0, |g| {
+                1 + groups.iter().position(|&u| u == g).expect("a used block")
+            })
+        };
+        let col = |f: &dyn Fn(&RepCounts) -> f64| reps.iter().map(f).collect::<Vec<f64>>();
+        let flag = |f: &dyn Fn(&RepCounts) -> bool| reps.iter().map(f).collect::<Vec<bool>>();
+        Lanes {
+            reps: dels.len(),
+            del: dels.iter().map(|d| [slot(d[0]), slot(d[1])]).collect(),
+            inv_all: col(&|c| c.inv[k::ALL]),
+            inv_meas: col(&|c| c.inv[k::MEAS]),
+            inv_meas1: col(&|c| c.inv_meas1),
+            inv_l2: col(&|c| c.inv[k::L2]),
+            inv_est: col(&|c| c.inv[k::EST]),
+            inv_b: col(&|c| c.inv[k::B]),
+            inv_f: col(&|c| c.inv[k::F]),
+            floor2: lbar.iter().map(|&l| (REL_FLOOR * l).powi(2)).collect(),
+            has_l2: flag(&|c| c.n[k::L2] > 0.0),
+            has_var: flag(&|c| c.n[k::MEAS] >= 2.0),
+            has_b: flag(&|c| c.n[k::B] > 0.0),
+            has_f: flag(&|c| c.n[k::F] > 0.0),
+        }
+    }
+
+    /// Scratch for `add`: every element is written before it is read.
+    fn scratch(&self) -> Vec<f64> {
+        vec![0.0; (LANE_SUMS + Q) * self.reps]
+    }
+
+    /// Add the quantities of pixel `a` (total sums `t`) in every replicate to `acc`
+    /// (quantity k of replicate r at `acc[k * reps + r]`), for the quantities `valid`.
+    #[inline(always)]
+    fn add(
+        &self,
+        a: Pixel<'_>,
+        t: &Sums,
+        cols: &[usize; LANE_SUMS],
+        groups: &[usize],
+        k3: &Coefs,
+        valid: &[bool; Q],
+        acc: &mut [f64],
+        scratch: &mut [f64],
+    ) {
+        let n = self.reps;
+        // The pixel's sums that the quantities read: the used blocks', after a row of zeros.
+        let mut bx = [[0.0; LANE_SUMS]; BLOCKS + 1];
+        for (row, &g) in bx[1..].iter_mut().zip(groups) {
+            let b = &a.block(g).x;
+            *row = cols.map(|c| b[c]);
+        }
+        let tx = cols.map(|c| t.x[c]);
+        // Each replicate's sums: the total less its first deleted block, then its second.
+        let (x, q) = scratch.split_at_mut(LANE_SUMS * n);
+        for (r, &[g, h]) in self.del.iter().enumerate() {
+            for c in 0..LANE_SUMS {
+                x[c * n + r] = (tx[c] - bx[g][c]) - bx[h][c];
+            }
+        }
+        let [c0, c1, c2] = k3.c;
+        let (no_camera, no_light) = (k3.no_camera, k3.no_light);
+        let mut xc = x.chunks_exact(n);
+        let mut col = || xc.next().expect("LANE_SUMS columns");
+        let (xs, xcm, xl2, xb, xf, xsm, xs2m) = (col(), col(), col(), col(), col(), col(), col());
+        let (q0, q) = q.split_at_mut(n);
+        let (q1, q) = q.split_at_mut(n);
+        let (q2, q) = q.split_at_mut(n);
+        let (q3, q) = q.split_at_mut(n);
+        let (q4, q5) = q.split_at_mut(n);
+        // every slice exactly n long: the bounds checks below then fold away
+        let (inv_all, inv_meas, inv_meas1) = (
+            &self.inv_all[..n],
+            &self.inv_meas[..n],
+            &self.inv_meas1[..n],
+        );
+        let (inv_l2, inv_est, inv_b, inv_f) = (
+            &self.inv_l2[..n],
+            &self.inv_est[..n],
+            &self.inv_b[..n],
+            &self.inv_f[..n],
+        );
+        let (floor2, has_l2, has_var_r) =
+            (&self.floor2[..n], &self.has_l2[..n], &self.has_var[..n]);
+        let (has_b, has_f) = (&self.has_b[..n], &self.has_f[..n]);
+        let (xs, xcm, xl2, xb, xf, xsm, xs2m) = (
+            &xs[..n],
+            &xcm[..n],
+            &xl2[..n],
+            &xb[..n],
+            &xf[..n],
+            &xsm[..n],
+            &xs2m[..n],
+        );
+        let (q1, q2, q3, q4, q5) = (
+            &mut q1[..n],
+            &mut q2[..n],
+            &mut q3[..n],
+            &mut q4[..n],
+            &mut q5[..n],
+        );
+        for r in 0..n {
+            let l = xs[r] * inv_all[r];
+            let w = 1.0 / (l * l + floor2[r]);
+            let v = ((xs2m[r] - xsm[r] * xsm[r] * inv_meas[r]) * inv_meas1[r]).max(0.0);
+            let has_var = has_var_r[r];
+            let var = if has_var { v } else { 0.0 };
+            let l2 = if has_l2[r] {
+                xl2[r] * inv_l2[r]
+            } else {
+                l * l - var * inv_all[r]
+            };
+            let cm = xcm[r] * inv_est[r];
+            let inter = (cm - l2) * c0;
+            let camera = if no_camera {
+                0.0
+            } else {
+                c1 * (xb[r] * inv_b[r] - l2)
+            };
+            let light = if no_light {
+                0.0
+            } else {
+                c2 * (xf[r] * inv_f[r] - l2)
+            };
+            let terms = (no_camera || has_b[r]) && (no_light || has_f[r]);
+            q0[r] = l;
+            q1[r] = if terms { inter * w } else { 0.0 };
+            q2[r] = if terms { camera * w } else { 0.0 };
+            q3[r] = if terms { light * w } else { 0.0 };
+            q4[r] = if terms {
+                (inter + camera + light) * w
+            } else {
+                0.0
+            };
+            q5[r] = if has_var { v * w } else { 0.0 };
+        }
+        let q = &scratch[LANE_SUMS * n..];
+        for k in 0..Q {
+            if valid[k] {
+                for (s, x) in acc[k * n..(k + 1) * n]
+                    .iter_mut()
+                    .zip(&q[k * n..(k + 1) * n])
+                {
+                    *s += x;
+                }
+            }
+        }
+    }
+}
+
 /// `quantities` for sums `x` whose counts are `c` (the same arithmetic as `Sums::moments`,
-/// `RawMoments::terms` and `Sums::var_measured`, with reciprocals; tested equal).
-#[inline(always)]
+/// `RawMoments::terms` and `Sums::var_measured`, with reciprocals; tested equal): one
+/// replicate at a time, the statement of what [`Lanes::add`] computes for all of them.
+#[cfg(test)]
 fn quantities_fixed(
     x: &[f64; 9],
     c: &RepCounts,
@@ -316,6 +507,8 @@ pub fn region_stats<'a>(
     // Delete-two replicates need three blocks (the inner jackknife, two).
     let dels = deletions(&used, used.iter().filter(|&&u| u).count() >= 3);
     let singles = 1 + used.iter().filter(|&&u| u).count();
+    let groups: Vec<usize> = (0..BLOCKS).filter(|&g| used[g]).collect();
+    let reps = dels.len();
     let mut pos = [[usize::MAX; BLOCKS]; BLOCKS];
     for (r, d) in dels.iter().enumerate() {
         match *d {
@@ -361,8 +554,10 @@ pub fn region_stats<'a>(
             .iter()
             .map(|d| RepCounts::new(without(*a0, &t0, d).n))
             .collect();
-        (c0, reps)
+        let lanes = Lanes::new(&dels, &groups, &reps, &lbar);
+        (c0, reps, lanes)
     });
+    let cols = lane_sums(est);
     // Whether each quantity is estimable in every single-deletion replicate, and in every
     // pair, for pixels with the shared counts: `quantities_fixed` is None exactly where a
     // count it divides by is too small, so this depends on the counts and on whether the
@@ -379,11 +574,13 @@ pub fn region_stats<'a>(
         };
         (all(&reps[..singles]), all(&reps[singles..]))
     };
+    // Quantity k of replicate r at acc[k * reps + r].
     let part = |chunk: &[(Pixel<'_>, f64)]| {
-        let mut acc = vec![[0.0f64; Q]; dels.len()];
+        let mut acc = vec![0.0f64; Q * reps];
         let mut cnt = [0usize; Q];
         let mut pairs_ok = [true; Q];
         let mut v = vec![[None; Q]; dels.len()];
+        let mut scratch = None;
         // The coefficients and the shared masks depend on the pixel's NB alone: kept from
         // the last pixel with the same NB (every pixel, at a uniform NB).
         let mut last: Option<(f64, Coefs, Option<Masks>)> = None;
@@ -397,25 +594,12 @@ pub fn region_stats<'a>(
             match &shared {
                 // Blocks no pixel used hold no counts anywhere (every count is at most the
                 // block's iteration count): only the used blocks need comparing.
-                Some((c0, reps)) if (0..BLOCKS).all(|g| !used[g] || a.block(g).n == c0[g]) => {
+                Some((c0, rc, lanes)) if groups.iter().all(|&g| a.block(g).n == c0[g]) => {
                     // What the general path below decides from the replicates' values,
                     // decided from the counts: no per-replicate values kept.
-                    let (valid, pairs_some) = *masks.get_or_insert_with(|| shared_masks(reps, &k3));
-                    for (r, d) in dels.iter().enumerate() {
-                        let mut x = t.x;
-                        for g in d.iter().flatten() {
-                            let bx = &a.block(*g).x;
-                            for j in 0..9 {
-                                x[j] -= bx[j];
-                            }
-                        }
-                        let q = quantities_fixed(&x, &reps[r], est, &k3, lbar[r]);
-                        for k in 0..Q {
-                            if valid[k] {
-                                acc[r][k] += q[k].unwrap_or(0.0);
-                            }
-                        }
-                    }
+                    let (valid, pairs_some) = *masks.get_or_insert_with(|| shared_masks(rc, &k3));
+                    let scratch = scratch.get_or_insert_with(|| lanes.scratch());
+                    lanes.add(a, &t, &cols, &groups, &k3, &valid, &mut acc, scratch);
                     for k in 0..Q {
                         if valid[k] {
                             cnt[k] += 1;
@@ -435,7 +619,7 @@ pub fn region_stats<'a>(
                     cnt[k] += 1;
                     pairs_ok[k] &= v[singles..].iter().all(|q| q[k].is_some());
                     for (r, q) in v.iter().enumerate() {
-                        acc[r][k] += q[k].unwrap_or(0.0);
+                        acc[k * reps + r] += q[k].unwrap_or(0.0);
                     }
                 }
             }
@@ -443,14 +627,12 @@ pub fn region_stats<'a>(
         (acc, cnt, pairs_ok)
     };
     let parts = per_chunk(&lit, part);
-    let mut acc = vec![[0.0f64; Q]; dels.len()];
+    let mut acc = vec![0.0f64; Q * reps];
     let mut cnt = [0usize; Q];
     let mut pairs_ok = [true; Q];
     for (a, c, ok) in parts {
-        for (r, x) in a.iter().enumerate() {
-            for k in 0..Q {
-                acc[r][k] += x[k];
-            }
+        for (s, x) in acc.iter_mut().zip(&a) {
+            *s += x;
         }
         for k in 0..Q {
             cnt[k] += c[k];
@@ -463,7 +645,7 @@ pub fn region_stats<'a>(
             return Est::default();
         }
         let theta = |r: usize| {
-            let mean = acc[r][k] / cnt[k] as f64;
+            let mean = acc[k * reps + r] / cnt[k] as f64;
             if k == 0 {
                 mean
             } else {
@@ -471,7 +653,6 @@ pub fn region_stats<'a>(
             }
         };
         let sizes = if k == 5 { &m[1] } else { &m[0] };
-        let groups: Vec<usize> = (0..BLOCKS).filter(|&g| used[g]).collect();
         // The jackknifed value with block `skip` left out (or none).
         let jack_without = |skip: Option<usize>| {
             let (full, minus): (f64, Vec<(f64, f64)>) = match skip {
@@ -830,5 +1011,75 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn lanes_compute_each_replicate_as_quantities_fixed_does_bit_for_bit() {
+        // Random sums in a pixel's total and blocks, and random counts per replicate (each
+        // flag of a replicate on and off: L^2, the measured variance, B and F present or
+        // not), at coefficients with and without the camera and light terms.
+        let mut next = uniforms(2024);
+        let mut cases = 0;
+        for case in 0..40 {
+            let mut rec = crate::noise::PixelRecord::default();
+            for k in 0..9 {
+                rec.core.total.x[k] = next() * 8.0 - 2.0;
+            }
+            for b in rec.blocks.iter_mut() {
+                for k in 0..9 {
+                    b.x[k] = next() * 2.0 - 1.0;
+                }
+            }
+            let used: [bool; BLOCKS] = std::array::from_fn(|g| (g * 7 + case) % 5 != 0);
+            let dels = deletions(&used, case % 2 == 0);
+            let groups: Vec<usize> = (0..BLOCKS).filter(|&g| used[g]).collect();
+            let reps: Vec<RepCounts> = dels
+                .iter()
+                .map(|_| {
+                    let mut n = [0.0; 6];
+                    for c in n.iter_mut() {
+                        *c = (next() * 4.0).floor();
+                    }
+                    RepCounts::new(n)
+                })
+                .collect();
+            let lbar: Vec<f64> = dels.iter().map(|_| 0.2 + next()).collect();
+            let lanes = Lanes::new(&dels, &groups, &reps, &lbar);
+            let a = rec.view();
+            let t = a.totals();
+            for est in [Estimator::U, Estimator::Split] {
+                for (nf, nb) in [(1000.0, 4.0), (1.0, 3.0), (50.0, 1.0)] {
+                    let k3 = Coefs::new(nf, nb);
+                    let valid = [true, case % 3 != 0, true, case % 4 != 0, true, true];
+                    let mut acc = vec![0.0; Q * dels.len()];
+                    let mut scratch = lanes.scratch();
+                    lanes.add(
+                        a,
+                        &t,
+                        &lane_sums(est),
+                        &groups,
+                        &k3,
+                        &valid,
+                        &mut acc,
+                        &mut scratch,
+                    );
+                    for (r, d) in dels.iter().enumerate() {
+                        let x = without(a, &t, d).x;
+                        let q = quantities_fixed(&x, &reps[r], est, &k3, lbar[r]);
+                        for k in 0..Q {
+                            let want = if valid[k] {
+                                0.0 + q[k].unwrap_or(0.0)
+                            } else {
+                                0.0
+                            };
+                            let got = acc[k * dels.len() + r];
+                            assert_eq!(got.to_bits(), want.to_bits(), "case {case} r {r} k {k}");
+                            cases += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(cases > 40_000, "{cases} values compared");
     }
 }
