@@ -59,14 +59,38 @@ pub fn basis(n: Vec3) -> (Vec3, Vec3) {
     )
 }
 
-/// Cosine-weighted direction about `n`; its solid-angle pdf is cos/pi.
+/// (sin, cos) of 2 pi `u` for `u` in [0, 1), within 4e-7 of the exact values (tested):
+/// the turn split into quarters, the angle within its quarter in [-pi/4, pi/4], and the
+/// Taylor polynomials there (degree 7 and 8, whose first omitted terms are below 3.2e-7
+/// and 2.5e-8). Inlined where directions are sampled, it costs a few multiplies where the
+/// library's `sin_cos` is a call.
+#[inline(always)]
+pub fn sin_cos_turn(u: f32) -> (f32, f32) {
+    let q4 = 4.0 * u;
+    let q = q4.round();
+    let a = (q4 - q) * (0.5 * PI);
+    let a2 = a * a;
+    let s = a * (1.0 + a2 * (-1.0 / 6.0 + a2 * (1.0 / 120.0 + a2 * (-1.0 / 5040.0))));
+    let c = 1.0 + a2 * (-0.5 + a2 * (1.0 / 24.0 + a2 * (-1.0 / 720.0 + a2 * (1.0 / 40320.0))));
+    // rotate by the quarter turns q (0 to 4)
+    match (q as i32) & 3 {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
+    }
+}
+
+/// Cosine-weighted direction about `n` (a unit vector); its solid-angle pdf is cos/pi.
+/// The direction is unit length to rounding (r^2 + z^2 = 1 in an orthonormal basis), not
+/// normalised again.
 #[inline]
 pub fn cosine_hemisphere(n: Vec3, u: (f32, f32)) -> Vec3 {
     let r = u.0.sqrt();
-    let phi = 2.0 * PI * u.1;
+    let (sin, cos) = sin_cos_turn(u.1);
     let (t, b) = basis(n);
     let z = (1.0 - u.0).max(0.0).sqrt();
-    (t * (r * phi.cos()) + b * (r * phi.sin()) + n * z).normalize()
+    t * (r * cos) + b * (r * sin) + n * z
 }
 
 /// Uniform direction on the sphere; pdf 1/(4 pi).
@@ -74,8 +98,8 @@ pub fn cosine_hemisphere(n: Vec3, u: (f32, f32)) -> Vec3 {
 pub fn uniform_sphere(u: (f32, f32)) -> Vec3 {
     let z = 1.0 - 2.0 * u.0;
     let r = (1.0 - z * z).max(0.0).sqrt();
-    let phi = 2.0 * PI * u.1;
-    Vec3::new(r * phi.cos(), r * phi.sin(), z)
+    let (sin, cos) = sin_cos_turn(u.1);
+    Vec3::new(r * cos, r * sin, z)
 }
 
 /// Uniform point on a triangle, as barycentrics (b1, b2).
@@ -99,6 +123,44 @@ mod tests {
         let xc: Vec<f32> = (0..8).map(|_| c.uniform()).collect();
         assert_eq!(xa, xb);
         assert_ne!(xa, xc);
+    }
+
+    #[test]
+    fn sin_cos_turn_is_within_4e_7_of_the_exact_values() {
+        // every 2^-20 of the turn, and the ends of each quarter
+        let mut worst = 0.0f64;
+        let us = (0..1 << 20).map(|i| i as f32 / (1 << 20) as f32).chain([
+            0.125,
+            0.375,
+            0.625,
+            0.875,
+            1.0 - f32::EPSILON / 2.0,
+        ]);
+        for u in us {
+            let (s, c) = sin_cos_turn(u);
+            let a = std::f64::consts::TAU * u as f64;
+            worst = worst
+                .max((s as f64 - a.sin()).abs())
+                .max((c as f64 - a.cos()).abs());
+        }
+        assert!(worst < 4e-7, "worst error {worst:e}");
+    }
+
+    #[test]
+    fn sampled_directions_are_unit_length() {
+        let mut rng = Rng::new(3, 0, Purpose::LightPath, 0);
+        let n = Vec3::new(-0.2, 0.9, 0.1).normalize();
+        for _ in 0..100_000 {
+            let (a, b) = (
+                cosine_hemisphere(n, rng.uniform2()),
+                uniform_sphere(rng.uniform2()),
+            );
+            assert!((a.length() - 1.0).abs() < 2e-6 && (b.length() - 1.0).abs() < 2e-6);
+        }
+        for n in [Vec3::Z, -Vec3::Z, Vec3::X, Vec3::new(0.0, 0.6, -0.8)] {
+            let d = cosine_hemisphere(n, (0.3, 0.7));
+            assert!((d.length() - 1.0).abs() < 2e-6, "{n}");
+        }
     }
 
     #[test]
