@@ -72,13 +72,17 @@ pub fn sin_cos_turn(u: f32) -> (f32, f32) {
     let a2 = a * a;
     let s = a * (1.0 + a2 * (-1.0 / 6.0 + a2 * (1.0 / 120.0 + a2 * (-1.0 / 5040.0))));
     let c = 1.0 + a2 * (-0.5 + a2 * (1.0 / 24.0 + a2 * (-1.0 / 720.0 + a2 * (1.0 / 40320.0))));
-    // rotate by the quarter turns q (0 to 4)
-    match (q as i32) & 3 {
-        0 => (s, c),
-        1 => (c, -s),
-        2 => (-s, -c),
-        _ => (-c, s),
-    }
+    // Rotate by the q quarter turns (q from 0 to 4): (s, c), (c, -s), (-s, -c), (-c, s) for
+    // q mod 4 = 0, 1, 2, 3. Without a branch (q is random: a branch on it is mispredicted
+    // three times in four): swap where q is odd, then flip the sign bits.
+    let q = q as u32;
+    let odd = 0u32.wrapping_sub(q & 1);
+    let (sb, cb) = (s.to_bits(), c.to_bits());
+    let (a, b) = ((cb & odd) | (sb & !odd), (sb & odd) | (cb & !odd));
+    (
+        f32::from_bits(a ^ ((q & 2) << 30)),
+        f32::from_bits(b ^ (((q + 1) & 2) << 30)),
+    )
 }
 
 /// Cosine-weighted direction about `n` (a unit vector); its solid-angle pdf is cos/pi.
