@@ -67,7 +67,9 @@ fn fresnel(cos_i: f32, eta: f32) -> (f32, f32) {
 }
 
 /// Sample a scattered direction. `n` is the shading normal (any orientation), `ng` the
-/// geometric normal, `wo` the direction back along the arriving path.
+/// geometric normal, `wo` the direction back along the arriving path. Always inlined (into
+/// the light and the camera pass): a call would return its `Scatter` through memory.
+#[inline(always)]
 pub fn sample(
     mat: &Material,
     n: Vec3,

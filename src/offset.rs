@@ -28,7 +28,7 @@ pub fn hit_point(t: &[Vec3; 3], b1: f32, b2: f32) -> (Vec3, Vec3) {
 
 /// The origin of a ray leaving `p` (error bound `err`) in direction `w`, off a surface of
 /// geometric normal `ng`.
-#[inline]
+#[inline(always)]
 pub fn offset_origin(p: Vec3, err: Vec3, ng: Vec3, w: Vec3) -> Vec3 {
     let d = ng.abs().dot(err);
     let off = if w.dot(ng) < 0.0 { -ng * d } else { ng * d };
