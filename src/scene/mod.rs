@@ -95,6 +95,9 @@ pub struct Scene {
     pub tri_vertices: Vec<[Vec3; 3]>,
     /// Per triangle: optional per-vertex shading normals.
     pub tri_normals: Vec<Option<[Vec3; 3]>>,
+    /// Per triangle: the unit geometric normal (OBJ winding; zero for a degenerate triangle),
+    /// computed once: every hit needs it.
+    tri_ng: Vec<Vec3>,
     pub tri_material: Vec<u32>,
     pub tri_emission: Vec<Vec3>,
     pub materials: Vec<Material>,
@@ -236,12 +239,17 @@ impl Scene {
             ));
         }
         let geometry = Geometry::build(&tri_vertices, true);
+        let tri_ng = tri_vertices
+            .iter()
+            .map(|t| (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero())
+            .collect();
         let mut scene = Scene {
             name: name.to_string(),
             camera,
             geometry,
             tri_vertices,
             tri_normals,
+            tri_ng,
             tri_material,
             tri_emission,
             materials,
@@ -275,8 +283,7 @@ impl Scene {
     /// Geometric normal (OBJ winding).
     #[inline]
     pub fn geometric_normal(&self, tri: u32) -> Vec3 {
-        let t = &self.tri_vertices[tri as usize];
-        (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero()
+        self.tri_ng[tri as usize]
     }
 
     /// Shading normal at barycentrics (b1, b2), or the geometric one.
