@@ -179,8 +179,8 @@ fn quantities(s: &Sums, est: Estimator, nf: f64, n: f64, lbar: f64) -> [Option<f
 type Masks = ([bool; Q], [bool; Q]);
 
 /// The counts of a replicate, shared by every pixel when all pixels received the same
-/// iterations (the usual case), with their reciprocals: `quantities_fixed` then needs no
-/// division but the weight's.
+/// iterations (the usual case), with their reciprocals: [`Lanes`] then needs no division
+/// but the weight's.
 #[derive(Clone, Copy)]
 struct RepCounts {
     n: [f64; 6],
@@ -233,8 +233,8 @@ fn lane_sums(est: Estimator) -> [usize; LANE_SUMS] {
 
 /// `quantities_fixed` for every replicate of a pixel with the shared counts, one lane per
 /// replicate: each lane's constants (the replicate's reciprocal counts, its weight's floor,
-/// which of its quantities exist) are laid out side by side, so that the loop over the
-/// replicates is straight-line arithmetic the compiler can vectorise. Its arithmetic is
+/// which of its quantities exist) are laid out side by side, and the loop over the replicates
+/// is straight-line arithmetic, free of per-replicate `Option`s. Its arithmetic is
 /// `quantities_fixed`'s, operation for operation (tested bit for bit).
 struct Lanes {
     reps: usize,
@@ -559,9 +559,9 @@ pub fn region_stats<'a>(
     });
     let cols = lane_sums(est);
     // Whether each quantity is estimable in every single-deletion replicate, and in every
-    // pair, for pixels with the shared counts: `quantities_fixed` is None exactly where a
-    // count it divides by is too small, so this depends on the counts and on whether the
-    // camera or light coefficient vanishes, not on the sums.
+    // pair, for pixels with the shared counts: a quantity of `Lanes` (`quantities_fixed`) is
+    // missing exactly where a count it divides by is too small, so this depends on the counts
+    // and on whether the camera or light coefficient vanishes, not on the sums.
     let shared_masks = |reps: &[RepCounts], k3: &Coefs| {
         let some = |c: &RepCounts| {
             let t = (k3.no_camera || c.n[count::B] > 0.0) && (k3.no_light || c.n[count::F] > 0.0);
@@ -1048,7 +1048,7 @@ mod tests {
             let a = rec.view();
             let t = a.totals();
             for est in [Estimator::U, Estimator::Split] {
-                for (nf, nb) in [(1000.0, 4.0), (1.0, 3.0), (50.0, 1.0)] {
+                for (nf, nb) in [(1000.0, 4.0), (1.0, 3.0), (50.0, 1.0), (1.0, 1.0)] {
                     let k3 = Coefs::new(nf, nb);
                     let valid = [true, case % 3 != 0, true, case % 4 != 0, true, true];
                     let mut acc = vec![0.0; Q * dels.len()];
