@@ -320,15 +320,13 @@ impl Lanes {
         }
         let [c0, c1, c2] = k3.c;
         let (no_camera, no_light) = (k3.no_camera, k3.no_light);
-        let mut xc = x.chunks_exact(n);
-        let mut col = || xc.next().expect("LANE_SUMS columns");
-        let (xs, xcm, xl2, xb, xf, xsm, xs2m) = (col(), col(), col(), col(), col(), col(), col());
-        let (q0, q) = q.split_at_mut(n);
-        let (q1, q) = q.split_at_mut(n);
-        let (q2, q) = q.split_at_mut(n);
-        let (q3, q) = q.split_at_mut(n);
-        let (q4, q5) = q.split_at_mut(n);
-        // every slice exactly n long: the bounds checks below then fold away
+        // Columns of exactly n lanes each: the bounds checks in the loop fold away.
+        let col = |k: usize| &x[k * n..][..n];
+        let (xs, xcm, xl2, xb, xf, xsm, xs2m) =
+            (col(0), col(1), col(2), col(3), col(4), col(5), col(6));
+        let mut qs = q.chunks_exact_mut(n);
+        let [q0, q1, q2, q3, q4, q5]: [&mut [f64]; Q] =
+            std::array::from_fn(|_| &mut qs.next().expect("Q columns")[..n]);
         let (inv_all, inv_meas, inv_meas1) = (
             &self.inv_all[..n],
             &self.inv_meas[..n],
@@ -340,24 +338,12 @@ impl Lanes {
             &self.inv_b[..n],
             &self.inv_f[..n],
         );
-        let (floor2, has_l2, has_var_r) =
-            (&self.floor2[..n], &self.has_l2[..n], &self.has_var[..n]);
-        let (has_b, has_f) = (&self.has_b[..n], &self.has_f[..n]);
-        let (xs, xcm, xl2, xb, xf, xsm, xs2m) = (
-            &xs[..n],
-            &xcm[..n],
-            &xl2[..n],
-            &xb[..n],
-            &xf[..n],
-            &xsm[..n],
-            &xs2m[..n],
-        );
-        let (q1, q2, q3, q4, q5) = (
-            &mut q1[..n],
-            &mut q2[..n],
-            &mut q3[..n],
-            &mut q4[..n],
-            &mut q5[..n],
+        let floor2 = &self.floor2[..n];
+        let (has_l2, has_var_r, has_b, has_f) = (
+            &self.has_l2[..n],
+            &self.has_var[..n],
+            &self.has_b[..n],
+            &self.has_f[..n],
         );
         for r in 0..n {
             let l = xs[r] * inv_all[r];
