@@ -37,11 +37,15 @@ pub struct PhotonMap {
     /// (`PosBlock`): all the distance and budget tests read (the hot loop of merging), four
     /// photons at a time.
     pos: Vec<PosBlock>,
-    /// What a merge reads of a photon that passed them: one 32-byte record, half a line.
+    /// What a merge reads of a photon that passed them: one 64-byte record, a cache line,
+    /// holding up to `MIS_INLINE` of its MIS partial sums.
     recs: Vec<MergeRecord>,
-    /// The MIS partial sums but the last (which is in the record), `stride - 1` per photon.
-    mis_rest: Vec<f32>,
+    /// The MIS partial sums that do not fit the record (slots 1..=`extra`), `extra` per
+    /// photon; none where stride <= `MIS_INLINE`.
+    mis_extra: Vec<f32>,
     stride: usize,
+    /// stride - MIS_INLINE, or 0.
+    extra: usize,
     /// Build scratch, kept for the next build: each photon's bucket, the fill pointers,
     /// and the photons in bucket order.
     buckets: Vec<u32>,
@@ -86,9 +90,15 @@ fn blocks_of(s: u32, e: u32) -> (u32, u32, u32, u32) {
     )
 }
 
-/// A photon as merging reads it.
+/// MIS partial sums a `MergeRecord` holds: the last ones, those of the camera's first
+/// `MIS_INLINE` diffuse vertices (`mis::light_slot` gives the largest slots to the first).
+pub const MIS_INLINE: usize = 9;
+
+/// A photon as merging reads it: one cache line, so that a merge misses the cache once
+/// (a merge at a camera path's later vertices lands anywhere in the map; with its MIS sum
+/// apart, it would miss twice).
 #[derive(Clone, Copy, Debug, Default)]
-#[repr(C, align(32))]
+#[repr(C, align(64))]
 pub struct MergeRecord {
     /// Direction towards the previous vertex of the light path.
     pub wi: Vec3,
@@ -96,8 +106,9 @@ pub struct MergeRecord {
     pub path: u32,
     /// Flux carried by the light path (not divided by NF), W per channel.
     pub power: Vec3,
-    /// The last MIS partial sum: the one every first diffuse camera vertex uses.
-    pub mis_last: f32,
+    /// MIS partial sums of slots extra + 1 ..= stride, in order (`PhotonMap::light_sum`);
+    /// unused entries past the stride are zero.
+    mis: [f32; MIS_INLINE],
 }
 
 const HASH_Y: u32 = 19_349_663;
@@ -171,11 +182,11 @@ impl PhotonMap {
         }
         // The photons' data in bucket order: a random gather, in parallel chunks, its reads
         // prefetched a few photons ahead.
-        let rest = stride.saturating_sub(1);
-        let (pos, recs, mis_rest) = (&mut self.pos, &mut self.recs, &mut self.mis_rest);
+        let extra = stride.saturating_sub(MIS_INLINE);
+        let (pos, recs, mis_extra) = (&mut self.pos, &mut self.recs, &mut self.mis_extra);
         resize_huge(pos, n.div_ceil(4), PosBlock::default());
         resize_huge(recs, n, MergeRecord::default());
-        resize_huge(mis_rest, n * rest, 0.0);
+        resize_huge(mis_extra, n * extra, 0.0);
         const CHUNK: usize = 8192;
         const AHEAD: usize = 16;
         let part = |id: u64| {
@@ -201,21 +212,29 @@ impl PhotonMap {
                     (b.x[l], b.y[l], b.z[l]) = (p.pos.x, p.pos.y, p.pos.z);
                     b.segments[l] = p.segments as f32;
                     let mis = &mis[i * stride..(i + 1) * stride];
+                    // element by element: a copy of a few words whose length is not a
+                    // constant would be a call to memcpy
+                    let last = &mis[extra..];
                     recs[o] = MergeRecord {
                         wi: p.wi,
                         path: p.path,
                         power: p.power,
-                        mis_last: mis.last().copied().unwrap_or(0.0),
+                        mis: std::array::from_fn(|k| last.get(k).copied().unwrap_or(0.0)),
                     };
-                    out[o * rest..(o + 1) * rest].copy_from_slice(&mis[..rest]);
+                    for (d, s) in out[o * extra..(o + 1) * extra]
+                        .iter_mut()
+                        .zip(&mis[..extra])
+                    {
+                        *d = *s;
+                    }
                 }
             };
         let chunks = pos
             .par_chunks_mut(CHUNK / 4)
             .zip(recs.par_chunks_mut(CHUNK));
-        if rest > 0 {
+        if extra > 0 {
             chunks
-                .zip(mis_rest.par_chunks_mut(CHUNK * rest))
+                .zip(mis_extra.par_chunks_mut(CHUNK * extra))
                 .enumerate()
                 .for_each(|(c, ((p, r), m))| fill_chunk(c, p, r, m));
         } else {
@@ -228,6 +247,7 @@ impl PhotonMap {
         self.r2 = radius * radius;
         self.mask = mask;
         self.stride = stride;
+        self.extra = extra;
     }
 
     pub fn radius(&self) -> f32 {
@@ -248,13 +268,13 @@ impl PhotonMap {
     /// Light-side MIS sum of photon `k` for `slot` = `mis::light_slot(..)`.
     #[inline]
     pub fn light_sum(&self, k: u32, slot: u32) -> f32 {
-        let (k, slot) = (k as usize, slot as usize);
+        let (k, slot) = (k as usize, (slot as usize).min(self.stride));
         if slot == 0 {
             0.0
-        } else if slot >= self.stride {
-            self.recs[k].mis_last
+        } else if slot > self.extra {
+            self.recs[k].mis[slot - self.extra - 1]
         } else {
-            self.mis_rest[k * (self.stride - 1) + slot - 1]
+            self.mis_extra[k * self.extra + slot - 1]
         }
     }
 
@@ -417,8 +437,8 @@ impl PhotonMap {
     fn prefetch_hit(&self, k: u32, slot: u32) {
         prefetch(&self.recs[k as usize]);
         let slot = slot as usize;
-        if slot > 0 && slot < self.stride {
-            prefetch(&self.mis_rest[k as usize * (self.stride - 1) + slot - 1]);
+        if slot > 0 && slot <= self.extra {
+            prefetch(&self.mis_extra[k as usize * self.extra + slot - 1]);
         }
     }
 }
