@@ -151,8 +151,8 @@ pub struct IterationStats {
 
 /// Bytes the renderer holds per photon: the traced photon with its MIS partial sums, and
 /// its photon-map copy: position (12), merge record, the partial sums it has no room for,
-/// and the build's bucket (4), order (8), bucket starts and fill (4 each per bucket, up to two buckets a
-/// photon: the table is the next power of two).
+/// and the build's bucket (4), order (8), bucket starts and fill (4 each per bucket, up to
+/// two buckets a photon: the table is the next power of two).
 fn photon_bytes(diffuse_depth: u32, max_length: u32) -> u64 {
     let stride = diffuse_depth.min(max_length) as u64;
     let traced = std::mem::size_of::<Photon>() as u64 + 4 * stride;
