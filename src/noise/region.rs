@@ -254,6 +254,8 @@ struct Lanes {
     has_var: Vec<bool>,
     has_b: Vec<bool>,
     has_f: Vec<bool>,
+    /// The four flags as masks (all bits set where true), for `avx2::quantities`.
+    masks: [Vec<f64>; 4],
 }
 
 impl Lanes {
@@ -281,6 +283,12 @@ impl Lanes {
             has_var: flag(&|c| c.n[k::MEAS] >= 2.0),
             has_b: flag(&|c| c.n[k::B] > 0.0),
             has_f: flag(&|c| c.n[k::F] > 0.0),
+            masks: [
+                col(&|c| mask(c.n[k::L2] > 0.0)),
+                col(&|c| mask(c.n[k::MEAS] >= 2.0)),
+                col(&|c| mask(c.n[k::B] > 0.0)),
+                col(&|c| mask(c.n[k::F] > 0.0)),
+            ],
         }
     }
 
@@ -291,8 +299,55 @@ impl Lanes {
 
     /// Add the quantities of pixel `a` (total sums `t`) in every replicate to `acc`
     /// (quantity k of replicate r at `acc[k * reps + r]`), for the quantities `valid`.
+    ///
+    /// Where the processor has AVX2 the same code is compiled for it, four lanes to an
+    /// instruction where the baseline has two. The arithmetic is the same operations in the
+    /// same order (no fused multiply-add: Rust never contracts), so the results are the same
+    /// bit for bit on any x86-64 (tested against `quantities_fixed` on both paths).
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn add(
+        &self,
+        a: Pixel<'_>,
+        t: &Sums,
+        cols: &[usize; LANE_SUMS],
+        groups: &[usize],
+        k3: &Coefs,
+        valid: &[bool; Q],
+        acc: &mut [f64],
+        scratch: &mut [f64],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2, checked just above.
+            return unsafe { self.add_avx2(a, t, cols, groups, k3, valid, acc, scratch) };
+        }
+        self.add_any::<false>(a, t, cols, groups, k3, valid, acc, scratch)
+    }
+
+    /// `add_any` compiled for AVX2. Safety: only on a processor that has it.
+    #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx2")]
+    unsafe fn add_avx2(
+        &self,
+        a: Pixel<'_>,
+        t: &Sums,
+        cols: &[usize; LANE_SUMS],
+        groups: &[usize],
+        k3: &Coefs,
+        valid: &[bool; Q],
+        acc: &mut [f64],
+        scratch: &mut [f64],
+    ) {
+        self.add_any::<true>(a, t, cols, groups, k3, valid, acc, scratch)
+    }
+
+    /// What `add` computes; with `AVX2` (only inlined into `add_avx2`), the replicates four
+    /// at a time by `avx2::quantities`, the rest one at a time.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn add_any<const AVX2: bool>(
         &self,
         a: Pixel<'_>,
         t: &Sums,
@@ -345,7 +400,19 @@ impl Lanes {
             &self.has_b[..n],
             &self.has_f[..n],
         );
-        for r in 0..n {
+        let mut first = 0;
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            let x = [xs, xcm, xl2, xb, xf, xsm, xs2m];
+            let inv = [
+                inv_all, inv_meas, inv_meas1, inv_l2, inv_est, inv_b, inv_f, floor2,
+            ];
+            let q = [&mut *q0, &mut *q1, &mut *q2, &mut *q3, &mut *q4, &mut *q5];
+            // SAFETY: `AVX2` is true only where `add_avx2` inlines this, on a processor that
+            // has AVX2.
+            first = unsafe { avx2::quantities(x, inv, &self.masks, k3, q) };
+        }
+        for r in first..n {
             let l = xs[r] * inv_all[r];
             let w = 1.0 / (l * l + floor2[r]);
             let v = ((xs2m[r] - xsm[r] * xsm[r] * inv_meas[r]) * inv_meas1[r]).max(0.0);
@@ -391,6 +458,117 @@ impl Lanes {
                 }
             }
         }
+    }
+}
+
+/// All bits set if `b`, else none, as an f64 (a lane mask).
+fn mask(b: bool) -> f64 {
+    f64::from_bits((b as u64).wrapping_neg())
+}
+
+/// The loop of `Lanes::add` four replicates at a time, for processors with AVX2.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::Coefs;
+    use std::arch::x86_64::*;
+
+    /// Quantities of the replicates 0..4k (k as many whole groups of four as there are),
+    /// written to `q`; returns 4k. Operation for operation the scalar loop of
+    /// `Lanes::add_any`: each `if` there is a mask here (`and` where the other side is 0,
+    /// a blend where it is a value), and `max(0.0)` keeps the value where it is greater
+    /// than 0 and gives 0 otherwise (NaN included), as `f64::max` does (both zeros add to
+    /// the same sum).
+    ///
+    /// Safety: only on a processor that has AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn quantities(
+        x: [&[f64]; 7],
+        inv: [&[f64]; 8],
+        masks: &[Vec<f64>; 4],
+        k3: &Coefs,
+        q: [&mut [f64]; 6],
+    ) -> usize {
+        let n = x[0].len();
+        let whole = n / 4 * 4;
+        // Macros, not closures: a closure would not inherit this function's target feature,
+        // and would be called with its vectors passed through memory.
+        macro_rules! ld {
+            ($s:expr, $r:expr) => {{
+                let s: &[f64] = &$s[$r..$r + 4];
+                // SAFETY: `s` holds four f64 (an unaligned load reads exactly those).
+                unsafe { _mm256_loadu_pd(s.as_ptr()) }
+            }};
+        }
+        macro_rules! st {
+            ($d:expr, $r:expr, $v:expr) => {{
+                let d: &mut [f64] = &mut $d[$r..$r + 4];
+                // SAFETY: `d` holds four f64 (an unaligned store writes exactly those).
+                unsafe { _mm256_storeu_pd(d.as_mut_ptr(), $v) }
+            }};
+        }
+        let all = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+        let zero = _mm256_setzero_pd();
+        let no_camera = if k3.no_camera { all } else { zero };
+        let no_light = if k3.no_light { all } else { zero };
+        let (c0, c1, c2) = (
+            _mm256_set1_pd(k3.c[0]),
+            _mm256_set1_pd(k3.c[1]),
+            _mm256_set1_pd(k3.c[2]),
+        );
+        let one = _mm256_set1_pd(1.0);
+        let [xs, xcm, xl2, xb, xf, xsm, xs2m] = x;
+        let [inv_all, inv_meas, inv_meas1, inv_l2, inv_est, inv_b, inv_f, floor2] = inv;
+        let [m_l2, m_var, m_b, m_f] = masks;
+        let [q0, q1, q2, q3, q4, q5] = q;
+        let mut r = 0;
+        while r < whole {
+            let inv_all_r = ld!(inv_all, r);
+            let l = _mm256_mul_pd(ld!(xs, r), inv_all_r);
+            let w = _mm256_div_pd(one, _mm256_add_pd(_mm256_mul_pd(l, l), ld!(floor2, r)));
+            let xsm_r = ld!(xsm, r);
+            let d = _mm256_sub_pd(
+                ld!(xs2m, r),
+                _mm256_mul_pd(_mm256_mul_pd(xsm_r, xsm_r), ld!(inv_meas, r)),
+            );
+            let v = _mm256_mul_pd(d, ld!(inv_meas1, r));
+            let v = _mm256_and_pd(v, _mm256_cmp_pd::<_CMP_GT_OQ>(v, zero));
+            let m_var_r = ld!(m_var, r);
+            let var = _mm256_and_pd(v, m_var_r);
+            let l2 = _mm256_blendv_pd(
+                _mm256_sub_pd(_mm256_mul_pd(l, l), _mm256_mul_pd(var, inv_all_r)),
+                _mm256_mul_pd(ld!(xl2, r), ld!(inv_l2, r)),
+                ld!(m_l2, r),
+            );
+            let cm = _mm256_mul_pd(ld!(xcm, r), ld!(inv_est, r));
+            let inter = _mm256_mul_pd(_mm256_sub_pd(cm, l2), c0);
+            let camera = _mm256_andnot_pd(
+                no_camera,
+                _mm256_mul_pd(
+                    c1,
+                    _mm256_sub_pd(_mm256_mul_pd(ld!(xb, r), ld!(inv_b, r)), l2),
+                ),
+            );
+            let light = _mm256_andnot_pd(
+                no_light,
+                _mm256_mul_pd(
+                    c2,
+                    _mm256_sub_pd(_mm256_mul_pd(ld!(xf, r), ld!(inv_f, r)), l2),
+                ),
+            );
+            let terms = _mm256_and_pd(
+                _mm256_or_pd(no_camera, ld!(m_b, r)),
+                _mm256_or_pd(no_light, ld!(m_f, r)),
+            );
+            let total = _mm256_add_pd(_mm256_add_pd(inter, camera), light);
+            st!(q0, r, l);
+            st!(q1, r, _mm256_and_pd(_mm256_mul_pd(inter, w), terms));
+            st!(q2, r, _mm256_and_pd(_mm256_mul_pd(camera, w), terms));
+            st!(q3, r, _mm256_and_pd(_mm256_mul_pd(light, w), terms));
+            st!(q4, r, _mm256_and_pd(_mm256_mul_pd(total, w), terms));
+            st!(q5, r, _mm256_and_pd(_mm256_mul_pd(v, w), m_var_r));
+            r += 4;
+        }
+        whole
     }
 }
 
@@ -1037,16 +1215,28 @@ mod tests {
                 for (nf, nb) in [(1000.0, 4.0), (1.0, 3.0), (50.0, 1.0), (1.0, 1.0)] {
                     let k3 = Coefs::new(nf, nb);
                     let valid = [true, case % 3 != 0, true, case % 4 != 0, true, true];
-                    let mut acc = vec![0.0; Q * dels.len()];
+                    let cols = lane_sums(est);
+                    // `add` (with AVX2 where the processor has it) and the scalar loop alone
+                    let mut accs = [vec![0.0; Q * dels.len()], vec![0.0; Q * dels.len()]];
                     let mut scratch = lanes.scratch();
                     lanes.add(
                         a,
                         &t,
-                        &lane_sums(est),
+                        &cols,
                         &groups,
                         &k3,
                         &valid,
-                        &mut acc,
+                        &mut accs[0],
+                        &mut scratch,
+                    );
+                    lanes.add_any::<false>(
+                        a,
+                        &t,
+                        &cols,
+                        &groups,
+                        &k3,
+                        &valid,
+                        &mut accs[1],
                         &mut scratch,
                     );
                     for (r, d) in dels.iter().enumerate() {
@@ -1058,14 +1248,20 @@ mod tests {
                             } else {
                                 0.0
                             };
-                            let got = acc[k * dels.len() + r];
-                            assert_eq!(got.to_bits(), want.to_bits(), "case {case} r {r} k {k}");
-                            cases += 1;
+                            for (path, acc) in accs.iter().enumerate() {
+                                let got = acc[k * dels.len() + r];
+                                assert_eq!(
+                                    got.to_bits(),
+                                    want.to_bits(),
+                                    "case {case} r {r} k {k} path {path}"
+                                );
+                                cases += 1;
+                            }
                         }
                     }
                 }
             }
         }
-        assert!(cases > 40_000, "{cases} values compared");
+        assert!(cases > 80_000, "{cases} values compared");
     }
 }
