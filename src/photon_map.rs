@@ -46,10 +46,10 @@ pub struct PhotonMap {
     stride: usize,
     /// stride - MIS_INLINE, or 0.
     extra: usize,
-    /// Build scratch, kept for the next build: each photon's bucket, the fill pointers,
-    /// and the photons in bucket order.
+    /// Build scratch, kept for the next build: each photon's bucket, the photons grouped
+    /// by the high bits of their bucket, and the photons in bucket order.
     buckets: Vec<u32>,
-    fill: Vec<u32>,
+    keyed: Vec<u64>,
     order: Vec<u64>,
 }
 
@@ -132,8 +132,16 @@ impl PhotonMap {
             let c = p * inv_cell;
             hash(floor_i32(c.x), floor_i32(c.y), floor_i32(c.z)) & mask
         };
-        // Each photon's bucket, part by part in parallel. (Buffers are resized, not cleared:
-        // every element is overwritten, and only growth is zero-filled.)
+        // A counting sort of the photons by bucket in two stable passes, both in parallel
+        // (the same order as one serial pass: within a bucket, photons in their order). The
+        // buckets are taken in `groups` of 2^shift consecutive ones (a group's bucket
+        // starts, at most 16 KiB, stay in the cache while its photons are placed).
+        let lb = size.trailing_zeros();
+        let shift = (lb.saturating_sub(8)).max(6).min(lb);
+        let (per_group, groups) = (1usize << shift, (size >> shift) as usize);
+        // Pass 1, part by part: each photon's bucket, and how many of the part's photons
+        // fall in each group. (Buffers are resized, not cleared: every element is
+        // overwritten, and only growth is zero-filled.)
         let buckets = &mut self.buckets;
         resize_huge(buckets, n, 0);
         let mut slices = Vec::with_capacity(paths.parts.len());
@@ -143,43 +151,112 @@ impl PhotonMap {
             slices.push(head);
             tail = rest;
         }
-        slices
+        let counts: Vec<Vec<u32>> = slices
             .into_par_iter()
             .zip(paths.parts.par_iter())
-            .for_each(|(out, part)| {
+            .map(|(out, part)| {
+                let mut count = vec![0u32; groups];
                 for (o, p) in out.iter_mut().zip(&part.photons) {
                     *o = cell_of(p.pos);
+                    count[(*o >> shift) as usize] += 1;
+                }
+                count
+            })
+            .collect();
+        // Pass 1, continued: each photon, as (index << 32) | bucket, placed in its group
+        // (groups in order; within one, the parts in order): a part has a slice per group.
+        let keyed = &mut self.keyed;
+        resize_huge(keyed, n, 0);
+        let mut group_start = Vec::with_capacity(groups + 1);
+        let mut per_part: Vec<Vec<&mut [u64]>> = (0..paths.parts.len())
+            .map(|_| Vec::with_capacity(groups))
+            .collect();
+        let mut tail = &mut keyed[..];
+        let mut at = 0;
+        for g in 0..groups {
+            group_start.push(at);
+            for (c, count) in counts.iter().enumerate() {
+                let (head, rest) = tail.split_at_mut(count[g] as usize);
+                per_part[c].push(head);
+                tail = rest;
+                at += count[g] as usize;
+            }
+        }
+        group_start.push(at);
+        let part_start: Vec<usize> = paths
+            .parts
+            .iter()
+            .scan(0, |s, p| {
+                let first = *s;
+                *s += p.photons.len();
+                Some(first)
+            })
+            .collect();
+        per_part
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(c, mut outs)| {
+                let first = part_start[c];
+                let mut cursor = vec![0usize; groups];
+                let len = paths.parts[c].photons.len();
+                for (i, &b) in self.buckets[first..first + len].iter().enumerate() {
+                    let g = (b >> shift) as usize;
+                    outs[g][cursor[g]] = (((first + i) as u64) << 32) | b as u64;
+                    cursor[g] += 1;
                 }
             });
-        let starts = &mut self.starts;
-        starts.clear();
+        // Pass 2, group by group: the group's bucket starts, occupancy bits, and its photons
+        // in bucket order, as (part << 32) | index in the part.
+        let (starts, occupied, order) = (&mut self.starts, &mut self.occupied, &mut self.order);
         resize_huge(starts, size as usize + 1, 0);
-        for &b in buckets.iter() {
-            starts[b as usize + 1] += 1;
-        }
-        for i in 0..size as usize {
-            starts[i + 1] += starts[i];
-        }
-        let occupied = &mut self.occupied;
+        starts[size as usize] = n as u32;
         occupied.clear();
         occupied.resize((size as usize).div_ceil(64), 0);
-        for &b in buckets.iter() {
-            occupied[(b >> 6) as usize] |= 1u64 << (b & 63);
-        }
-        let fill = &mut self.fill;
-        fill.clear();
-        fill.extend_from_slice(&starts[..size as usize]);
-        let stride = paths.stride;
-        // Photons in bucket order, each as (part << 32) | index in the part.
-        let order = &mut self.order;
         resize_huge(order, n, 0);
-        let ids = paths.parts.iter().enumerate().flat_map(|(k, part)| {
-            (0..part.photons.len() as u64).map(move |i| ((k as u64) << 32) | i)
-        });
-        for (id, &b) in ids.zip(buckets.iter()) {
-            order[fill[b as usize] as usize] = id;
-            fill[b as usize] += 1;
+        let mut order_parts = Vec::with_capacity(groups);
+        let mut tail = &mut order[..];
+        for g in 0..groups {
+            let (head, rest) = tail.split_at_mut(group_start[g + 1] - group_start[g]);
+            order_parts.push(head);
+            tail = rest;
         }
+        let keyed = &self.keyed[..];
+        starts[..size as usize]
+            .par_chunks_mut(per_group)
+            .zip(occupied.par_chunks_mut(per_group.div_ceil(64)))
+            .zip(order_parts)
+            .enumerate()
+            .for_each_init(
+                || vec![0u32; per_group],
+                |fill, (g, ((starts, occupied), order))| {
+                    let (lo, hi) = (group_start[g], group_start[g + 1]);
+                    let low = per_group as u32 - 1;
+                    starts.fill(0);
+                    for &e in &keyed[lo..hi] {
+                        starts[(e as u32 & low) as usize] += 1;
+                    }
+                    let mut sum = lo as u32;
+                    for (k, (s, f)) in starts.iter_mut().zip(fill.iter_mut()).enumerate() {
+                        let count = *s;
+                        occupied[k / 64] |= ((count > 0) as u64) << (k % 64);
+                        (*s, *f) = (sum, sum - lo as u32);
+                        sum += count;
+                    }
+                    // a group's photons come in increasing index: their parts, by a cursor
+                    let mut part = 0;
+                    for &e in &keyed[lo..hi] {
+                        let j = (e >> 32) as usize;
+                        while part + 1 < part_start.len() && part_start[part + 1] <= j {
+                            part += 1;
+                        }
+                        let k = (e as u32 & low) as usize;
+                        order[fill[k] as usize] =
+                            ((part as u64) << 32) | (j - part_start[part]) as u64;
+                        fill[k] += 1;
+                    }
+                },
+            );
+        let stride = paths.stride;
         // The photons' data in bucket order: a random gather, in parallel chunks, its reads
         // prefetched a few photons ahead.
         let extra = stride.saturating_sub(MIS_INLINE);
@@ -502,7 +579,7 @@ fn floor_i32(x: f32) -> i32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::light_paths::Photon;
+    use crate::light_paths::{Part, Photon};
     use crate::rng::{Purpose, Rng};
 
     fn build(paths: &LightPaths, radius: f32) -> PhotonMap {
@@ -701,6 +778,72 @@ mod tests {
             }
         }
         assert_eq!(floor_i32(-0.0), 0);
+    }
+
+    #[test]
+    fn the_parallel_sort_orders_photons_as_one_stable_counting_sort() {
+        // Photons in parts of uneven sizes (some empty), clustered so that buckets hold
+        // several photons of several parts; from a single photon (one group of buckets) to
+        // tens of thousands (many groups), the map reused from a larger build each time.
+        let mut rng = Rng::new(11, 0, Purpose::LightPath, 7);
+        let mut map = PhotonMap::default();
+        for n in [20_000usize, 1, 63, 64, 65, 700, 5000, 33_000] {
+            let radius = 0.01;
+            let mut parts: Vec<Part> = Vec::new();
+            let mut left = n;
+            while left > 0 {
+                let len = ((rng.uniform() * 3000.0) as usize).min(left);
+                let photons: Vec<Photon> = (0..len)
+                    .map(|i| Photon {
+                        pos: Vec3::new(rng.uniform(), rng.uniform(), 0.5 * rng.uniform()) * 0.3,
+                        path: (n - left + i) as u32,
+                        wi: Vec3::Z,
+                        segments: 1,
+                        power: Vec3::ONE,
+                    })
+                    .collect();
+                left -= len;
+                parts.push(Part {
+                    photons,
+                    mis: Vec::new(),
+                });
+            }
+            let paths = LightPaths {
+                parts,
+                stride: 0,
+                paths: n as u64,
+            };
+            map.rebuild(&paths, radius);
+            // the serial statement: each photon's bucket, then a stable sort by bucket
+            let size = n.next_power_of_two();
+            let cell = |p: Vec3| {
+                let c = p / (2.0 * radius);
+                hash(floor_i32(c.x), floor_i32(c.y), floor_i32(c.z)) & (size as u32 - 1)
+            };
+            let mut all: Vec<(u32, u32)> = paths
+                .parts
+                .iter()
+                .flat_map(|p| p.photons.iter().map(|ph| (cell(ph.pos), ph.path)))
+                .collect();
+            all.sort_by_key(|&(b, _)| b);
+            let got = (0..n as u32).map(|k| map.record(k).path);
+            assert!(
+                all.iter().map(|&(_, path)| path).eq(got),
+                "n = {n}: photons out of order"
+            );
+            for b in 0..size {
+                let (s, e) = (map.starts[b] as usize, map.starts[b + 1] as usize);
+                assert!(s <= e && e <= n, "n = {n}, bucket {b}: {s}..{e}");
+                assert!(
+                    all[s..e].iter().all(|&(c, _)| c == b as u32),
+                    "n = {n}, bucket {b}"
+                );
+                let occupied = (map.occupied[b / 64] >> (b % 64)) & 1 == 1;
+                assert_eq!(occupied, e > s, "n = {n}, bucket {b}");
+            }
+            assert_eq!(map.starts[0], 0);
+            assert_eq!(map.starts[size] as usize, n);
+        }
     }
 
     #[test]

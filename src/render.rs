@@ -150,18 +150,19 @@ pub struct IterationStats {
 }
 
 /// Bytes the renderer holds per photon: the traced photon with its MIS partial sums, and
-/// its photon-map copy: position (12), merge record, the partial sums it has no room for,
-/// and the build's bucket (4), order (8), bucket starts and fill (4 each per bucket, up to
-/// two buckets a photon: the table is the next power of two).
+/// its photon-map copy: position and segments (16), merge record, the partial sums it has
+/// no room for, and the build's bucket (4), grouped photon (8), order (8) and bucket starts
+/// (4 per bucket, up to two buckets a photon: the table is the next power of two).
 fn photon_bytes(diffuse_depth: u32, max_length: u32) -> u64 {
     let stride = diffuse_depth.min(max_length) as u64;
     let traced = std::mem::size_of::<Photon>() as u64 + 4 * stride;
-    let map = 12
+    let map = 16
         + std::mem::size_of::<MergeRecord>() as u64
         + 4 * stride.saturating_sub(crate::photon_map::MIS_INLINE as u64)
         + 4
         + 8
-        + 2 * (4 + 4);
+        + 8
+        + 2 * 4;
     traced + map
 }
 
