@@ -61,26 +61,87 @@ impl RegionStats {
     }
 }
 
-/// Iterations per block over the given pixels: [all iterations, since the counts changed].
-fn block_sizes(pixels: &[(Pixel<'_>, f64)]) -> [[f64; BLOCKS]; 2] {
-    let part = |chunk: &[(Pixel<'_>, f64)]| {
-        let mut m = [[0.0; BLOCKS]; 2];
-        for (a, _) in chunk {
-            // A short run fills few blocks: the empty rest are not read.
-            for (g, b) in a.filled_blocks() {
-                m[0][g] = f64::max(m[0][g], b.n[count::ALL] as f64);
-                m[1][g] = f64::max(m[1][g], b.n[count::MEAS] as f64);
+/// What one pass over a region's blocks gathers before its replicates are known.
+struct FirstPass {
+    /// Iterations per block: [all iterations, since the counts changed] (their maxima over
+    /// the pixels).
+    m: [[f64; BLOCKS]; 2],
+    /// Over the pixels with the first pixel's counts in every block: their number, the sum
+    /// of their S and, per block, of its S.
+    shared: usize,
+    s_total: f64,
+    s_block: [f64; BLOCKS],
+    /// The others, by their index among the pixels.
+    others: Vec<usize>,
+}
+
+/// Block sizes and the S sums of the pixels with the first one's counts, in one pass
+/// (fixed chunks added in order: the same at any thread count).
+fn first_pass(pixels: &[(Pixel<'_>, f64)]) -> FirstPass {
+    let Some((a0, _)) = pixels.first() else {
+        return FirstPass {
+            m: [[0.0; BLOCKS]; 2],
+            shared: 0,
+            s_total: 0.0,
+            s_block: [0.0; BLOCKS],
+            others: Vec::new(),
+        };
+    };
+    let (n0, c0): (_, [[u32; 6]; BLOCKS]) = (a0.totals().n, std::array::from_fn(|g| a0.block(g).n));
+    let parts = pixels
+        .par_chunks(CHUNK)
+        .enumerate()
+        .map(|(c, chunk)| {
+            let mut m = [[0.0; BLOCKS]; 2];
+            let (mut shared, mut s_total, mut s_block) = (0, 0.0, [0.0; BLOCKS]);
+            let mut others = Vec::new();
+            for (i, (a, _)) in chunk.iter().enumerate() {
+                let t = a.totals();
+                // The pixel's blocks past its filled ones are empty, and so are the first
+                // pixel's where their totals agree and the filled blocks match.
+                let mut same = t.n == n0;
+                let mut s = [0.0; BLOCKS];
+                // A short run fills few blocks: the empty rest are not read.
+                for (g, b) in a.filled_blocks() {
+                    m[0][g] = f64::max(m[0][g], b.n[count::ALL] as f64);
+                    m[1][g] = f64::max(m[1][g], b.n[count::MEAS] as f64);
+                    same &= b.n == c0[g];
+                    s[g] = b.x[sum::S];
+                }
+                if same {
+                    shared += 1;
+                    s_total += t.x[sum::S];
+                    for g in 0..BLOCKS {
+                        s_block[g] += s[g];
+                    }
+                } else {
+                    others.push(c * CHUNK + i);
+                }
+            }
+            (m, shared, s_total, s_block, others)
+        })
+        .collect::<Vec<_>>();
+    let mut out = FirstPass {
+        m: [[0.0; BLOCKS]; 2],
+        shared: 0,
+        s_total: 0.0,
+        s_block: [0.0; BLOCKS],
+        others: Vec::new(),
+    };
+    for (m, shared, s_total, s_block, others) in parts {
+        for i in 0..2 {
+            for g in 0..BLOCKS {
+                out.m[i][g] = f64::max(out.m[i][g], m[i][g]);
             }
         }
-        m
-    };
-    let max = |a: [[f64; BLOCKS]; 2], b: [[f64; BLOCKS]; 2]| {
-        std::array::from_fn(|i| std::array::from_fn(|g| f64::max(a[i][g], b[i][g])))
-    };
-    pixels
-        .par_chunks(CHUNK)
-        .map(part)
-        .reduce(|| [[0.0; BLOCKS]; 2], max)
+        out.shared += shared;
+        out.s_total += s_total;
+        for g in 0..BLOCKS {
+            out.s_block[g] += s_block[g];
+        }
+        out.others.extend(others);
+    }
+    out
 }
 
 /// Pixels per parallel chunk of a pass over a region. Chunks are fixed and their sums are
@@ -666,7 +727,8 @@ pub fn region_stats<'a>(
     nf: f64,
 ) -> RegionStats {
     let lit = lit(pixels);
-    let m = block_sizes(&lit);
+    let first = first_pass(&lit);
+    let m = first.m;
     let used: [bool; BLOCKS] = std::array::from_fn(|g| m[0][g] > 0.0);
     // Delete-two replicates need three blocks (the inner jackknife, two).
     let dels = deletions(&used, used.iter().filter(|&&u| u).count() >= 3);
@@ -681,11 +743,32 @@ pub fn region_stats<'a>(
             _ => {}
         }
     }
-    // Each replicate's mean L: the arithmetic of `without(..).l()`, on S and its count alone.
-    let mut lbar = vec![0.0; dels.len()];
-    let parts = per_chunk(&lit, |chunk| {
+    // Each replicate's mean L. A pixel's L in replicate r is its S less the deleted blocks'
+    // over its count less theirs (`without(..).l()`): for the pixels with the first one's
+    // counts, the count is the same, and their L sum is the sum of their S less the deleted
+    // blocks' sums, over that count; the others, pixel by pixel.
+    let mut lbar: Vec<f64> = match lit.first() {
+        Some(&(a0, _)) => dels
+            .iter()
+            .map(|d| {
+                let (mut s, mut n) = (first.s_total, a0.totals().n[count::ALL]);
+                for &g in d.iter().flatten() {
+                    s -= first.s_block[g];
+                    n -= a0.block(g).n[count::ALL] as f64;
+                }
+                if n > 0.0 && first.shared > 0 {
+                    s / n
+                } else {
+                    0.0
+                }
+            })
+            .collect(),
+        None => vec![0.0; dels.len()],
+    };
+    let parts = per_chunk(&first.others, |chunk| {
         let mut lbar = vec![0.0; dels.len()];
-        for &(a, _) in chunk {
+        for &i in chunk {
+            let a = lit[i].0;
             let t = a.totals();
             let (ts, tn) = (t.x[sum::S], t.n[count::ALL]);
             for (r, d) in dels.iter().enumerate() {
@@ -1011,7 +1094,7 @@ pub fn weighted_sums<'a>(
     {
         return WeightedSums::default();
     }
-    let m = block_sizes(&pixels);
+    let m = first_pass(&pixels).m;
     let used: [bool; BLOCKS] = std::array::from_fn(|g| m[0][g] > 0.0);
     let lbar = mean_l(&pixels, &used);
     let parts = per_chunk(&pixels, |chunk| {
