@@ -1,12 +1,13 @@
 //! Everything that depends on the processor architecture, behind one portable interface.
 //!
-//! Two hints, which results do not depend on: [`prefetch`], which on x86-64 asks the cache
-//! to load a line that will be read soon (`_mm_prefetch`, SSE, part of every x86-64
-//! processor) and elsewhere does nothing; and [`zeroed_vec`], which on Linux asks the kernel
-//! to back a large zeroed buffer with 2 MiB pages (`madvise(MADV_HUGEPAGE)`) before it is
-//! first written: one page fault per 2 MiB instead of per 4 KiB, taken by the threads that
-//! first write, and fewer TLB misses after. The cargo feature `portable` forces the portable
-//! fallback on every architecture, so the fallback is built and tested on x86-64 too
+//! Two hints and a check, which results do not depend on: [`prefetch`], which on x86-64
+//! asks the cache to load a line that will be read soon (`_mm_prefetch`, SSE, part of every
+//! x86-64 processor) and elsewhere does nothing; [`zeroed_vec`], which on Linux asks the
+//! kernel to back a large zeroed buffer with 2 MiB pages (`madvise(MADV_HUGEPAGE)`) before it
+//! is first written: one page fault per 2 MiB instead of per 4 KiB, taken by the threads that
+//! first write, and fewer TLB misses after; and [`avx2`], whether code compiled for AVX2 may
+//! run. The cargo feature `portable` forces the portable fallback on every architecture, so
+//! the fallback is built and tested on x86-64 too
 //! (`cargo test --release --no-default-features --features portable --lib`).
 
 /// Which implementation this build uses: `"x86-64 prefetch"` or `"portable"`.
@@ -15,6 +16,21 @@ pub const IMPLEMENTATION: &str = if cfg!(all(target_arch = "x86_64", not(feature
 } else {
     "portable"
 };
+
+/// Whether code compiled for AVX2 may run here: checked at run time on x86-64 (the check is
+/// cached); false elsewhere and with the `portable` feature. `noise::region`'s replicates use
+/// it, with the same results either way.
+#[inline]
+pub fn avx2() -> bool {
+    #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(all(target_arch = "x86_64", not(feature = "portable"))))]
+    {
+        false
+    }
+}
 
 /// A hint that `x` will be read soon (no effect on results).
 #[inline(always)]

@@ -316,6 +316,10 @@ struct Lanes {
     has_b: Vec<bool>,
     has_f: Vec<bool>,
     /// The four flags as masks (all bits set where true), for `avx2::quantities`.
+    #[cfg_attr(
+        not(all(target_arch = "x86_64", not(feature = "portable"))),
+        allow(dead_code)
+    )]
     masks: [Vec<f64>; 4],
 }
 
@@ -361,10 +365,10 @@ impl Lanes {
     /// Add the quantities of pixel `a` (total sums `t`) in every replicate to `acc`
     /// (quantity k of replicate r at `acc[k * reps + r]`), for the quantities `valid`.
     ///
-    /// Where the processor has AVX2 the same code is compiled for it, four lanes to an
-    /// instruction where the baseline has two. The arithmetic is the same operations in the
-    /// same order (no fused multiply-add: Rust never contracts), so the results are the same
-    /// bit for bit on any x86-64 (tested against `quantities_fixed` on both paths).
+    /// Where the processor has AVX2 (`arch::avx2`), the replicates go four to an instruction
+    /// through `avx2::quantities`: the same operations in the same order (no fused
+    /// multiply-add), so the results are the same bit for bit (both paths tested against
+    /// `quantities_fixed`).
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn add(
@@ -378,8 +382,8 @@ impl Lanes {
         acc: &mut [f64],
         scratch: &mut [f64],
     ) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
+        #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
+        if crate::arch::avx2() {
             // SAFETY: the processor has AVX2, checked just above.
             return unsafe { self.add_avx2(a, t, cols, groups, k3, valid, acc, scratch) };
         }
@@ -387,7 +391,7 @@ impl Lanes {
     }
 
     /// `add_any` compiled for AVX2. Safety: only on a processor that has it.
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
     #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx2")]
     unsafe fn add_avx2(
@@ -461,9 +465,8 @@ impl Lanes {
             &self.has_b[..n],
             &self.has_f[..n],
         );
-        let mut first = 0;
-        #[cfg(target_arch = "x86_64")]
-        if AVX2 {
+        #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
+        let first = if AVX2 {
             let x = [xs, xcm, xl2, xb, xf, xsm, xs2m];
             let inv = [
                 inv_all, inv_meas, inv_meas1, inv_l2, inv_est, inv_b, inv_f, floor2,
@@ -471,8 +474,12 @@ impl Lanes {
             let q = [&mut *q0, &mut *q1, &mut *q2, &mut *q3, &mut *q4, &mut *q5];
             // SAFETY: `AVX2` is true only where `add_avx2` inlines this, on a processor that
             // has AVX2.
-            first = unsafe { avx2::quantities(x, inv, &self.masks, k3, q) };
-        }
+            unsafe { avx2::quantities(x, inv, &self.masks, k3, q) }
+        } else {
+            0
+        };
+        #[cfg(not(all(target_arch = "x86_64", not(feature = "portable"))))]
+        let first = 0;
         for r in first..n {
             let l = xs[r] * inv_all[r];
             let w = 1.0 / (l * l + floor2[r]);
@@ -528,7 +535,7 @@ fn mask(b: bool) -> f64 {
 }
 
 /// The loop of `Lanes::add` four replicates at a time, for processors with AVX2.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
 mod avx2 {
     use super::Coefs;
     use std::arch::x86_64::*;
