@@ -134,8 +134,9 @@ impl PhotonMap {
         };
         // A counting sort of the photons by bucket in two stable passes, both in parallel
         // (the same order as one serial pass: within a bucket, photons in their order). The
-        // buckets are taken in `groups` of 2^shift consecutive ones (a group's bucket
-        // starts, at most 16 KiB, stay in the cache while its photons are placed).
+        // buckets are taken in (at most 256) `groups` of 2^shift consecutive ones, at least
+        // 64 (a word of occupancy bits); at 2^20 buckets a group's starts take 16 KiB and
+        // stay in the cache while its photons are placed.
         let lb = size.trailing_zeros();
         let shift = (lb.saturating_sub(8)).max(6).min(lb);
         let (per_group, groups) = (1usize << shift, (size >> shift) as usize);
