@@ -292,6 +292,18 @@ fn lane_sums(est: Estimator) -> [usize; LANE_SUMS] {
     [i::S, i::CM, i::L2, b, f, i::S_MEAS, i::S2_MEAS]
 }
 
+/// One pixel as [`Lanes::add`] reads it: its view, its total sums, the sums the quantities
+/// read (`lane_sums`), the used blocks, the coefficients at its NB, the quantities kept.
+#[derive(Clone, Copy)]
+struct LaneInput<'p, 'a>(
+    Pixel<'a>,
+    &'p Sums,
+    &'p [usize; LANE_SUMS],
+    &'p [usize],
+    &'p Coefs,
+    &'p [bool; Q],
+);
+
 /// `quantities_fixed` for every replicate of a pixel with the shared counts, one lane per
 /// replicate: each lane's constants (the replicate's reciprocal counts, its weight's floor,
 /// which of its quantities exist) are laid out side by side, and the loop over the replicates
@@ -362,67 +374,40 @@ impl Lanes {
         vec![0.0; (LANE_SUMS + Q) * self.reps]
     }
 
-    /// Add the quantities of pixel `a` (total sums `t`) in every replicate to `acc`
-    /// (quantity k of replicate r at `acc[k * reps + r]`), for the quantities `valid`.
+    /// Add the quantities of the pixel `p` in every replicate to `acc` (quantity k of
+    /// replicate r at `acc[k * reps + r]`), for the quantities it keeps.
     ///
     /// Where the processor has AVX2 (`arch::avx2`), the replicates go four to an instruction
     /// through `avx2::quantities`: the same operations in the same order (no fused
     /// multiply-add), so the results are the same bit for bit (both paths tested against
     /// `quantities_fixed`).
-    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn add(
-        &self,
-        a: Pixel<'_>,
-        t: &Sums,
-        cols: &[usize; LANE_SUMS],
-        groups: &[usize],
-        k3: &Coefs,
-        valid: &[bool; Q],
-        acc: &mut [f64],
-        scratch: &mut [f64],
-    ) {
+    fn add(&self, p: &LaneInput<'_, '_>, acc: &mut [f64], scratch: &mut [f64]) {
         #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
         if crate::arch::avx2() {
             // SAFETY: the processor has AVX2, checked just above.
-            return unsafe { self.add_avx2(a, t, cols, groups, k3, valid, acc, scratch) };
+            return unsafe { self.add_avx2(p, acc, scratch) };
         }
-        self.add_any::<false>(a, t, cols, groups, k3, valid, acc, scratch)
+        self.add_any::<false>(p, acc, scratch)
     }
 
     /// `add_any` compiled for AVX2. Safety: only on a processor that has it.
     #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
-    #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx2")]
-    unsafe fn add_avx2(
-        &self,
-        a: Pixel<'_>,
-        t: &Sums,
-        cols: &[usize; LANE_SUMS],
-        groups: &[usize],
-        k3: &Coefs,
-        valid: &[bool; Q],
-        acc: &mut [f64],
-        scratch: &mut [f64],
-    ) {
-        self.add_any::<true>(a, t, cols, groups, k3, valid, acc, scratch)
+    unsafe fn add_avx2(&self, p: &LaneInput<'_, '_>, acc: &mut [f64], scratch: &mut [f64]) {
+        self.add_any::<true>(p, acc, scratch)
     }
 
     /// What `add` computes; with `AVX2` (only inlined into `add_avx2`), the replicates four
     /// at a time by `avx2::quantities`, the rest one at a time.
-    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn add_any<const AVX2: bool>(
         &self,
-        a: Pixel<'_>,
-        t: &Sums,
-        cols: &[usize; LANE_SUMS],
-        groups: &[usize],
-        k3: &Coefs,
-        valid: &[bool; Q],
+        p: &LaneInput<'_, '_>,
         acc: &mut [f64],
         scratch: &mut [f64],
     ) {
+        let LaneInput(a, t, cols, groups, k3, valid) = *p;
         let n = self.reps;
         // The pixel's sums that the quantities read: the used blocks', after a row of zeros.
         let mut bx = [[0.0; LANE_SUMS]; BLOCKS + 1];
@@ -853,7 +838,8 @@ pub fn region_stats<'a>(
                     // decided from the counts: no per-replicate values kept.
                     let (valid, pairs_some) = *masks.get_or_insert_with(|| shared_masks(rc, &k3));
                     let scratch = scratch.get_or_insert_with(|| lanes.scratch());
-                    lanes.add(a, &t, &cols, &groups, &k3, &valid, &mut acc, scratch);
+                    let p = LaneInput(a, &t, &cols, &groups, &k3, &valid);
+                    lanes.add(&p, &mut acc, scratch);
                     for k in 0..Q {
                         if valid[k] {
                             cnt[k] += 1;
@@ -1309,26 +1295,9 @@ mod tests {
                     // `add` (with AVX2 where the processor has it) and the scalar loop alone
                     let mut accs = [vec![0.0; Q * dels.len()], vec![0.0; Q * dels.len()]];
                     let mut scratch = lanes.scratch();
-                    lanes.add(
-                        a,
-                        &t,
-                        &cols,
-                        &groups,
-                        &k3,
-                        &valid,
-                        &mut accs[0],
-                        &mut scratch,
-                    );
-                    lanes.add_any::<false>(
-                        a,
-                        &t,
-                        &cols,
-                        &groups,
-                        &k3,
-                        &valid,
-                        &mut accs[1],
-                        &mut scratch,
-                    );
+                    let p = LaneInput(a, &t, &cols, &groups, &k3, &valid);
+                    lanes.add(&p, &mut accs[0], &mut scratch);
+                    lanes.add_any::<false>(&p, &mut accs[1], &mut scratch);
                     for (r, d) in dels.iter().enumerate() {
                         let x = without(a, &t, d).x;
                         let q = quantities_fixed(&x, &reps[r], est, &k3, lbar[r]);
