@@ -111,6 +111,9 @@ pub struct MergeRecord {
     mis: [f32; MIS_INLINE],
 }
 
+// One line: a field added to the record must not make it two (align(64) would round it up).
+const _: () = assert!(std::mem::size_of::<MergeRecord>() == 64);
+
 const HASH_Y: u32 = 19_349_663;
 const HASH_Z: u32 = 83_492_791;
 
@@ -783,17 +786,36 @@ mod tests {
 
     #[test]
     fn the_parallel_sort_orders_photons_as_one_stable_counting_sort() {
-        // Photons in parts of uneven sizes (some empty), clustered so that buckets hold
-        // several photons of several parts; from a single photon (one group of buckets) to
-        // tens of thousands (many groups), the map reused from a larger build each time.
+        // Photons in parts of uneven sizes (every third one empty), clustered so that
+        // buckets hold several photons of several parts; from none and a single photon (one
+        // group of fewer than 64 buckets) to tens of thousands (many groups), the map reused
+        // from a larger build each time.
         let mut rng = Rng::new(11, 0, Purpose::LightPath, 7);
         let mut map = PhotonMap::default();
-        for n in [20_000usize, 1, 63, 64, 65, 700, 5000, 33_000] {
+        for n in [
+            20_000usize,
+            0,
+            1,
+            2,
+            5,
+            17,
+            33,
+            63,
+            64,
+            65,
+            700,
+            5000,
+            33_000,
+        ] {
             let radius = 0.01;
-            let mut parts: Vec<Part> = Vec::new();
+            let mut parts: Vec<Part> = vec![Part::default()];
             let mut left = n;
             while left > 0 {
-                let len = ((rng.uniform() * 3000.0) as usize).min(left);
+                let len = if parts.len().is_multiple_of(3) {
+                    0
+                } else {
+                    ((rng.uniform() * 3000.0) as usize).min(left)
+                };
                 let photons: Vec<Photon> = (0..len)
                     .map(|i| Photon {
                         pos: Vec3::new(rng.uniform(), rng.uniform(), 0.5 * rng.uniform()) * 0.3,
@@ -817,8 +839,9 @@ mod tests {
             map.rebuild(&paths, radius);
             // the serial statement: each photon's bucket, then a stable sort by bucket
             let size = n.next_power_of_two();
+            let inv_cell = 1.0 / (2.0 * radius);
             let cell = |p: Vec3| {
-                let c = p / (2.0 * radius);
+                let c = p * inv_cell;
                 hash(floor_i32(c.x), floor_i32(c.y), floor_i32(c.z)) & (size as u32 - 1)
             };
             let mut all: Vec<(u32, u32)> = paths

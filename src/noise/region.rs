@@ -62,13 +62,13 @@ impl RegionStats {
 }
 
 /// What one pass over a region's blocks gathers before its replicates are known.
+#[derive(Default)]
 struct FirstPass {
     /// Iterations per block: [all iterations, since the counts changed] (their maxima over
     /// the pixels).
     m: [[f64; BLOCKS]; 2],
-    /// Over the pixels with the first pixel's counts in every block: their number, the sum
-    /// of their S and, per block, of its S.
-    shared: usize,
+    /// Over the pixels with the first pixel's counts in every block (the first one among
+    /// them): the sum of their S and, per block, of its S.
     s_total: f64,
     s_block: [f64; BLOCKS],
     /// The others, by their index among the pixels.
@@ -79,22 +79,14 @@ struct FirstPass {
 /// (fixed chunks added in order: the same at any thread count).
 fn first_pass(pixels: &[(Pixel<'_>, f64)]) -> FirstPass {
     let Some((a0, _)) = pixels.first() else {
-        return FirstPass {
-            m: [[0.0; BLOCKS]; 2],
-            shared: 0,
-            s_total: 0.0,
-            s_block: [0.0; BLOCKS],
-            others: Vec::new(),
-        };
+        return FirstPass::default();
     };
     let (n0, c0): (_, [[u32; 6]; BLOCKS]) = (a0.totals().n, std::array::from_fn(|g| a0.block(g).n));
     let parts = pixels
         .par_chunks(CHUNK)
         .enumerate()
         .map(|(c, chunk)| {
-            let mut m = [[0.0; BLOCKS]; 2];
-            let (mut shared, mut s_total, mut s_block) = (0, 0.0, [0.0; BLOCKS]);
-            let mut others = Vec::new();
+            let mut p = FirstPass::default();
             for (i, (a, _)) in chunk.iter().enumerate() {
                 let t = a.totals();
                 // The pixel's blocks past its filled ones are empty, and so are the first
@@ -103,43 +95,35 @@ fn first_pass(pixels: &[(Pixel<'_>, f64)]) -> FirstPass {
                 let mut s = [0.0; BLOCKS];
                 // A short run fills few blocks: the empty rest are not read.
                 for (g, b) in a.filled_blocks() {
-                    m[0][g] = f64::max(m[0][g], b.n[count::ALL] as f64);
-                    m[1][g] = f64::max(m[1][g], b.n[count::MEAS] as f64);
+                    p.m[0][g] = f64::max(p.m[0][g], b.n[count::ALL] as f64);
+                    p.m[1][g] = f64::max(p.m[1][g], b.n[count::MEAS] as f64);
                     same &= b.n == c0[g];
                     s[g] = b.x[sum::S];
                 }
                 if same {
-                    shared += 1;
-                    s_total += t.x[sum::S];
+                    p.s_total += t.x[sum::S];
                     for g in 0..BLOCKS {
-                        s_block[g] += s[g];
+                        p.s_block[g] += s[g];
                     }
                 } else {
-                    others.push(c * CHUNK + i);
+                    p.others.push(c * CHUNK + i);
                 }
             }
-            (m, shared, s_total, s_block, others)
+            p
         })
         .collect::<Vec<_>>();
-    let mut out = FirstPass {
-        m: [[0.0; BLOCKS]; 2],
-        shared: 0,
-        s_total: 0.0,
-        s_block: [0.0; BLOCKS],
-        others: Vec::new(),
-    };
-    for (m, shared, s_total, s_block, others) in parts {
+    let mut out = FirstPass::default();
+    for p in parts {
         for i in 0..2 {
             for g in 0..BLOCKS {
-                out.m[i][g] = f64::max(out.m[i][g], m[i][g]);
+                out.m[i][g] = f64::max(out.m[i][g], p.m[i][g]);
             }
         }
-        out.shared += shared;
-        out.s_total += s_total;
+        out.s_total += p.s_total;
         for g in 0..BLOCKS {
-            out.s_block[g] += s_block[g];
+            out.s_block[g] += p.s_block[g];
         }
-        out.others.extend(others);
+        out.others.extend(p.others);
     }
     out
 }
@@ -388,20 +372,25 @@ impl Lanes {
             // SAFETY: the processor has AVX2, checked just above.
             return unsafe { self.add_avx2(p, acc, scratch) };
         }
-        self.add_any::<false>(p, acc, scratch)
+        // SAFETY: without AVX2 code.
+        unsafe { self.add_any::<false>(p, acc, scratch) }
     }
 
     /// `add_any` compiled for AVX2. Safety: only on a processor that has it.
     #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
     #[target_feature(enable = "avx2")]
     unsafe fn add_avx2(&self, p: &LaneInput<'_, '_>, acc: &mut [f64], scratch: &mut [f64]) {
-        self.add_any::<true>(p, acc, scratch)
+        // SAFETY: this function's own precondition, the processor has AVX2.
+        unsafe { self.add_any::<true>(p, acc, scratch) }
     }
 
-    /// What `add` computes; with `AVX2` (only inlined into `add_avx2`), the replicates four
-    /// at a time by `avx2::quantities`, the rest one at a time.
+    /// What `add` computes; with `AVX2`, the replicates four at a time by
+    /// `avx2::quantities`, the rest one at a time.
+    ///
+    /// Safety: with `AVX2` true, only on a processor that has AVX2 (`add_avx2`, after the
+    /// check in `add`, is the one such caller).
     #[inline(always)]
-    fn add_any<const AVX2: bool>(
+    unsafe fn add_any<const AVX2: bool>(
         &self,
         p: &LaneInput<'_, '_>,
         acc: &mut [f64],
@@ -457,7 +446,7 @@ impl Lanes {
                 inv_all, inv_meas, inv_meas1, inv_l2, inv_est, inv_b, inv_f, floor2,
             ];
             let q = [&mut *q0, &mut *q1, &mut *q2, &mut *q3, &mut *q4, &mut *q5];
-            // SAFETY: `AVX2` is true only where `add_avx2` inlines this, on a processor that
+            // SAFETY: with `AVX2` true this function's precondition is that the processor
             // has AVX2.
             unsafe { avx2::quantities(x, inv, &self.masks, k3, q) }
         } else {
@@ -748,7 +737,7 @@ pub fn region_stats<'a>(
                     s -= first.s_block[g];
                     n -= a0.block(g).n[count::ALL] as f64;
                 }
-                if n > 0.0 && first.shared > 0 {
+                if n > 0.0 {
                     s / n
                 } else {
                     0.0
@@ -1297,7 +1286,8 @@ mod tests {
                     let mut scratch = lanes.scratch();
                     let p = LaneInput(a, &t, &cols, &groups, &k3, &valid);
                     lanes.add(&p, &mut accs[0], &mut scratch);
-                    lanes.add_any::<false>(&p, &mut accs[1], &mut scratch);
+                    // SAFETY: without AVX2 code.
+                    unsafe { lanes.add_any::<false>(&p, &mut accs[1], &mut scratch) };
                     for (r, d) in dels.iter().enumerate() {
                         let x = without(a, &t, d).x;
                         let q = quantities_fixed(&x, &reps[r], est, &k3, lbar[r]);
