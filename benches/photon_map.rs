@@ -34,13 +34,13 @@ fn main() {
     let queries: Vec<Query> = at
         .parts
         .iter()
-        .flat_map(|p| p.photons.iter())
+        .flat_map(|p| p.pos.iter())
         .take(600_000)
         .enumerate()
         .map(|(i, ph)| {
             let m = 1 + (i as u32 % 9);
             Query {
-                pos: ph.pos,
+                pos: ph.truncate(),
                 budget: 10 - m,
                 slot: bdpm::mis::light_slot(m, 9, 9),
             }

@@ -6,9 +6,10 @@
 use crate::material::{continue_probability, sample, Transport};
 use crate::mis;
 use crate::offset::{hit_point, offset_origin};
+use crate::photon_map::{MergeRecord, MIS_INLINE};
 use crate::rng::{cosine_hemisphere, uniform_sphere, uniform_triangle, Purpose, Rng};
 use crate::scene::{Light, Scene};
-use glam::Vec3;
+use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 use std::f32::consts::{FRAC_1_PI, PI};
 
@@ -27,17 +28,49 @@ pub struct Photon {
     pub power: Vec3,
 }
 
-/// The photons of one chunk of light paths and their MIS partial sums (`stride` a photon).
+/// The photons of one chunk of light paths, kept as the photon map copies them (its build
+/// reads each photon at random: one line of record and a quarter line of position, where a
+/// photon and its partial sums apart took three).
 #[derive(Default)]
 pub struct Part {
-    pub photons: Vec<Photon>,
-    pub mis: Vec<f32>,
+    /// Each photon's position, and its light path's segments as the fourth lane (exact as
+    /// f32: they are small integers).
+    pub pos: Vec<Vec4>,
+    /// Each photon's merge record: direction, light path, power, last MIS partial sums.
+    pub recs: Vec<MergeRecord>,
+    /// The MIS partial sums the records have no room for, `stride - MIS_INLINE` a photon.
+    pub mis_extra: Vec<f32>,
+}
+
+impl Part {
+    /// Add photon `p` with its `stride` MIS partial sums `mis`.
+    pub fn push(&mut self, p: &Photon, mis: &[f32]) {
+        let extra = mis.len().saturating_sub(MIS_INLINE);
+        self.pos.push(p.pos.extend(p.segments as f32));
+        self.recs
+            .push(MergeRecord::new(p.wi, p.path, p.power, &mis[extra..]));
+        self.mis_extra.extend_from_slice(&mis[..extra]);
+    }
+
+    pub fn clear(&mut self) {
+        self.pos.clear();
+        self.recs.clear();
+        self.mis_extra.clear();
+    }
+
+    /// Number of photons.
+    pub fn len(&self) -> usize {
+        self.pos.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.pos.is_empty()
+    }
 }
 
 /// One iteration's light paths: their photons in parts (one per chunk of 4096 paths, in
-/// path order), each part with `stride` MIS partial sums per photon
-/// (see `mis::light_partial_sums`). The parts keep their memory from iteration to
-/// iteration.
+/// path order), each photon with `stride` MIS partial sums (see `mis::light_partial_sums`).
+/// The parts keep their memory from iteration to iteration.
 #[derive(Default)]
 pub struct LightPaths {
     pub parts: Vec<Part>,
@@ -46,10 +79,15 @@ pub struct LightPaths {
 }
 
 impl LightPaths {
-    /// One part holding all photons (tests build photon sets by hand).
+    /// One part holding all photons, photon i with the partial sums
+    /// `mis[i * stride..(i + 1) * stride]` (tests build photon sets by hand).
     pub fn from_photons(photons: Vec<Photon>, mis: Vec<f32>, stride: usize, paths: u64) -> Self {
+        let mut part = Part::default();
+        for (i, p) in photons.iter().enumerate() {
+            part.push(p, &mis[i * stride..(i + 1) * stride]);
+        }
         LightPaths {
-            parts: vec![Part { photons, mis }],
+            parts: vec![part],
             stride,
             paths,
         }
@@ -57,7 +95,7 @@ impl LightPaths {
 
     /// Number of photons.
     pub fn len(&self) -> usize {
-        self.parts.iter().map(|p| p.photons.len()).sum()
+        self.parts.iter().map(|p| p.len()).sum()
     }
 
     pub fn is_empty(&self) -> bool {
@@ -88,30 +126,28 @@ pub fn trace_light_paths_into(scene: &Scene, s: &LightSettings, out: &mut LightP
     let chunk = 4096u64;
     let chunks = s.nf.div_ceil(chunk) as usize;
     out.parts.resize_with(chunks, Default::default);
-    out.parts
-        .par_iter_mut()
-        .enumerate()
-        .for_each(|(c, Part { photons, mis })| {
-            photons.clear();
-            mis.clear();
-            let c = c as u64;
-            let mut verts = Vec::with_capacity(s.max_length as usize + 1);
-            for i in c * chunk..((c + 1) * chunk).min(s.nf) {
-                trace_one(scene, s, i, stride, &mut verts, photons, mis);
-            }
-        });
+    out.parts.par_iter_mut().enumerate().for_each(|(c, part)| {
+        part.clear();
+        let c = c as u64;
+        let mut verts = Vec::with_capacity(s.max_length as usize + 1);
+        let mut sums = vec![0.0; stride];
+        for i in c * chunk..((c + 1) * chunk).min(s.nf) {
+            trace_one(scene, s, i, &mut verts, &mut sums, part);
+        }
+    });
     out.stride = stride;
     out.paths = s.nf;
 }
 
+/// Trace light path i, adding its photons to `part` (`sums`: room for a photon's partial
+/// sums, `stride` of them).
 fn trace_one(
     scene: &Scene,
     s: &LightSettings,
     i: u64,
-    stride: usize,
     verts: &mut Vec<Vtx>,
-    photons: &mut Vec<Photon>,
-    mis_out: &mut Vec<f32>,
+    sums: &mut [f32],
+    part: &mut Part,
 ) {
     let mut rng = Rng::new(s.seed, s.iteration, Purpose::LightPath, i);
     let li = scene.pick_light(rng.uniform());
@@ -161,19 +197,15 @@ fn trace_one(
         let rho = mis::ratio_at_arrival(diffuse, prev_cos, prev_pdf, cos_here);
         verts.push(Vtx { diffuse, rho });
         if diffuse {
-            photons.push(Photon {
+            mis::light_partial_sums(verts.iter().map(|v| (v.diffuse, v.rho)), sums);
+            let photon = Photon {
                 pos,
                 path: i as u32,
                 wi: wo,
                 segments: seg,
                 power,
-            });
-            let start = mis_out.len();
-            mis_out.resize(start + stride, 0.0);
-            mis::light_partial_sums(
-                verts.iter().map(|v| (v.diffuse, v.rho)),
-                &mut mis_out[start..],
-            );
+            };
+            part.push(&photon, sums);
         }
         if seg == max_segments {
             break;

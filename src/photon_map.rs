@@ -8,7 +8,7 @@
 //! table wraps between a row's two cells; merging is bound by the latency of those reads).
 
 use crate::arch::{prefetch, resize_huge};
-use crate::light_paths::{LightPaths, Part};
+use crate::light_paths::LightPaths;
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
@@ -111,6 +111,20 @@ pub struct MergeRecord {
     mis: [f32; MIS_INLINE],
 }
 
+impl MergeRecord {
+    /// The record of a photon: `last`, its last partial sums (at most `MIS_INLINE`).
+    pub fn new(wi: Vec3, path: u32, power: Vec3, last: &[f32]) -> MergeRecord {
+        MergeRecord {
+            wi,
+            path,
+            power,
+            // element by element: a copy of a few words whose length is not a constant
+            // would be a call to memcpy
+            mis: std::array::from_fn(|k| last.get(k).copied().unwrap_or(0.0)),
+        }
+    }
+}
+
 // One line: a field added to the record must not make it two (align(64) would round it up).
 const _: () = assert!(std::mem::size_of::<MergeRecord>() == 64);
 
@@ -151,7 +165,7 @@ impl PhotonMap {
         let mut slices = Vec::with_capacity(paths.parts.len());
         let mut tail = &mut buckets[..];
         for part in &paths.parts {
-            let (head, rest) = tail.split_at_mut(part.photons.len());
+            let (head, rest) = tail.split_at_mut(part.len());
             slices.push(head);
             tail = rest;
         }
@@ -160,8 +174,8 @@ impl PhotonMap {
             .zip(paths.parts.par_iter())
             .map(|(out, part)| {
                 let mut count = vec![0u32; groups];
-                for (o, p) in out.iter_mut().zip(&part.photons) {
-                    *o = cell_of(p.pos);
+                for (o, p) in out.iter_mut().zip(&part.pos) {
+                    *o = cell_of(p.truncate());
                     count[(*o >> shift) as usize] += 1;
                 }
                 count
@@ -192,7 +206,7 @@ impl PhotonMap {
             .iter()
             .scan(0, |s, p| {
                 let first = *s;
-                *s += p.photons.len();
+                *s += p.len();
                 Some(first)
             })
             .collect();
@@ -202,7 +216,7 @@ impl PhotonMap {
             .for_each(|(c, mut outs)| {
                 let first = part_start[c];
                 let mut cursor = vec![0usize; groups];
-                let len = paths.parts[c].photons.len();
+                let len = paths.parts[c].len();
                 for (i, &b) in self.buckets[first..first + len].iter().enumerate() {
                     let g = (b >> shift) as usize;
                     outs[g][cursor[g]] = (((first + i) as u64) << 32) | b as u64;
@@ -271,8 +285,10 @@ impl PhotonMap {
         const CHUNK: usize = 8192;
         const AHEAD: usize = 16;
         let part = |id: u64| {
-            let Part { photons, mis } = &paths.parts[(id >> 32) as usize];
-            (photons, mis, (id & 0xffff_ffff) as usize)
+            (
+                &paths.parts[(id >> 32) as usize],
+                (id & 0xffff_ffff) as usize,
+            )
         };
         let order = &self.order[..];
         let fill_chunk =
@@ -280,32 +296,18 @@ impl PhotonMap {
                 let ids = &order[c * CHUNK..c * CHUNK + recs.len()];
                 for (o, &id) in ids.iter().enumerate() {
                     if let Some(&a) = ids.get(o + AHEAD) {
-                        let (photons, mis, i) = part(a);
-                        prefetch(&photons[i]);
-                        if stride > 0 {
-                            prefetch(&mis[i * stride]);
-                        }
+                        let (p, i) = part(a);
+                        prefetch(&p.recs[i]);
+                        prefetch(&p.pos[i]);
                     }
-                    let (photons, mis, i) = part(id);
-                    let p = &photons[i];
+                    let (p, i) = part(id);
+                    let q = p.pos[i];
                     let b = &mut pos[o / 4];
                     let l = o % 4;
-                    (b.x[l], b.y[l], b.z[l]) = (p.pos.x, p.pos.y, p.pos.z);
-                    b.segments[l] = p.segments as f32;
-                    let mis = &mis[i * stride..(i + 1) * stride];
-                    // element by element: a copy of a few words whose length is not a
-                    // constant would be a call to memcpy
-                    let last = &mis[extra..];
-                    recs[o] = MergeRecord {
-                        wi: p.wi,
-                        path: p.path,
-                        power: p.power,
-                        mis: std::array::from_fn(|k| last.get(k).copied().unwrap_or(0.0)),
-                    };
-                    for (d, s) in out[o * extra..(o + 1) * extra]
-                        .iter_mut()
-                        .zip(&mis[..extra])
-                    {
+                    (b.x[l], b.y[l], b.z[l], b.segments[l]) = (q.x, q.y, q.z, q.w);
+                    recs[o] = p.recs[i];
+                    let from = &p.mis_extra[i * extra..(i + 1) * extra];
+                    for (d, s) in out[o * extra..(o + 1) * extra].iter_mut().zip(from) {
                         *d = *s;
                     }
                 }
@@ -826,10 +828,11 @@ mod tests {
                     })
                     .collect();
                 left -= len;
-                parts.push(Part {
-                    photons,
-                    mis: Vec::new(),
-                });
+                let mut part = Part::default();
+                for p in &photons {
+                    part.push(p, &[]);
+                }
+                parts.push(part);
             }
             let paths = LightPaths {
                 parts,
@@ -847,7 +850,7 @@ mod tests {
             let mut all: Vec<(u32, u32)> = paths
                 .parts
                 .iter()
-                .flat_map(|p| p.photons.iter().map(|ph| (cell(ph.pos), ph.path)))
+                .flat_map(|p| (0..p.len()).map(|i| (cell(p.pos[i].truncate()), p.recs[i].path)))
                 .collect();
             all.sort_by_key(|&(b, _)| b);
             let got = (0..n as u32).map(|k| map.record(k).path);

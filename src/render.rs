@@ -4,7 +4,7 @@
 use crate::camera_pass::{
     render_row, CameraSettings, PassCounters, PixelSample, Scratch, GROUP_PATHS,
 };
-use crate::light_paths::{trace_light_paths_into, LightPaths, LightSettings, Photon};
+use crate::light_paths::{trace_light_paths_into, LightPaths, LightSettings};
 use crate::noise::{
     Accum, Block, Estimator, PixelAccum, PixelNoise, RawMoments, RegionStats, BLOCKS,
 };
@@ -149,20 +149,16 @@ pub struct IterationStats {
     pub counts: Counts,
 }
 
-/// Bytes the renderer holds per photon: the traced photon with its MIS partial sums, and
-/// its photon-map copy: position and segments (16), merge record, the partial sums it has
-/// no room for, and the build's bucket (4), grouped photon (8), order (8) and bucket starts
-/// (4 per bucket, up to two buckets a photon: the table is the next power of two).
+/// Bytes the renderer holds per photon: the traced photon (position and segments, merge
+/// record, the partial sums the record has no room for), and its photon-map copy (the
+/// same), and the build's bucket (4), grouped photon (8), order (8) and bucket starts (4 per
+/// bucket, up to two buckets a photon: the table is the next power of two).
 fn photon_bytes(diffuse_depth: u32, max_length: u32) -> u64 {
     let stride = diffuse_depth.min(max_length) as u64;
-    let traced = std::mem::size_of::<Photon>() as u64 + 4 * stride;
-    let map = 16
+    let photon = 16
         + std::mem::size_of::<MergeRecord>() as u64
-        + 4 * stride.saturating_sub(crate::photon_map::MIS_INLINE as u64)
-        + 4
-        + 8
-        + 8
-        + 2 * 4;
+        + 4 * stride.saturating_sub(crate::photon_map::MIS_INLINE as u64);
+    let (traced, map) = (photon, photon + 4 + 8 + 8 + 2 * 4);
     traced + map
 }
 
