@@ -351,7 +351,12 @@ impl PhotonMap {
     /// Light-side MIS sum of photon `k` for `slot` = `mis::light_slot(..)`.
     #[inline]
     pub fn light_sum(&self, k: u32, slot: u32) -> f32 {
-        let (k, slot) = (k as usize, (slot as usize).min(self.stride));
+        let (k, slot) = (k as usize, slot as usize);
+        debug_assert!(
+            slot <= self.stride,
+            "slot {slot} past the stride {}",
+            self.stride
+        );
         if slot == 0 {
             0.0
         } else if slot > self.extra {

@@ -67,15 +67,17 @@ pub fn basis(n: Vec3) -> (Vec3, Vec3) {
 #[inline(always)]
 pub fn sin_cos_turn(u: f32) -> (f32, f32) {
     let q4 = 4.0 * u;
-    let q = q4.round();
-    let a = (q4 - q) * (0.5 * PI);
+    // q4.round() for q4 >= 0, without its call to libm (the baseline has no rounding
+    // instruction): the floor by truncation, plus one where the fraction (exact) is 0.5 or more
+    let f = q4 as u32;
+    let q = f + (q4 - f as f32 >= 0.5) as u32;
+    let a = (q4 - q as f32) * (0.5 * PI);
     let a2 = a * a;
     let s = a * (1.0 + a2 * (-1.0 / 6.0 + a2 * (1.0 / 120.0 + a2 * (-1.0 / 5040.0))));
     let c = 1.0 + a2 * (-0.5 + a2 * (1.0 / 24.0 + a2 * (-1.0 / 720.0 + a2 * (1.0 / 40320.0))));
     // Rotate by the q quarter turns (q from 0 to 4): (s, c), (c, -s), (-s, -c), (-c, s) for
     // q mod 4 = 0, 1, 2, 3. Without a branch (q is random: a branch on it is mispredicted
     // three times in four): swap where q is odd, then flip the sign bits.
-    let q = q as u32;
     let odd = 0u32.wrapping_sub(q & 1);
     let (sb, cb) = (s.to_bits(), c.to_bits());
     let (a, b) = ((cb & odd) | (sb & !odd), (sb & odd) | (cb & !odd));

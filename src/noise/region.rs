@@ -307,15 +307,8 @@ struct Lanes {
     inv_f: Vec<f64>,
     /// (REL_FLOOR lbar)^2 of the replicate (`rel_weight`).
     floor2: Vec<f64>,
-    has_l2: Vec<bool>,
-    has_var: Vec<bool>,
-    has_b: Vec<bool>,
-    has_f: Vec<bool>,
-    /// The four flags as masks (all bits set where true), for `avx2::quantities`.
-    #[cfg_attr(
-        not(all(target_arch = "x86_64", not(feature = "portable"))),
-        allow(dead_code)
-    )]
+    /// Whether the replicate has L^2, the measured variance, B and F, as masks (all bits
+    /// set where it has; `set` reads one as a bool).
     masks: [Vec<f64>; 4],
 }
 
@@ -328,7 +321,6 @@ impl Lanes {
             })
         };
         let col = |f: &dyn Fn(&RepCounts) -> f64| reps.iter().map(f).collect::<Vec<f64>>();
-        let flag = |f: &dyn Fn(&RepCounts) -> bool| reps.iter().map(f).collect::<Vec<bool>>();
         Lanes {
             reps: dels.len(),
             del: dels.iter().map(|d| [slot(d[0]), slot(d[1])]).collect(),
@@ -340,10 +332,6 @@ impl Lanes {
             inv_b: col(&|c| c.inv[k::B]),
             inv_f: col(&|c| c.inv[k::F]),
             floor2: lbar.iter().map(|&l| (REL_FLOOR * l).powi(2)).collect(),
-            has_l2: flag(&|c| c.n[k::L2] > 0.0),
-            has_var: flag(&|c| c.n[k::MEAS] >= 2.0),
-            has_b: flag(&|c| c.n[k::B] > 0.0),
-            has_f: flag(&|c| c.n[k::F] > 0.0),
             masks: [
                 col(&|c| mask(c.n[k::L2] > 0.0)),
                 col(&|c| mask(c.n[k::MEAS] >= 2.0)),
@@ -433,12 +421,7 @@ impl Lanes {
             &self.inv_f[..n],
         );
         let floor2 = &self.floor2[..n];
-        let (has_l2, has_var_r, has_b, has_f) = (
-            &self.has_l2[..n],
-            &self.has_var[..n],
-            &self.has_b[..n],
-            &self.has_f[..n],
-        );
+        let [has_l2, has_var_r, has_b, has_f] = [0, 1, 2, 3].map(|k| &self.masks[k][..n]);
         #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
         let first = if AVX2 {
             let x = [xs, xcm, xl2, xb, xf, xsm, xs2m];
@@ -458,9 +441,9 @@ impl Lanes {
             let l = xs[r] * inv_all[r];
             let w = 1.0 / (l * l + floor2[r]);
             let v = ((xs2m[r] - xsm[r] * xsm[r] * inv_meas[r]) * inv_meas1[r]).max(0.0);
-            let has_var = has_var_r[r];
+            let has_var = set(has_var_r[r]);
             let var = if has_var { v } else { 0.0 };
-            let l2 = if has_l2[r] {
+            let l2 = if set(has_l2[r]) {
                 xl2[r] * inv_l2[r]
             } else {
                 l * l - var * inv_all[r]
@@ -477,7 +460,7 @@ impl Lanes {
             } else {
                 c2 * (xf[r] * inv_f[r] - l2)
             };
-            let terms = (no_camera || has_b[r]) && (no_light || has_f[r]);
+            let terms = (no_camera || set(has_b[r])) && (no_light || set(has_f[r]));
             q0[r] = l;
             q1[r] = if terms { inter * w } else { 0.0 };
             q2[r] = if terms { camera * w } else { 0.0 };
@@ -506,6 +489,12 @@ impl Lanes {
 /// All bits set if `b`, else none, as an f64 (a lane mask).
 fn mask(b: bool) -> f64 {
     f64::from_bits((b as u64).wrapping_neg())
+}
+
+/// Whether a lane mask of `mask` is set.
+#[inline(always)]
+fn set(m: f64) -> bool {
+    m.to_bits() != 0
 }
 
 /// The loop of `Lanes::add` four replicates at a time, for processors with AVX2.
