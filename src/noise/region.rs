@@ -295,9 +295,10 @@ struct LaneInput<'p, 'a>(
 /// `quantities_fixed`'s, operation for operation (tested bit for bit).
 struct Lanes {
     reps: usize,
-    /// The replicate's deleted blocks, as indices into a pixel's table of the used blocks'
-    /// sums, offset by one (0 is a row of zeros: subtracting it changes nothing).
-    del: Vec<[usize; 2]>,
+    /// The replicates as runs: replicates r0..r0 + len delete blocks g and h0..h0 + len, as
+    /// indices into a pixel's table of the used blocks' sums, offset by one (0 is a column
+    /// of zeros: subtracting it changes nothing).
+    runs: Vec<Run>,
     inv_all: Vec<f64>,
     inv_meas: Vec<f64>,
     inv_meas1: Vec<f64>,
@@ -312,6 +313,41 @@ struct Lanes {
     masks: [Vec<f64>; 4],
 }
 
+/// Room past a replicate sums' column and a pixel's table of block sums for the last
+/// four-wide step of a run (`Lanes::add_any`).
+const RUN_PAD: usize = 3;
+
+/// Replicates r0..r0 + len of `Lanes`: the total less block g, less block h0 + k for
+/// replicate r0 + k (contiguous columns of the pixel's table: one vector loop).
+#[derive(Clone, Copy, Debug)]
+struct Run {
+    r0: usize,
+    g: usize,
+    h0: usize,
+    len: usize,
+}
+
+/// The runs of the deletions `del` (slots, 0 for none), in order: consecutive replicates with
+/// the same first slot and consecutive second slots. A single deletion [g, 0] is taken as
+/// [0, g] (the total less 0, then less block g: the same value as less block g, then less 0,
+/// bit for bit), so that none and the singles are one run, and each first block's pairs one.
+fn runs(del: &[[usize; 2]]) -> Vec<Run> {
+    let mut runs: Vec<Run> = Vec::new();
+    for (r, &[a, b]) in del.iter().enumerate() {
+        let (g, h) = if b == 0 { (0, a) } else { (a, b) };
+        match runs.last_mut() {
+            Some(run) if run.g == g && run.h0 + run.len == h => run.len += 1,
+            _ => runs.push(Run {
+                r0: r,
+                g,
+                h0: h,
+                len: 1,
+            }),
+        }
+    }
+    runs
+}
+
 impl Lanes {
     fn new(dels: &[Deletion], groups: &[usize], reps: &[RepCounts], lbar: &[f64]) -> Lanes {
         use super::count as k;
@@ -323,7 +359,12 @@ impl Lanes {
         let col = |f: &dyn Fn(&RepCounts) -> f64| reps.iter().map(f).collect::<Vec<f64>>();
         Lanes {
             reps: dels.len(),
-            del: dels.iter().map(|d| [slot(d[0]), slot(d[1])]).collect(),
+            runs: runs(
+                &dels
+                    .iter()
+                    .map(|d| [slot(d[0]), slot(d[1])])
+                    .collect::<Vec<_>>(),
+            ),
             inv_all: col(&|c| c.inv[k::ALL]),
             inv_meas: col(&|c| c.inv[k::MEAS]),
             inv_meas1: col(&|c| c.inv_meas1),
@@ -343,7 +384,7 @@ impl Lanes {
 
     /// Scratch for `add`: every element is written before it is read.
     fn scratch(&self) -> Vec<f64> {
-        vec![0.0; (LANE_SUMS + Q) * self.reps]
+        vec![0.0; LANE_SUMS * (self.reps + RUN_PAD) + Q * self.reps]
     }
 
     /// Add the quantities of the pixel `p` in every replicate to `acc` (quantity k of
@@ -386,24 +427,40 @@ impl Lanes {
     ) {
         let LaneInput(a, t, cols, groups, k3, valid) = *p;
         let n = self.reps;
-        // The pixel's sums that the quantities read: the used blocks', after a row of zeros.
-        let mut bx = [[0.0; LANE_SUMS]; BLOCKS + 1];
-        for (row, &g) in bx[1..].iter_mut().zip(groups) {
+        // The pixel's sums that the quantities read, a column per sum: the used blocks',
+        // after a zero. (Copied element by element: `array::map` here was a call, its
+        // result stored and read back through memory, block by block.)
+        let mut bt = [[0.0; BLOCKS + 1 + RUN_PAD]; LANE_SUMS];
+        for (s, &g) in groups.iter().enumerate() {
             let b = &a.block(g).x;
-            *row = cols.map(|c| b[c]);
+            for (col, &c) in bt.iter_mut().zip(cols) {
+                col[s + 1] = b[c];
+            }
         }
-        let tx = cols.map(|c| t.x[c]);
-        // Each replicate's sums: the total less its first deleted block, then its second.
-        let (x, q) = scratch.split_at_mut(LANE_SUMS * n);
-        for (r, &[g, h]) in self.del.iter().enumerate() {
-            for c in 0..LANE_SUMS {
-                x[c * n + r] = (tx[c] - bx[g][c]) - bx[h][c];
+        // Each replicate's sums: the total less its first deleted block, then its second,
+        // four replicates at a time. A run's last four may reach up to three replicates past
+        // it, into the padding of its column (`RUN_PAD`) or the next run's, which overwrites
+        // them; the quantities read replicates 0..n alone.
+        let np = n + RUN_PAD;
+        let (x, q) = scratch.split_at_mut(LANE_SUMS * np);
+        for &Run { r0, g, h0, len } in &self.runs {
+            for (c, col) in bt.iter().enumerate() {
+                let base = t.x[cols[c]] - col[g];
+                for k in (0..len).step_by(4) {
+                    let b: &[f64; 4] = col[h0 + k..][..4].try_into().expect("padded column");
+                    let d: &mut [f64; 4] = (&mut x[c * np + r0 + k..][..4])
+                        .try_into()
+                        .expect("padded sums");
+                    for (d, b) in d.iter_mut().zip(b) {
+                        *d = base - b;
+                    }
+                }
             }
         }
         let [c0, c1, c2] = k3.c;
         let (no_camera, no_light) = (k3.no_camera, k3.no_light);
         // Columns of exactly n lanes each: the bounds checks in the loop fold away.
-        let col = |k: usize| &x[k * n..][..n];
+        let col = |k: usize| &x[k * np..][..n];
         let (xs, xcm, xl2, xb, xf, xsm, xs2m) =
             (col(0), col(1), col(2), col(3), col(4), col(5), col(6));
         let mut qs = q.chunks_exact_mut(n);
@@ -472,7 +529,7 @@ impl Lanes {
             };
             q5[r] = if has_var { v * w } else { 0.0 };
         }
-        let q = &scratch[LANE_SUMS * n..];
+        let q = &scratch[LANE_SUMS * np..];
         for k in 0..Q {
             if valid[k] {
                 for (s, x) in acc[k * n..(k + 1) * n]
@@ -1228,6 +1285,37 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn runs_cover_every_replicate_once_in_order() {
+        // Deletions of 1, 2, 3 and 16 used blocks among 16 (pairs from 3), as `Lanes::new`
+        // turns them into slots: each run's replicates are the run's slots, in order.
+        for k in [1, 2, 3, 16] {
+            let used: [bool; BLOCKS] =
+                std::array::from_fn(|g| g % (BLOCKS / k) == 0 && g / (BLOCKS / k) < k);
+            let dels = deletions(&used, k >= 3);
+            let groups: Vec<usize> = (0..BLOCKS).filter(|&g| used[g]).collect();
+            let slot = |g: Option<usize>| {
+                g.map_or(0, |g| 1 + groups.iter().position(|&u| u == g).unwrap())
+            };
+            let del: Vec<[usize; 2]> = dels.iter().map(|d| [slot(d[0]), slot(d[1])]).collect();
+            let rs = runs(&del);
+            let mut r = 0;
+            for run in &rs {
+                assert_eq!(run.r0, r, "{k} blocks: {rs:?}");
+                for i in 0..run.len {
+                    let [a, b] = del[r];
+                    // a single deletion [g, 0] is read as [0, g]
+                    let want = if b == 0 { (0, a) } else { (a, b) };
+                    assert_eq!((run.g, run.h0 + i), want, "{k} blocks, replicate {r}");
+                    r += 1;
+                }
+            }
+            assert_eq!(r, del.len());
+            // none and the singles one run, then one per first block of a pair
+            assert_eq!(rs.len(), if k >= 3 { k } else { 1 }, "{k} blocks: {rs:?}");
         }
     }
 
