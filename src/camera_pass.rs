@@ -185,7 +185,14 @@ fn trace_camera_path(
 /// their order (so a pixel's sum does not depend on where the batches split its hits), and
 /// (STATS) each handed to the pixel's gather. Its own function, its sums local: in the loop
 /// of `render_pixels`, whose calls they would live across, the compiler keeps them in memory.
+///
+/// `shared`: the pixel has more than one camera path, whose first diffuse vertices share
+/// their light paths (the gather groups those merges through its index); a pixel of one
+/// camera path meets a light path there about once, and all its merges go to the
+/// scattered list, whose marks are cheaper (the same estimates up to the order of
+/// additions: `PixelGather`).
 #[inline(never)]
+#[allow(clippy::too_many_arguments)]
 fn merge_batch<const STATS: bool>(
     map: &PhotonMap,
     verts: &[CameraVertex],
@@ -193,6 +200,7 @@ fn merge_batch<const STATS: bool>(
     hits: &[Hit],
     inv_area: f32,
     gather: &mut PixelGather,
+    shared: bool,
     mut sum: DVec3,
 ) -> DVec3 {
     let mut sink = gather.sink(if STATS { hits.len() } else { 0 });
@@ -209,7 +217,7 @@ fn merge_batch<const STATS: bool>(
         sum += c.as_dvec3();
         if STATS {
             let y = luminance(c);
-            if v.m == 1 {
+            if shared && v.m == 1 {
                 sink.first(v.path, ph.path, y);
             } else {
                 sink.scattered(v.path, ph.path, y);
@@ -346,9 +354,9 @@ pub fn render_pixels(
             let stop = next + hits[next..].partition_point(|h| h.query() < lim);
             let (v, qs, h) = (&verts[batch..batch_end], &queries[..], &hits[next..stop]);
             rgb_m = if s.stats {
-                merge_batch::<true>(map, v, qs, h, inv_area, gather, rgb_m)
+                merge_batch::<true>(map, v, qs, h, inv_area, gather, n > 1, rgb_m)
             } else {
-                merge_batch::<false>(map, v, qs, h, inv_area, gather, rgb_m)
+                merge_batch::<false>(map, v, qs, h, inv_area, gather, n > 1, rgb_m)
             };
             next = stop;
             q = end;
