@@ -1,12 +1,13 @@
 //! Everything that depends on the processor architecture, behind one portable interface.
 //!
-//! Two hints and a check, which results do not depend on: [`prefetch`], which on x86-64
+//! Two hints and two checks, which results do not depend on: [`prefetch`], which on x86-64
 //! asks the cache to load a line that will be read soon (`_mm_prefetch`, SSE, part of every
 //! x86-64 processor) and elsewhere does nothing; [`zeroed_vec`], which on Linux asks the
 //! kernel to back a large zeroed buffer with 2 MiB pages (`madvise(MADV_HUGEPAGE)`) before it
 //! is first written: one page fault per 2 MiB instead of per 4 KiB, taken by the threads that
-//! first write, and fewer TLB misses after; and [`avx2`], whether code compiled for AVX2 may
-//! run. The cargo feature `portable` forces the portable fallback on every architecture, so
+//! first write, and fewer TLB misses after; [`avx2`], whether code compiled for AVX2 may
+//! run; and [`fast`], whether the twins of the hot loops compiled for x86-64-v3's integer and
+//! vector features (less FMA) may. The cargo feature `portable` forces the portable fallback on every architecture, so
 //! the fallback is built and tested on x86-64 too
 //! (`cargo test --release --no-default-features --features portable --lib`).
 
@@ -25,6 +26,26 @@ pub fn avx2() -> bool {
     #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
     {
         std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(all(target_arch = "x86_64", not(feature = "portable"))))]
+    {
+        false
+    }
+}
+
+/// Whether code compiled for the features of `FAST` (x86-64-v3 less FMA) may run here:
+/// checked at run time on x86-64 (cached); false elsewhere and with the `portable` feature.
+/// The hot loops of light and camera paths and of merging have twins compiled for them,
+/// with the same results (no fused multiply-add: the same operations, encoded anew).
+#[inline]
+pub fn fast() -> bool {
+    #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("bmi1")
+            && std::arch::is_x86_feature_detected!("bmi2")
+            && std::arch::is_x86_feature_detected!("lzcnt")
+            && std::arch::is_x86_feature_detected!("popcnt")
     }
     #[cfg(not(all(target_arch = "x86_64", not(feature = "portable"))))]
     {

@@ -15,7 +15,7 @@ use std::f32::consts::PI;
 use std::time::Instant;
 
 /// One merge vertex of a camera path.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 pub struct CameraVertex {
     pub pos: Vec3,
     /// Shading normal turned towards the camera side.
@@ -99,6 +99,43 @@ pub struct PixelSample {
 /// Trace camera path j of pixel (x, y); push its merge vertices; return its emission E_j.
 #[allow(clippy::too_many_arguments)]
 fn trace_camera_path(
+    scene: &Scene,
+    s: &CameraSettings,
+    x: u32,
+    y: u32,
+    j: u32,
+    pixel: u64,
+    verts: &mut Vec<CameraVertex>,
+    chain: &mut Vec<(bool, f32)>,
+) -> Vec3 {
+    #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
+    if crate::arch::fast() {
+        // SAFETY: the processor has the twin's features, checked just above.
+        return unsafe { trace_camera_path_fast(scene, s, x, y, j, pixel, verts, chain) };
+    }
+    trace_camera_path_any(scene, s, x, y, j, pixel, verts, chain)
+}
+
+/// `trace_camera_path_any` compiled for `arch::fast`. Safety: only where it is true.
+#[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
+#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn trace_camera_path_fast(
+    scene: &Scene,
+    s: &CameraSettings,
+    x: u32,
+    y: u32,
+    j: u32,
+    pixel: u64,
+    verts: &mut Vec<CameraVertex>,
+    chain: &mut Vec<(bool, f32)>,
+) -> Vec3 {
+    trace_camera_path_any(scene, s, x, y, j, pixel, verts, chain)
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn trace_camera_path_any(
     scene: &Scene,
     s: &CameraSettings,
     x: u32,
@@ -382,6 +419,75 @@ pub fn render_pixels(
 mod tests {
     use super::*;
     use crate::light_paths::{trace_light_paths_into, LightPaths, LightSettings};
+
+    /// The twins compiled for `arch::fast` give what the baseline code gives, bit for bit:
+    /// camera paths (their merge vertices and emissions) and the photons each vertex finds.
+    /// On a processor without the features both calls run the baseline code.
+    #[test]
+    fn the_fast_twins_give_the_baseline_results_bit_for_bit() {
+        let mut scene = crate::scene::load_scene(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/assets/paper_cornell.toml"
+        )))
+        .unwrap();
+        scene.camera = scene.camera.with_resolution(32, 32);
+        let (nf, diffuse_depth, max_length) = (20000, 4, 10);
+        let mut paths = LightPaths::default();
+        let ls = LightSettings {
+            nf,
+            max_length,
+            diffuse_depth,
+            seed: 3,
+            iteration: 1,
+        };
+        trace_light_paths_into(&scene, &ls, &mut paths);
+        let mut map = PhotonMap::default();
+        map.rebuild(&paths, 0.03);
+        let cs = CameraSettings {
+            nf,
+            diffuse_depth,
+            max_length,
+            seed: 3,
+            iteration: 1,
+            stats: true,
+        };
+        let (mut va, mut vb, mut chain) = (Vec::new(), Vec::new(), Vec::new());
+        for y in 0..32 {
+            for x in 0..32 {
+                let pixel = y as u64 * 32 + x as u64;
+                for j in 0..3 {
+                    let a = trace_camera_path(&scene, &cs, x, y, j, pixel, &mut va, &mut chain);
+                    let b = trace_camera_path_any(&scene, &cs, x, y, j, pixel, &mut vb, &mut chain);
+                    assert_eq!(
+                        a.to_array().map(f32::to_bits),
+                        b.to_array().map(f32::to_bits)
+                    );
+                }
+            }
+        }
+        assert_eq!(format!("{va:?}"), format!("{vb:?}"));
+        let queries: Vec<Query> = va
+            .iter()
+            .map(|v| Query {
+                pos: v.pos,
+                budget: max_length - v.segments,
+                slot: mis::light_slot(v.m, diffuse_depth, map.stride()),
+            })
+            .collect();
+        let (mut fa, mut fb) = (GatherScratch::default(), GatherScratch::default());
+        let mut found = 0;
+        for batch in queries.chunks(QUERY_BATCH) {
+            map.gather(batch, &mut fa);
+            map.gather_any(batch, &mut fb);
+            assert_eq!(fa.hits(), fb.hits());
+            found += fa.hits().len();
+        }
+        assert!(
+            va.len() > 5000 && found > 10000,
+            "{} vertices, {found} found",
+            va.len()
+        );
+    }
 
     /// Pixels rendered in groups, their queries in batches spanning pixels, give every pixel
     /// bit for bit what it gives rendered alone: image and per-iteration estimates. NB varies

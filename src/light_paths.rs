@@ -149,6 +149,37 @@ fn trace_one(
     sums: &mut [f32],
     part: &mut Part,
 ) {
+    #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
+    if crate::arch::fast() {
+        // SAFETY: the processor has the twin's features, checked just above.
+        return unsafe { trace_one_fast(scene, s, i, verts, sums, part) };
+    }
+    trace_one_any(scene, s, i, verts, sums, part)
+}
+
+/// `trace_one_any` compiled for `arch::fast`. Safety: only where it is true.
+#[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
+#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
+unsafe fn trace_one_fast(
+    scene: &Scene,
+    s: &LightSettings,
+    i: u64,
+    verts: &mut Vec<Vtx>,
+    sums: &mut [f32],
+    part: &mut Part,
+) {
+    trace_one_any(scene, s, i, verts, sums, part)
+}
+
+#[inline(always)]
+fn trace_one_any(
+    scene: &Scene,
+    s: &LightSettings,
+    i: u64,
+    verts: &mut Vec<Vtx>,
+    sums: &mut [f32],
+    part: &mut Part,
+) {
     let mut rng = Rng::new(s.seed, s.iteration, Purpose::LightPath, i);
     let li = scene.pick_light(rng.uniform());
     let prob = scene.light_prob[li];
@@ -221,5 +252,51 @@ fn trace_one(
         (prev_cos, prev_pdf) = mis::departure(sc.specular, sc.dir, n, sc.pdf);
         origin = offset_origin(pos, err, ng, sc.dir);
         dir = sc.dir;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The twin compiled for `arch::fast` traces what the baseline code traces, bit for bit:
+    /// every photon's position, segments, merge record and MIS partial sums. On a processor
+    /// without the features both calls run the baseline code.
+    #[test]
+    fn the_fast_twin_traces_the_baseline_photons_bit_for_bit() {
+        let scene = crate::scene::load_scene(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/assets/paper_cornell.toml"
+        )))
+        .unwrap();
+        // a stride past the merge record's room: partial sums kept apart too
+        let s = LightSettings {
+            nf: 5000,
+            max_length: 14,
+            diffuse_depth: 12,
+            seed: 5,
+            iteration: 2,
+        };
+        let stride = s.diffuse_depth.min(s.max_length) as usize;
+        let (mut a, mut b) = (Part::default(), Part::default());
+        let (mut verts, mut sums) = (Vec::new(), vec![0.0; stride]);
+        for i in 0..s.nf {
+            trace_one(&scene, &s, i, &mut verts, &mut sums, &mut a);
+            trace_one_any(&scene, &s, i, &mut verts, &mut sums, &mut b);
+        }
+        assert!(
+            a.len() > 5000 && !a.mis_extra.is_empty(),
+            "{} photons",
+            a.len()
+        );
+        let bits = |v: &[Vec4]| {
+            v.iter()
+                .flat_map(|p| p.to_array().map(f32::to_bits))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&a.pos), bits(&b.pos));
+        assert_eq!(format!("{:?}", a.recs), format!("{:?}", b.recs));
+        let extra = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(extra(&a.mis_extra), extra(&b.mis_extra));
     }
 }

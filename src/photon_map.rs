@@ -427,6 +427,24 @@ impl PhotonMap {
     /// test (prefetching each hit's photon record and MIS sums), and the caller's pass over
     /// the hits finds those in cache.
     pub fn gather(&self, queries: &[Query], scratch: &mut GatherScratch) {
+        #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
+        if crate::arch::fast() {
+            // SAFETY: the processor has the twin's features, checked just above.
+            return unsafe { self.gather_fast(queries, scratch) };
+        }
+        self.gather_any(queries, scratch)
+    }
+
+    /// `gather_any` compiled for `arch::fast`. Safety: only where it is true.
+    #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
+    #[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
+    unsafe fn gather_fast(&self, queries: &[Query], scratch: &mut GatherScratch) {
+        self.gather_any(queries, scratch)
+    }
+
+    /// `gather` in the baseline code, on any processor.
+    #[inline(always)]
+    pub(crate) fn gather_any(&self, queries: &[Query], scratch: &mut GatherScratch) {
         scratch.n_hits = 0;
         if self.recs.is_empty() {
             return;
