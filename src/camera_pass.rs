@@ -420,37 +420,48 @@ mod tests {
     use super::*;
     use crate::light_paths::{trace_light_paths_into, LightPaths, LightSettings};
 
-    /// The twins compiled for `arch::fast` give what the baseline code gives, bit for bit:
-    /// camera paths (their merge vertices and emissions) and the photons each vertex finds.
-    /// On a processor without the features both calls run the baseline code.
-    #[test]
-    fn the_fast_twins_give_the_baseline_results_bit_for_bit() {
+    /// The paper's Cornell box at `res` x `res`, one iteration's light paths in a map of
+    /// radius `radius`, and the camera settings of the same iteration (stats on).
+    fn paper_box(
+        res: u32,
+        (nf, diffuse_depth, max_length, radius): (u64, u32, u32, f32),
+        (seed, iteration): (u64, u64),
+    ) -> (Scene, PhotonMap, CameraSettings) {
         let mut scene = crate::scene::load_scene(std::path::Path::new(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/assets/paper_cornell.toml"
         )))
         .unwrap();
-        scene.camera = scene.camera.with_resolution(32, 32);
-        let (nf, diffuse_depth, max_length) = (20000, 4, 10);
+        scene.camera = scene.camera.with_resolution(res, res);
         let mut paths = LightPaths::default();
         let ls = LightSettings {
             nf,
             max_length,
             diffuse_depth,
-            seed: 3,
-            iteration: 1,
+            seed,
+            iteration,
         };
         trace_light_paths_into(&scene, &ls, &mut paths);
         let mut map = PhotonMap::default();
-        map.rebuild(&paths, 0.03);
+        map.rebuild(&paths, radius);
         let cs = CameraSettings {
             nf,
             diffuse_depth,
             max_length,
-            seed: 3,
-            iteration: 1,
+            seed,
+            iteration,
             stats: true,
         };
+        (scene, map, cs)
+    }
+
+    /// The twins compiled for `arch::fast` give what the baseline code gives, bit for bit:
+    /// camera paths (their merge vertices and emissions) and the photons each vertex finds.
+    /// On a processor without the features both calls run the baseline code.
+    #[test]
+    fn the_fast_twins_give_the_baseline_results_bit_for_bit() {
+        let (nf, diffuse_depth, max_length) = (20000, 4, 10);
+        let (scene, map, cs) = paper_box(32, (nf, diffuse_depth, max_length, 0.03), (3, 1));
         let (mut va, mut vb, mut chain) = (Vec::new(), Vec::new(), Vec::new());
         for y in 0..32 {
             for x in 0..32 {
@@ -496,32 +507,7 @@ mod tests {
     /// pixels' hits at many places (counted below).
     #[test]
     fn a_group_of_pixels_gives_each_pixel_what_it_gives_alone() {
-        let mut scene = crate::scene::load_scene(std::path::Path::new(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/assets/paper_cornell.toml"
-        )))
-        .unwrap();
-        scene.camera = scene.camera.with_resolution(16, 16);
-        let (nf, diffuse_depth, max_length, radius) = (4000, 3, 8, 0.02);
-        let mut paths = LightPaths::default();
-        let ls = LightSettings {
-            nf,
-            max_length,
-            diffuse_depth,
-            seed: 7,
-            iteration: 2,
-        };
-        trace_light_paths_into(&scene, &ls, &mut paths);
-        let mut map = PhotonMap::default();
-        map.rebuild(&paths, radius);
-        let cs = CameraSettings {
-            nf,
-            diffuse_depth,
-            max_length,
-            seed: 7,
-            iteration: 2,
-            stats: true,
-        };
+        let (scene, map, cs) = paper_box(16, (4000, 3, 8, 0.02), (7, 2));
         let nb = |x: u32| if x == 9 { 100 } else { 1 + (x * 7) % 6 };
         let mut scr = Scratch::default();
         let mut counters = PassCounters::default();
