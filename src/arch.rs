@@ -6,9 +6,9 @@
 //! kernel to back a large zeroed buffer with 2 MiB pages (`madvise(MADV_HUGEPAGE)`) before it
 //! is first written: one page fault per 2 MiB instead of per 4 KiB, taken by the threads that
 //! first write, and fewer TLB misses after; [`avx2`], whether code compiled for AVX2 may
-//! run; and [`fast`], whether the twins of the hot loops compiled for x86-64-v3's integer and
-//! vector features (less FMA) may. The cargo feature `portable` forces the portable fallback on every architecture, so
-//! the fallback is built and tested on x86-64 too
+//! run; and [`fast`], whether the twins of the hot loops compiled for AVX2, BMI1/2, LZCNT
+//! and POPCNT may. The cargo feature `portable` forces the portable fallback on every
+//! architecture, so the fallback is built and tested on x86-64 too
 //! (`cargo test --release --no-default-features --features portable --lib`).
 
 /// Which implementation this build uses: `"x86-64 prefetch"` or `"portable"`.
@@ -33,7 +33,7 @@ pub fn avx2() -> bool {
     }
 }
 
-/// Whether code compiled for the features of `FAST` (x86-64-v3 less FMA) may run here:
+/// Whether code compiled for AVX2, BMI1/2, LZCNT and POPCNT (no FMA) may run here:
 /// checked at run time on x86-64 (cached); false elsewhere and with the `portable` feature.
 /// The hot loops of light and camera paths and of merging have twins compiled for them,
 /// with the same results (no fused multiply-add: the same operations, encoded anew).

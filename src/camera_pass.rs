@@ -420,18 +420,16 @@ mod tests {
     use super::*;
     use crate::light_paths::{trace_light_paths_into, LightPaths, LightSettings};
 
-    /// The paper's Cornell box at `res` x `res`, one iteration's light paths in a map of
+    /// Scene `assets/NAME.toml` at `res` x `res`, one iteration's light paths in a map of
     /// radius `radius`, and the camera settings of the same iteration (stats on).
-    fn paper_box(
+    fn scene_and_map(
+        name: &str,
         res: u32,
         (nf, diffuse_depth, max_length, radius): (u64, u32, u32, f32),
         (seed, iteration): (u64, u64),
     ) -> (Scene, PhotonMap, CameraSettings) {
-        let mut scene = crate::scene::load_scene(std::path::Path::new(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/assets/paper_cornell.toml"
-        )))
-        .unwrap();
+        let path = format!("{}/assets/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+        let mut scene = crate::scene::load_scene(std::path::Path::new(&path)).unwrap();
         scene.camera = scene.camera.with_resolution(res, res);
         let mut paths = LightPaths::default();
         let ls = LightSettings {
@@ -456,27 +454,49 @@ mod tests {
     }
 
     /// The twins compiled for `arch::fast` give what the baseline code gives, bit for bit:
-    /// camera paths (their merge vertices and emissions) and the photons each vertex finds.
-    /// On a processor without the features both calls run the baseline code.
+    /// camera paths (their merge vertices and emissions) and the photons each vertex finds,
+    /// in the paper's box (intersected triangle by triangle) and in the caustics scene (a
+    /// BVH, glass, a mirror, an area light the camera sees). Where the processor lacks the
+    /// features both calls run the baseline code, and the test says so.
     #[test]
     fn the_fast_twins_give_the_baseline_results_bit_for_bit() {
+        if !crate::arch::fast() {
+            eprintln!("no AVX2 and BMI here: the twins are not compared");
+        }
         let (nf, diffuse_depth, max_length) = (20000, 4, 10);
-        let (scene, map, cs) = paper_box(32, (nf, diffuse_depth, max_length, 0.03), (3, 1));
+        for (name, radius) in [("paper_cornell", 0.03), ("caustics", 0.05)] {
+            let (scene, map, cs) =
+                scene_and_map(name, 32, (nf, diffuse_depth, max_length, radius), (3, 1));
+            let lit = twins_agree(&scene, &map, &cs, name);
+            // the caustics scene's light is seen: emission compared too
+            assert!(
+                name != "caustics" || lit > 0,
+                "{name}: no camera path saw emission"
+            );
+        }
+    }
+
+    /// Returns how many camera paths saw emission.
+    fn twins_agree(scene: &Scene, map: &PhotonMap, cs: &CameraSettings, name: &str) -> usize {
+        let (diffuse_depth, max_length) = (cs.diffuse_depth, cs.max_length);
         let (mut va, mut vb, mut chain) = (Vec::new(), Vec::new(), Vec::new());
+        let mut lit = 0;
         for y in 0..32 {
             for x in 0..32 {
                 let pixel = y as u64 * 32 + x as u64;
                 for j in 0..3 {
-                    let a = trace_camera_path(&scene, &cs, x, y, j, pixel, &mut va, &mut chain);
-                    let b = trace_camera_path_any(&scene, &cs, x, y, j, pixel, &mut vb, &mut chain);
+                    let a = trace_camera_path(scene, cs, x, y, j, pixel, &mut va, &mut chain);
+                    let b = trace_camera_path_any(scene, cs, x, y, j, pixel, &mut vb, &mut chain);
                     assert_eq!(
                         a.to_array().map(f32::to_bits),
-                        b.to_array().map(f32::to_bits)
+                        b.to_array().map(f32::to_bits),
+                        "{name} ({x}, {y}) path {j}"
                     );
+                    lit += (a != Vec3::ZERO) as usize;
                 }
             }
         }
-        assert_eq!(format!("{va:?}"), format!("{vb:?}"));
+        assert_eq!(format!("{va:?}"), format!("{vb:?}"), "{name}");
         let queries: Vec<Query> = va
             .iter()
             .map(|v| Query {
@@ -490,14 +510,15 @@ mod tests {
         for batch in queries.chunks(QUERY_BATCH) {
             map.gather(batch, &mut fa);
             map.gather_any(batch, &mut fb);
-            assert_eq!(fa.hits(), fb.hits());
+            assert_eq!(fa.hits(), fb.hits(), "{name}");
             found += fa.hits().len();
         }
         assert!(
-            va.len() > 5000 && found > 10000,
-            "{} vertices, {found} found",
+            va.len() > 2000 && found > 2000,
+            "{name}: {} vertices, {found} found",
             va.len()
         );
+        lit
     }
 
     /// Pixels rendered in groups, their queries in batches spanning pixels, give every pixel
@@ -507,7 +528,7 @@ mod tests {
     /// pixels' hits at many places (counted below).
     #[test]
     fn a_group_of_pixels_gives_each_pixel_what_it_gives_alone() {
-        let (scene, map, cs) = paper_box(16, (4000, 3, 8, 0.02), (7, 2));
+        let (scene, map, cs) = scene_and_map("paper_cornell", 16, (4000, 3, 8, 0.02), (7, 2));
         let nb = |x: u32| if x == 9 { 100 } else { 1 + (x * 7) % 6 };
         let mut scr = Scratch::default();
         let mut counters = PassCounters::default();

@@ -260,15 +260,19 @@ mod tests {
     use super::*;
 
     /// The twin compiled for `arch::fast` traces what the baseline code traces, bit for bit:
-    /// every photon's position, segments, merge record and MIS partial sums. On a processor
-    /// without the features both calls run the baseline code.
+    /// every photon's position, segments, merge record and MIS partial sums, from the paper's
+    /// point light in its box and from the caustics scene's area light (a BVH, glass, a
+    /// mirror). Where the processor lacks the features both calls run the baseline code.
     #[test]
     fn the_fast_twin_traces_the_baseline_photons_bit_for_bit() {
-        let scene = crate::scene::load_scene(std::path::Path::new(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/assets/paper_cornell.toml"
-        )))
-        .unwrap();
+        for name in ["paper_cornell", "caustics"] {
+            let path = format!("{}/assets/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+            let scene = crate::scene::load_scene(std::path::Path::new(&path)).unwrap();
+            twin_traces_the_baseline(&scene, name);
+        }
+    }
+
+    fn twin_traces_the_baseline(scene: &Scene, name: &str) {
         // a stride past the merge record's room: partial sums kept apart too
         let s = LightSettings {
             nf: 5000,
@@ -281,12 +285,12 @@ mod tests {
         let (mut a, mut b) = (Part::default(), Part::default());
         let (mut verts, mut sums) = (Vec::new(), vec![0.0; stride]);
         for i in 0..s.nf {
-            trace_one(&scene, &s, i, &mut verts, &mut sums, &mut a);
-            trace_one_any(&scene, &s, i, &mut verts, &mut sums, &mut b);
+            trace_one(scene, &s, i, &mut verts, &mut sums, &mut a);
+            trace_one_any(scene, &s, i, &mut verts, &mut sums, &mut b);
         }
         assert!(
-            a.len() > 5000 && !a.mis_extra.is_empty(),
-            "{} photons",
+            a.len() > 3000 && !a.mis_extra.is_empty(),
+            "{name}: {} photons",
             a.len()
         );
         let bits = |v: &[Vec4]| {
@@ -294,9 +298,9 @@ mod tests {
                 .flat_map(|p| p.to_array().map(f32::to_bits))
                 .collect::<Vec<_>>()
         };
-        assert_eq!(bits(&a.pos), bits(&b.pos));
-        assert_eq!(format!("{:?}", a.recs), format!("{:?}", b.recs));
+        assert_eq!(bits(&a.pos), bits(&b.pos), "{name}");
+        assert_eq!(format!("{:?}", a.recs), format!("{:?}", b.recs), "{name}");
         let extra = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(extra(&a.mis_extra), extra(&b.mis_extra));
+        assert_eq!(extra(&a.mis_extra), extra(&b.mis_extra), "{name}");
     }
 }

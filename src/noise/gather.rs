@@ -9,8 +9,9 @@ use super::{tail, IterEstimates};
 /// [`MergeSink`], in order of j: merges at a camera path's first diffuse vertex (the
 /// pixel's camera paths share their few light paths there) and the others, "scattered"
 /// (after a diffuse bounce a vertex lands anywhere, and its light paths are mostly met
-/// once in the pixel). `finish` does the bookkeeping, its tables hot in the cache: work
-/// O(merges + n), never O(NF).
+/// once in the pixel; a pixel of one camera path sends all its merges there). Which list
+/// a merge goes to changes the speed only. `finish` does the bookkeeping, its tables hot
+/// in the cache: work O(merges + n), never O(NF).
 ///
 /// - First-vertex merges are grouped per light path through a small open-addressing index
 ///   (load at most 1/2; a slot holds key and entry, so a probe reads one word; only used
