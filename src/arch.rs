@@ -41,7 +41,7 @@ pub fn avx2() -> bool {
 pub fn fast() -> bool {
     #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
     {
-        std::arch::is_x86_feature_detected!("avx2")
+        avx2()
             && std::arch::is_x86_feature_detected!("bmi1")
             && std::arch::is_x86_feature_detected!("bmi2")
             && std::arch::is_x86_feature_detected!("lzcnt")

@@ -478,7 +478,9 @@ impl Lanes {
             &self.inv_f[..n],
         );
         let floor2 = &self.floor2[..n];
-        let [has_l2, has_var_r, has_b, has_f] = [0, 1, 2, 3].map(|k| &self.masks[k][..n]);
+        let [has_l2, has_var_r, has_b, has_f] = &self.masks;
+        let (has_l2, has_var_r, has_b, has_f) =
+            (&has_l2[..n], &has_var_r[..n], &has_b[..n], &has_f[..n]);
         #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
         let first = if AVX2 {
             let x = [xs, xcm, xl2, xb, xf, xsm, xs2m];
