@@ -335,7 +335,22 @@ fn shortcuts_follow_the_key_events() {
 /// intensity.
 #[test]
 fn pixels_without_signal_are_drawn_as_no_data() {
-    let mut h = harness();
+    // The tiny scene with a field of view wide enough to see past the box: those pixels
+    // meet no surface and stay without signal however long the render runs.
+    let dir = std::env::temp_dir().join(format!("bdpm-no-data-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let obj = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/cornell_gray.obj");
+    let scene = std::fs::read_to_string(TINY)
+        .unwrap()
+        .replace("vfov_deg = 39.3", "vfov_deg = 90")
+        .replace("../../assets/cornell_gray.obj", obj);
+    let path = dir.join("wide.toml");
+    std::fs::write(&path, scene).unwrap();
+    let path = path.to_str().unwrap().to_string();
+    let mut h = Harness::builder()
+        .with_size(egui::Vec2::new(1400.0, 900.0))
+        .wgpu()
+        .build_eframe(|cc| App::new(&cc.egui_ctx, Some(path)));
     wait(&mut h, "a few iterations", |a| iteration(a) >= 3);
     h.state_mut().mode = ViewMode::Components;
     h.run_steps(3);
@@ -346,11 +361,12 @@ fn pixels_without_signal_are_drawn_as_no_data() {
         .collect();
     assert!(
         !dark.is_empty(),
-        "the tiny scene has unlit pixels (outside the box)"
+        "the wide view has pixels past the box"
     );
     for &p in &dark {
         assert_eq!(&a.rgba[4 * p..4 * p + 3], &bdpm::viewer::views::NO_DATA);
     }
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 /// Enter in the scene field loads what it names (here a file that does not exist: the error
