@@ -5,7 +5,7 @@
 //! `BDPM_ITERS=10` after 10 iterations).
 //! Prints the median of 7 rounds of each part, in ms.
 
-use bdpm::exr_io::ExrCompression;
+use bdpm::output::exr::ExrCompression;
 use bdpm::render::{Renderer, Settings};
 use std::time::Instant;
 
@@ -54,18 +54,18 @@ fn main() {
             let stats = r.region(roi);
             t[0].push(ms(at));
             let at = Instant::now();
-            let model = bdpm::timing::fit(&r.history).expect("a timing model");
-            let o = bdpm::plan::PlanOptions {
+            let model = bdpm::analysis::timing::fit(&r.history).expect("a timing model");
+            let o = bdpm::analysis::plan::PlanOptions {
                 roi,
                 absolute: false,
                 target_rms: 0.01,
                 per_pixel: true,
             };
             // At NB 1 the components are not estimable and the plan says so, as in the CLI.
-            std::hint::black_box(bdpm::plan::plan(&r, &model, &o, &stats).ok());
+            std::hint::black_box(bdpm::analysis::plan::plan(&r, &model, &o, &stats).ok());
             t[1].push(ms(at));
             let at = Instant::now();
-            std::hint::black_box(bdpm::exr_io::channels(&r));
+            std::hint::black_box(bdpm::output::exr::channels(&r));
             t[2].push(ms(at));
             for (k, c) in [
                 (3, ExrCompression::Rle),
@@ -73,15 +73,20 @@ fn main() {
                 (5, ExrCompression::Zip),
             ] {
                 let at = Instant::now();
-                let p =
-                    bdpm::exr_io::prepare_exr_with(&r, &dir.join("out.exr"), 1.0, Vec::new(), c)
-                        .expect("EXR written");
+                let p = bdpm::output::exr::prepare_exr_with(
+                    &r,
+                    &dir.join("out.exr"),
+                    1.0,
+                    Vec::new(),
+                    c,
+                )
+                .expect("EXR written");
                 t[k].push(ms(at));
                 drop(p);
             }
             let at = Instant::now();
-            let info = bdpm::shard::ShardInfo::of(&r, 1.0);
-            let p = bdpm::shard::prepare_state(&dir.join("out.state"), &info, &r.accum)
+            let info = bdpm::output::shard::ShardInfo::of(&r, 1.0);
+            let p = bdpm::output::shard::prepare_state(&dir.join("out.state"), &info, &r.accum)
                 .expect("state written");
             t[6].push(ms(at));
             drop(p);

@@ -4,8 +4,8 @@
 //! bounce, camera vertices land anywhere, as these do): `cargo bench --bench photon_map`.
 //! Prints the medians of 9 runs: the build in ms, the gather in ns per query.
 
-use bdpm::light_paths::{trace_light_paths_into, LightPaths, LightSettings};
-use bdpm::photon_map::{GatherScratch, PhotonMap, Query};
+use bdpm::trace::light_paths::{trace_light_paths_into, LightPaths, LightSettings};
+use bdpm::trace::photon_map::{GatherScratch, PhotonMap, Query};
 use std::time::Instant;
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -42,7 +42,7 @@ fn main() {
             Query {
                 pos: ph.truncate(),
                 budget: 10 - m,
-                slot: bdpm::mis::light_slot(m, 9, 9),
+                slot: bdpm::trace::mis::light_slot(m, 9, 9),
             }
         })
         .collect();

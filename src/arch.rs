@@ -119,6 +119,11 @@ fn advise_huge_pages(start: usize, bytes: usize) {
     let _ = (start, bytes);
 }
 
+/// Bytes a vector has reserved.
+pub fn bytes_of<T>(v: &Vec<T>) -> u64 {
+    (v.capacity() * std::mem::size_of::<T>()) as u64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

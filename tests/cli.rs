@@ -217,7 +217,7 @@ fn exr_round_trip_and_determinism_across_thread_counts() {
         size(&u),
         size(&z)
     );
-    let e = bdpm::exr_io::read_exr(&a).unwrap();
+    let e = bdpm::output::exr::read_exr(&a).unwrap();
     let (w, h, ca, attrs) = (e.width, e.height, e.channels, e.attributes);
     assert_eq!((w, h), (24, 20));
     let names: Vec<&str> = ca.iter().map(|c| c.0.as_str()).collect();
@@ -293,7 +293,7 @@ fn exr_round_trip_and_determinism_across_thread_counts() {
         (&z, "no compression and ZIP"),
         (&u, "no compression and RLE"),
     ] {
-        let cb = bdpm::exr_io::read_exr(other).unwrap().channels;
+        let cb = bdpm::output::exr::read_exr(other).unwrap().channels;
         assert_eq!(ca.len(), cb.len());
         for (x, y) in ca.iter().zip(cb.iter()) {
             assert_eq!(x.0, y.0);
@@ -762,7 +762,7 @@ fn the_error_against_a_reference() {
         ],
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let chans = bdpm::exr_io::read_exr(&out).unwrap().channels;
+    let chans = bdpm::output::exr::read_exr(&out).unwrap().channels;
     assert!(chans.iter().any(|c| c.0 == "error.bias"));
     // The memory estimate counts this many output channels at most.
     assert!(
@@ -782,7 +782,7 @@ fn the_error_against_a_reference() {
     let nan = d.join("nan.exr");
     let mut r = vec![0.5f32; 256];
     r[17] = f32::NAN;
-    bdpm::exr_io::write_channels(
+    bdpm::output::exr::write_channels(
         &nan,
         16,
         16,
@@ -853,7 +853,7 @@ fn suggest_writes_a_map_that_render_uses() {
     assert!((2..=4).contains(&nb), "NB {nb}");
     assert!(s["predicted_speedup"].as_f64().unwrap() > 0.0);
     let pp = &s["per_pixel"];
-    let e = bdpm::exr_io::read_exr(&map).unwrap();
+    let e = bdpm::output::exr::read_exr(&map).unwrap();
     assert_eq!((e.width, e.height), (32, 32));
     let m = e.channel("nb").unwrap();
     assert!(m.iter().all(|&x| x >= 1.0 && x.fract() == 0.0), "{m:?}");
@@ -884,7 +884,7 @@ fn suggest_writes_a_map_that_render_uses() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let r = bdpm::exr_io::read_exr(&out).unwrap();
+    let r = bdpm::output::exr::read_exr(&out).unwrap();
     assert_eq!(r.channel("count.nb").unwrap(), m);
     let _ = std::fs::remove_dir_all(&d);
 }
@@ -1048,7 +1048,7 @@ fn shards_merge_into_the_long_run() {
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        assert!(bdpm::shard::state_path(&out).is_file());
+        assert!(bdpm::output::shard::state_path(&out).is_file());
         out
     };
     // Iterations 0-7 in one run; 0-3 and 4-7 as shards on different thread counts.
@@ -1066,7 +1066,7 @@ fn shards_merge_into_the_long_run() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let state = |p: &Path| bdpm::shard::open_state(p).unwrap().read_all().unwrap();
+    let state = |p: &Path| bdpm::output::shard::open_state(p).unwrap().read_all().unwrap();
     let (sf, sm) = (state(&full), state(&m));
     // Each block holds iterations of one shard only (block = iteration mod 16), so the blocks
     // and the tail lists are the long run's bit for bit. The running totals and the RGB sums
@@ -1092,8 +1092,8 @@ fn shards_merge_into_the_long_run() {
     // The EXRs: f32 values rounded from those sums, so equal within an ulp or two (the
     // derived layers round twice). On this render they are equal bit for bit.
     let (ef, em) = (
-        bdpm::exr_io::read_exr(&full).unwrap(),
-        bdpm::exr_io::read_exr(&m).unwrap(),
+        bdpm::output::exr::read_exr(&full).unwrap(),
+        bdpm::output::exr::read_exr(&m).unwrap(),
     );
     assert_eq!(ef.channels.len(), em.channels.len());
     for ((n1, c1), (n2, c2)) in ef.channels.iter().zip(&em.channels) {
@@ -1106,7 +1106,7 @@ fn shards_merge_into_the_long_run() {
             );
         }
     }
-    let attr = |e: &bdpm::exr_io::ExrContents, k: &str| {
+    let attr = |e: &bdpm::output::exr::ExrContents, k: &str| {
         e.attributes.iter().find(|a| a.0 == k).map(|a| a.1.clone())
     };
     assert_eq!(attr(&em, "iterations"), attr(&ef, "iterations"));
@@ -1136,7 +1136,7 @@ fn shards_merge_into_the_long_run() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(1), "{inputs:?}: {err}");
         assert!(err.contains(want), "{inputs:?}: wanted {want:?} in {err}");
-        assert!(!x.exists() && !bdpm::shard::state_path(&x).exists());
+        assert!(!x.exists() && !bdpm::output::shard::state_path(&x).exists());
     }
     let o = bdpm()
         .arg("merge")
@@ -1152,7 +1152,7 @@ fn shards_merge_into_the_long_run() {
         .arg("--out")
         .arg(&x)
         .arg("--summary")
-        .arg(bdpm::shard::state_path(&x))
+        .arg(bdpm::output::shard::state_path(&x))
         .output()
         .unwrap();
     assert!(String::from_utf8_lossy(&o.stderr).contains("name the same file"));

@@ -4,7 +4,7 @@
 //! shrinks as the radius does, at the rate its leading term gives.
 
 mod common;
-use bdpm::reference::{reference_error, Reference, ReferenceError};
+use bdpm::analysis::reference::{reference_error, Reference, ReferenceError};
 use bdpm::render::{Integrator, Renderer};
 use common::*;
 
@@ -35,7 +35,7 @@ fn error_at(radius: f32, iters: usize, seed: u64) -> ReferenceError {
     reference_error(&r.accum, r.roi_pixels([0, 0, RES, RES]), &reference)
 }
 
-fn v(x: &bdpm::reference::ValueSe) -> (f64, f64) {
+fn v(x: &bdpm::analysis::reference::ValueSe) -> (f64, f64) {
     (x.value.unwrap(), x.se.unwrap())
 }
 

@@ -3,11 +3,11 @@
 //! they cannot be trusted.
 
 mod common;
+use bdpm::analysis::timing::TimingModel;
 use bdpm::noise::jackknife::coverage_of_two_se;
 use bdpm::noise::{Est, RegionStats};
 use bdpm::render::{Integrator, Renderer};
 use bdpm::scene::Scene;
-use bdpm::timing::TimingModel;
 use common::*;
 use std::sync::Arc;
 
@@ -143,13 +143,13 @@ fn pilots_do_not_contradict_each_other_while_claiming_reliability() {
         let mut reliable = 0;
         for seed in 0..4 {
             let r = render(&sc, 30_000, 4, 10 + seed, 48);
-            let o = bdpm::plan::PlanOptions {
+            let o = bdpm::analysis::plan::PlanOptions {
                 roi: PAPER_ROI,
                 absolute: false,
                 target_rms: 0.01,
                 per_pixel: false,
             };
-            let p = bdpm::plan::plan(&r, &model(), &o, &r.region(PAPER_ROI)).unwrap();
+            let p = bdpm::analysis::plan::plan(&r, &model(), &o, &r.region(PAPER_ROI)).unwrap();
             let g = &p.suggestion;
             if g.reliable {
                 reliable += 1;

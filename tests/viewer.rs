@@ -132,7 +132,7 @@ fn save_exr_writes_a_file_with_its_layers() {
         .map(|e| e.path())
         .find(|p| p.extension().is_some_and(|x| x == "exr"))
         .expect("an EXR");
-    let e = bdpm::exr_io::read_exr(&file).unwrap();
+    let e = bdpm::output::exr::read_exr(&file).unwrap();
     let (w, hh, chans) = (e.width, e.height, e.channels);
     assert_eq!((w, hh), (32, 32));
     for name in ["R", "G", "B", "terms.camera", "sigma.predicted", "raw.F"] {
@@ -278,8 +278,13 @@ fn the_landscape_marker_is_its_minimum_inside_the_search_box() {
             let [x, y] = centre(c, r);
             let v = ls.vals[r * ls.cols + c];
             // The map is J of the suggestion's own sums.
-            let j =
-                bdpm::optimise::j_uniform(&m, &g.sums, s.image.len(), 10f64.powf(x), 10f64.powf(y));
+            let j = bdpm::analysis::optimise::j_uniform(
+                &m,
+                &g.sums,
+                s.image.len(),
+                10f64.powf(x),
+                10f64.powf(y),
+            );
             assert!((v - j.max(1e-300).log10()).abs() < 1e-9);
             if x >= ls.bbox[0] && x <= ls.bbox[1] && y >= ls.bbox[2] && y <= ls.bbox[3] {
                 inside += 1;
@@ -566,7 +571,7 @@ fn a_reference_exr_loads_as_image_a() {
         r.iterate();
     }
     let good = dir.join("ref.exr");
-    bdpm::exr_io::write_exr(&r, &good, 1.0).unwrap();
+    bdpm::output::exr::write_exr(&r, &good, 1.0).unwrap();
     let small = dir.join("small.exr");
     let small_scene = std::sync::Arc::new(bdpm::scene::open_scene(TINY, Some(8), Some(8)).unwrap());
     let mut r8 = bdpm::render::Renderer::new(
@@ -575,7 +580,7 @@ fn a_reference_exr_loads_as_image_a() {
     )
     .unwrap();
     r8.iterate();
-    bdpm::exr_io::write_exr(&r8, &small, 1.0).unwrap();
+    bdpm::output::exr::write_exr(&r8, &small, 1.0).unwrap();
     let mut h = harness();
     wait(&mut h, "a few iterations", |a| iteration(a) >= 2);
     h.state_mut().push(Command::LoadReference(small.clone()));

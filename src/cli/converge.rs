@@ -6,8 +6,8 @@
 //! path tracer.
 
 use super::{check_args, interrupted, prepare_text, settings_for, RenderArgs};
-use crate::plan::{plan, PlanOptions};
-use crate::reference::{load_reference, reference_error, Reference};
+use crate::analysis::plan::{plan, PlanOptions};
+use crate::analysis::reference::{load_reference, reference_error, Reference};
 use crate::render::{Integrator, Renderer, Settings};
 use crate::scene::{open_scene, Scene};
 use anyhow::{bail, Result};
@@ -72,7 +72,7 @@ fn curve(
         t += start.elapsed().as_secs_f64();
         if t >= next || t >= budget {
             let e = reference_error(&r.accum, r.roi_pixels(roi), reference);
-            let v = |x: crate::reference::ValueSe| x.value.unwrap_or(f64::NAN);
+            let v = |x: crate::analysis::reference::ValueSe| x.value.unwrap_or(f64::NAN);
             rows.push(Row {
                 method,
                 seconds: t,
@@ -125,7 +125,7 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
     }
     check_args(r, &outputs)?;
     for (_, p) in &outputs {
-        crate::atomic::check_writable(p)?;
+        crate::output::atomic::check_writable(p)?;
     }
     let scene: Arc<Scene> = Arc::new(open_scene(&r.scene, r.width, r.height)?);
     let (w, h) = (scene.camera.width, scene.camera.height);
@@ -172,7 +172,7 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
     let mut pending = vec![prepare_text(&a.csv, &csv(&rows))?];
     if let Some(p) = &a.plot {
         let (pw, ph, rgb) = plot(&rows, 720, 480);
-        pending.push(crate::figures::prepare_png(p, pw, ph, &rgb)?);
+        pending.push(crate::output::figures::prepare_png(p, pw, ph, &rgb)?);
     }
     super::commit_all(pending)?;
     Ok(rows)

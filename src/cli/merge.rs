@@ -2,8 +2,8 @@
 
 use super::{canonical_output, check_writable, commit_all, parse_roi, prepare_text};
 use crate::noise::{Accum, RegionStats};
+use crate::output::shard::{open_state, state_path, ShardInfo};
 use crate::render::{Integrator, Renderer, Schedule, Settings};
-use crate::shard::{open_state, state_path, ShardInfo};
 use anyhow::{bail, Result};
 use clap::Args;
 use serde::Serialize;
@@ -27,7 +27,7 @@ pub struct MergeArgs {
     pub roi: Option<[u32; 4]>,
     /// How the EXR is compressed (lossless every way; as `render --compression`).
     #[arg(long, value_enum, default_value = "none")]
-    pub compression: crate::exr_io::ExrCompression,
+    pub compression: crate::output::exr::ExrCompression,
     /// Worker threads for the statistics (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -83,8 +83,8 @@ fn settings_of(info: &ShardInfo, shown: &str) -> Result<Settings> {
 pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
     super::check_threads(a.threads)?;
     if matches!(
-        crate::atomic::target(&a.out)?,
-        crate::atomic::Target::Stream(_)
+        crate::output::atomic::target(&a.out)?,
+        crate::output::atomic::Target::Stream(_)
     ) {
         bail!(
             "--out {}: the merge is written with its state file beside it, so --out must be a file",
@@ -160,7 +160,7 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
     for shard in &a.shards {
         let mut overflow = None;
         open_state(shard)?.for_each(|p, x| {
-            if !accum.merge(p, &x) || !crate::shard::finite(accum.pixel(p)) {
+            if !accum.merge(p, &x) || !crate::output::shard::finite(accum.pixel(p)) {
                 overflow.get_or_insert(p);
             }
         })?;
@@ -184,7 +184,7 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
     let ranges =
         exr::prelude::AttributeValue::Text(exr::prelude::Text::from(info.ranges_text().as_str()));
     let mut pending = vec![pool.install(|| {
-        crate::exr_io::prepare_snapshot(
+        crate::output::exr::prepare_snapshot(
             &r,
             &a.out,
             info.seconds,
@@ -193,7 +193,11 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
             a.compression,
         )
     })?];
-    pending.push(crate::shard::prepare_state(&outputs[1].1, &info, &r.accum)?);
+    pending.push(crate::output::shard::prepare_state(
+        &outputs[1].1,
+        &info,
+        &r.accum,
+    )?);
     if let Some(p) = &a.summary {
         let summary = MergeSummary {
             shards: a.shards.clone(),

@@ -5,15 +5,17 @@ pub mod converge;
 pub mod merge;
 pub mod suggest;
 
-use crate::atomic::check_writable;
+pub use crate::analysis::text::{reference_line, tail_note, vanished_term};
+pub use crate::signal::{install_signal_handlers, interrupted, signal_name};
+
 use crate::noise::{Estimator, RegionStats};
+use crate::output::atomic::check_writable;
 use crate::render::{Integrator, IterationStats, Renderer, Settings};
 use crate::scene::{open_scene, Scene};
 use anyhow::{bail, Result};
 use clap::{Args, Parser, Subcommand};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicI32, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -111,7 +113,7 @@ pub struct RenderArgs {
     /// How the EXR is compressed (lossless every way): none writes fastest, rle a file about a
     /// fifth smaller in twice the time, zip about half the size and slower still.
     #[arg(long, value_enum, default_value = "none")]
-    pub compression: crate::exr_io::ExrCompression,
+    pub compression: crate::output::exr::ExrCompression,
     /// Write the JSON summary here.
     #[arg(long)]
     pub summary: Option<PathBuf>,
@@ -245,11 +247,11 @@ pub struct Summary {
     pub roi: [u32; 4],
     pub roi_stats: RegionStats,
     /// The cost model fitted to this run's iterations (seconds).
-    pub timing_model: Option<crate::timing::TimingModel>,
+    pub timing_model: Option<crate::analysis::timing::TimingModel>,
     /// What the optimiser suggests from this run (relative noise over the region).
-    pub suggestion: Option<crate::plan::Suggestion>,
+    pub suggestion: Option<crate::analysis::plan::Suggestion>,
     /// The error against `--reference`, over the region.
-    pub reference: Option<crate::reference::ReferenceError>,
+    pub reference: Option<crate::analysis::reference::ReferenceError>,
     pub memory: Memory,
     /// Where the time outside the iterations went.
     pub outside: Outside,
@@ -290,7 +292,7 @@ pub fn peak_rss() -> Option<u64> {
     Some(kb * 1024)
 }
 
-use crate::timing::median;
+use crate::analysis::timing::median;
 
 pub fn per_iteration(h: &[IterationStats]) -> (crate::render::PhaseSeconds, crate::render::Counts) {
     let m = |f: fn(&IterationStats) -> f64| median(h.iter().map(f).collect());
@@ -319,12 +321,12 @@ pub fn write_text(path: &Path, text: &str) -> Result<()> {
 }
 
 /// The text written to its temporary file, to be committed with the run's other outputs.
-pub fn prepare_text(path: &Path, text: &str) -> Result<crate::atomic::Pending> {
-    crate::atomic::prepare(path, "file", |tmp| Ok(std::fs::write(tmp, text)?))
+pub fn prepare_text(path: &Path, text: &str) -> Result<crate::output::atomic::Pending> {
+    crate::output::atomic::prepare(path, "file", |tmp| Ok(std::fs::write(tmp, text)?))
 }
 
 /// Put every prepared output in place; if one fails, remove those already placed.
-pub fn commit_all(pending: Vec<crate::atomic::Pending>) -> Result<()> {
+pub fn commit_all(pending: Vec<crate::output::atomic::Pending>) -> Result<()> {
     let mut placed: Vec<PathBuf> = Vec::new();
     for p in pending {
         let target = p.file_target();
@@ -395,7 +397,10 @@ pub fn check_threads(threads: Option<usize>) -> Result<()> {
 pub fn check_outputs(outputs: &[(&str, &Path)]) -> Result<()> {
     let mut seen: Vec<(PathBuf, &str)> = Vec::new();
     for &(flag, p) in outputs {
-        if matches!(crate::atomic::target(p)?, crate::atomic::Target::Stream(_)) {
+        if matches!(
+            crate::output::atomic::target(p)?,
+            crate::output::atomic::Target::Stream(_)
+        ) {
             continue;
         }
         if flag == "--out" || flag == "--nb-map-out" {
@@ -429,44 +434,6 @@ fn canonical_output(p: &Path) -> PathBuf {
     dir.join(p.file_name().unwrap_or_default())
 }
 
-/// The signal that asked the run to stop (0: none); a second one ends it at once.
-static STOP: AtomicI32 = AtomicI32::new(0);
-
-/// SIGINT, SIGTERM and SIGHUP: the first finishes the iteration, writes the outputs and exits
-/// with 128 + the signal's number (130, 143, 129); a second exits at once with that code.
-pub fn install_signal_handlers() {
-    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
-    for sig in [SIGINT, SIGTERM, SIGHUP] {
-        // SAFETY: the handler only reads and writes an atomic and may call _exit, both
-        // async-signal-safe.
-        let _ = unsafe {
-            signal_hook::low_level::register(sig, move || {
-                if STOP.swap(sig, Ordering::SeqCst) != 0 {
-                    signal_hook::low_level::exit(128 + sig);
-                }
-            })
-        };
-    }
-}
-
-/// The signal that interrupted the run, if one did.
-pub fn interrupted() -> Option<i32> {
-    match STOP.load(Ordering::SeqCst) {
-        0 => None,
-        s => Some(s),
-    }
-}
-
-/// The name of a signal for messages.
-pub fn signal_name(s: i32) -> &'static str {
-    match s {
-        signal_hook::consts::SIGINT => "SIGINT",
-        signal_hook::consts::SIGTERM => "SIGTERM",
-        signal_hook::consts::SIGHUP => "SIGHUP",
-        _ => "a signal",
-    }
-}
-
 /// Render per the arguments; returns the renderer and the summary (used by tests too).
 pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     let entered = Instant::now();
@@ -482,14 +449,14 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         (None, _) => None,
         (Some(_), None) => bail!("--first-iteration renders a shard: give --out SHARD.exr (its state file is written beside it)"),
         (Some(_), Some(out)) => {
-            if matches!(crate::atomic::target(out)?, crate::atomic::Target::Stream(_)) {
+            if matches!(crate::output::atomic::target(out)?, crate::output::atomic::Target::Stream(_)) {
                 bail!("--first-iteration needs --out to be a file (its state file is written beside it), not {}", out.display());
             }
             if a.nb_map.is_some() {
                 bail!("--first-iteration renders shards at a uniform NB: the state file does not hold an NB map (drop --nb-map or render the map in one run)");
             }
             // The first iteration's range is Renderer::start_at's to check.
-            Some(crate::shard::state_path(out))
+            Some(crate::output::shard::state_path(out))
         }
     };
     if let Some(p) = &state {
@@ -500,10 +467,10 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         check_writable(p)?;
     }
     if let Some(d) = &a.figures {
-        crate::figures::check_figures_dir(d)?;
+        crate::output::figures::check_figures_dir(d)?;
         for (flag, p) in &outputs {
             if canonical_output(p).parent() == Some(canonical_output(d).as_path())
-                && crate::figures::FIGURES
+                && crate::output::figures::FIGURES
                     .iter()
                     .any(|f| p.file_name() == Some(std::ffi::OsStr::new(f)))
             {
@@ -515,11 +482,11 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     let mut settings = settings_for(&scene, a)?;
     let (w, h) = (scene.camera.width, scene.camera.height);
     let reference = match &a.reference {
-        Some(p) => Some(crate::reference::load_reference(p, w, h)?),
+        Some(p) => Some(crate::analysis::reference::load_reference(p, w, h)?),
         None => None,
     };
     if let Some(p) = &a.nb_map {
-        settings.nb_map = Some(Arc::new(crate::exr_io::read_nb_map(p, w, h)?));
+        settings.nb_map = Some(Arc::new(crate::output::exr::read_nb_map(p, w, h)?));
     }
     let roi = region_of(a.roi, w, h)?;
     let pool = crate::render::thread_pool(a.threads, |_| {})?;
@@ -582,17 +549,17 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     outside.statistics = t.elapsed().as_secs_f64();
     let t = Instant::now();
     let (spi, cpi) = per_iteration(&r.history);
-    let timing_model = crate::timing::fit(&r.history);
+    let timing_model = crate::analysis::timing::fit(&r.history);
     let suggestion = match (&timing_model, r.settings.stats) {
         (Some(m), true) => pool
             .install(|| {
-                let o = crate::plan::PlanOptions {
+                let o = crate::analysis::plan::PlanOptions {
                     roi,
                     absolute: false,
                     target_rms: 0.01,
                     per_pixel: true,
                 };
-                crate::plan::plan(&r, m, &o, &roi_stats)
+                crate::analysis::plan::plan(&r, m, &o, &roi_stats)
             })
             .ok()
             .map(|p| p.suggestion),
@@ -603,7 +570,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     let reference_image = reference;
     let reference = reference_image
         .as_ref()
-        .map(|rf| crate::reference::reference_error(&r.accum, r.roi_pixels(roi), rf));
+        .map(|rf| crate::analysis::reference::reference_error(&r.accum, r.roi_pixels(roi), rf));
     outside.statistics += t.elapsed().as_secs_f64();
     let s = &r.settings;
     let mut summary = Summary {
@@ -655,22 +622,22 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         let extra = match &reference_image {
             Some(rf) => vec![(
                 "error.bias".to_string(),
-                crate::reference::bias_layer(&r.accum, rf),
+                crate::analysis::reference::bias_layer(&r.accum, rf),
             )],
             None => Vec::new(),
         };
-        pending.push(
-            pool.install(|| crate::exr_io::prepare_exr_with(&r, p, seconds, extra, a.compression))?,
-        );
+        pending.push(pool.install(|| {
+            crate::output::exr::prepare_exr_with(&r, p, seconds, extra, a.compression)
+        })?);
     }
     if let Some(p) = &state {
-        let info = crate::shard::ShardInfo::of(&r, seconds);
-        pending.push(crate::shard::prepare_state(p, &info, &r.accum)?);
+        let info = crate::output::shard::ShardInfo::of(&r, seconds);
+        pending.push(crate::output::shard::prepare_state(p, &info, &r.accum)?);
     }
     let mut scale = None;
     if let Some(d) = &a.figures {
         let noise = pool.install(|| r.noise());
-        let (sc, figs) = crate::figures::prepare_figures(d, w, h, &r.mean_image(), &noise)?;
+        let (sc, figs) = crate::output::figures::prepare_figures(d, w, h, &r.mean_image(), &noise)?;
         pending.extend(figs);
         scale = Some(sc);
     }
@@ -694,18 +661,6 @@ fn fmt_est(e: &crate::noise::Est) -> String {
         return e.fmt_value();
     }
     format!("{:<18} {}", e.fmt_value(), tail_note(e))
-}
-
-/// The tail diagnosis of an estimate, as the region table and the viewer show it.
-pub fn tail_note(e: &crate::noise::Est) -> String {
-    match (e.khat, e.reliable) {
-        (Some(k), true) => format!("khat {k:.2}"),
-        (Some(k), false) => {
-            format!("khat {k:.2}  UNRELIABLE: heavy tail, the error bar understates")
-        }
-        (None, true) => String::new(),
-        (None, false) => "tail not yet diagnosable (too few draws)".into(),
-    }
 }
 
 /// The paper-style region table.
@@ -741,37 +696,6 @@ pub fn region_table(s: &Summary) -> String {
         t += "  (at NB = 1 or NF = 1 the prediction is the measured variance itself: what more rays of the other kind would do cannot be estimated)\n";
     }
     t
-}
-
-/// A term whose coefficient vanishes at these counts (camera at NF = 1, light at NB = 1):
-/// what to show instead of "0 ± 0", which would read as measured. Terms: 0 interaction,
-/// 1 camera, 2 light.
-pub fn vanished_term(k: usize, nf: u64, nb: f64) -> Option<String> {
-    match k {
-        1 if nf <= 1 => Some("0 at NF = 1 (B is not estimable from one light path)".into()),
-        2 if nb <= 1.0 => Some("0 at NB = 1 (F is not estimable from one camera path)".into()),
-        _ => None,
-    }
-}
-
-/// The error against the reference, as the render prints it.
-pub fn reference_line(e: &crate::reference::ReferenceError) -> String {
-    let f = |v: &crate::reference::ValueSe| match (v.value, v.se) {
-        (Some(x), Some(s)) => format!("{x:.3e} ± {s:.1e}"),
-        (Some(x), None) => format!("{x:.3e}"),
-        _ => "-".into(),
-    };
-    format!(
-        "error against the reference over {} pixels: relative MSE {} = variance {} + bias^2 {}{}\n",
-        e.pixels,
-        f(&e.rel_mse),
-        f(&e.variance),
-        f(&e.bias2),
-        match e.reference_variance {
-            Some(v) => format!(" (the reference's own variance {v:.1e} taken out)"),
-            None => " (assuming a noise-free reference)".into(),
-        }
-    )
 }
 
 /// 0, or after an interrupt its line on stderr and 128 + the signal.

@@ -2,10 +2,10 @@
 //! `--validate`) the proof: equal-time renders at the current and the suggested counts.
 
 use super::{interrupted, settings_for, RenderArgs};
-use crate::plan::{plan, PlanOptions, Suggestion, TRUST};
+use crate::analysis::plan::{plan, PlanOptions, Suggestion, TRUST};
+use crate::analysis::timing::{self, TimingModel};
 use crate::render::{Renderer, Settings};
 use crate::scene::open_scene;
-use crate::timing::{self, TimingModel};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::Serialize;
@@ -72,7 +72,7 @@ pub struct SuggestSummary {
     pub validation: Option<Validation>,
     /// The pilot's error against `--reference` over the region: what the counts can change
     /// (the variance) and what they cannot (bias^2).
-    pub reference: Option<crate::reference::ReferenceError>,
+    pub reference: Option<crate::analysis::reference::ReferenceError>,
 }
 
 fn measure(
@@ -165,7 +165,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     }
     super::check_args(r, &outputs)?;
     for (_, p) in &outputs {
-        crate::atomic::check_writable(p)?;
+        crate::output::atomic::check_writable(p)?;
     }
     if let Some(v) = a.validate {
         if !(v.is_finite() && v > 0.0) {
@@ -186,7 +186,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     let base = settings_for(&scene, &a.render)?;
     let (w, h) = (scene.camera.width, scene.camera.height);
     let reference = match &a.render.reference {
-        Some(p) => Some(crate::reference::load_reference(p, w, h)?),
+        Some(p) => Some(crate::analysis::reference::load_reference(p, w, h)?),
         None => None,
     };
     let roi = super::region_of(a.render.roi, w, h)?;
@@ -203,7 +203,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         let plan = plan(&r, &model, &opts, &r.region(roi))?;
         let reference = reference
             .as_ref()
-            .map(|rf| crate::reference::reference_error(&r.accum, r.roi_pixels(roi), rf));
+            .map(|rf| crate::analysis::reference::reference_error(&r.accum, r.roi_pixels(roi), rf));
         let (suggestion, idx, weights) = (plan.suggestion, plan.idx, plan.weights);
         let map = plan.map;
         let mut pending = Vec::new();
@@ -212,7 +212,13 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                 ("nb".to_string(), pp.nb.iter().map(|&x| x as f32).collect()),
                 ("starvation".to_string(), pp.starvation.clone()),
             ];
-            pending.push(crate::exr_io::prepare_channels(path, w, h, chans, &[])?);
+            pending.push(crate::output::exr::prepare_channels(
+                path,
+                w,
+                h,
+                chans,
+                &[],
+            )?);
         }
         let best = (suggestion.nf, suggestion.nb);
         let validation = match a.validate {

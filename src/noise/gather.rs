@@ -288,7 +288,7 @@ impl Tables<'_> {
 impl PixelGather {
     /// Bytes this gather has reserved (its tables grow to the largest pixel met).
     pub fn bytes(&self) -> u64 {
-        use crate::render::bytes_of;
+        use crate::arch::bytes_of;
         bytes_of(&self.e)
             + bytes_of(&self.am)
             + bytes_of(&self.am_even_light)

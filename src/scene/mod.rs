@@ -2,19 +2,24 @@
 //!
 //! `file` reads the TOML scene file (and the scenes compiled into the binary); `obj` reads
 //! OBJ/MTL meshes through tobj. Errors name the file and the problem; nothing here panics on
-//! bad input.
+//! bad input. `material` holds the surfaces' BSDFs, `geometry` the triangles and their BVH, and
+//! `offset` the hit points and ray origins off a surface: what a ray meets in the scene. Uses
+//! only the base modules (`arch`, `rng`).
 
 mod file;
+pub mod geometry;
+pub mod material;
 mod obj;
+pub mod offset;
 
-pub use crate::material::{Material, DEFAULT_MATERIAL};
 pub use file::{
     default_scene, embedded_scene, load_scene, open_scene, parse_scene, EmbeddedResolver, Resolver,
     EMBEDDED,
 };
+pub use material::{Material, DEFAULT_MATERIAL};
 pub use obj::{load_obj, normalise_mtl_obj, read_text_lossy, MAX_COORDINATE, MAX_MESH_FILE};
 
-use crate::geometry::Geometry;
+use geometry::Geometry;
 use glam::Vec3;
 use serde::Deserialize;
 
@@ -83,7 +88,7 @@ pub struct RenderDefaults {
     pub max_length: Option<u32>,
     pub seed: Option<u64>,
     /// When the noise components are gathered: "every" or "thinned" (the default).
-    pub components: Option<crate::render::Schedule>,
+    pub components: Option<Schedule>,
 }
 
 pub struct Scene {
@@ -323,7 +328,7 @@ impl Scene {
     pub fn intersect(&self, origin: Vec3, dir: Vec3) -> Option<SurfaceHit> {
         let hit = self.geometry.closest(origin, dir, 0.0, f32::INFINITY)?;
         let (pos, err) =
-            crate::offset::hit_point(&self.tri_vertices[hit.prim as usize], hit.b1, hit.b2);
+            crate::scene::offset::hit_point(&self.tri_vertices[hit.prim as usize], hit.b1, hit.b2);
         Some(SurfaceHit {
             prim: hit.prim,
             t: hit.t,
@@ -346,5 +351,33 @@ impl Scene {
     /// Largest side of the scene's bounding box.
     pub fn size(&self) -> f32 {
         (self.geometry.bounds_max - self.geometry.bounds_min).max_element()
+    }
+}
+
+/// When the noise components are gathered. The image and the measured variance are
+/// gathered every iteration either way.
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Schedule {
+    /// Every iteration.
+    Every,
+    /// Every iteration for the first 32 since the counts last changed (two rounds of 16,
+    /// one iteration per block), then one round of 16 in 8: the blocks stay balanced and
+    /// the components cost an eighth as much per iteration. It depends on the iteration
+    /// count only, never on the estimates it thins (a schedule driven by their standard
+    /// errors would thin exactly when a heavy tail has made them look small).
+    #[default]
+    Thinned,
+}
+
+impl Schedule {
+    /// Gather at iteration `i` (counted since the counts last changed)?
+    pub fn gathers(self, i: u64) -> bool {
+        match self {
+            Schedule::Every => true,
+            Schedule::Thinned => i < 32 || (i / 16).is_multiple_of(8),
+        }
     }
 }

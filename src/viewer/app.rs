@@ -2,8 +2,8 @@
 //! view derives its texture from the latest snapshot only when the snapshot or the view
 //! changes. The UI never waits on the worker.
 
+use super::browser::browser;
 use super::charts::charts;
-use super::panels::browser;
 use super::views::{self, ColourBar, ToneMap, ViewMode};
 use super::worker::{self, Command, Snapshot, WorkerHandle};
 use eframe::egui::{self, Color32, Pos2, Rect, Vec2};
@@ -224,7 +224,7 @@ impl App {
                         let shared = self.worker.shared.clone();
                         self.status = format!("saving {} ...", path.display());
                         std::thread::spawn(move || {
-                            let r = crate::figures::write_png(&path, w, h, &rgb);
+                            let r = crate::output::figures::write_png(&path, w, h, &rgb);
                             if let Ok(mut sh) = shared.lock() {
                                 match r {
                                     Ok(()) => {
@@ -438,7 +438,7 @@ impl eframe::App for App {
         let ctx = ui.ctx().clone();
         // SIGTERM, SIGINT or SIGHUP close the window as its close button does (preferences
         // saved); the check runs at least once a second.
-        if crate::cli::interrupted().is_some() {
+        if crate::signal::interrupted().is_some() {
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
         }
         ctx.request_repaint_after(std::time::Duration::from_secs(1));

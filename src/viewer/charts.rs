@@ -2,8 +2,8 @@
 //! landscape over (NF, NB).
 
 use super::worker::{ErrorPoint, Snapshot};
-use crate::plan::Suggestion;
-use crate::timing::TimingModel;
+use crate::analysis::plan::Suggestion;
+use crate::analysis::timing::TimingModel;
 use eframe::egui::{self, Color32};
 use egui_plot::{Heatmap, Legend, Line, Plot, PlotPoint, PlotPoints, Points};
 
@@ -20,8 +20,12 @@ const BIAS: Color32 = Color32::from_rgb(200, 120, 255);
 /// rule); None while the last point does not.
 pub fn crossover(track: &[ErrorPoint]) -> Option<f64> {
     let above = |p: &ErrorPoint| {
-        crate::reference::bias_over_variance(p.bias2, p.bias2_se, p.variance, p.reference_variance)
-            == Some(true)
+        crate::analysis::reference::bias_over_variance(
+            p.bias2,
+            p.bias2_se,
+            p.variance,
+            p.reference_variance,
+        ) == Some(true)
     };
     let last_below = track.iter().rposition(|p| !above(p));
     match last_below {
@@ -212,9 +216,15 @@ pub fn landscape_grid(
         let y = lb[0] + (lb[1] - lb[0]) * (r as f64 + 0.5) / rows as f64;
         for c in 0..cols {
             let x = lf[0] + (lf[1] - lf[0]) * (c as f64 + 0.5) / cols as f64;
-            let j = crate::optimise::j_uniform(m, &g.sums, pixels, 10f64.powf(x), 10f64.powf(y))
-                .max(1e-300)
-                .log10();
+            let j = crate::analysis::optimise::j_uniform(
+                m,
+                &g.sums,
+                pixels,
+                10f64.powf(x),
+                10f64.powf(y),
+            )
+            .max(1e-300)
+            .log10();
             vals.push(j);
             let inside = x >= bbox[0] && x <= bbox[1] && y >= bbox[2] && y <= bbox[3];
             if inside && j < best.0 {

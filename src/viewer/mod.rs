@@ -2,6 +2,7 @@
 //! charts and EXR snapshots over a render worker thread.
 
 pub mod app;
+mod browser;
 pub mod charts;
 mod image_view;
 mod panels;

@@ -1,5 +1,5 @@
-//! The side panel (scene, counts, goal, suggestions, region table), the status bar, the
-//! scene-file browser and the pixel probe.
+//! The side panel (scene, counts, goal, suggestions, region table), the status bar and the
+//! pixel probe.
 
 use super::app::{App, Intent};
 use super::worker::{self, Command, Snapshot};
@@ -332,7 +332,7 @@ impl App {
             lb / la.max(f64::MIN_POSITIVE)
         ));
         if let Some(e) = &snap.reference_error {
-            ui.label(crate::cli::reference_line(e).trim_end());
+            ui.label(crate::analysis::text::reference_line(e).trim_end());
             if let Some(v) = e.verdict() {
                 ui.colored_label(Color32::from_rgb(255, 200, 90), v);
             }
@@ -484,58 +484,6 @@ impl App {
     }
 }
 
-/// A small scene-file browser (folders and .toml files), so no system dialog is needed.
-pub(super) fn browser(ctx: &egui::Context, dir: &mut Option<PathBuf>) -> Option<String> {
-    let mut chosen = None;
-    let mut open = dir.is_some();
-    let d = dir.clone()?;
-    egui::Window::new("Open a scene")
-        .open(&mut open)
-        .default_size([420.0, 360.0])
-        .show(ctx, |ui| {
-            ui.label(d.display().to_string());
-            if let Some(parent) = d.parent() {
-                if ui.button("Up (..)").clicked() {
-                    *dir = Some(parent.to_path_buf());
-                }
-            }
-            egui::ScrollArea::vertical()
-                .max_height(300.0)
-                .show(ui, |ui| {
-                    let mut entries: Vec<PathBuf> = std::fs::read_dir(&d)
-                        .map(|rd| rd.filter_map(|e| e.ok()).map(|e| e.path()).collect())
-                        .unwrap_or_default();
-                    entries.sort();
-                    for p in entries {
-                        let name = p
-                            .file_name()
-                            .map(|n| n.to_string_lossy().to_string())
-                            .unwrap_or_default();
-                        if name.starts_with('.') {
-                            continue;
-                        }
-                        if p.is_dir() {
-                            if ui
-                                .selectable_label(false, format!("[folder] {name}/"))
-                                .clicked()
-                            {
-                                *dir = Some(p.clone());
-                            }
-                        } else if p.extension().is_some_and(|x| x == "toml")
-                            && name != "Cargo.toml"
-                            && ui.selectable_label(false, &name).clicked()
-                        {
-                            chosen = Some(p.to_string_lossy().to_string());
-                        }
-                    }
-                });
-        });
-    if !open || chosen.is_some() {
-        *dir = None;
-    }
-    chosen
-}
-
 fn fmt_secs(s: f64) -> String {
     if !s.is_finite() {
         "-".into()
@@ -594,7 +542,7 @@ fn region_table(ui: &mut egui::Ui, s: &Snapshot) {
             .enumerate()
             {
                 ui.label(name);
-                match crate::cli::vanished_term(k, s.settings.nf, s.settings.mean_nb()) {
+                match crate::analysis::text::vanished_term(k, s.settings.nf, s.settings.mean_nb()) {
                     Some(t) => {
                         ui.label(t);
                         ui.label("");

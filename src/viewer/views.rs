@@ -3,7 +3,7 @@
 //! re-renders.
 
 use super::worker::Snapshot;
-use crate::figures::{percentile, relative_terms, srgb8};
+use crate::output::figures::{percentile, relative_terms, srgb8};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ViewMode {

@@ -3,11 +3,11 @@
 //! immutable snapshot (at most 4 per second) into a slot the UI reads without waiting.
 //! A panic in an iteration or a bad scene becomes an error message; the worker lives on.
 
+use crate::analysis::plan::{self, Suggestion};
+use crate::analysis::timing::{self, TimingModel};
 use crate::noise::{PixelNoise, RawMoments, RegionStats};
-use crate::plan::{self, Suggestion};
 use crate::render::{IterationStats, Renderer, Settings};
 use crate::scene::Scene;
-use crate::timing::{self, TimingModel};
 use std::panic::AssertUnwindSafe;
 use std::path::PathBuf;
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
@@ -56,7 +56,7 @@ pub enum Command {
 pub struct RefImage {
     /// Where it came from, for the UI ("ref.exr", "pinned at iteration 40").
     pub name: String,
-    pub data: Arc<crate::reference::Reference>,
+    pub data: Arc<crate::analysis::reference::Reference>,
 }
 
 /// The error of the image against A over the region at a moment of the render: relative MSE
@@ -145,7 +145,7 @@ pub struct Snapshot {
     pub goal: GoalState,
     pub reference: Option<RefImage>,
     /// The error against A over the region (None without A).
-    pub reference_error: Option<crate::reference::ReferenceError>,
+    pub reference_error: Option<crate::analysis::reference::ReferenceError>,
     pub error_track: Vec<ErrorPoint>,
 }
 
@@ -248,7 +248,7 @@ struct Worker {
     rms_track: Vec<RmsPoint>,
     sigma_track: Vec<SigmaPoint>,
     reference: Option<RefImage>,
-    reference_error: Option<crate::reference::ReferenceError>,
+    reference_error: Option<crate::analysis::reference::ReferenceError>,
     error_track: Vec<ErrorPoint>,
 }
 
@@ -405,22 +405,26 @@ impl Worker {
                 }
             }
             Command::LoadReference(path) => match &self.renderer {
-                Some(r) => match crate::reference::load_reference(&path, r.width, r.height) {
-                    Ok(rf) => {
-                        self.set_reference(RefImage {
-                            name: path.display().to_string(),
-                            data: Arc::new(rf),
-                        });
-                        self.message(format!("A: {}", path.display()));
+                Some(r) => {
+                    match crate::analysis::reference::load_reference(&path, r.width, r.height) {
+                        Ok(rf) => {
+                            self.set_reference(RefImage {
+                                name: path.display().to_string(),
+                                data: Arc::new(rf),
+                            });
+                            self.message(format!("A: {}", path.display()));
+                        }
+                        Err(e) => self.error(format!("{e:#}")),
                     }
-                    Err(e) => self.error(format!("{e:#}")),
-                },
+                }
                 None => self.error("no image to compare with: no scene is loaded".into()),
             },
             Command::PinReference => match &self.renderer {
                 Some(r) if r.iteration > 0 => {
                     let name = format!("pinned at iteration {}", r.iteration);
-                    let rf = crate::reference::Reference::from_run(&r.accum, r.width, r.height);
+                    let rf = crate::analysis::reference::Reference::from_run(
+                        &r.accum, r.width, r.height,
+                    );
                     self.set_reference(RefImage {
                         name: name.clone(),
                         data: Arc::new(rf),
@@ -471,7 +475,11 @@ impl Worker {
             },
             Command::SaveExr(path) => match &self.renderer {
                 Some(r) => {
-                    match crate::exr_io::write_exr(r, &path, self.started.elapsed().as_secs_f64()) {
+                    match crate::output::exr::write_exr(
+                        r,
+                        &path,
+                        self.started.elapsed().as_secs_f64(),
+                    ) {
                         Ok(()) => self.message(format!("saved {}", path.display())),
                         Err(e) => self.error(format!("{e:#}")),
                     }
@@ -599,7 +607,8 @@ impl Worker {
             self.reference_error = None;
             if let Some(a) = &self.reference {
                 let rf = &a.data;
-                let e = crate::reference::reference_error(&r.accum, r.roi_pixels(region), rf);
+                let e =
+                    crate::analysis::reference::reference_error(&r.accum, r.roi_pixels(region), rf);
                 // The variance the components predict for the image, weighted as the error is.
                 let (mut pv, mut np) = (0.0, 0usize);
                 for q in r.roi_pixels(region) {

@@ -3,7 +3,7 @@
 //! the final variance after a fixed wall time (up to a constant). A pure function of the
 //! components, the timing model, the region and the weights; alpha, beta, phi are clamped at 0.
 
-use crate::timing::TimingModel;
+use crate::analysis::timing::TimingModel;
 use serde::Serialize;
 
 /// One pixel of the region: its weight and clamped components.

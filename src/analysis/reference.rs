@@ -54,14 +54,14 @@ impl Reference {
 
 /// Read an RGB EXR of the render's size (any renderer's; a bdpm EXR also carries its noise).
 pub fn load_reference(path: &Path, width: u32, height: u32) -> Result<Reference> {
-    let (w, h) = crate::exr_io::exr_size(path)?;
+    let (w, h) = crate::output::exr::exr_size(path)?;
     if (w as u32, h as u32) != (width, height) {
         bail!(
             "{}: the reference is {w}x{h} but the image is {width}x{height}",
             path.display()
         );
     }
-    let chans = crate::exr_io::read_exr(path)?.channels;
+    let chans = crate::output::exr::read_exr(path)?.channels;
     let get = |n: &str| chans.iter().find(|c| c.0 == n).map(|c| &c.1);
     let (Some(r), Some(g), Some(b)) = (get("R"), get("G"), get("B")) else {
         bail!(

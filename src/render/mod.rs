@@ -1,16 +1,18 @@
 //! One progressive renderer: settings, per-pixel accumulators, and the iteration that runs
 //! the four timed phases (light tracing, photon-map build, camera tracing, merging).
 
-use crate::camera_pass::{
-    render_row, CameraSettings, PassCounters, PixelSample, Scratch, GROUP_PATHS,
-};
-use crate::light_paths::{trace_light_paths_into, LightPaths, LightSettings};
 use crate::noise::{
     Accum, Block, Estimator, PixelAccum, PixelNoise, RawMoments, RegionStats, BLOCKS,
 };
-use crate::path_tracer;
-use crate::photon_map::{MergeRecord, PhotonMap};
+pub use crate::scene::Schedule;
 use crate::scene::{luminance, Scene};
+use crate::trace::camera_pass::{
+    render_row, CameraSettings, PassCounters, PixelSample, Scratch, GROUP_PATHS,
+};
+use crate::trace::light_paths::MergeRecord;
+use crate::trace::light_paths::{trace_light_paths_into, LightPaths, LightSettings};
+use crate::trace::path_tracer;
+use crate::trace::photon_map::PhotonMap;
 use anyhow::{bail, Result};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -95,34 +97,6 @@ impl Settings {
     }
 }
 
-/// When the noise components are gathered. The image and the measured variance are
-/// gathered every iteration either way.
-#[derive(
-    Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize, clap::ValueEnum,
-)]
-#[serde(rename_all = "lowercase")]
-pub enum Schedule {
-    /// Every iteration.
-    Every,
-    /// Every iteration for the first 32 since the counts last changed (two rounds of 16,
-    /// one iteration per block), then one round of 16 in 8: the blocks stay balanced and
-    /// the components cost an eighth as much per iteration. It depends on the iteration
-    /// count only, never on the estimates it thins (a schedule driven by their standard
-    /// errors would thin exactly when a heavy tail has made them look small).
-    #[default]
-    Thinned,
-}
-
-impl Schedule {
-    /// Gather at iteration `i` (counted since the counts last changed)?
-    pub fn gathers(self, i: u64) -> bool {
-        match self {
-            Schedule::Every => true,
-            Schedule::Thinned => i < 32 || (i / 16).is_multiple_of(8),
-        }
-    }
-}
-
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct PhaseSeconds {
     pub total: f64,
@@ -157,7 +131,7 @@ fn photon_bytes(diffuse_depth: u32, max_length: u32) -> u64 {
     let stride = diffuse_depth.min(max_length) as u64;
     let photon = 16
         + std::mem::size_of::<MergeRecord>() as u64
-        + 4 * stride.saturating_sub(crate::photon_map::MIS_INLINE as u64);
+        + 4 * stride.saturating_sub(crate::trace::light_paths::MIS_INLINE as u64);
     let (traced, map) = (photon, photon + 4 + 8 + 8 + 2 * 4);
     traced + map
 }
@@ -174,12 +148,10 @@ pub const OUTPUT_CHANNELS: u64 = 19;
 
 /// The program itself: code, libraries, thread stacks (measured: 9.0 MiB peak for a 1x1
 /// render of one light path).
-const PROCESS_BYTES: u64 = 10 << 20;
+/// The largest first iteration a shard may start at (the iteration number must not overflow).
+pub const MAX_FIRST_ITERATION: u64 = 1 << 62;
 
-/// Bytes a vector has reserved.
-pub fn bytes_of<T>(v: &Vec<T>) -> u64 {
-    (v.capacity() * std::mem::size_of::<T>()) as u64
-}
+const PROCESS_BYTES: u64 = 10 << 20;
 
 /// Bytes the noise components' gather holds per merge of a pixel (the merge itself), and per
 /// light path the pixel's camera paths meet (its entry, 32, and two index slots, 16).
@@ -225,7 +197,7 @@ pub fn camera_path_bytes(diffuse_depth: u32) -> u64 {
     4 * 8
         + std::mem::size_of::<glam::Vec3>() as u64
         + (diffuse_depth as u64 + 1)
-            * std::mem::size_of::<crate::camera_pass::CameraVertex>() as u64
+            * std::mem::size_of::<crate::trace::camera_pass::CameraVertex>() as u64
 }
 
 /// Bytes a pixel holds: its accumulator, its blocks in the `planes` block planes written, and
@@ -385,7 +357,7 @@ impl Renderer {
         if !self.history.is_empty() || self.iteration != self.first_iteration {
             bail!("start_at is only allowed before the first iteration");
         }
-        if k > crate::shard::MAX_FIRST_ITERATION {
+        if k > MAX_FIRST_ITERATION {
             bail!("the first iteration must be at most 2^62 (got {k})");
         }
         self.iteration = k;

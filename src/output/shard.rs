@@ -22,7 +22,7 @@
 
 use crate::noise::tail::{Top, TOP};
 use crate::noise::{Accum, Pixel, PixelRecord, BLOCKS};
-use crate::render::Renderer;
+use crate::render::{Renderer, MAX_FIRST_ITERATION};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::io::{BufReader, BufWriter, Read, Write};
@@ -33,9 +33,6 @@ const MAGIC: &[u8; 8] = b"BDPMSTA1";
 /// Bytes of one pixel's record in a state file.
 pub const RECORD_BYTES: usize =
     3 * 8 + 15 * 8 + BLOCKS * (6 * 4 + 9 * 8) + 6 * (1 + TOP * 4) + 3 * 4;
-
-/// The largest first iteration a shard may start at (the iteration number must not overflow).
-pub const MAX_FIRST_ITERATION: u64 = 1 << 62;
 
 /// What identifies a shard's render and which iterations it holds (the state file's header).
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
@@ -403,8 +400,8 @@ pub fn prepare_state(
     path: &Path,
     info: &ShardInfo,
     accum: &Accum,
-) -> Result<crate::atomic::Pending> {
-    crate::atomic::prepare(path, "state file", |tmp| {
+) -> Result<crate::output::atomic::Pending> {
+    crate::output::atomic::prepare(path, "state file", |tmp| {
         let f = std::fs::File::create(tmp)?;
         let mut w = BufWriter::with_capacity(1 << 20, f);
         let header = serde_json::to_vec(info)?;

@@ -3,13 +3,13 @@
 //! Each merge is handed to the pixel's `PixelGather` with its light-path index, so the
 //! noise components see C_ij.
 
-use crate::material::{continue_probability, lambert, sample, Transport};
-use crate::mis;
 use crate::noise::{IterEstimates, PixelGather};
-use crate::offset::offset_origin;
-use crate::photon_map::{GatherScratch, Hit, PhotonMap, Query};
 use crate::rng::{Purpose, Rng};
+use crate::scene::material::{continue_probability, lambert, sample, Transport};
+use crate::scene::offset::offset_origin;
 use crate::scene::{luminance, Material, Scene};
+use crate::trace::mis;
+use crate::trace::photon_map::{GatherScratch, Hit, PhotonMap, Query};
 use glam::{DVec3, Vec3};
 use std::f32::consts::PI;
 use std::time::Instant;
@@ -76,7 +76,7 @@ pub struct Scratch {
 impl Scratch {
     /// Bytes this scratch has reserved (it grows to the largest group of pixels met).
     pub fn bytes(&self) -> u64 {
-        use crate::render::bytes_of;
+        use crate::arch::bytes_of;
         self.gather.bytes()
             + bytes_of(&self.verts)
             + bytes_of(&self.emission)
@@ -418,7 +418,7 @@ pub fn render_pixels(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::light_paths::{trace_light_paths_into, LightPaths, LightSettings};
+    use crate::trace::light_paths::{trace_light_paths_into, LightPaths, LightSettings};
 
     /// Scene `assets/NAME.toml` at `res` x `res`, one iteration's light paths in a map of
     /// radius `radius`, and the camera settings of the same iteration (stats on).

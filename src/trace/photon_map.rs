@@ -8,7 +8,7 @@
 //! table wraps between a row's two cells; merging is bound by the latency of those reads).
 
 use crate::arch::{prefetch, resize_huge};
-use crate::light_paths::LightPaths;
+use crate::trace::light_paths::{LightPaths, MergeRecord, MIS_INLINE};
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
@@ -89,44 +89,6 @@ fn blocks_of(s: u32, e: u32) -> (u32, u32, u32, u32) {
         (1 << (e - 4 * last)) - 1,
     )
 }
-
-/// MIS partial sums a `MergeRecord` holds: the last ones, those of the camera's first
-/// `MIS_INLINE` diffuse vertices (`mis::light_slot` gives the largest slots to the first).
-pub const MIS_INLINE: usize = 9;
-
-/// A photon as merging reads it: one cache line, so that a merge misses the cache once
-/// (a merge at a camera path's later vertices lands anywhere in the map; with its MIS sum
-/// apart, it would miss twice).
-#[derive(Clone, Copy, Debug, Default)]
-#[repr(C, align(64))]
-pub struct MergeRecord {
-    /// Direction towards the previous vertex of the light path.
-    pub wi: Vec3,
-    /// Index of the light path in this iteration.
-    pub path: u32,
-    /// Flux carried by the light path (not divided by NF), W per channel.
-    pub power: Vec3,
-    /// MIS partial sums of slots extra + 1 ..= stride, in order (`PhotonMap::light_sum`);
-    /// unused entries past the stride are zero.
-    mis: [f32; MIS_INLINE],
-}
-
-impl MergeRecord {
-    /// The record of a photon: `last`, its last partial sums (at most `MIS_INLINE`).
-    pub fn new(wi: Vec3, path: u32, power: Vec3, last: &[f32]) -> MergeRecord {
-        MergeRecord {
-            wi,
-            path,
-            power,
-            // element by element: a copy of a few words whose length is not a constant
-            // would be a call to memcpy
-            mis: std::array::from_fn(|k| last.get(k).copied().unwrap_or(0.0)),
-        }
-    }
-}
-
-// One line: a field added to the record must not make it two (align(64) would round it up).
-const _: () = assert!(std::mem::size_of::<MergeRecord>() == 64);
 
 const HASH_Y: u32 = 19_349_663;
 const HASH_Z: u32 = 83_492_791;
@@ -360,7 +322,7 @@ impl PhotonMap {
         if slot == 0 {
             0.0
         } else if slot > self.extra {
-            self.recs[k].mis[slot - self.extra - 1]
+            self.recs[k].inline_sum(slot - self.extra - 1)
         } else {
             self.mis_extra[k * self.extra + slot - 1]
         }
@@ -587,7 +549,7 @@ pub struct GatherScratch {
 impl GatherScratch {
     /// Bytes reserved.
     pub fn bytes(&self) -> u64 {
-        use crate::render::bytes_of;
+        use crate::arch::bytes_of;
         bytes_of(&self.buckets) + bytes_of(&self.ranges) + bytes_of(&self.hits)
     }
 
@@ -608,8 +570,8 @@ fn floor_i32(x: f32) -> i32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::light_paths::{Part, Photon};
     use crate::rng::{Purpose, Rng};
+    use crate::trace::light_paths::{Part, Photon};
 
     fn build(paths: &LightPaths, radius: f32) -> PhotonMap {
         let mut map = PhotonMap::default();
@@ -922,10 +884,10 @@ mod tests {
                 let partial = &mis[i * stride..(i + 1) * stride];
                 for depth in 0..stride as u32 + 2 {
                     for m in 1..=depth + 1 {
-                        let slot = crate::mis::light_slot(m, depth, stride);
+                        let slot = crate::trace::mis::light_slot(m, depth, stride);
                         assert_eq!(
                             map.light_sum(k, slot),
-                            crate::mis::light_sum(partial, m, depth),
+                            crate::trace::mis::light_sum(partial, m, depth),
                             "stride {stride}, slot {slot}"
                         );
                     }

@@ -2,11 +2,11 @@
 //! counts with their speed-up range and reliability), the regularised per-pixel components
 //! and the per-pixel NB map. `bdpm render`, `bdpm suggest` and the viewer's worker share it.
 
+use crate::analysis::optimise::{self, Bounds, Component};
+use crate::analysis::timing::TimingModel;
 use crate::noise::region::rel_weight;
 use crate::noise::Sums;
-use crate::optimise::{self, Bounds, Component};
 use crate::render::{Renderer, MEMORY_LIMIT};
-use crate::timing::TimingModel;
 use anyhow::{bail, Result};
 use rayon::prelude::*;
 use serde::Serialize;

@@ -3,8 +3,8 @@
 //! with the settings. Written to a temporary file and renamed, so a failed write never
 //! leaves a half-written file behind.
 
-use crate::atomic::Pending;
 use crate::noise::Estimator;
+use crate::output::atomic::Pending;
 use crate::render::Renderer;
 use anyhow::{bail, Context, Result};
 use exr::prelude::*;
@@ -256,7 +256,7 @@ fn prepare_compressed(
     // exr compresses blocks on a thread pool of its own, as many threads as cores: where the
     // caller's pool has one thread (`--threads 1`), it compresses on the calling thread.
     let one_thread = rayon::current_num_threads() == 1;
-    crate::atomic::prepare(path, "EXR", |tmp| {
+    crate::output::atomic::prepare(path, "EXR", |tmp| {
         let w = image.write();
         if one_thread {
             w.non_parallel().to_file(tmp)

@@ -3,12 +3,11 @@
 //! Each photon keeps the index of its light path (the noise components need C_ij per light
 //! path) and the MIS partial sums that `mis.rs` explains.
 
-use crate::material::{continue_probability, sample, Transport};
-use crate::mis;
-use crate::offset::{hit_point, offset_origin};
-use crate::photon_map::{MergeRecord, MIS_INLINE};
 use crate::rng::{cosine_hemisphere, uniform_sphere, uniform_triangle, Purpose, Rng};
+use crate::scene::material::{continue_probability, sample, Transport};
+use crate::scene::offset::{hit_point, offset_origin};
 use crate::scene::{Light, Scene};
+use crate::trace::mis;
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 use std::f32::consts::{FRAC_1_PI, PI};
@@ -27,6 +26,50 @@ pub struct Photon {
     /// Flux carried by one light path (not divided by NF), W per channel.
     pub power: Vec3,
 }
+
+/// MIS partial sums a `MergeRecord` holds: the last ones, those of the camera's first
+/// `MIS_INLINE` diffuse vertices (`mis::light_slot` gives the largest slots to the first).
+pub const MIS_INLINE: usize = 9;
+
+/// A photon as merging reads it: one cache line, so that a merge misses the cache once
+/// (a merge at a camera path's later vertices lands anywhere in the map; with its MIS sum
+/// apart, it would miss twice).
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(64))]
+pub struct MergeRecord {
+    /// Direction towards the previous vertex of the light path.
+    pub wi: Vec3,
+    /// Index of the light path in this iteration.
+    pub path: u32,
+    /// Flux carried by the light path (not divided by NF), W per channel.
+    pub power: Vec3,
+    /// MIS partial sums of slots extra + 1 ..= stride, in order (`PhotonMap::light_sum`);
+    /// unused entries past the stride are zero.
+    mis: [f32; MIS_INLINE],
+}
+
+impl MergeRecord {
+    /// The record of a photon: `last`, its last partial sums (at most `MIS_INLINE`).
+    pub fn new(wi: Vec3, path: u32, power: Vec3, last: &[f32]) -> MergeRecord {
+        MergeRecord {
+            wi,
+            path,
+            power,
+            // element by element: a copy of a few words whose length is not a constant
+            // would be a call to memcpy
+            mis: std::array::from_fn(|k| last.get(k).copied().unwrap_or(0.0)),
+        }
+    }
+
+    /// The `i`-th partial sum it holds (slot extra + 1 + i).
+    #[inline]
+    pub fn inline_sum(&self, i: usize) -> f32 {
+        self.mis[i]
+    }
+}
+
+// One line: a field added to the record must not make it two (align(64) would round it up).
+const _: () = assert!(std::mem::size_of::<MergeRecord>() == 64);
 
 /// The photons of one chunk of light paths, kept as the photon map copies them (its build
 /// reads each photon at random: one line of record and a quarter line of position, where a

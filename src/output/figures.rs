@@ -2,8 +2,8 @@
 //! (R interaction, G camera, B light; relative noise of one iteration, one shared scale) and
 //! predicted beside measured sigma (Fig. 2). Written atomically, like the EXR.
 
-use crate::atomic::Pending;
 use crate::noise::PixelNoise;
+use crate::output::atomic::Pending;
 use anyhow::{Context, Result};
 use std::path::Path;
 
@@ -13,7 +13,7 @@ pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()>
 
 /// The PNG written to its temporary file, to be committed with the run's other outputs.
 pub fn prepare_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<Pending> {
-    crate::atomic::prepare(path, "PNG", |tmp| {
+    crate::output::atomic::prepare(path, "PNG", |tmp| {
         let file = std::fs::File::create(tmp)?;
         let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
         enc.set_color(png::ColorType::Rgb);
@@ -127,7 +127,7 @@ pub fn check_figures_dir(dir: &Path) -> Result<()> {
                 anyhow::bail!("{}: is not a regular file", p.display());
             }
         }
-        crate::atomic::check_writable(&dir.join(FIGURES[0]))
+        crate::output::atomic::check_writable(&dir.join(FIGURES[0]))
     } else {
         let parent = dir
             .parent()
@@ -140,7 +140,7 @@ pub fn check_figures_dir(dir: &Path) -> Result<()> {
                 parent.display()
             );
         }
-        crate::atomic::check_writable(&parent.join(".bdpm-figures-probe"))
+        crate::output::atomic::check_writable(&parent.join(".bdpm-figures-probe"))
     }
 }
 

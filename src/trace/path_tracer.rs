@@ -2,9 +2,9 @@
 //! area lights, MIS (balance heuristic) between light and BSDF sampling for area lights,
 //! and Russian roulette. Same scene, same path-length limit as BDPM.
 
-use crate::material::{continue_probability, lambert, sample, Transport};
-use crate::offset::offset_origin;
 use crate::rng::{uniform_triangle, Purpose, Rng};
+use crate::scene::material::{continue_probability, lambert, sample, Transport};
+use crate::scene::offset::offset_origin;
 use crate::scene::{Light, Material, Scene};
 use glam::Vec3;
 use std::f32::consts::FRAC_1_PI;

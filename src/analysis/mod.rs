@@ -1,0 +1,9 @@
+//! What a render's accumulated moments say: the timing model, the optimiser of the ray counts,
+//! the plan and suggestion made from them, and the error against a reference. Uses `output` to
+//! read references, and the stages below; the command line and the viewer present it.
+
+pub mod optimise;
+pub mod plan;
+pub mod reference;
+pub mod text;
+pub mod timing;

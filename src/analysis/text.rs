@@ -1,0 +1,44 @@
+//! The analysis as text: the lines the command line prints and the viewer shows.
+
+/// The tail diagnosis of an estimate, as the region table and the viewer show it.
+pub fn tail_note(e: &crate::noise::Est) -> String {
+    match (e.khat, e.reliable) {
+        (Some(k), true) => format!("khat {k:.2}"),
+        (Some(k), false) => {
+            format!("khat {k:.2}  UNRELIABLE: heavy tail, the error bar understates")
+        }
+        (None, true) => String::new(),
+        (None, false) => "tail not yet diagnosable (too few draws)".into(),
+    }
+}
+
+/// A term whose coefficient vanishes at these counts (camera at NF = 1, light at NB = 1):
+/// what to show instead of "0 ± 0", which would read as measured. Terms: 0 interaction,
+/// 1 camera, 2 light.
+pub fn vanished_term(k: usize, nf: u64, nb: f64) -> Option<String> {
+    match k {
+        1 if nf <= 1 => Some("0 at NF = 1 (B is not estimable from one light path)".into()),
+        2 if nb <= 1.0 => Some("0 at NB = 1 (F is not estimable from one camera path)".into()),
+        _ => None,
+    }
+}
+
+/// The error against the reference, as the render prints it.
+pub fn reference_line(e: &crate::analysis::reference::ReferenceError) -> String {
+    let f = |v: &crate::analysis::reference::ValueSe| match (v.value, v.se) {
+        (Some(x), Some(s)) => format!("{x:.3e} ± {s:.1e}"),
+        (Some(x), None) => format!("{x:.3e}"),
+        _ => "-".into(),
+    };
+    format!(
+        "error against the reference over {} pixels: relative MSE {} = variance {} + bias^2 {}{}\n",
+        e.pixels,
+        f(&e.rel_mse),
+        f(&e.variance),
+        f(&e.bias2),
+        match e.reference_variance {
+            Some(v) => format!(" (the reference's own variance {v:.1e} taken out)"),
+            None => " (assuming a noise-free reference)".into(),
+        }
+    )
+}
