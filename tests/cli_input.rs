@@ -474,3 +474,90 @@ fn a_huge_ground_plane_does_not_darken_a_small_box() {
         "with the plane {beside}, alone {alone}"
     );
 }
+
+/// No output may be a file the run reads, under any name: the scene, its OBJ and MTL, the
+/// reference, the NB map, through a symbolic or a hard link, for render, suggest and
+/// converge alike. Each is refused before anything is written, and the input is intact.
+#[test]
+fn outputs_that_are_inputs_are_refused() {
+    let d = tmpdir("inputs");
+    let mtl = b"newmtl m\nKd 0.5 0.5 0.5\n";
+    let obj = format!("mtllib s.mtl\nusemtl m\n{GOOD_OBJ}");
+    let scene = scene_with(&d, "s", obj.as_bytes(), Some(mtl));
+    let refp = d.join("ref.exr");
+    let o = quick(&scene, &["--out", refp.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let map = d.join("map.exr");
+    let o = bdpm()
+        .args([
+            "suggest",
+            &scene,
+            "--nf",
+            "500",
+            "--nb",
+            "4",
+            "--pilot-iters",
+            "6",
+            "-q",
+        ])
+        .args(["--nb-map-out", map.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    #[cfg(unix)]
+    {
+        std::os::unix::fs::symlink(&scene, d.join("link.json")).unwrap();
+        std::fs::hard_link(d.join("s.obj"), d.join("hard.json")).unwrap();
+    }
+    let (s, r, m) = (
+        scene.as_str(),
+        refp.to_str().unwrap(),
+        map.to_str().unwrap(),
+    );
+    let obj_p = d.join("s.obj");
+    let mtl_p = d.join("s.mtl");
+    let link = d.join("link.json");
+    let hard = d.join("hard.json");
+    let (o_s, l_s, h_s, mtl_s) = (
+        obj_p.to_str().unwrap(),
+        link.to_str().unwrap(),
+        hard.to_str().unwrap(),
+        mtl_p.to_str().unwrap(),
+    );
+    let mut cases: Vec<Vec<&str>> = vec![
+        vec!["render", s, "--summary", s],
+        vec!["render", s, "--summary", o_s],
+        vec!["render", s, "--summary", mtl_s],
+        vec!["render", s, "--out", r, "--reference", r],
+        vec!["render", s, "--summary", r, "--reference", r],
+        vec!["render", s, "--out", m, "--nb-map", m],
+        vec!["suggest", s, "--summary", s],
+        vec!["suggest", s, "--nb-map-out", r, "--reference", r],
+        vec!["converge", s, "--csv", r, "--reference", r],
+        vec!["converge", s, "--csv", s, "--reference", r],
+    ];
+    if cfg!(unix) {
+        cases.push(vec!["render", s, "--summary", l_s]);
+        cases.push(vec!["render", s, "--summary", h_s]);
+    }
+    let before: Vec<Vec<u8>> = [s, o_s, mtl_s, r, m]
+        .iter()
+        .map(|p| std::fs::read(p).unwrap())
+        .collect();
+    for c in &cases {
+        let mut cmd = bdpm();
+        cmd.args(c);
+        match c[0] {
+            "render" => cmd.args(["--iters", "1", "--nf", "500", "--nb", "2", "-q"]),
+            "suggest" => cmd.args(["--nf", "500", "--nb", "4", "--pilot-iters", "6", "-q"]),
+            _ => cmd.args(["--seconds", "0.5", "-q"]),
+        };
+        let o = cmd.output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{c:?} succeeded");
+        assert!(err.contains("would destroy an input"), "{c:?}: {err}");
+        for (p, b) in [s, o_s, mtl_s, r, m].iter().zip(&before) {
+            assert_eq!(&std::fs::read(p).unwrap(), b, "{c:?} changed {p}");
+        }
+    }
+}

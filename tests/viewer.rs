@@ -364,10 +364,7 @@ fn pixels_without_signal_are_drawn_as_no_data() {
     let dark: Vec<usize> = (0..s.noise.len())
         .filter(|&p| s.noise[p].l <= 0.0)
         .collect();
-    assert!(
-        !dark.is_empty(),
-        "the wide view has pixels past the box"
-    );
+    assert!(!dark.is_empty(), "the wide view has pixels past the box");
     for &p in &dark {
         assert_eq!(&a.rgba[4 * p..4 * p + 3], &bdpm::viewer::views::NO_DATA);
     }

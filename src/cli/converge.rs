@@ -128,6 +128,7 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
         crate::output::atomic::check_writable(p)?;
     }
     let scene: Arc<Scene> = Arc::new(open_scene(&r.scene, r.width, r.height)?);
+    super::check_not_inputs(&outputs, &super::inputs_of(&scene, r))?;
     let (w, h) = (scene.camera.width, scene.camera.height);
     let roi = super::region_of(r.roi, w, h)?;
     let reference = load_reference(ref_path, w, h)?;

@@ -421,6 +421,73 @@ pub fn check_outputs(outputs: &[(&str, &Path)]) -> Result<()> {
     Ok(())
 }
 
+/// The files a run reads: the scene's own files (the scene, its meshes and MTLs), the
+/// reference and the NB map.
+pub fn inputs_of(scene: &crate::scene::Scene, a: &RenderArgs) -> Vec<(&'static str, PathBuf)> {
+    let mut v: Vec<(&'static str, PathBuf)> = scene
+        .sources
+        .iter()
+        .enumerate()
+        .map(|(k, p)| {
+            (
+                if k == 0 {
+                    "the scene"
+                } else {
+                    "a file of the scene"
+                },
+                p.clone(),
+            )
+        })
+        .collect();
+    if let Some(p) = &a.reference {
+        v.push(("the --reference", p.clone()));
+    }
+    if let Some(p) = &a.nb_map {
+        v.push(("the --nb-map", p.clone()));
+    }
+    v
+}
+
+/// Outputs that are none of the files the run reads. Compared by file identity (device and
+/// inode), so another name, a symbolic link or a hard link to an input is caught too: the
+/// output would replace the input it was made from.
+pub fn check_not_inputs(outputs: &[(&str, &Path)], inputs: &[(&str, PathBuf)]) -> Result<()> {
+    for &(flag, out) in outputs {
+        if matches!(
+            crate::output::atomic::target(out)?,
+            crate::output::atomic::Target::Stream(_)
+        ) {
+            continue;
+        }
+        let Some(o) = file_identity(out) else {
+            continue;
+        };
+        for (what, inp) in inputs {
+            if file_identity(inp) == Some(o) {
+                bail!(
+                    "{flag} {} is {what} {} (the same file): writing it would destroy an input; name another output",
+                    out.display(),
+                    inp.display()
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A file's identity, following links (None: it does not exist).
+#[cfg(unix)]
+pub fn file_identity(p: &Path) -> Option<(u64, u64)> {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata(p).ok().map(|m| (m.dev(), m.ino()))
+}
+
+/// A file's identity where the platform has no inodes: its canonical path.
+#[cfg(not(unix))]
+pub fn file_identity(p: &Path) -> Option<PathBuf> {
+    std::fs::canonicalize(p).ok()
+}
+
 /// An output's path with its folder resolved (the file itself may not exist yet).
 fn canonical_output(p: &Path) -> PathBuf {
     if let Ok(c) = std::fs::canonicalize(p) {
@@ -479,6 +546,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         }
     }
     let scene = open_scene(&a.scene, a.width, a.height)?;
+    check_not_inputs(&outputs, &inputs_of(&scene, a))?;
     let mut settings = settings_for(&scene, a)?;
     let (w, h) = (scene.camera.width, scene.camera.height);
     let reference = match &a.reference {

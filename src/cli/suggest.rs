@@ -183,6 +183,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         a.render.width,
         a.render.height,
     )?);
+    super::check_not_inputs(&outputs, &super::inputs_of(&scene, &a.render))?;
     let base = settings_for(&scene, &a.render)?;
     let (w, h) = (scene.camera.width, scene.camera.height);
     let reference = match &a.render.reference {

@@ -58,11 +58,15 @@ pub trait Resolver {
 
 struct FsResolver {
     dir: PathBuf,
+    /// Every file read, so that the commands can refuse an output that is one of them.
+    read: std::cell::RefCell<Vec<PathBuf>>,
 }
 
 impl Resolver for FsResolver {
     fn read(&self, name: &str) -> Result<String, String> {
-        read_text_lossy(&self.dir.join(name))
+        let p = self.dir.join(name);
+        self.read.borrow_mut().push(p.clone());
+        read_text_lossy(&p)
     }
     fn display(&self, name: &str) -> String {
         self.dir.join(name).display().to_string()
@@ -123,7 +127,15 @@ pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
     } else {
         dir
     };
-    parse_scene(&shown, &text, &FsResolver { dir })
+    let resolver = FsResolver {
+        dir,
+        read: Default::default(),
+    };
+    let mut scene = parse_scene(&shown, &text, &resolver)?;
+    scene.sources = std::iter::once(path.to_path_buf())
+        .chain(resolver.read.into_inner())
+        .collect();
+    Ok(scene)
 }
 
 /// The embedded default scene.

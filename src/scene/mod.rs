@@ -113,6 +113,9 @@ pub struct Scene {
     /// Light index of each emissive triangle (u32::MAX if not emissive).
     pub tri_light: Vec<u32>,
     pub defaults: RenderDefaults,
+    /// The files the scene was read from: the scene file, its meshes and their MTLs (empty
+    /// for an embedded scene).
+    pub sources: Vec<std::path::PathBuf>,
 }
 
 /// A ray's first surface: where, how precisely, which way it faces, what it is made of.
@@ -263,6 +266,7 @@ impl Scene {
             light_prob: Vec::new(),
             tri_light,
             defaults,
+            sources: Vec::new(),
         };
         let powers: Vec<f32> = (0..scene.lights.len())
             .map(|i| luminance(scene.light_power(i)).max(0.0))
