@@ -5,5 +5,6 @@
 pub mod optimise;
 pub mod plan;
 pub mod reference;
+pub mod robust;
 pub mod text;
 pub mod timing;

@@ -3,6 +3,7 @@
 //! and the per-pixel NB map. `bdpm render`, `bdpm suggest` and the viewer's worker share it.
 
 use crate::analysis::optimise::{self, Bounds, Component};
+use crate::analysis::robust;
 use crate::analysis::timing::TimingModel;
 use crate::noise::region::rel_weight;
 use crate::noise::Sums;
@@ -23,8 +24,17 @@ pub struct Suggestion {
     pub predicted_speedup_range: Option<[f64; 2]>,
     /// Every term of the region passed its tail diagnosis.
     pub reliable: bool,
-    /// Reliable, and the whole range lies above MIN_GAIN: only then is a change worth making.
+    /// The guaranteed speed-up (`robust`) clears MIN_GAIN: a change is worth making.
     pub change_recommended: bool,
+    /// The same as `change_recommended`.
+    pub recommended: bool,
+    /// The minimum of the speed-up over the box of the terms' and the timing model's errors
+    /// (`robust::guarantee`): heavy-tailed terms may be underestimated without limit.
+    pub guaranteed_speedup: f64,
+    /// What made or blocked the decision, in words.
+    pub decided_by: String,
+    /// Per term (interaction, camera, light): the speed-up if that term were all the noise.
+    pub ceilings: [Option<f64>; 3],
     pub nf_range: [u64; 2],
     pub nb_range: [u32; 2],
     pub seconds_to_target_current: f64,
@@ -44,16 +54,16 @@ pub struct Suggestion {
 }
 
 impl Suggestion {
-    /// What the suggestion recommends: a change only when it is reliable and its whole
-    /// speed-up range lies above MIN_GAIN (so it does not flip between the edges of its box).
+    /// What the suggestion recommends, and why: a change only when its guaranteed speed-up
+    /// clears MIN_GAIN.
     pub fn recommendation(&self) -> String {
         if self.change_recommended {
-            format!("recommended: NF {}, NB {}", self.nf, self.nb)
-        } else if !self.reliable {
-            "keep the current counts: a term is heavy-tailed, the estimate is not trustworthy yet"
-                .into()
+            format!(
+                "recommended: NF {}, NB {} ({})",
+                self.nf, self.nb, self.decided_by
+            )
         } else {
-            format!("keep the current counts: the speed-up range does not clear {MIN_GAIN}x")
+            format!("keep the current counts: {}", self.decided_by)
         }
     }
 }
@@ -64,6 +74,12 @@ pub struct PerPixel {
     /// Mean NB over the whole map (every pixel the render traces).
     pub nb_mean: f64,
     pub predicted_speedup: f64,
+    /// The map's guaranteed speed-up over the uniform suggestion (the same box as the
+    /// uniform decision's).
+    pub guaranteed_over_uniform: f64,
+    /// The map beats the uniform suggestion by MIN_GAIN, guaranteed: only then is it
+    /// recommended ("uniform counts suffice here" otherwise).
+    pub recommended: bool,
     /// Half-width of the box the per-pixel components were smoothed over, chosen by
     /// cross-validation between odd and even blocks (null: the region's mean).
     pub smoothing: Option<u32>,
@@ -249,10 +265,131 @@ pub fn components(
     out
 }
 
-/// The smallest speed-up worth a change: the timing model predicts measured speed-ups to
-/// about 10%, so a gain below it is within the model's own error (and on a flat landscape
-/// the optimum would wander between the edges of its box).
-pub const MIN_GAIN: f64 = 1.1;
+pub use crate::analysis::robust::MIN_GAIN;
+
+/// The timing model's relative error at the suggestion, as validated over pilots with a
+/// design of counts within TRUST of the current ones (docs/performance.md), and a wider one
+/// where the counts never varied (merging's dependence on NF then was not measured).
+pub const TIMING_ERROR: f64 = 0.10;
+pub const TIMING_ERROR_UNDESIGNED: f64 = 0.25;
+
+/// The jackknife's block values of a statistic (its pseudo-values): block g's own estimate,
+/// from the full value and the value without the block.
+fn block_values(full: f64, minus: &[(f64, f64)]) -> Vec<f64> {
+    let n: f64 = minus.iter().map(|g| g.0).sum();
+    minus
+        .iter()
+        .filter(|g| g.0 > 0.0)
+        .map(|&(m, t)| {
+            let h = n / m;
+            h * full - (h - 1.0) * t
+        })
+        .collect()
+}
+
+/// Each term's box of scalings (lo, hi, flagged) for `robust::guarantee`.
+///
+/// A term whose tail is heavy or not yet diagnosable may be underestimated without limit
+/// (hi infinite: a short run has not yet met its rare events, and no finite extrapolation of
+/// a tail with k > 0.7 is trustworthy). Below, its estimate can be high only through a few
+/// large draws; the median of its block values, which such draws cannot move, bounds that
+/// side (a heavy tail's median of blocks is low, never high: a lower bound, never the
+/// decision). A tame term moves within two standard errors.
+pub fn term_boxes(
+    stats: &crate::noise::RegionStats,
+    ws: &crate::noise::region::WeightedSums,
+) -> [(f64, f64, bool); 3] {
+    let est = stats.terms();
+    std::array::from_fn(|k| {
+        let theta = ws.corrected[k];
+        let reps: Vec<(f64, f64)> = ws.minus.iter().map(|&(m, x)| (m, x[k])).collect();
+        let se = crate::noise::jackknife::jackknife(ws.full[k], &reps).map(|j| j.se);
+        if theta <= 0.0 {
+            return (1.0, 1.0, !est[k].reliable);
+        }
+        match (est[k].reliable, se) {
+            (true, Some(se)) => (
+                (1.0 - 2.0 * se / theta).max(0.0),
+                1.0 + 2.0 * se / theta,
+                false,
+            ),
+            _ => {
+                let mut b = block_values(ws.full[k], &reps);
+                let lo = if b.is_empty() {
+                    0.0
+                } else {
+                    b.sort_by(f64::total_cmp);
+                    let mid = b.len() / 2;
+                    let med = if b.len() % 2 == 1 {
+                        b[mid]
+                    } else {
+                        0.5 * (b[mid - 1] + b[mid])
+                    };
+                    (med / theta).clamp(0.0, 1.0)
+                };
+                (lo, f64::INFINITY, true)
+            }
+        }
+    })
+}
+
+/// What made or blocked a decision, in one line.
+fn decision_words(
+    g: &robust::Guarantee,
+    terms: &[robust::Term; 3],
+    stats: &crate::noise::RegionStats,
+    recommended: bool,
+    designed: bool,
+) -> String {
+    let est = stats.terms();
+    let name = |k: usize| robust::TERM_NAMES[k];
+    let heavy: Vec<usize> = (0..3)
+        .filter(|&k| terms[k].flagged && est[k].khat.is_some())
+        .collect();
+    let undiagnosed: Vec<usize> = (0..3)
+        .filter(|&k| terms[k].flagged && est[k].khat.is_none())
+        .collect();
+    let mut w = if g.guaranteed.is_finite() {
+        format!("at least {:.2}x", g.guaranteed)
+    } else {
+        "no guaranteed speed-up".into()
+    };
+    if !recommended && g.guaranteed.is_finite() {
+        w += &format!(", below {MIN_GAIN}x");
+    }
+    for &k in &heavy {
+        match (g.ceilings[k], g.breaking_factor[k]) {
+            (_, Some(f)) => w += &format!(
+                "; the {} term is heavy-tailed and the change costs it: S falls to 1 if it is {f:.2}x its estimate",
+                name(k)
+            ),
+            (Some(c), None) if c.is_finite() => w += &format!(
+                "; the {} term is heavy-tailed, and its ceiling {c:.2}x bounds what it can add",
+                name(k)
+            ),
+            _ => w += &format!("; the {} term is heavy-tailed", name(k)),
+        }
+    }
+    if heavy.len() == 2 {
+        let (a, b) = (heavy[0], heavy[1]);
+        let up = |k: usize| g.ceilings[k].is_some_and(|c| c > 1.0);
+        if up(a) != up(b) {
+            w += &format!(
+                "; the {} and {} terms pull apart: the change helps one and costs the other",
+                name(a),
+                name(b)
+            );
+        }
+    }
+    if !undiagnosed.is_empty() {
+        let n: Vec<&str> = undiagnosed.iter().map(|&k| name(k)).collect();
+        w += &format!("; {} not yet diagnosable (too few draws)", n.join(", "));
+    }
+    if !designed {
+        w += "; timing model from unvaried counts (+-25%)";
+    }
+    w
+}
 
 /// How far from the current counts a suggestion may move: the span the pilot measured (NF
 /// from 1/2 to 2 times), so the timing model interpolates rather than extrapolates (farther
@@ -379,6 +516,42 @@ pub fn plan(
     let range = crate::noise::jackknife::jackknife(speedup(&to_sums(ws.full)), &reps)
         .map(|j| [predicted - 2.0 * j.se, predicted + 2.0 * j.se]);
     let reliable = stats.terms_reliable();
+    // The per-term parts of the one-iteration variance at the current counts (a per-pixel
+    // map: the regularised components under it) and at the suggestion.
+    let parts_at = |nf: f64, nb: f64| [sums.a / (nf * nb), sums.b / nb, sums.f / nf];
+    let cur_parts = match &base.nb_map {
+        Some(m) => pc.comps.iter().zip(&pc.idx).fold([0.0; 3], |acc, (c, &p)| {
+            let n = m[p] as f64;
+            [
+                acc[0] + c.alpha / (nf * n),
+                acc[1] + c.beta / n,
+                acc[2] + c.phi / nf,
+            ]
+        }),
+        None => parts_at(nf, nb),
+    };
+    let t_cur = match &base.nb_map {
+        Some(m) => model.seconds(nf, m.iter().map(|&x| x as f64).sum::<f64>().max(1.0)),
+        None => model.seconds(nf, nb * pixels as f64),
+    };
+    let t_new = model.seconds(best.nf as f64, best.nb as f64 * pixels as f64);
+    let boxes = term_boxes(stats, &ws);
+    let timing_error = if model.from_design {
+        TIMING_ERROR
+    } else {
+        TIMING_ERROR_UNDESIGNED
+    };
+    let new_parts = parts_at(best.nf as f64, best.nb as f64);
+    let terms: [robust::Term; 3] = std::array::from_fn(|k| robust::Term {
+        cur: cur_parts[k],
+        new: new_parts[k],
+        lo: boxes[k].0,
+        hi: boxes[k].1,
+        flagged: boxes[k].2,
+    });
+    let g = robust::guarantee(&terms, t_cur, t_new, timing_error);
+    let recommended = g.guaranteed >= MIN_GAIN;
+    let decided_by = decision_words(&g, &terms, stats, recommended, model.from_design);
     let tt = |nf: f64, nb: f64| optimise::time_to_target(model, &sums, pixels, nf, nb, target_rms);
     let var_at =
         |nf: f64, nb: f64| (sums.a / (nf * nb) + sums.b / nb + sums.f / nf) / sums.pixels as f64;
@@ -392,7 +565,11 @@ pub fn plan(
         predicted_speedup: predicted,
         predicted_speedup_range: range,
         reliable,
-        change_recommended: reliable && range.is_some_and(|r| r[0] > MIN_GAIN),
+        change_recommended: recommended,
+        recommended,
+        guaranteed_speedup: g.guaranteed,
+        decided_by,
+        ceilings: g.ceilings,
         nf_range: best.nf_range,
         nb_range: best.nb_range,
         seconds_to_target_current: tt(nf, nb),
@@ -414,12 +591,31 @@ pub fn plan(
         for (k, &p) in pc.idx.iter().enumerate() {
             full[p] = pp.nb[k];
         }
+        // The map against the uniform suggestion, with the same boxes.
+        let ppf = pp.nf as f64;
+        let pp_parts = pc.comps.iter().zip(&pp.nb).fold([0.0; 3], |acc, (c, &n)| {
+            let n = n as f64;
+            [
+                acc[0] + c.alpha / (ppf * n),
+                acc[1] + c.beta / n,
+                acc[2] + c.phi / ppf,
+            ]
+        });
+        let t_pp = model.seconds(ppf, full.iter().map(|&x| x as f64).sum::<f64>());
+        let over: [robust::Term; 3] = std::array::from_fn(|k| robust::Term {
+            cur: new_parts[k],
+            new: pp_parts[k],
+            ..terms[k]
+        });
+        let gu = robust::guarantee(&over, t_new, t_pp, timing_error);
         suggestion.per_pixel = Some(PerPixel {
             nf: pp.nf,
             // Over the whole map (what the render will trace), the pixels outside the
             // estimable set included at the lower bound.
             nb_mean: crate::render::map_mean(&full),
             predicted_speedup: j_cur(&sums) / pp.j,
+            guaranteed_over_uniform: gu.guaranteed,
+            recommended: gu.guaranteed >= MIN_GAIN,
             smoothing: pc.smoothing,
         });
         let st = optimise::starvation(model, &pc.comps, pixels, best.nf as f64);

@@ -380,6 +380,19 @@ impl App {
             ))
         ));
         ui.label(g.recommendation());
+        if let Some(p) = &g.per_pixel {
+            ui.label(if p.recommended {
+                format!(
+                    "per-pixel map: at least {:.2}x over uniform",
+                    p.guaranteed_over_uniform
+                )
+            } else {
+                format!(
+                    "uniform counts suffice here (the map: at least {:.2}x over them)",
+                    p.guaranteed_over_uniform
+                )
+            });
+        }
         ui.label(format!(
             "within 10% of best: NF {}–{}, NB {}–{}",
             g.nf_range[0], g.nf_range[1], g.nb_range[0], g.nb_range[1]
