@@ -115,7 +115,8 @@ fn exr_round_trip_and_determinism_across_thread_counts() {
     }
 }
 
-/// Write a small scene (a quad under a point light) with the given OBJ and MTL texts.
+/// The error against a reference through the command line: the JSON's parts, suggest's
+/// pilot, the bias layer, and clear errors for references that do not fit.
 #[test]
 fn the_error_against_a_reference() {
     let d = tmpdir("reference");
@@ -164,10 +165,16 @@ fn the_error_against_a_reference() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("the counts change the variance part"), "{out}");
+    // Its counts change every iteration: the measured variance restarts each time, so the
+    // split claims neither a variance nor a bias (only the error itself).
+    assert!(
+        out.contains("the pilot's variance is not measured"),
+        "{out}"
+    );
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&sj).unwrap()).unwrap();
-    assert!(v["reference"]["bias2"]["value"].is_number(), "{v}");
+    assert!(v["reference"]["rel_mse"]["value"].is_number(), "{v}");
+    assert!(v["reference"]["bias2"]["value"].is_null(), "{v}");
     // With --out, the EXR carries the signed per-pixel bias layer.
     let out = d.join("with-ref.exr");
     let o = quick(

@@ -1,12 +1,15 @@
 //! Error against a reference, on the plane under a point light whose radiance is known in
 //! closed form (tests/analytic.rs): the variance part is calibrated (with no radius bias the
 //! bias^2 left is zero within its error), and at a large radius the bias dominates and
-//! shrinks as the radius does, at the rate its leading term gives.
+//! shrinks as the radius does, at the rate its leading term gives. Against another render of
+//! the same method, independent or an earlier state of the same run, bias^2 is zero within
+//! its error and the printed parts add up.
 
 mod common;
 use bdpm::analysis::reference::{reference_error, Reference, ReferenceError};
 use bdpm::render::{Integrator, Renderer};
 use common::*;
+use std::sync::Arc;
 
 const RES: u32 = 24;
 
@@ -30,9 +33,12 @@ fn error_at(radius: f32, iters: usize, seed: u64) -> ReferenceError {
         height: RES,
         y: analytic_image(1.0),
         var: None,
+        iters: None,
+        var_unknown: None,
+        origin: Vec::new(),
         rgb: Vec::new(),
     };
-    reference_error(&r.accum, r.roi_pixels([0, 0, RES, RES]), &reference)
+    reference_error(&r.accum, r.roi_pixels([0, 0, RES, RES]), &reference, false).unwrap()
 }
 
 fn v(x: &bdpm::analysis::reference::ValueSe) -> (f64, f64) {
@@ -76,5 +82,69 @@ fn at_a_large_radius_the_bias_dominates_and_falls_as_r_to_the_fourth() {
     assert!(
         ratio > 16.0 / 1.6 - 3.0 * se && ratio < 16.0 * 1.6 + 3.0 * se,
         "bias^2 ratio {ratio} ± {se} for a radius ratio of 2"
+    );
+}
+
+/// The split against another bdpm render of the same method and radius, where there is no
+/// bias to find: over 10 seeds, against an independent reference (8 iterations of another
+/// seed) and a nested one (the first 8 iterations of the same run, as the viewer's pin),
+/// bias^2 lies within 2 standard errors of zero in at least 17 of the 20 (a 2-se interval
+/// that covers 95% leaves 17 or more with probability 0.98), and the parts add up.
+#[test]
+fn against_the_same_method_bias_is_zero_within_its_error() {
+    const N: u32 = 48;
+    let scene = Arc::new(
+        bdpm::scene::open_scene(
+            concat!(env!("CARGO_MANIFEST_DIR"), "/assets/cornell_color.toml"),
+            Some(N),
+            Some(N),
+        )
+        .unwrap(),
+    );
+    let roi = [0, 0, N, N];
+    let run = |seed: u64| {
+        let mut s = settings(20_000, 4, 0.004, Integrator::Bdpm);
+        s.seed = seed;
+        Renderer::new(scene.clone(), s).unwrap()
+    };
+    let (mut within, mut lines) = (0, Vec::new());
+    for seed in 0..10 {
+        let mut a = run(1000 + seed);
+        for _ in 0..8 {
+            a.iterate();
+        }
+        let independent = Reference::from_run(&a.accum, N, N);
+        let mut b = run(seed);
+        for _ in 0..8 {
+            b.iterate();
+        }
+        let nested = Reference::from_run(&b.accum, N, N);
+        for _ in 8..32 {
+            b.iterate();
+        }
+        for (rf, is_nested) in [(&independent, false), (&nested, true)] {
+            let e = reference_error(&b.accum, b.roi_pixels(roi), rf, is_nested).unwrap();
+            let (m, _) = v(&e.rel_mse);
+            let (var, _) = v(&e.variance);
+            let (b2, se) = v(&e.bias2);
+            let rv = e.reference_variance.unwrap();
+            assert!(
+                (m - (var + rv + b2)).abs() <= 1e-12 * m,
+                "the parts add up: {m} = {var} + {rv} + {b2}"
+            );
+            if b2.abs() <= 2.0 * se {
+                within += 1;
+            }
+            lines.push(format!(
+                "seed {seed} nested {is_nested}: mse {m:.3e} variance {var:.3e} reference {rv:.3e} bias^2 {b2:.2e} ± {se:.1e} ({:+.1} se)",
+                b2 / se
+            ));
+        }
+    }
+    eprintln!("{}", lines.join("\n"));
+    assert!(
+        within >= 17,
+        "{within} of 20 within 2 se:\n{}",
+        lines.join("\n")
     );
 }

@@ -25,20 +25,42 @@ pub fn vanished_term(k: usize, nf: u64, nb: f64) -> Option<String> {
 
 /// The error against the reference, as the render prints it.
 pub fn reference_line(e: &crate::analysis::reference::ReferenceError) -> String {
+    use crate::analysis::reference::Relation;
     let f = |v: &crate::analysis::reference::ValueSe| match (v.value, v.se) {
         (Some(x), Some(s)) => format!("{x:.3e} ± {s:.1e}"),
         (Some(x), None) => format!("{x:.3e}"),
-        _ => "-".into(),
+        _ => "not measured".into(),
+    };
+    let rv = e
+        .reference_variance
+        .map_or(String::new(), |v| format!("{v:.3e}"));
+    let parts = match e.relation {
+        Relation::Clean => format!(
+            "variance {} + bias^2 {} ({})",
+            f(&e.variance),
+            f(&e.bias2),
+            match e.reference_variance_unknown {
+                Some(why) =>
+                    format!("the reference's own variance unknown, {why}; taken as noise-free"),
+                None => "assuming a noise-free reference".into(),
+            }
+        ),
+        Relation::Independent => format!(
+            "variance {} + the reference's variance {rv} + bias^2 {}",
+            f(&e.variance),
+            f(&e.bias2)
+        ),
+        Relation::Nested => format!(
+            "variance {} + the reference's part {rv} + bias^2 relative to A {} (A is an earlier \
+             state of this run: B - A is noise only, and nothing here measures B's bias against \
+             the truth)",
+            f(&e.variance),
+            f(&e.bias2)
+        ),
     };
     format!(
-        "error against the reference over {} pixels: relative MSE {} = variance {} + bias^2 {}{}\n",
+        "error against the reference over {} pixels: relative MSE {} = {parts}\n",
         e.pixels,
         f(&e.rel_mse),
-        f(&e.variance),
-        f(&e.bias2),
-        match e.reference_variance {
-            Some(v) => format!(" (the reference's own variance {v:.1e} taken out)"),
-            None => " (assuming a noise-free reference)".into(),
-        }
     )
 }

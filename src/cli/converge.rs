@@ -71,7 +71,10 @@ fn curve(
         r.iterate();
         t += start.elapsed().as_secs_f64();
         if t >= next || t >= budget {
-            let e = reference_error(&r.accum, r.roi_pixels(roi), reference);
+            // The reference was checked to be non-zero over the region.
+            let Ok(e) = reference_error(&r.accum, r.roi_pixels(roi), reference, false) else {
+                break;
+            };
             let v = |x: crate::analysis::reference::ValueSe| x.value.unwrap_or(f64::NAN);
             rows.push(Row {
                 method,
@@ -132,6 +135,7 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
     let (w, h) = (scene.camera.width, scene.camera.height);
     let roi = super::region_of(r.roi, w, h)?;
     let reference = load_reference(ref_path, w, h)?;
+    reference.check_region(roi, ref_path)?;
     let base = settings_for(&scene, r)?;
     let pool = crate::render::thread_pool(r.threads, |_| {})?;
     let mut rows = Vec::new();

@@ -557,6 +557,9 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         settings.nb_map = Some(Arc::new(crate::output::exr::read_nb_map(p, w, h)?));
     }
     let roi = region_of(a.roi, w, h)?;
+    if let (Some(rf), Some(p)) = (&reference, &a.reference) {
+        rf.check_region(roi, p)?;
+    }
     let pool = crate::render::thread_pool(a.threads, |_| {})?;
     let threads = pool.current_num_threads();
     let mut r = pool.install(|| Renderer::new(Arc::new(scene), settings))?;
@@ -638,7 +641,15 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     let reference_image = reference;
     let reference = reference_image
         .as_ref()
-        .map(|rf| crate::analysis::reference::reference_error(&r.accum, r.roi_pixels(roi), rf));
+        .map(|rf| {
+            crate::analysis::reference::reference_error(
+                &r.accum,
+                r.roi_pixels(roi),
+                rf,
+                rf.nested_in(&r),
+            )
+        })
+        .transpose()?;
     outside.statistics += t.elapsed().as_secs_f64();
     let s = &r.settings;
     let mut summary = Summary {

@@ -18,7 +18,9 @@ pub struct SuggestArgs {
     #[command(flatten)]
     pub render: RenderArgs,
     /// Pilot iterations (cycled over NF at 1/2, 1, 2x and NB at 1/2, 1x, to fit the timing model).
-    #[arg(long, default_value_t = 24)]
+    /// 48: on the paper's scene a heavy-tailed camera term read from 24 iterations is so low
+    /// that the decision near the optimum flips from seed to seed (benches/advice.sh).
+    #[arg(long, default_value_t = 48)]
     pub pilot_iters: u64,
     /// Target relative rms of the region for the time-to-target estimate.
     #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
@@ -191,6 +193,9 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         None => None,
     };
     let roi = super::region_of(a.render.roi, w, h)?;
+    if let (Some(rf), Some(p)) = (&reference, &a.render.reference) {
+        rf.check_region(roi, p)?;
+    }
     let pool = crate::render::thread_pool(a.render.threads, |_| {})?;
     pool.install(|| {
         let (r, model) = pilot(&scene, &base, a.pilot_iters)?;
@@ -204,7 +209,15 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         let plan = plan(&r, &model, &opts, &r.region(roi))?;
         let reference = reference
             .as_ref()
-            .map(|rf| crate::analysis::reference::reference_error(&r.accum, r.roi_pixels(roi), rf));
+            .map(|rf| {
+                crate::analysis::reference::reference_error(
+                    &r.accum,
+                    r.roi_pixels(roi),
+                    rf,
+                    rf.nested_in(&r),
+                )
+            })
+            .transpose()?;
         let (suggestion, idx, weights) = (plan.suggestion, plan.idx, plan.weights);
         let map = plan.map;
         let mut pending = Vec::new();
@@ -315,6 +328,18 @@ pub fn report(s: &SuggestSummary) -> String {
             "per-pixel NF = {:>9}  mean NB = {:.1}   predicted speed-up {:.2}x\n",
             p.nf, p.nb_mean, p.predicted_speedup
         );
+        t += &if p.recommended {
+            format!(
+                "  the map is recommended: at least {:.2}x over the uniform suggestion\n",
+                p.guaranteed_over_uniform
+            )
+        } else {
+            format!(
+                "  uniform counts suffice here: the map gains at least {:.2}x over them, below {}x\n",
+                p.guaranteed_over_uniform,
+                crate::analysis::plan::MIN_GAIN
+            )
+        };
     }
     if let Some(e) = &s.reference {
         t += &format!("pilot's {}", super::reference_line(e));
@@ -324,6 +349,8 @@ pub fn report(s: &SuggestSummary) -> String {
                 100.0 * v / (v + b.max(0.0)).max(f64::MIN_POSITIVE),
                 100.0 * b.max(0.0) / (v + b.max(0.0)).max(f64::MIN_POSITIVE)
             );
+        } else {
+            t += "  the pilot's variance is not measured (its counts change every iteration), so neither is its bias^2: render at fixed counts with --reference for the split\n";
         }
         if let Some(v) = e.verdict() {
             t += &format!("  {v}\n");

@@ -309,6 +309,9 @@ pub struct Renderer {
     /// changed, or `restart_schedule`); it counts from here.
     pub counts_since: u64,
     pub history: Vec<IterationStats>,
+    /// This run's identity in the process: new with every renderer and every reset, so that
+    /// an image pinned from it is known to be an earlier state of the same run.
+    pub run: u64,
     /// The light paths and photon map of the last iteration, kept so that the next one
     /// reuses their memory.
     buffers: Buffers,
@@ -321,6 +324,12 @@ struct Buffers {
     /// One camera-pass scratch per worker thread, kept from row to row and iteration to
     /// iteration (each thread locks only its own).
     scratch: Vec<Mutex<Scratch>>,
+}
+
+/// A new run identity (`Renderer::run`).
+fn next_run() -> u64 {
+    static RUNS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
 impl Renderer {
@@ -388,6 +397,7 @@ impl Renderer {
             first_iteration,
             counts_since: 0,
             history: Vec::new(),
+            run: next_run(),
             buffers: Buffers::default(),
         })
     }
@@ -434,6 +444,7 @@ impl Renderer {
         self.first_iteration = 0;
         self.counts_since = 0;
         self.history.clear();
+        self.run = next_run();
     }
 
     #[inline]

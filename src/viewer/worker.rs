@@ -57,6 +57,8 @@ pub struct RefImage {
     /// Where it came from, for the UI ("ref.exr", "pinned at iteration 40").
     pub name: String,
     pub data: Arc<crate::analysis::reference::Reference>,
+    /// The run it was pinned from (`Renderer::run`; None: a file).
+    pub run: Option<u64>,
 }
 
 /// The error of the image against A over the region at a moment of the render: relative MSE
@@ -411,6 +413,7 @@ impl Worker {
                             self.set_reference(RefImage {
                                 name: path.display().to_string(),
                                 data: Arc::new(rf),
+                                run: None,
                             });
                             self.message(format!("A: {}", path.display()));
                         }
@@ -428,6 +431,7 @@ impl Worker {
                     self.set_reference(RefImage {
                         name: name.clone(),
                         data: Arc::new(rf),
+                        run: Some(r.run),
                     });
                     self.message(format!("A: {name}"));
                 }
@@ -607,31 +611,41 @@ impl Worker {
             self.reference_error = None;
             if let Some(a) = &self.reference {
                 let rf = &a.data;
-                let e =
-                    crate::analysis::reference::reference_error(&r.accum, r.roi_pixels(region), rf);
-                // The variance the components predict for the image, weighted as the error is.
-                let (mut pv, mut np) = (0.0, 0usize);
-                for q in r.roi_pixels(region) {
-                    let p = &noise[q];
-                    np += 1;
-                    if let (Some(v), true) = (p.var_predicted, p.iterations > 0.0) {
-                        pv += v.max(0.0) / p.iterations / (rf.y[q] * rf.y[q] + e.eps);
+                let nested = a.run == Some(r.run) || (a.run.is_none() && rf.nested_in(r));
+                let e = crate::analysis::reference::reference_error(
+                    &r.accum,
+                    r.roi_pixels(region),
+                    rf,
+                    nested,
+                );
+                match e {
+                    Err(err) => self.error(format!("A: {err:#}")),
+                    Ok(e) => {
+                        // The variance the components predict for the image, weighted as the error is.
+                        let (mut pv, mut np) = (0.0, 0usize);
+                        for q in r.roi_pixels(region) {
+                            let p = &noise[q];
+                            np += 1;
+                            if let (Some(v), true) = (p.var_predicted, p.iterations > 0.0) {
+                                pv += v.max(0.0) / p.iterations / (rf.y[q] * rf.y[q] + e.eps);
+                            }
+                        }
+                        if let (Some(m), Some(v), Some(b)) =
+                            (e.rel_mse.value, e.variance.value, e.bias2.value)
+                        {
+                            self.error_track.push(ErrorPoint {
+                                seconds: elapsed,
+                                rel_mse: m,
+                                variance: v,
+                                bias2: b,
+                                bias2_se: e.bias2.se.unwrap_or(f64::NAN),
+                                predicted_variance: pv / np.max(1) as f64,
+                                reference_variance: e.reference_variance,
+                            });
+                        }
+                        self.reference_error = Some(e);
                     }
                 }
-                if let (Some(m), Some(v), Some(b)) =
-                    (e.rel_mse.value, e.variance.value, e.bias2.value)
-                {
-                    self.error_track.push(ErrorPoint {
-                        seconds: elapsed,
-                        rel_mse: m,
-                        variance: v,
-                        bias2: b,
-                        bias2_se: e.bias2.se.unwrap_or(f64::NAN),
-                        predicted_variance: pv / np.max(1) as f64,
-                        reference_variance: e.reference_variance,
-                    });
-                }
-                self.reference_error = Some(e);
             }
         }
         let (g_it, g_t) = (
