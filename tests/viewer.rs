@@ -711,3 +711,41 @@ fn the_tail_map_is_kept_only_while_it_is_shown() {
         a.snapshot.as_ref().is_some_and(|s| s.tail_map.is_none())
     });
 }
+
+/// A value typed into a settings field applies on Enter, as typed: "0.009" for the radius is
+/// 0.009 (the "0" typed on the way never applies), and "0" alone is refused in red with the
+/// reason while the render goes on at the radius it had.
+#[test]
+fn typed_values_apply_on_enter_as_typed() {
+    let mut h = harness();
+    wait(&mut h, "the first snapshot", |a| iteration(a) >= 1);
+    let radius = |a: &App| a.snapshot.as_ref().unwrap().settings.radius;
+    let before = radius(h.state());
+    for (text, accepted) in [("0", false), ("0.009", true)] {
+        h.get_by_label("radius").click();
+        h.run_steps(2);
+        h.event(egui::Event::Key {
+            key: egui::Key::A,
+            physical_key: None,
+            pressed: true,
+            repeat: false,
+            modifiers: egui::Modifiers::COMMAND,
+        });
+        h.get_by_label("radius").type_text(text);
+        h.run_steps(3);
+        assert_eq!(radius(h.state()), before, "nothing applies while typing");
+        h.key_press(egui::Key::Enter);
+        h.run_steps(3);
+        if accepted {
+            wait(&mut h, "the typed radius", |a| {
+                a.snapshot.as_ref().unwrap().settings.radius == 0.009
+            });
+            assert_eq!(h.state().edit_error, None);
+        } else {
+            let e = h.state().edit_error.clone().unwrap_or_default();
+            assert!(e.contains("radius 0 refused"), "{e:?}");
+            h.run_steps(5);
+            assert_eq!(radius(h.state()), before, "a refused value never applies");
+        }
+    }
+}

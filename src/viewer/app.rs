@@ -57,6 +57,11 @@ pub struct App {
     pub scene_path: String,
     /// The scene field's text when its edit began (Escape restores it).
     pub(super) scene_path_before: Option<String>,
+    /// Settings being edited in the side panel, not yet applied: a typed value applies on
+    /// Enter or when its field loses focus, a dragged one when the drag ends.
+    pub edit: Option<crate::render::Settings>,
+    /// Why the edited settings were refused (shown in red; nothing applied).
+    pub edit_error: Option<String>,
     pub target_rms: f64,
     pub show_charts: bool,
     pub show_help: bool,
@@ -181,6 +186,8 @@ impl App {
             region_drag: None,
             scene_path: name,
             scene_path_before: None,
+            edit: None,
+            edit_error: None,
             target_rms: 0.01,
             show_charts: true,
             show_help: false,

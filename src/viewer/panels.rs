@@ -78,55 +78,75 @@ impl App {
             ui.label("waiting for the first iteration ...");
             return;
         };
-        let mut s = snap.settings.clone();
-        let before = s.clone();
+        // An edit applied and now running is no longer pending.
+        if self.edit.as_ref() == Some(&snap.settings) {
+            self.edit = None;
+        }
+        let mut s = self.edit.clone().unwrap_or_else(|| snap.settings.clone());
+        // Whether a field is being typed in or dragged (hold), and whether one was just
+        // committed (Enter, focus lost, drag ended) or a switch flipped (apply).
+        let (active, commit) = (std::cell::Cell::new(false), std::cell::Cell::new(false));
+        let track = |r: &egui::Response| {
+            active.set(active.get() || r.dragged() || r.has_focus());
+            commit.set(commit.get() || r.drag_stopped() || r.lost_focus());
+        };
         ui.separator();
         ui.label("Ray counts (per iteration)");
         egui::Grid::new("counts").num_columns(2).show(ui, |ui| {
             let l = ui.label("NF light paths");
             let sp = s.nf as f64 * 0.01;
-            ui.add(
-                egui::DragValue::new(&mut s.nf)
-                    .range(2..=20_000_000)
-                    .speed(sp),
-            )
-            .labelled_by(l.id)
-            .on_hover_text("Light paths (photon paths) per iteration; drag or type");
+            let r = ui
+                .add(
+                    egui::DragValue::new(&mut s.nf)
+                        .speed(sp)
+                        .update_while_editing(false),
+                )
+                .labelled_by(l.id)
+                .on_hover_text(
+                    "Light paths (photon paths) per iteration; drag, or type and press Enter",
+                );
+            track(&r);
             ui.end_row();
             let l = ui.label("NB camera paths");
             let mut nb = s.nb;
-            if ui
-                .add(egui::DragValue::new(&mut nb).range(1..=4096))
+            let r = ui
+                .add(egui::DragValue::new(&mut nb).update_while_editing(false))
                 .labelled_by(l.id)
-                .on_hover_text("Camera paths per pixel per iteration (replaces a per-pixel map)")
-                .changed()
-            {
+                .on_hover_text("Camera paths per pixel per iteration (replaces a per-pixel map)");
+            track(&r);
+            if r.changed() {
                 s.nb = nb;
                 s.nb_map = None;
             }
             ui.end_row();
             let l = ui.label("radius");
             let sp = s.radius as f64 * 0.01;
-            ui.add(
-                egui::DragValue::new(&mut s.radius)
-                    .range(1e-6..=1e3)
-                    .speed(sp)
-                    .max_decimals(6),
-            )
-            .labelled_by(l.id)
-            .on_hover_text("Merge radius in scene units; a change starts the render again");
+            let r = ui
+                .add(
+                    egui::DragValue::new(&mut s.radius)
+                        .speed(sp)
+                        .max_decimals(6)
+                        .update_while_editing(false),
+                )
+                .labelled_by(l.id)
+                .on_hover_text("Merge radius in scene units; a change starts the render again");
+            track(&r);
             ui.end_row();
             let l = ui.label("diffuse depth");
-            ui.add(egui::DragValue::new(&mut s.diffuse_depth).range(0..=9))
+            let r = ui
+                .add(egui::DragValue::new(&mut s.diffuse_depth).update_while_editing(false))
                 .labelled_by(l.id)
                 .on_hover_text(
                     "Diffuse bounces of a camera path: merges at its first D + 1 diffuse vertices",
                 );
+            track(&r);
             ui.end_row();
             let l = ui.label("seed");
-            ui.add(egui::DragValue::new(&mut s.seed))
+            let r = ui
+                .add(egui::DragValue::new(&mut s.seed).update_while_editing(false))
                 .labelled_by(l.id)
                 .on_hover_text("Random seed: the same seed gives the same image");
+            track(&r);
             ui.end_row();
             let l = ui.label("components");
             let mut thin = s.schedule == crate::render::Schedule::Thinned;
@@ -139,6 +159,7 @@ impl App {
                 )
                 .changed()
             {
+                commit.set(true);
                 s.schedule = if thin {
                     crate::render::Schedule::Thinned
                 } else {
@@ -148,10 +169,15 @@ impl App {
             ui.end_row();
             ui.label("estimator");
             ui.horizontal(|ui| {
-                ui.radio_value(&mut s.estimator, Estimator::U, "U-statistic")
+                let a = ui
+                    .radio_value(&mut s.estimator, Estimator::U, "U-statistic")
                     .on_hover_text("All-pairs estimators of B and F (never noisier)");
-                ui.radio_value(&mut s.estimator, Estimator::Split, "split")
+                let b = ui
+                    .radio_value(&mut s.estimator, Estimator::Split, "split")
                     .on_hover_text("The paper's odd/even split estimators");
+                if a.changed() || b.changed() {
+                    commit.set(true);
+                }
             });
             ui.end_row();
         });
@@ -159,8 +185,24 @@ impl App {
             ui.label(format!("per-pixel NB map in use (mean {:.1})", s.mean_nb()));
         }
         ui.small("Changing NF or NB keeps the accumulated moments (they do not depend on the counts) and recomputes the terms for the new counts; the measured variance restarts. Radius, depth, max length or seed reset everything.");
-        if s != before {
-            self.push(Command::Settings(s));
+        if let Some(e) = &self.edit_error {
+            ui.colored_label(ui.visuals().error_fg_color, e);
+        }
+        if s == snap.settings {
+            self.edit = None;
+            self.edit_error = None;
+        } else if active.get() && !commit.get() {
+            // Still typing or dragging: nothing applies yet.
+            self.edit = Some(s);
+        } else if commit.get() || self.edit.as_ref() != Some(&s) {
+            match check_settings(&s) {
+                Ok(()) => {
+                    self.edit_error = None;
+                    self.push(Command::Settings(s.clone()));
+                }
+                Err(e) => self.edit_error = Some(e),
+            }
+            self.edit = Some(s);
         }
         ui.horizontal(|ui| {
             if snap.paused {
@@ -208,7 +250,8 @@ impl App {
                 ui.add(
                     egui::DragValue::new(&mut self.goal_value)
                         .range(1e-4..=1e9)
-                        .max_decimals(4),
+                        .max_decimals(4)
+                        .update_while_editing(false),
                 )
                 .labelled_by(l.id);
             }
@@ -408,7 +451,8 @@ impl App {
                     egui::DragValue::new(&mut t)
                         .range(1e-4..=1.0)
                         .speed(0.001)
-                        .max_decimals(4),
+                        .max_decimals(4)
+                        .update_while_editing(false),
                 )
                 .labelled_by(l.id)
                 .changed()
@@ -625,4 +669,28 @@ fn asset_scenes() -> Vec<String> {
         }
     }
     v
+}
+
+/// The side panel's settings as typed, checked before they apply: a value out of range is
+/// refused with the reason, never clamped to one the user did not type.
+pub fn check_settings(s: &crate::render::Settings) -> Result<(), String> {
+    if !(2..=20_000_000).contains(&s.nf) {
+        return Err(format!("NF {} refused: between 2 and 20000000", s.nf));
+    }
+    if !(1..=4096).contains(&s.nb) {
+        return Err(format!("NB {} refused: between 1 and 4096", s.nb));
+    }
+    if !(s.radius.is_finite() && (1e-6..=1e3).contains(&s.radius)) {
+        return Err(format!(
+            "radius {} refused: between 0.000001 and 1000",
+            s.radius
+        ));
+    }
+    if s.diffuse_depth > 9 {
+        return Err(format!(
+            "diffuse depth {} refused: between 0 and 9",
+            s.diffuse_depth
+        ));
+    }
+    Ok(())
 }
