@@ -749,3 +749,70 @@ fn typed_values_apply_on_enter_as_typed() {
         }
     }
 }
+
+/// Samples per pixel count the camera paths that were traced: 5 iterations at NB 4, then 3
+/// at NB 8, are 44 per pixel (not 8 x 8 = 64, the iterations times the current NB).
+#[test]
+fn samples_per_pixel_count_what_was_traced() {
+    use bdpm::viewer::worker::Goal;
+    let mut h = harness();
+    wait(&mut h, "the first snapshot", |a| iteration(a) >= 1);
+    // Start again from nothing, pause after 5 iterations at the scene's NB 4.
+    h.state_mut().push(Command::Reset);
+    h.state_mut().push(Command::Goal(Goal::Iterations(5)));
+    let paused = |a: &App| {
+        a.snapshot
+            .as_ref()
+            .is_some_and(|s| s.goal.reached.is_some() && s.paused)
+    };
+    wait(&mut h, "5 iterations", paused);
+    let s = h.state().snapshot.clone().unwrap();
+    assert_eq!((s.iteration, s.settings.nb), (5, 4));
+    let mut more = s.settings.clone();
+    more.nb = 8;
+    h.state_mut().push(Command::Settings(more));
+    h.state_mut().push(Command::Goal(Goal::Iterations(3)));
+    wait(&mut h, "3 more at NB 8", |a| {
+        paused(a) && a.snapshot.as_ref().is_some_and(|s| s.settings.nb == 8)
+    });
+    let s = h.state().snapshot.clone().unwrap();
+    assert_eq!(s.iteration, 8);
+    assert_eq!(s.samples_per_pixel, 5.0 * 4.0 + 3.0 * 8.0);
+}
+
+/// A remembered exposure that makes the image unreadable is shown beside it and undone in
+/// one step: the "0 EV" button beside the slider.
+#[test]
+fn the_exposure_resets_in_one_step() {
+    let mut h = harness();
+    wait(&mut h, "the first snapshot", |a| iteration(a) >= 1);
+    h.state_mut().exposure = 7.5;
+    h.run_steps(2);
+    let _ = h.get_by_label("exposure +7.5 EV");
+    h.get_by_label("0 EV").click();
+    h.run_steps(2);
+    assert_eq!(h.state().exposure, 0.0);
+    assert!(h.query_by_label("0 EV").is_none(), "no reset at 0 EV");
+}
+
+/// Right after a reset, a time-series chart has nothing to draw a line through: it says so
+/// instead of drawing one point on axes of no range.
+#[test]
+fn a_chart_without_two_points_says_so() {
+    let mut h = harness();
+    wait(&mut h, "the first snapshot", |a| iteration(a) >= 1);
+    h.state_mut().show_charts = true;
+    h.state_mut().push(Command::Pause);
+    h.state_mut().push(Command::Reset);
+    wait(&mut h, "the reset", |a| {
+        a.snapshot
+            .as_ref()
+            .is_some_and(|s| s.iteration == 0 && s.sigma_track.len() < 2)
+    });
+    h.run_steps(2);
+    assert_eq!(
+        h.query_all_by_label(bdpm::viewer::charts::WAITING).count(),
+        2,
+        "the rms and the sigma chart"
+    );
+}

@@ -7,6 +7,9 @@ use crate::analysis::timing::TimingModel;
 use eframe::egui::{self, Color32};
 use egui_plot::{Heatmap, Legend, Line, Plot, PlotPoint, PlotPoints, Points};
 
+/// What a time-series chart says until it has two points to draw a line through.
+pub const WAITING: &str = "waiting for a second statistics update to draw a line";
+
 /// One colour for measured and one for predicted, in every chart.
 const MEASURED: Color32 = Color32::from_rgb(90, 160, 255);
 const PREDICTED: Color32 = Color32::from_rgb(255, 120, 90);
@@ -113,15 +116,19 @@ pub(super) fn charts(ui: &mut egui::Ui, s: &Snapshot) {
             .filter(|p| p.seconds > 0.0 && p.predicted > 0.0)
             .map(|p| [p.seconds.log10(), p.predicted.log10()])
             .collect();
-        Plot::new("rms_time")
-            .height(170.0)
-            .legend(Legend::default())
-            .x_axis_label("log10 seconds")
-            .y_axis_label("log10 relative rms")
-            .show(&mut cols[0], |p| {
-                p.line(Line::new("measured", meas).color(MEASURED));
-                p.line(Line::new("predicted", pred).color(PREDICTED));
-            });
+        if s.rms_track.len() < 2 {
+            cols[0].small(WAITING);
+        } else {
+            Plot::new("rms_time")
+                .height(170.0)
+                .legend(Legend::default())
+                .x_axis_label("log10 seconds")
+                .y_axis_label("log10 relative rms")
+                .show(&mut cols[0], |p| {
+                    p.line(Line::new("measured", meas).color(MEASURED));
+                    p.line(Line::new("predicted", pred).color(PREDICTED));
+                });
+        }
         cols[0].label("Region sigma of one iteration: predicted and measured");
         let a: PlotPoints = s
             .sigma_track
@@ -133,20 +140,25 @@ pub(super) fn charts(ui: &mut egui::Ui, s: &Snapshot) {
             .iter()
             .map(|p| [p.iteration as f64, p.measured])
             .collect();
-        if !s.region_stats.terms_reliable() {
+        if let Some(w) = crate::analysis::text::flag_words(&s.region_stats) {
             cols[0].colored_label(
                 Color32::from_rgb(255, 140, 60),
-                "(!) a term is heavy-tailed: measured sigma may still be rising",
+                format!("(!) {w}: measured sigma may still be rising"),
             );
         }
-        Plot::new("sigma_iter")
-            .height(150.0)
-            .legend(Legend::default())
-            .x_axis_label("iteration")
-            .show(&mut cols[0], |p| {
-                p.line(Line::new("predicted", a).color(PREDICTED));
-                p.line(Line::new("measured", b).color(MEASURED));
-            });
+        if s.sigma_track.len() < 2 {
+            cols[0].small(WAITING);
+        } else {
+            Plot::new("sigma_iter")
+                .height(150.0)
+                .legend(Legend::default())
+                .x_axis_label("iteration")
+                .y_axis_label("relative sigma (1 iteration)")
+                .show(&mut cols[0], |p| {
+                    p.line(Line::new("predicted", a).color(PREDICTED));
+                    p.line(Line::new("measured", b).color(MEASURED));
+                });
+        }
         cols[1].label("Efficiency landscape log10 J(NF, NB) (lower is better)");
         landscape(&mut cols[1], s);
         cols[1].label("Seconds per iteration by phase");
@@ -160,6 +172,7 @@ pub(super) fn charts(ui: &mut egui::Ui, s: &Snapshot) {
             .height(150.0)
             .legend(Legend::default())
             .x_axis_label("iteration")
+            .y_axis_label("seconds")
             .show(&mut cols[1], |p| {
                 p.line(Line::new("light", phase(|h| h.seconds.light)));
                 p.line(Line::new("build", phase(|h| h.seconds.build)));

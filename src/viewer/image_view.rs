@@ -28,8 +28,27 @@ impl App {
                 .labelled_by(l.id);
             if self.mode == ViewMode::Image {
                 let l = ui.label(format!("exposure {:+.1} EV", self.exposure));
-                ui.add(egui::Slider::new(&mut self.exposure, -8.0..=8.0).show_value(false))
-                    .labelled_by(l.id);
+                // Wide enough that a pixel of drag is a tenth of a stop, not a third.
+                ui.spacing_mut().slider_width = 160.0;
+                let r = ui
+                    .add(
+                        egui::Slider::new(&mut self.exposure, -8.0..=8.0)
+                            .step_by(0.1)
+                            .show_value(false),
+                    )
+                    .labelled_by(l.id)
+                    .on_hover_text("Exposure in stops; double-click: back to 0 EV");
+                if r.double_clicked() {
+                    self.exposure = 0.0;
+                }
+                if self.exposure != 0.0
+                    && ui
+                        .small_button("0 EV")
+                        .on_hover_text("Reset the exposure")
+                        .clicked()
+                {
+                    self.exposure = 0.0;
+                }
                 let l = ui.label("tone map");
                 egui::ComboBox::from_id_salt("tone map")
                     .selected_text(format!("{:?}", self.tone))

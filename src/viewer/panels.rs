@@ -465,11 +465,8 @@ impl App {
             "time to target: {} now, {} suggested{}",
             fmt_secs(g.seconds_to_target_current),
             fmt_secs(g.seconds_to_target_suggested),
-            if g.reliable {
-                ""
-            } else {
-                " (a heavy-tailed term: may still rise)"
-            }
+            crate::analysis::text::flag_words(&snap.region_stats)
+                .map_or(String::new(), |w| format!(" ({w}: may still rise)"))
         ));
         ui.horizontal(|ui| {
             if ui
@@ -496,7 +493,7 @@ impl App {
                 let last = s.history.last();
                 let spi = last.map_or(0.0, |h| h.seconds.total);
                 let paths = last.map_or(0, |h| h.counts.camera_paths);
-                let spp = s.iteration as f64 * s.settings.mean_nb();
+                let spp = s.samples_per_pixel;
                 ui.label(format!(
                     "{} | iteration {} | {:.0} samples/pixel | {:.1} s | {:.3} s/it | {:.2} M camera paths/s | {:.2} M photons | ~{:.0} MB{}",
                     s.scene,
@@ -524,9 +521,13 @@ impl App {
                         g.eta
                             .map_or(String::new(), |e| format!(", ETA {}", fmt_secs(e))),
                         if g.held {
-                            " (rms reached, but a term is heavy-tailed: not called reached)"
+                            format!(
+                                " (rms reached, but {}: not called reached)",
+                                crate::analysis::text::flag_words(&s.region_stats)
+                                    .unwrap_or_else(|| "a term is flagged".into())
+                            )
                         } else {
-                            ""
+                            String::new()
                         }
                     ));
                 }
@@ -613,10 +614,10 @@ fn region_table(ui: &mut egui::Ui, s: &Snapshot) {
             }
         });
     ui.small("relative noise of one iteration, as in the paper's Fig. 3; ± one jackknife standard error; k: tail shape");
-    if !r.terms_reliable() {
+    if let Some(w) = crate::analysis::text::flag_words(r) {
         ui.colored_label(
             Color32::from_rgb(255, 140, 60),
-            "(!) A term is not yet trustworthy: the measured sigma and the time to target may still rise.",
+            format!("(!) {w}: the measured sigma and the time to target may still rise."),
         );
     }
 }

@@ -133,6 +133,8 @@ pub struct Snapshot {
     pub moments: Vec<RawMoments>,
     pub nb: Vec<u32>,
     pub history: Vec<IterationStats>,
+    /// Camera paths traced per pixel over every iteration so far, at the counts each ran.
+    pub samples_per_pixel: f64,
     pub model: Option<TimingModel>,
     pub suggestion: Option<Suggestion>,
     pub starvation: Option<Vec<f32>>,
@@ -760,6 +762,12 @@ impl Worker {
             moments,
             nb,
             history: r.history[r.history.len().saturating_sub(200)..].to_vec(),
+            samples_per_pixel: r
+                .history
+                .iter()
+                .map(|h| h.counts.camera_paths as f64)
+                .sum::<f64>()
+                / (w as f64 * h as f64).max(1.0),
             model,
             suggestion: self.plan.as_ref().map(|p| p.0.clone()),
             starvation: self
