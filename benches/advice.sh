@@ -30,7 +30,8 @@ suggest() {
   local scene="$1" nf="$2" nb="$3" seed="$4"
   shift 4
   local out="$tmp/s-$(basename "$scene" .toml)-$nf-$nb-$seed.json"
-  "$BIN" suggest "$scene" "${SIZE[@]}" --nf "$nf" --nb "$nb" --seed "$seed" --quiet \
+  # One round per call: the loop below applies the steps itself.
+  "$BIN" suggest "$scene" "${SIZE[@]}" --nf "$nf" --nb "$nb" --seed "$seed" --quiet --rounds 1 \
     ${PILOT_ITERS:+--pilot-iters "$PILOT_ITERS"} --summary "$out" "$@" >/dev/null
   echo "$out"
 }

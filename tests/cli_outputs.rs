@@ -639,3 +639,54 @@ fn a_term_whose_coefficient_vanishes_is_not_shown_as_measured() {
         );
     }
 }
+
+/// `suggest --rounds`: each round starts at the counts the one before suggested, only a
+/// recommended step at the edge of the trusted box goes on, and the final counts are the
+/// last round's suggestion when recommended, its own counts otherwise.
+#[test]
+fn suggest_rounds_chain() {
+    let d = tmpdir("rounds");
+    let sj = d.join("s.json");
+    let o = bdpm()
+        .args([
+            "suggest",
+            "embedded:paper_cornell",
+            "--width",
+            "64",
+            "--height",
+            "64",
+        ])
+        .args(["--nf", "100000", "--nb", "4", "--rounds", "3", "-q"])
+        .arg("--summary")
+        .arg(&sj)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&sj).unwrap()).unwrap();
+    let rounds = v["rounds"].as_array().unwrap();
+    assert!(!rounds.is_empty() && rounds.len() <= 3, "{v}");
+    assert_eq!(rounds[0]["nf"], 100000);
+    for k in 1..rounds.len() {
+        let (p, r) = (&rounds[k - 1], &rounds[k]);
+        assert_eq!(r["nf"], p["suggested_nf"], "{rounds:?}");
+        assert_eq!(r["nb"], p["suggested_nb"], "{rounds:?}");
+        assert!(p["recommended"].as_bool().unwrap() && p["at_trust_edge"].as_bool().unwrap());
+    }
+    let last = rounds.last().unwrap();
+    let (nf, nb) = if last["recommended"].as_bool().unwrap() {
+        (&last["suggested_nf"], &last["suggested_nb"])
+    } else {
+        (&last["nf"], &last["nb"])
+    };
+    assert_eq!((&v["final_nf"], &v["final_nb"]), (nf, nb));
+    // The paper's counts are far from this size's optimum: the first step is taken (README,
+    // "What bdpm decides under a heavy tail").
+    assert!(rounds[0]["recommended"].as_bool().unwrap(), "{rounds:?}");
+    let o = bdpm()
+        .args(["suggest", "embedded:paper_cornell", "--rounds", "0"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--rounds must be at least 1"));
+}

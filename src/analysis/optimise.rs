@@ -427,4 +427,75 @@ mod tests {
         let t2 = time_to_target(&m, &s, 1, 1000.0, 10.0, 0.05);
         assert!((t2 / t1 - 4.0).abs() < 1e-12);
     }
+
+    /// The rounds of `suggest`: each optimises in the box within 2x of its counts, from
+    /// sums known only to 5% (fresh noise every round), and moves while the optimum lies on
+    /// the box's edge. From starts far from a known optimum it stops within a few rounds,
+    /// where J is within 10% of the optimum's, and never returns to the counts of two
+    /// rounds before (no 2-cycle).
+    #[test]
+    fn rounds_reach_the_optimum_without_cycling() {
+        use crate::rng::{Purpose, Rng};
+        let m = model();
+        let pixels = 64 * 64;
+        let box_of = |nf: u64, nb: u32| Bounds {
+            nf_min: (nf / 2).max(2),
+            nf_max: nf * 2,
+            nb_min: (nb / 2).max(2),
+            nb_max: (nb * 2).clamp(2, 4096),
+        };
+        for (k, &(a, b, f)) in [(1e3, 0.5, 2e4), (10.0, 5.0, 1e2), (2e4, 3.0, 5e3)]
+            .iter()
+            .enumerate()
+        {
+            let truth = Sums { a, b, f, pixels };
+            let best = optimise_uniform(&m, &truth, pixels, &Bounds::default());
+            for (start, seed) in [
+                ((2_000_000u64, 2u32), 1u64),
+                ((200, 1000), 2),
+                ((50_000, 64), 3),
+            ] {
+                let mut rng = Rng::new(seed + 10 * k as u64, 0, Purpose::PathTracer, 0);
+                let mut noisy = || {
+                    let (u1, u2) = rng.uniform2();
+                    let g = (-2.0 * (1.0 - u1 as f64).ln()).sqrt()
+                        * (std::f64::consts::TAU * u2 as f64).cos();
+                    1.0 + 0.05 * g
+                };
+                let (mut nf, mut nb) = start;
+                let mut seen: Vec<(u64, u32)> = vec![(nf, nb)];
+                let mut stopped = false;
+                for _ in 0..16 {
+                    let s = Sums {
+                        a: a * noisy(),
+                        b: b * noisy(),
+                        f: f * noisy(),
+                        pixels,
+                    };
+                    let bx = box_of(nf, nb);
+                    let g = optimise_uniform(&m, &s, pixels, &bx);
+                    let edge = (g.nf == bx.nf_min && bx.nf_min > 2)
+                        || g.nf == bx.nf_max
+                        || (g.nb == bx.nb_min && bx.nb_min > 2)
+                        || g.nb == bx.nb_max;
+                    (nf, nb) = (g.nf, g.nb);
+                    if seen.len() >= 2 {
+                        assert_ne!((nf, nb), seen[seen.len() - 2], "a 2-cycle: {seen:?}");
+                    }
+                    seen.push((nf, nb));
+                    if !edge {
+                        stopped = true;
+                        break;
+                    }
+                }
+                assert!(stopped, "no stop in 16 rounds: {seen:?}");
+                let j = j_uniform(&m, &truth, pixels, nf as f64, nb as f64);
+                assert!(
+                    j <= best.j * 1.1,
+                    "case {k} from {start:?}: J {j} against the optimum's {} ({seen:?})",
+                    best.j
+                );
+            }
+        }
+    }
 }

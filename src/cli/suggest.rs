@@ -34,6 +34,10 @@ pub struct SuggestArgs {
     /// Weights 1 (absolute noise) instead of the relative 1/(L^2 + (0.1 mean L)^2).
     #[arg(long)]
     pub absolute: bool,
+    /// Rounds at most: while the suggestion is recommended and lies on the edge of the box the
+    /// timing model is trusted in, pilot again at the suggested counts and suggest from there.
+    #[arg(long, default_value_t = 4)]
+    pub rounds: u32,
     /// Render this many seconds at the current and at the suggested counts and measure.
     #[arg(long, allow_negative_numbers = true)]
     pub validate: Option<f64>,
@@ -59,6 +63,20 @@ pub struct Measured {
     pub final_variance_se: f64,
 }
 
+/// One round: the counts its pilot ran at and what it suggested from them.
+#[derive(Serialize, Clone, Debug)]
+pub struct Round {
+    pub nf: u64,
+    pub nb: u32,
+    pub suggested_nf: u64,
+    pub suggested_nb: u32,
+    pub predicted_speedup: f64,
+    pub guaranteed_speedup: f64,
+    pub recommended: bool,
+    pub at_trust_edge: bool,
+    pub decided_by: String,
+}
+
 #[derive(Serialize)]
 pub struct SuggestSummary {
     pub scene: String,
@@ -68,6 +86,12 @@ pub struct SuggestSummary {
     pub nb: u32,
     pub roi: [u32; 4],
     pub pilot_iterations: u64,
+    /// Every round (`--rounds`); `suggestion` is the last one's, made at its counts.
+    pub rounds: Vec<Round>,
+    /// The counts to render at: the last round's suggestion where it is recommended, else
+    /// the counts the last round ran at.
+    pub final_nf: u64,
+    pub final_nb: u32,
     pub timing_model: TimingModel,
     pub timing_fit: &'static str,
     pub suggestion: Suggestion,
@@ -174,6 +198,9 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
             bail!("--validate must be a positive number of seconds (got {v})");
         }
     }
+    if a.rounds < 1 {
+        bail!("--rounds must be at least 1 (got 0)");
+    }
     if a.pilot_iters < 6 {
         bail!("--pilot-iters must be at least 6 (the pilot cycles a 3x2 design of counts)");
     }
@@ -186,7 +213,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         a.render.height,
     )?);
     super::check_not_inputs(&outputs, &super::inputs_of(&scene, &a.render))?;
-    let base = settings_for(&scene, &a.render)?;
+    let first = settings_for(&scene, &a.render)?;
     let (w, h) = (scene.camera.width, scene.camera.height);
     let reference = match &a.render.reference {
         Some(p) => Some(crate::analysis::reference::load_reference(p, w, h)?),
@@ -198,7 +225,6 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     }
     let pool = crate::render::thread_pool(a.render.threads, |_| {})?;
     pool.install(|| {
-        let (r, model) = pilot(&scene, &base, a.pilot_iters)?;
         let want_map = a.per_pixel || a.nb_map_out.is_some();
         let opts = PlanOptions {
             roi,
@@ -206,7 +232,41 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
             target_rms: a.target_rms,
             per_pixel: want_map,
         };
-        let plan = plan(&r, &model, &opts, &r.region(roi))?;
+        // Round after round while the step is recommended and stops at the box's edge: the
+        // optimum lies beyond it. Each round's pilot is fresh (its counts differ).
+        let mut base = first.clone();
+        let mut rounds: Vec<Round> = Vec::new();
+        let (r, model, plan) = loop {
+            let (r, model) = pilot(&scene, &base, a.pilot_iters)?;
+            let plan = plan(&r, &model, &opts, &r.region(roi))?;
+            let g = &plan.suggestion;
+            rounds.push(Round {
+                nf: base.nf,
+                nb: base.nb,
+                suggested_nf: g.nf,
+                suggested_nb: g.nb,
+                predicted_speedup: g.predicted_speedup,
+                guaranteed_speedup: g.guaranteed_speedup,
+                recommended: g.recommended,
+                at_trust_edge: g.at_trust_edge,
+                decided_by: g.decided_by.clone(),
+            });
+            let more = g.recommended
+                && g.at_trust_edge
+                && (rounds.len() as u32) < a.rounds.max(1)
+                && interrupted().is_none();
+            if !more {
+                break (r, model, plan);
+            }
+            base.nf = g.nf;
+            base.nb = g.nb;
+        };
+        let last = rounds.last().expect("one round at least");
+        let (final_nf, final_nb) = if last.recommended {
+            (last.suggested_nf, last.suggested_nb)
+        } else {
+            (last.nf, last.nb)
+        };
         let reference = reference
             .as_ref()
             .map(|rf| {
@@ -234,14 +294,15 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                 &[],
             )?);
         }
-        let best = (suggestion.nf, suggestion.nb);
+        // Validation compares the counts the run started at with the counts it ends at.
+        let best = (final_nf, final_nb);
         let validation = match a.validate {
             None => None,
             Some(secs) => {
                 let weights: Vec<(usize, f64)> =
                     idx.iter().copied().zip(weights.iter().copied()).collect();
-                let mut s = base.clone();
-                s.seed = base.seed.wrapping_add(1000);
+                let mut s = first.clone();
+                s.seed = first.seed.wrapping_add(1000);
                 let cur = measure(scene.clone(), s.clone(), secs, roi, &weights)?;
                 s.nf = best.0;
                 s.nb = best.1;
@@ -269,10 +330,13 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         let summary = SuggestSummary {
             scene: scene.name.clone(),
             interrupted: interrupted().is_some(),
-            nf: base.nf,
-            nb: base.nb,
+            nf: first.nf,
+            nb: first.nb,
             roi,
             pilot_iterations: a.pilot_iters,
+            rounds,
+            final_nf,
+            final_nb,
             timing_model: model,
             timing_fit: if model.from_design {
                 "design"
@@ -294,6 +358,18 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     })
 }
 
+impl SuggestSummary {
+    /// The predicted speed-up from the first counts to the final ones: the product of the
+    /// recommended rounds' (each predicted by its own pilot).
+    pub fn predicted_overall(&self) -> f64 {
+        self.rounds
+            .iter()
+            .filter(|r| r.recommended)
+            .map(|r| r.predicted_speedup)
+            .product()
+    }
+}
+
 pub fn report(s: &SuggestSummary) -> String {
     let g = &s.suggestion;
     let m = &s.timing_model;
@@ -301,9 +377,36 @@ pub fn report(s: &SuggestSummary) -> String {
         "timing model ({} fit): T = {:.3e} + {:.3e} NF + sum_p NB_p ({:.3e} + {:.3e} NF) s\n",
         s.timing_fit, m.t0, m.t_light, m.t_camera, m.t_merge
     );
+    if s.rounds.len() > 1 {
+        for (k, rd) in s.rounds.iter().enumerate() {
+            t += &format!(
+                "round {}: NF {} NB {} -> NF {} NB {}, predicted {:.2}x, {}: {}\n",
+                k + 1,
+                rd.nf,
+                rd.nb,
+                rd.suggested_nf,
+                rd.suggested_nb,
+                rd.predicted_speedup,
+                if rd.recommended {
+                    "recommended"
+                } else {
+                    "kept"
+                },
+                rd.decided_by
+            );
+        }
+    }
+    let last = s.rounds.last();
     t += &format!(
-        "current   NF = {:>9}  NB = {:>5}   seconds to rms target: {:.3e}\n",
-        s.nf, s.nb, g.seconds_to_target_current
+        "current   NF = {:>9}  NB = {:>5}   seconds to rms target: {:.3e}{}\n",
+        last.map_or(s.nf, |r| r.nf),
+        last.map_or(s.nb, |r| r.nb),
+        g.seconds_to_target_current,
+        if s.rounds.len() > 1 {
+            "   (the last round's counts)"
+        } else {
+            ""
+        }
     );
     t += &format!(
         "suggested NF = {:>9}  NB = {:>5}   seconds to rms target: {:.3e}   predicted speed-up {:.2}x\n",
@@ -316,13 +419,19 @@ pub fn report(s: &SuggestSummary) -> String {
         );
     }
     t += &format!("  {}\n", g.recommendation());
-    if g.at_trust_edge {
-        t += &format!("  (at the edge of the range the timing model is trusted in, {TRUST}x around the current counts: apply it and run suggest again)\n");
+    if g.at_trust_edge && g.recommended {
+        t += &format!("  (at the edge of the range the timing model is trusted in, {TRUST}x around the current counts, after {} rounds: more --rounds, or apply it and run suggest again)\n", s.rounds.len());
     }
     t += &format!(
         "  within 10% of the best: NF in [{}, {}], NB in [{}, {}]\n",
         g.nf_range[0], g.nf_range[1], g.nb_range[0], g.nb_range[1]
     );
+    if s.rounds.len() > 1 || (s.final_nf, s.final_nb) != (s.nf, s.nb) {
+        t += &format!(
+            "render at NF {} NB {} (started from NF {} NB {})\n",
+            s.final_nf, s.final_nb, s.nf, s.nb
+        );
+    }
     if let Some(p) = &g.per_pixel {
         t += &format!(
             "per-pixel NF = {:>9}  mean NB = {:.1}   predicted speed-up {:.2}x\n",
@@ -359,7 +468,7 @@ pub fn report(s: &SuggestSummary) -> String {
     if let Some(v) = &s.validation {
         t += &format!(
             "measured over {:.0} s each: current {} it, suggested {} it: measured speed-up {:.2}x (predicted {:.2}x)\n",
-            v.seconds, v.current.iterations, v.suggested.iterations, v.measured_speedup, g.predicted_speedup
+            v.seconds, v.current.iterations, v.suggested.iterations, v.measured_speedup, s.predicted_overall()
         );
         if let (Some(m), Some(p)) = (v.measured_speedup_per_pixel, &g.per_pixel) {
             t += &format!(
