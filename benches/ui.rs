@@ -13,6 +13,7 @@ use egui_kittest::Harness;
 use std::time::{Duration, Instant};
 
 #[path = "../tests/common/viewer.rs"]
+#[allow(dead_code)]
 mod viewer_common;
 use viewer_common::wait;
 

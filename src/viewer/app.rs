@@ -429,7 +429,7 @@ const HELP: &str = "Reading the component map (view 1): each pixel's noise of on
 more camera paths per pixel; blue: light-path (1 - 1/NB)(F - L²)/NF, falls only with more light paths. Green regions want a larger NB, \
 blue regions a larger NF; red regions are helped by either. The suggestions weigh this against the measured cost of \
 each ray kind. A term marked (!) is heavy-tailed: a few paths dominate it, its error bar understates the error, and \
-no change of counts is recommended until it settles; the reliability view shows where (tail shape k per 8x8 tile, \
+a change of counts is recommended only if it pays even when that term is far larger than it reads; the reliability view shows where (tail shape k per 8x8 tile, \
 above 0.7 unreliable). Compare: load a reference EXR or pin the render as image A (Reference panel); A flips \
 between A and the live render B, B shows them side by side, and the views B - A and B - A over its noise show where they \
 differ and whether by more than noise (bias); the error chart splits the error against A into variance and bias^2. \

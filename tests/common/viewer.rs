@@ -15,3 +15,19 @@ pub fn wait(h: &mut Harness<'static, App>, what: &str, cond: impl Fn(&App) -> bo
         std::thread::sleep(Duration::from_millis(10));
     }
 }
+
+/// The tiny test scene (tests/data/tiny.toml).
+pub const TINY: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tiny.toml");
+
+/// A viewer on the tiny scene, drawn offscreen.
+pub fn harness() -> Harness<'static, App> {
+    Harness::builder()
+        .with_size(egui::Vec2::new(1400.0, 900.0))
+        .wgpu()
+        .build_eframe(|cc| App::new(&cc.egui_ctx, Some(TINY.to_string())))
+}
+
+/// The iteration of the viewer's latest snapshot (0 before the first).
+pub fn iteration(a: &App) -> u64 {
+    a.snapshot.as_ref().map_or(0, |s| s.iteration)
+}

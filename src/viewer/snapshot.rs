@@ -1,0 +1,143 @@
+//! What the viewer and its worker say to each other: the commands, and the snapshot the
+//! worker publishes (the image, its noise, the statistics, the suggestion, the tracks).
+
+use crate::analysis::plan::Suggestion;
+use crate::analysis::timing::TimingModel;
+use crate::noise::{PixelNoise, RawMoments, RegionStats};
+use crate::render::{IterationStats, Settings};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// What the worker is asked to do.
+#[derive(Debug, Clone)]
+pub enum Command {
+    /// New settings; the renderer keeps or resets its accumulators as the change requires.
+    Settings(Settings),
+    /// Load a scene file (or `embedded:default`); resets everything.
+    LoadScene(String),
+    Pause,
+    Resume,
+    Reset,
+    Region([u32; 4]),
+    /// Apply the current suggestion: uniform counts, or the per-pixel NB map.
+    ApplySuggestion {
+        per_pixel: bool,
+    },
+    /// Target relative rms for the time-to-target estimate.
+    Target(f64),
+    /// Render until this goal, then pause.
+    Goal(Goal),
+    SaveExr(PathBuf),
+    /// Load an RGB EXR of the image's size as image A, the reference the error is measured
+    /// against (the same loading as `render --reference`).
+    LoadReference(PathBuf),
+    /// The current mean image becomes A (compare a later run against this one).
+    PinReference,
+    ClearReference,
+    /// Whether the tail map is on screen: it is kept current only then (it costs about a
+    /// third of the periodic statistics).
+    ShowTails(bool),
+    Shutdown,
+}
+
+/// Image A: a reference loaded from an EXR or a pinned earlier state of the render.
+#[derive(Clone)]
+pub struct RefImage {
+    /// Where it came from, for the UI ("ref.exr", "pinned at iteration 40").
+    pub name: String,
+    pub data: Arc<crate::analysis::reference::Reference>,
+    /// The run it was pinned from (`Renderer::run`; None: a file).
+    pub run: Option<u64>,
+}
+
+/// The error of the image against A over the region at a moment of the render: relative MSE
+/// and its split (reference.rs), and the variance the components predict for the image.
+#[derive(Clone, Copy, Debug)]
+pub struct ErrorPoint {
+    pub seconds: f64,
+    pub rel_mse: f64,
+    pub variance: f64,
+    pub bias2: f64,
+    pub bias2_se: f64,
+    pub predicted_variance: f64,
+    /// The reference's own relative variance (None: unknown, assumed clean).
+    pub reference_variance: Option<f64>,
+}
+
+/// When a render pauses by itself: after a number of iterations, of seconds, or when the region's measured
+/// relative rms of the image reaches a target (and every term is reliable: a target judged
+/// on a heavy-tailed term is not called reached).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum Goal {
+    #[default]
+    None,
+    Iterations(u64),
+    Seconds(f64),
+    Rms(f64),
+}
+
+/// Where the render stands against its goal.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct GoalState {
+    pub goal: Goal,
+    /// The iteration the goal counts from.
+    pub from_iteration: u64,
+    /// Done so far, as a fraction (0..1) where it can be said.
+    pub progress: Option<f64>,
+    /// Seconds left, estimated.
+    pub eta: Option<f64>,
+    /// Set once reached (the render then pauses), with what was reached.
+    pub reached: Option<String>,
+    /// The target rms is met by the measure but a term is heavy-tailed: not called reached.
+    pub held: bool,
+}
+
+/// Region rms of the final image at a moment of the render: measured from the per-pixel
+/// sample variances, predicted from the components.
+#[derive(Clone, Copy, Debug)]
+pub struct RmsPoint {
+    pub seconds: f64,
+    pub measured: f64,
+    pub predicted: f64,
+}
+
+/// One iteration's region rms (relative, one iteration): predicted and measured.
+#[derive(Clone, Copy, Debug)]
+pub struct SigmaPoint {
+    pub iteration: u64,
+    pub predicted: f64,
+    pub measured: f64,
+}
+
+pub struct Snapshot {
+    pub seq: u64,
+    pub scene: String,
+    pub width: u32,
+    pub height: u32,
+    pub iteration: u64,
+    pub elapsed: f64,
+    pub settings: Settings,
+    pub image: Vec<[f32; 3]>,
+    pub noise: Vec<PixelNoise>,
+    pub moments: Vec<RawMoments>,
+    pub nb: Vec<u32>,
+    pub history: Vec<IterationStats>,
+    /// Camera paths traced per pixel over every iteration so far, at the counts each ran.
+    pub samples_per_pixel: f64,
+    pub model: Option<TimingModel>,
+    pub suggestion: Option<Suggestion>,
+    pub starvation: Option<Vec<f32>>,
+    pub region: [u32; 4],
+    pub region_stats: RegionStats,
+    /// Per-pixel tail shapes [interaction, camera, light] (8x8 tiles; NaN: not diagnosable).
+    pub tail_map: Option<Arc<Vec<[f32; 3]>>>,
+    pub rms_track: Vec<RmsPoint>,
+    pub sigma_track: Vec<SigmaPoint>,
+    pub memory_bytes: u64,
+    pub paused: bool,
+    pub goal: GoalState,
+    pub reference: Option<RefImage>,
+    /// The error against A over the region (None without A).
+    pub reference_error: Option<crate::analysis::reference::ReferenceError>,
+    pub error_track: Vec<ErrorPoint>,
+}
