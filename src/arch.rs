@@ -72,12 +72,22 @@ pub fn prefetch<T>(x: &T) {
 /// advised to use transparent huge pages before its first write (where the kernel's setting
 /// is `madvise`, the default of most distributions; a refused advice changes nothing).
 pub fn zeroed_vec<T: bytemuck::Zeroable>(n: usize) -> Vec<T> {
-    let mut v: Vec<T> = bytemuck::allocation::zeroed_vec(n);
-    advise_huge_pages(
-        v.as_mut_ptr() as usize,
-        n.saturating_mul(std::mem::size_of::<T>()),
-    );
-    v
+    try_zeroed_vec(n, "a buffer").unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// `zeroed_vec`, with an error naming `what` where the memory (or the process's limit on it)
+/// does not have room. bytemuck's `zeroed_vec` unwraps a failed allocation into a panic; its
+/// `try_zeroed_vec` is used instead, so that a run over the machine's limit ends with a message.
+pub fn try_zeroed_vec<T: bytemuck::Zeroable>(n: usize, what: &str) -> anyhow::Result<Vec<T>> {
+    let bytes = n.saturating_mul(std::mem::size_of::<T>());
+    let mut v: Vec<T> = bytemuck::allocation::try_zeroed_vec(n).map_err(|()| {
+        anyhow::anyhow!(
+            "cannot allocate {:.1} MB for {what}: the machine's memory, or the limit on this process, has no room (lower the resolution or the counts)",
+            bytes as f64 / 1e6
+        )
+    })?;
+    advise_huge_pages(v.as_mut_ptr() as usize, bytes);
+    Ok(v)
 }
 
 /// `v.resize(n, value)`, where a buffer that grows to 2 MiB or more is first reserved and

@@ -43,6 +43,17 @@ pub fn check_threads(threads: Option<usize>) -> Result<()> {
 /// Outputs that are what their names say (`--out` and `--nb-map-out` end in .exr) and
 /// name files of their own.
 pub fn check_outputs(outputs: &[(&str, &Path)]) -> Result<()> {
+    let stdout: Vec<&str> = outputs
+        .iter()
+        .filter(|(_, p)| p.as_os_str() == "-")
+        .map(|(f, _)| *f)
+        .collect();
+    if stdout.len() > 1 {
+        bail!(
+            "{} all name standard output (-): one output at most can be written there",
+            stdout.join(" and ")
+        );
+    }
     let mut seen: Vec<(PathBuf, &str)> = Vec::new();
     for &(flag, p) in outputs {
         if matches!(

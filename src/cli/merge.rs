@@ -156,7 +156,7 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
     let (w, h) = (info.width, info.height);
     let roi = super::region_of(a.roi, w, h)?;
     let pool = crate::render::thread_pool(a.threads, |_| {})?;
-    let mut accum = Accum::new(w as usize * h as usize);
+    let mut accum = Accum::try_new(w as usize * h as usize)?;
     for shard in &a.shards {
         let mut overflow = None;
         open_state(shard)?.for_each(|p, x| {

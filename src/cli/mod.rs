@@ -411,29 +411,24 @@ pub fn main() -> i32 {
             return match suggest::run(&a) {
                 Ok(s) => {
                     if !a.render.quiet {
-                        print!("{}", suggest::report(&s));
+                        let outs = [a.render.summary.as_deref(), a.nb_map_out.as_deref()];
+                        report_text(&suggest::report(&s), &outs);
                     }
                     exit_code_after(&s.scene)
                 }
-                Err(e) => {
-                    eprintln!("error: {e:#}");
-                    1
-                }
+                Err(e) => failed(&e),
             };
         }
         Some(Command::Converge(a)) => {
             return match converge::run(&a) {
                 Ok(rows) => {
                     if !a.render.quiet {
-                        print!("{}", converge::report(&rows));
-                        println!("wrote {}", a.csv.display());
+                        let t = format!("{}wrote {}\n", converge::report(&rows), a.csv.display());
+                        report_text(&t, &[Some(a.csv.as_path()), a.plot.as_deref()]);
                     }
                     exit_code_after(&a.render.scene)
                 }
-                Err(e) => {
-                    eprintln!("error: {e:#}");
-                    1
-                }
+                Err(e) => failed(&e),
             };
         }
         Some(Command::Merge(a)) => {
@@ -451,10 +446,7 @@ pub fn main() -> i32 {
                     }
                     0
                 }
-                Err(e) => {
-                    eprintln!("error: {e:#}");
-                    1
-                }
+                Err(e) => failed(&e),
             };
         }
         Some(Command::View { scene, reference }) => return view(scene, reference),
@@ -463,28 +455,46 @@ pub fn main() -> i32 {
     match render(&args) {
         Ok((_, s)) => {
             if !args.quiet {
-                println!(
-                    "{}: {} iterations in {:.2} s ({:.3} s/iteration), mean RGB ({:.4}, {:.4}, {:.4})",
+                let mut t = format!(
+                    "{}: {} iterations in {:.2} s ({:.3} s/iteration), mean RGB ({:.4}, {:.4}, {:.4})\n",
                     s.scene, s.iterations, s.seconds, s.seconds_per_iteration.total, s.mean_rgb[0], s.mean_rgb[1], s.mean_rgb[2]
                 );
                 if s.integrator == Integrator::Bdpm && !args.no_stats {
-                    print!("{}", region_table(&s));
+                    t += &region_table(&s);
                 }
                 if let Some(e) = &s.reference {
-                    print!("{}", reference_line(e));
+                    t += &reference_line(e);
                     if let Some(v) = e.verdict() {
-                        println!("{v}");
+                        t += &format!("{v}\n");
                     }
                 }
                 if let Some(p) = &args.out {
-                    println!("wrote {}", p.display());
+                    t += &format!("wrote {}\n", p.display());
                 }
+                report_text(&t, &[args.out.as_deref(), args.summary.as_deref()]);
             }
             exit_code_after(&format!("{} iterations of {}", s.iterations, s.scene))
         }
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            1
-        }
+        Err(e) => failed(&e),
+    }
+}
+
+/// The human-readable report on standard output, or on standard error where an output is
+/// written to standard output (`-`): the text never lands inside an EXR, JSON or CSV stream.
+fn report_text(text: &str, outputs: &[Option<&Path>]) {
+    if outputs.iter().flatten().any(|p| p.as_os_str() == "-") {
+        eprint!("{text}");
+    } else {
+        print!("{text}");
+    }
+}
+
+/// A command that failed: its error on stderr, and 1, or 128 + the signal when a signal cut
+/// it short (whatever the command was doing when it noticed).
+fn failed(e: &anyhow::Error) -> i32 {
+    eprintln!("error: {e:#}");
+    match interrupted() {
+        None => 1,
+        Some(sig) => 128 + sig,
     }
 }

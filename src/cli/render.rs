@@ -1,6 +1,7 @@
 //! `bdpm render`: the render, its outputs and the region table.
 
 use super::*;
+use anyhow::Context;
 
 /// Render per the arguments; returns the renderer and the summary (used by tests too).
 pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
@@ -227,6 +228,21 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         pending.push(prepare_text(p, &serde_json::to_string_pretty(&summary)?)?);
     }
     commit_all(pending)?;
+    // A render that is not a shard leaves no state file of an earlier shard beside its EXR:
+    // `merge` would take that state for this image's.
+    if let (None, Some(out)) = (&state, &a.out) {
+        if let crate::output::atomic::Target::File(f) = crate::output::atomic::target(out)? {
+            let stale = crate::output::shard::state_path(&f);
+            if std::fs::symlink_metadata(&stale).is_ok() {
+                std::fs::remove_file(&stale).with_context(|| {
+                    format!(
+                        "{}: a state file of an earlier shard beside the new EXR, not removed",
+                        stale.display()
+                    )
+                })?;
+            }
+        }
+    }
     if let (Some(d), Some(scale), false) = (&a.figures, scale, a.quiet) {
         println!(
             "wrote figures to {} (component map: full intensity = relative sigma {scale:.3})",

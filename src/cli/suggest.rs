@@ -204,8 +204,11 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     if a.pilot_iters < 6 {
         bail!("--pilot-iters must be at least 6 (the pilot cycles a 3x2 design of counts)");
     }
-    if a.target_rms.is_nan() || a.target_rms <= 0.0 {
-        bail!("--target-rms must be positive");
+    if !(a.target_rms.is_finite() && a.target_rms > 0.0) {
+        bail!(
+            "--target-rms must be a positive finite relative rms (got {})",
+            a.target_rms
+        );
     }
     let scene = Arc::new(open_scene(
         &a.render.scene,

@@ -23,11 +23,19 @@ impl Accum {
     /// the first iteration. (Empty is all zero bits: every field is a count, a sum or a
     /// zero-padded tail list.)
     pub fn new(n: usize) -> Accum {
-        Accum {
-            pixels: crate::arch::zeroed_vec(n),
-            planes: crate::arch::zeroed_vec(n.saturating_mul(BLOCKS)),
+        Accum::try_new(n).unwrap_or_else(|e| panic!("{e:#}"))
+    }
+
+    /// `new`, failing with a message where the memory has no room for the accumulators.
+    pub fn try_new(n: usize) -> anyhow::Result<Accum> {
+        Ok(Accum {
+            pixels: crate::arch::try_zeroed_vec(n, "the per-pixel accumulators")?,
+            planes: crate::arch::try_zeroed_vec(
+                n.saturating_mul(BLOCKS),
+                "the per-pixel iteration blocks",
+            )?,
             written: [false; BLOCKS],
-        }
+        })
     }
 
     pub fn len(&self) -> usize {

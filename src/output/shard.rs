@@ -519,7 +519,7 @@ impl StateReader {
     /// Read the accumulators.
     pub fn read_all(self) -> Result<Accum> {
         let n = self.info.width as usize * self.info.height as usize;
-        let mut v = Accum::new(n);
+        let mut v = Accum::try_new(n)?;
         self.for_each(|p, a| v.set(p, &a))?;
         Ok(v)
     }

@@ -192,7 +192,7 @@ impl Renderer {
     pub fn new(scene: Arc<Scene>, settings: Settings) -> Result<Renderer> {
         let (width, height) = (scene.camera.width, scene.camera.height);
         validate(&scene, &settings, width, height)?;
-        let accum = Accum::new((width * height) as usize);
+        let accum = Accum::try_new((width * height) as usize)?;
         Renderer::from_accum(scene, settings, accum, 0, 0)
     }
 

@@ -113,9 +113,31 @@ fn finite3(a: [f32; 3]) -> bool {
     a.iter().all(|x| x.is_finite())
 }
 
+/// The largest scene file read (a scene of 100000 point lights is about 10 MB).
+pub const MAX_SCENE_FILE: u64 = 64 << 20;
+
 /// Load a scene file from disk.
 pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
     let shown = path.display().to_string();
+    // Its kind and size first, from the metadata: opening a FIFO would wait for a writer,
+    // and a device or a huge file would be read until memory runs out.
+    let m = std::fs::metadata(path)
+        .map_err(|e| err(&shown, format!("cannot read the scene file: {e}")))?;
+    if !m.is_file() {
+        return Err(err(
+            &shown,
+            "the scene is not a regular file (a folder, a FIFO or a device)",
+        ));
+    }
+    if m.len() > MAX_SCENE_FILE {
+        return Err(err(
+            &shown,
+            format!(
+                "the scene file is {} bytes; the limit is {MAX_SCENE_FILE} (meshes belong in OBJ files)",
+                m.len()
+            ),
+        ));
+    }
     let text = std::fs::read_to_string(path)
         .map_err(|e| err(&shown, format!("cannot read the scene file: {e}")))?;
     let dir = path

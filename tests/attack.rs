@@ -1,0 +1,206 @@
+//! The hostile-input corpus (tests/attack/cases.txt): each case's exit code and the words
+//! of its message, with no stray file left behind; and the classes that need more than one
+//! command: an allocation over the process's limit, a stale shard state, a signal.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_bdpm");
+const CAMERA: &str = "[camera]\neye = [0.278, 0.273, -0.8]\ntarget = [0.278, 0.273, 0.0]\nvfov_deg = 39.3\nwidth = 16\nheight = 16\n";
+
+fn fresh(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("bdpm-attack-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A scene of a lit quad in `d`, its path.
+fn scene(d: &Path) -> PathBuf {
+    std::fs::write(
+        d.join("q.obj"),
+        "v 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nf 1 2 3 4\n",
+    )
+    .unwrap();
+    let s = d.join("s.toml");
+    std::fs::write(
+        &s,
+        format!("{CAMERA}[[mesh]]\nobj = \"q.obj\"\n[[light]]\ntype = \"point\"\nposition = [0.5, 1.0, 0.5]\nintensity = [1.0, 1.0, 1.0]\n"),
+    )
+    .unwrap();
+    s
+}
+
+fn listing(d: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .collect();
+    v.sort();
+    v
+}
+
+#[cfg(unix)]
+fn mkfifo(p: &Path) {
+    let ok = Command::new("mkfifo").arg(p).status().unwrap().success();
+    assert!(ok, "mkfifo {}", p.display());
+}
+
+#[test]
+#[cfg(unix)]
+fn the_corpus_is_answered_as_it_says() {
+    let d = fresh("corpus");
+    let s = scene(&d);
+    mkfifo(&d.join("fifo"));
+    std::fs::create_dir_all(d.join("folder")).unwrap();
+    // A reference of the scene, and an all-black one of its size.
+    let o = Command::new(BIN)
+        .args(["render", s.to_str().unwrap(), "--iters", "2", "-q", "--out"])
+        .arg(d.join("ref.exr"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let zeros = vec![0.0f32; 16 * 16];
+    bdpm::output::exr::write_channels(
+        &d.join("black.exr"),
+        16,
+        16,
+        vec![
+            ("R".into(), zeros.clone()),
+            ("G".into(), zeros.clone()),
+            ("B".into(), zeros),
+        ],
+        &[],
+    )
+    .unwrap();
+    let before = listing(&d);
+    let cases = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/attack/cases.txt"
+    ))
+    .unwrap();
+    let mut n = 0;
+    for line in cases
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+    {
+        let f: Vec<&str> = line.splitn(3, " | ").collect();
+        let (code, words, args) = (f[0].parse::<i32>().unwrap(), f[1], f[2]);
+        let args: Vec<String> = args
+            .split_whitespace()
+            .map(|a| {
+                a.replace("{scene}", s.to_str().unwrap())
+                    .replace("{fifo}", d.join("fifo").to_str().unwrap())
+                    .replace("{folder}", d.join("folder").to_str().unwrap())
+                    .replace("{d}", d.to_str().unwrap())
+            })
+            .collect();
+        let start = Instant::now();
+        let o = Command::new(BIN).args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(code), "{line}: {err}");
+        assert!(err.contains(words), "{line}: {err}");
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "{line}: took {:?}",
+            start.elapsed()
+        );
+        assert_eq!(listing(&d), before, "{line}: files changed");
+        n += 1;
+    }
+    assert!(n >= 10, "{n} cases read");
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// An allocation past the process's memory limit ends with a message, not a panic.
+#[test]
+#[cfg(target_os = "linux")]
+fn an_allocation_over_the_limit_is_an_error() {
+    let d = fresh("alloc");
+    let s = scene(&d);
+    let out = d.join("big.exr");
+    let script = format!(
+        "ulimit -v 3000000; exec {BIN} render {} --width 2048 --height 2048 --iters 1 -q --out {}",
+        s.display(),
+        out.display()
+    );
+    let o = Command::new("sh").args(["-c", &script]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("cannot allocate") && !err.contains("panicked"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// A render that is not a shard removes the state file an earlier shard left beside its
+/// EXR, so that `merge` never takes that state for the new image's.
+#[test]
+fn a_render_removes_a_stale_shard_state() {
+    let d = fresh("stale");
+    let s = scene(&d);
+    let out = d.join("r.exr");
+    let run = |extra: &[&str]| {
+        let o = Command::new(BIN)
+            .args(["render", s.to_str().unwrap(), "--iters", "2", "-q", "--out"])
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    run(&["--first-iteration", "0"]);
+    let state = bdpm::output::shard::state_path(&out);
+    assert!(state.is_file());
+    run(&[]);
+    assert!(out.is_file() && !state.exists(), "{:?}", listing(&d));
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// One SIGTERM ends converge and merge as it ends render: with 143, soon.
+#[test]
+#[cfg(unix)]
+fn converge_ends_on_one_signal_with_143() {
+    let d = fresh("signal");
+    let s = scene(&d);
+    let refp = d.join("ref.exr");
+    let o = Command::new(BIN)
+        .args(["render", s.to_str().unwrap(), "--iters", "2", "-q", "--out"])
+        .arg(&refp)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let mut child = Command::new(BIN)
+        .args([
+            "converge",
+            s.to_str().unwrap(),
+            "--seconds",
+            "60",
+            "-q",
+            "--reference",
+        ])
+        .arg(&refp)
+        .arg("--csv")
+        .arg(d.join("c.csv"))
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let t = Instant::now();
+    let ok = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok);
+    let status = child.wait().unwrap();
+    assert!(
+        t.elapsed() < Duration::from_secs(5),
+        "{:?} after the signal",
+        t.elapsed()
+    );
+    assert_eq!(status.code(), Some(143));
+    std::fs::remove_dir_all(&d).ok();
+}
