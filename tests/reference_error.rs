@@ -148,3 +148,56 @@ fn against_the_same_method_bias_is_zero_within_its_error() {
         lines.join("\n")
     );
 }
+
+/// The analysis every caller shares: `Report::of` gives the region table and the error the
+/// functions it stands on give, and a reference it cannot compare with leaves the rest.
+#[test]
+fn one_report_holds_the_table_and_the_error() {
+    use bdpm::analysis::report::{Report, ReportOptions};
+    let scene = plane_scene(1.0, RES);
+    let mut r = Renderer::new(scene, settings(20_000, 2, 0.05, Integrator::Bdpm)).unwrap();
+    for _ in 0..4 {
+        r.iterate();
+    }
+    let roi = [0, 0, RES, RES];
+    let rf = Reference {
+        width: RES,
+        height: RES,
+        y: analytic_image(1.0),
+        var: None,
+        iters: None,
+        var_unknown: None,
+        origin: Vec::new(),
+        rgb: Vec::new(),
+    };
+    let rep = Report::of(
+        &r,
+        &ReportOptions {
+            roi,
+            stats: true,
+            plan: None,
+            reference: Some((&rf, false)),
+        },
+    );
+    assert_eq!(rep.stats, r.region(roi));
+    assert_eq!(
+        rep.reference,
+        Some(reference_error(&r.accum, r.roi_pixels(roi), &rf, false).unwrap())
+    );
+    let zero = Reference {
+        y: vec![0.0; (RES * RES) as usize],
+        ..rf
+    };
+    let rep = Report::of(
+        &r,
+        &ReportOptions {
+            roi,
+            stats: true,
+            plan: None,
+            reference: Some((&zero, false)),
+        },
+    );
+    assert_eq!(rep.reference, None);
+    assert!(rep.reference_problem.unwrap().contains("zero"));
+    assert_eq!(rep.stats, r.region(roi));
+}

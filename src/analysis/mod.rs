@@ -5,6 +5,7 @@
 pub mod optimise;
 pub mod plan;
 pub mod reference;
+pub mod report;
 pub mod robust;
 pub mod text;
 pub mod timing;

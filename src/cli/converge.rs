@@ -7,7 +7,8 @@
 
 use super::{check_args, interrupted, prepare_text, settings_for, RenderArgs};
 use crate::analysis::plan::{plan, PlanOptions};
-use crate::analysis::reference::{load_reference, reference_error, Reference};
+use crate::analysis::reference::{load_reference, Reference};
+use crate::analysis::report::{Report, ReportOptions};
 use crate::render::{Integrator, Renderer, Settings};
 use crate::scene::{open_scene, Scene};
 use anyhow::{bail, Result};
@@ -72,7 +73,13 @@ fn curve(
         t += start.elapsed().as_secs_f64();
         if t >= next || t >= budget {
             // The reference was checked to be non-zero over the region.
-            let Ok(e) = reference_error(&r.accum, r.roi_pixels(roi), reference, false) else {
+            let options = ReportOptions {
+                roi,
+                stats: false,
+                plan: None,
+                reference: Some((reference, false)),
+            };
+            let Some(e) = Report::of(&r, &options).reference else {
                 break;
             };
             let v = |x: crate::analysis::reference::ValueSe| x.value.unwrap_or(f64::NAN);

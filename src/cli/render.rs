@@ -117,42 +117,31 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     });
     bar.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();
-    let t = Instant::now();
-    let roi_stats = pool.install(|| r.region(roi));
-    outside.statistics = t.elapsed().as_secs_f64();
-    let t = Instant::now();
     let (spi, cpi) = per_iteration(&r.history);
     let timing_model = crate::analysis::timing::fit(&r.history);
-    let suggestion = match (&timing_model, r.settings.stats) {
-        (Some(m), true) => pool
-            .install(|| {
-                let o = crate::analysis::plan::PlanOptions {
-                    roi,
-                    absolute: false,
-                    target_rms: 0.01,
-                    per_pixel: true,
-                };
-                crate::analysis::plan::plan(&r, m, &o, &roi_stats)
-            })
-            .ok()
-            .map(|p| p.suggestion),
-        _ => None,
+    let plan_options = crate::analysis::plan::PlanOptions {
+        roi,
+        absolute: false,
+        target_rms: 0.01,
+        per_pixel: true,
     };
-    outside.suggestion = t.elapsed().as_secs_f64();
-    let t = Instant::now();
+    let report = pool.install(|| {
+        crate::analysis::report::Report::of(
+            &r,
+            &crate::analysis::report::ReportOptions {
+                roi,
+                stats: true,
+                plan: timing_model.as_ref().map(|m| (m, plan_options)),
+                reference: reference.as_ref().map(|rf| (rf, rf.nested_in(&r))),
+            },
+        )
+    });
     let reference_image = reference;
-    let reference = reference_image
-        .as_ref()
-        .map(|rf| {
-            crate::analysis::reference::reference_error(
-                &r.accum,
-                r.roi_pixels(roi),
-                rf,
-                rf.nested_in(&r),
-            )
-        })
-        .transpose()?;
-    outside.statistics += t.elapsed().as_secs_f64();
+    let roi_stats = report.stats;
+    let reference = report.reference_or_fail()?;
+    let suggestion = report.plan.map(|p| p.suggestion);
+    outside.statistics = report.seconds[0] + report.seconds[2];
+    outside.suggestion = report.seconds[1];
     let s = &r.settings;
     let mut summary = Summary {
         scene: r.scene.name.clone(),

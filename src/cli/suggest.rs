@@ -2,7 +2,8 @@
 //! `--validate`) the proof: equal-time renders at the current and the suggested counts.
 
 use super::{interrupted, settings_for, RenderArgs};
-use crate::analysis::plan::{plan, PlanOptions, Suggestion, TRUST};
+use crate::analysis::plan::{PlanOptions, Suggestion, TRUST};
+use crate::analysis::report::{Report, ReportOptions};
 use crate::analysis::timing::{self, TimingModel};
 use crate::render::{Renderer, Settings};
 use crate::scene::open_scene;
@@ -239,9 +240,21 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         // optimum lies beyond it. Each round's pilot is fresh (its counts differ).
         let mut base = first.clone();
         let mut rounds: Vec<Round> = Vec::new();
-        let (r, model, plan) = loop {
+        let (model, plan, reference) = loop {
             let (r, model) = pilot(&scene, &base, a.pilot_iters)?;
-            let plan = plan(&r, &model, &opts, &r.region(roi))?;
+            let report = Report::of(
+                &r,
+                &ReportOptions {
+                    roi,
+                    stats: true,
+                    plan: Some((&model, opts)),
+                    reference: reference.as_ref().map(|rf| (rf, rf.nested_in(&r))),
+                },
+            );
+            report.reference_or_fail()?;
+            let Some(plan) = report.plan else {
+                bail!("{}", report.plan_error.unwrap_or_default());
+            };
             let g = &plan.suggestion;
             rounds.push(Round {
                 nf: base.nf,
@@ -259,7 +272,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                 && (rounds.len() as u32) < a.rounds.max(1)
                 && interrupted().is_none();
             if !more {
-                break (r, model, plan);
+                break (model, plan, report.reference);
             }
             base.nf = g.nf;
             base.nb = g.nb;
@@ -270,17 +283,6 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         } else {
             (last.nf, last.nb)
         };
-        let reference = reference
-            .as_ref()
-            .map(|rf| {
-                crate::analysis::reference::reference_error(
-                    &r.accum,
-                    r.roi_pixels(roi),
-                    rf,
-                    rf.nested_in(&r),
-                )
-            })
-            .transpose()?;
         let (suggestion, idx, weights) = (plan.suggestion, plan.idx, plan.weights);
         let map = plan.map;
         let mut pending = Vec::new();

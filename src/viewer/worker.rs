@@ -446,29 +446,49 @@ impl Worker {
             || self.last_plan.elapsed() >= every
             || self.stats.as_ref().is_none_or(|s| s.0 != region);
         let t0 = Instant::now();
+        let model = timing::fit(&r.history[r.history.len().saturating_sub(64)..]);
+        // The analysis every caller shares (analysis::report), when it is due.
+        let mut reference_result = None;
         if due {
-            let stats = r.region(region);
-            let flagged = !stats.terms_reliable();
-            self.stats = Some((region, stats));
+            let plan_options = plan::PlanOptions {
+                roi: region,
+                absolute: false,
+                target_rms: self.target,
+                per_pixel: true,
+            };
+            let reference = self.reference.as_ref().map(|a| {
+                let nested = a.run == Some(r.run) || (a.run.is_none() && a.data.nested_in(r));
+                (a.data.as_ref(), nested)
+            });
+            let options = crate::analysis::report::ReportOptions {
+                roi: region,
+                stats: true,
+                plan: match (r.iteration >= 2, &model) {
+                    (true, Some(m)) => Some((m, plan_options)),
+                    _ => None,
+                },
+                reference,
+            };
+            let planned = options.plan.is_some();
+            let report = crate::analysis::report::Report::of(r, &options);
+            // A reference that cannot be compared with says why; the rest of the analysis stands.
+            reference_result = match (&report.reference, &report.reference_problem) {
+                (Some(e), _) => Some(Ok(*e)),
+                (None, Some(p)) => Some(Err(p.clone())),
+                _ => None,
+            };
+            let flagged = !report.stats.terms_reliable();
+            self.stats = Some((region, report.stats));
             // A term newly flagged: back to gathering every iteration (the flags, not the
             // standard errors, drive the schedule: see render::Schedule).
             self.restart_schedule |= flagged && !self.flagged;
             self.flagged = flagged;
+            if planned {
+                self.plan = report.plan.map(|p| (p.suggestion, p.map));
+            }
         }
         let region_stats = self.stats.as_ref().map(|s| s.1).unwrap_or_default();
-        let model = timing::fit(&r.history[r.history.len().saturating_sub(64)..]);
         if due {
-            if let (true, true, Some(m)) = (r.settings.stats, r.iteration >= 2, &model) {
-                let o = plan::PlanOptions {
-                    roi: region,
-                    absolute: false,
-                    target_rms: self.target,
-                    per_pixel: true,
-                };
-                self.plan = plan::plan(r, m, &o, &region_stats)
-                    .ok()
-                    .map(|p| (p.suggestion, p.map));
-            }
             if self.tails_shown {
                 self.tail_map = Some(Arc::new(r.tail_map()));
             }
@@ -478,17 +498,10 @@ impl Worker {
         let elapsed = self.started.elapsed().as_secs_f64();
         if due {
             self.reference_error = None;
-            if let Some(a) = &self.reference {
+            if let (Some(a), Some(e)) = (&self.reference, reference_result) {
                 let rf = &a.data;
-                let nested = a.run == Some(r.run) || (a.run.is_none() && rf.nested_in(r));
-                let e = crate::analysis::reference::reference_error(
-                    &r.accum,
-                    r.roi_pixels(region),
-                    rf,
-                    nested,
-                );
                 match e {
-                    Err(err) => self.error(format!("A: {err:#}")),
+                    Err(err) => self.error(format!("A: {err}")),
                     Ok(e) => {
                         // The variance the components predict for the image, weighted as the error is.
                         let (mut pv, mut np) = (0.0, 0usize);
