@@ -2,7 +2,7 @@
 # Fingerprints of what bdpm writes at a fixed number of iterations, for 1 and 2 threads:
 # the EXR's pixel data (every channel, bit for bit) and the JSON summary with its
 # timing-dependent fields removed (seconds, the timing model, the plan, the suggestion,
-# the phases outside the iterations).
+# the phases outside the iterations, the memory estimate).
 # Run it before and after a change that must not alter the output, and diff the two lists:
 #   bash benches/identity.sh target/release/bdpm > before.txt
 set -euo pipefail
@@ -41,7 +41,10 @@ PY
 import hashlib, json, sys
 drop = {"seconds_per_iteration", "seconds", "timing_model", "plan", "suggestion",
         "wall_seconds", "elapsed_seconds", "iteration_seconds", "memory_peak_bytes",
-        "peak_rss_bytes", "outside"}
+        "peak_rss_bytes", "outside",
+        # The memory estimate counts the camera-pass scratch the threads reserved, which
+        # depends on which thread took which rows.
+        "estimate_bytes"}
 def clean(v):
     if isinstance(v, dict):
         return {k: clean(x) for k, x in v.items() if k not in drop}

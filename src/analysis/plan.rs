@@ -5,7 +5,7 @@
 use crate::analysis::optimise::{self, Bounds, Component};
 use crate::analysis::robust;
 use crate::analysis::timing::TimingModel;
-use crate::noise::region::rel_weight;
+use crate::noise::region::{rel_weight, Weighting};
 use crate::noise::Sums;
 use crate::render::{Renderer, MEMORY_LIMIT};
 use anyhow::{bail, Result};
@@ -85,8 +85,8 @@ pub struct PerPixel {
     pub smoothing: Option<u32>,
 }
 
-/// The region's pixels with estimable components, their relative weights (`rel_weight`; 1 if
-/// `absolute`) and
+/// The region's pixels with estimable components, their weights (`rel_weight`, or 1 for
+/// `Weighting::Absolute`) and
 /// their components regularised for the per-pixel allocation (premultiplied by the weight:
 /// `Component::w` is 1).
 pub struct PixelComponents {
@@ -171,7 +171,7 @@ pub fn choose_smoothing(odd: &[f64], even: &[f64], w: usize, h: usize) -> Option
 pub fn components(
     r: &Renderer,
     roi: [u32; 4],
-    absolute: bool,
+    weighting: Weighting,
     target: [f64; 3],
     lbar: f64,
 ) -> PixelComponents {
@@ -184,7 +184,10 @@ pub fn components(
         let l = s.l();
         match s.moments(est).abp() {
             Some(abp) if l > 0.0 => {
-                let wt = if absolute { 1.0 } else { rel_weight(l, lbar) };
+                let wt = match weighting {
+                    Weighting::Absolute => 1.0,
+                    Weighting::Relative => rel_weight(l, lbar),
+                };
                 abp.map(|x| wt * x)
             }
             _ => nan3,
@@ -242,8 +245,10 @@ pub fn components(
         }
         let l = r.accum[p].totals().l();
         out.idx.push(p);
-        out.weights
-            .push(if absolute { 1.0 } else { rel_weight(l, lbar) });
+        out.weights.push(match weighting {
+            Weighting::Absolute => 1.0,
+            Weighting::Relative => rel_weight(l, lbar),
+        });
         out.comps.push(Component::new(
             1.0,
             [fields[0][q], fields[1][q], fields[2][q]],
@@ -462,10 +467,11 @@ pub fn plan(
         per_pixel: want_map,
     } = *o;
     let base = &r.settings;
+    let weighting = Weighting::absolute(absolute);
     let ws = crate::noise::region::weighted_sums(
         r.roi_pixels(roi).map(|p| r.accum.pixel(p)),
         base.estimator,
-        absolute,
+        weighting,
     );
     if ws.pixels == 0 {
         bail!(
@@ -479,7 +485,7 @@ pub fn plan(
         pixels: ws.pixels,
     };
     let sums = to_sums(ws.corrected);
-    let pc = components(r, roi, absolute, ws.corrected, ws.lbar);
+    let pc = components(r, roi, weighting, ws.corrected, ws.lbar);
     let pixels = (r.width * r.height) as usize;
     let bounds = bounds_for(r);
     let best = optimise::optimise_uniform(model, &sums, pixels, &bounds);

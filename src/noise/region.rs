@@ -598,7 +598,7 @@ pub fn region_stats<'a>(
 }
 
 mod weighted;
-pub use weighted::{diagnose, tail_map, weighted_sums, WeightedSums};
+pub use weighted::{diagnose, tail_map, weighted_sums, WeightedSums, Weighting};
 
 #[cfg(test)]
 mod tests;

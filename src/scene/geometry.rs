@@ -202,9 +202,9 @@ fn lanes(v: Vec3) -> [Vec4; 3] {
 }
 
 impl Geometry {
-    /// Build over `tris`. `pad_bounds` adds the degenerate triangle that keeps the
-    /// CWBVH builder from producing a degenerate tree (on by default; off only in tests).
-    pub fn build(input: &[[Vec3; 3]], pad_bounds: bool) -> Geometry {
+    /// Build over `tris`, with one degenerate triangle past the bounds that keeps the CWBVH
+    /// builder from producing a degenerate tree for walls on the bounds (tested).
+    pub fn build(input: &[[Vec3; 3]]) -> Geometry {
         let mut tris: Vec<Triangle> = input.iter().map(to_triangle).collect();
         let mut lo = Vec3::splat(f32::INFINITY);
         let mut hi = Vec3::splat(f32::NEG_INFINITY);
@@ -218,14 +218,12 @@ impl Geometry {
             lo = Vec3::ZERO;
             hi = Vec3::ZERO;
         }
-        if pad_bounds {
-            let p = hi + (hi - lo).max(Vec3::splat(1e-3)) * 0.01;
-            tris.push(Triangle {
-                v0: p.into(),
-                v1: p.into(),
-                v2: p.into(),
-            });
-        }
+        let p = hi + (hi - lo).max(Vec3::splat(1e-3)) * 0.01;
+        tris.push(Triangle {
+            v0: p.into(),
+            v1: p.into(),
+            v2: p.into(),
+        });
         let bvh = build_cwbvh_from_tris(
             &tris,
             BvhBuildParams::medium_build(),
@@ -402,7 +400,7 @@ pub(crate) mod tests {
 
     #[test]
     fn no_ray_escapes_a_closed_box() {
-        let geo = Geometry::build(&closed_box(8), true);
+        let geo = Geometry::build(&closed_box(8));
         let mut rng = Rng::new(3, 0, Purpose::PathTracer, 0);
         let mut escaped = 0;
         for _ in 0..200_000 {
@@ -420,7 +418,7 @@ pub(crate) mod tests {
         // Rays from the centre straight at the diagonal edge of each wall's quads, in a box
         // of 12 triangles (all tested) and one of 48 (the tree).
         for divisions in [1, 2] {
-            let geo = Geometry::build(&closed_box(divisions), true);
+            let geo = Geometry::build(&closed_box(divisions));
             assert_eq!(geo.blocks.is_empty(), divisions == 2);
             let c = Vec3::new(0.5, 0.5, 0.25);
             let mut rng = Rng::new(4, 0, Purpose::PathTracer, 0);
@@ -471,7 +469,7 @@ pub(crate) mod tests {
         let mut rng = Rng::new(6, 0, Purpose::PathTracer, 0);
         for tris in &cases {
             assert!(tris.len() <= ALL_TRIANGLES_MAX);
-            let geo = Geometry::build(tris, true);
+            let geo = Geometry::build(tris);
             assert_eq!(geo.blocks.len(), tris.len().div_ceil(4));
             let (lo, ext) = (geo.bounds_min, geo.bounds_max - geo.bounds_min);
             let mut hits = 0;
@@ -493,7 +491,7 @@ pub(crate) mod tests {
             // Open boxes let some rays out, short segments miss; most hit.
             assert!(hits > 8_000, "{hits} hits");
         }
-        let big = Geometry::build(&closed_box(2), true);
+        let big = Geometry::build(&closed_box(2));
         assert!(big.blocks.is_empty());
     }
 
@@ -507,7 +505,7 @@ pub(crate) mod tests {
         let unit = closed_box(2);
         let tiny: Vec<[Vec3; 3]> = unit.iter().map(|t| t.map(|v| v * 1e-4)).collect();
         for (tris, scale) in [(&unit, 1.0f32), (&tiny, 1e-4)] {
-            let geo = Geometry::build(tris, true);
+            let geo = Geometry::build(tris);
             assert!(geo.blocks.is_empty());
             let mut close = 0;
             for i in 0..20_000 {
@@ -539,7 +537,7 @@ pub(crate) mod tests {
     #[test]
     fn padding_keeps_the_tree_cheap_for_walls_on_the_bounds() {
         let tris = closed_box(16);
-        let padded = Geometry::build(&tris, true);
+        let padded = Geometry::build(&tris);
         let mut rng = Rng::new(5, 0, Purpose::PathTracer, 0);
         let mut tests = 0usize;
         let rays = 5_000;

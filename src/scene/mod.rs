@@ -246,7 +246,7 @@ impl Scene {
                 "the scene has no light: add a [[light]] or a material with Ke > 0",
             ));
         }
-        let geometry = Geometry::build(&tri_vertices, true);
+        let geometry = Geometry::build(&tri_vertices);
         let tri_ng = tri_vertices
             .iter()
             .map(|t| (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero())

@@ -20,6 +20,15 @@ pub const PUBLISH_EVERY: Duration = Duration::from_millis(250);
 
 pub use super::snapshot::*;
 
+/// Why a snapshot is published.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Publish {
+    /// A command arrived: the analysis is recomputed at once.
+    AfterCommand,
+    /// The periodic snapshot: the analysis when its cadence says so.
+    Periodic,
+}
+
 #[derive(Default)]
 pub struct Shared {
     pub latest: Option<Arc<Snapshot>>,
@@ -424,7 +433,11 @@ impl Worker {
                     _ => false,
                 };
             if (iterated && self.last_publish.elapsed() >= PUBLISH_EVERY) || changed || goal_due {
-                self.publish(changed);
+                self.publish(if changed {
+                    Publish::AfterCommand
+                } else {
+                    Publish::Periodic
+                });
             }
         }
     }
@@ -432,8 +445,9 @@ impl Worker {
     /// Publish a snapshot. The region statistics (jackknifed over blocks and pairs of
     /// blocks), the suggestion and (while its view is shown) the tail map are recomputed
     /// about once a second (less often where they cost more than 12.5 ms), or at once after
-    /// any command (`changed`) or a new region.
-    fn publish(&mut self, changed: bool) {
+    /// any command (`Publish::AfterCommand`) or a new region.
+    fn publish(&mut self, why: Publish) {
+        let changed = why == Publish::AfterCommand;
         let Some(r) = &self.renderer else { return };
         let (w, h) = (r.width, r.height);
         let region = self.region.unwrap_or([0, 0, w, h]);

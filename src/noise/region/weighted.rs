@@ -104,9 +104,28 @@ pub fn tail_map(
     out
 }
 
+/// How the pixels of a region are weighted in the optimiser's sums.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Weighting {
+    /// The weights of `region_stats`: relative noise, 1/(L^2 + (0.1 mean L)^2).
+    Relative,
+    /// Every pixel 1: absolute noise.
+    Absolute,
+}
+
+impl Weighting {
+    pub fn absolute(absolute: bool) -> Weighting {
+        if absolute {
+            Weighting::Absolute
+        } else {
+            Weighting::Relative
+        }
+    }
+}
+
 /// The region's weighted sums of (alpha, beta, phi), each clamped at 0 per pixel, with
-/// the weights of `region_stats` (or 1 if `absolute`): from all blocks, jackknife-corrected, and without
-/// each block, for the optimiser and the range of its predicted speed-up.
+/// the weights `weighting` gives: from all blocks, jackknife-corrected, and without each
+/// block, for the optimiser and the range of its predicted speed-up.
 #[derive(Clone, Debug, Default)]
 pub struct WeightedSums {
     /// Bias-corrected sums.
@@ -123,7 +142,7 @@ pub struct WeightedSums {
 pub fn weighted_sums<'a>(
     pixels: impl Iterator<Item = Pixel<'a>>,
     est: Estimator,
-    absolute: bool,
+    weighting: Weighting,
 ) -> WeightedSums {
     let pixels = lit(pixels.map(|a| (a, 0.0)));
     // A pixel counts only where its totals give the three moments (at NB = 1 no pixel's
@@ -143,10 +162,9 @@ pub fn weighted_sums<'a>(
         for &(a, _) in chunk {
             let v = replicates(a, &used, |r, s| {
                 let abp = s.moments(est).abp()?;
-                let w = if absolute {
-                    1.0
-                } else {
-                    rel_weight(s.l(), lbar[r])
+                let w = match weighting {
+                    Weighting::Absolute => 1.0,
+                    Weighting::Relative => rel_weight(s.l(), lbar[r]),
                 };
                 Some(abp.map(|x| w * x.max(0.0)))
             });
