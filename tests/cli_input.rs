@@ -561,3 +561,43 @@ fn outputs_that_are_inputs_are_refused() {
         }
     }
 }
+
+/// A bare OBJ opens as a scene: the camera framed on it from the side its surfaces face (an
+/// open box through its opening), its emissive materials as lights or a point light at the
+/// camera, and what was assumed said on stderr.
+#[test]
+fn a_bare_obj_renders_and_says_what_was_assumed() {
+    let d = tmpdir("bare-obj");
+    for (obj, light) in [
+        ("caustics.obj", "its emissive materials are the lights"),
+        ("cornell_gray.obj", "a point light at the camera"),
+    ] {
+        let json = d.join(format!("{obj}.json"));
+        let o = bdpm()
+            .arg("render")
+            .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/").to_string() + obj)
+            .args([
+                "--iters",
+                "2",
+                "--width",
+                "32",
+                "--height",
+                "32",
+                "--summary",
+            ])
+            .arg(&json)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{obj}: {err}");
+        assert!(
+            err.contains("no scene file") && err.contains("from -z"),
+            "{obj}: {err}"
+        );
+        assert!(err.contains(light), "{obj}: {err}");
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let mean = v["mean_rgb"][1].as_f64().unwrap();
+        assert!(mean > 0.01, "{obj}: the image is dark ({mean})");
+    }
+}

@@ -139,6 +139,7 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
     }
     let scene: Arc<Scene> = Arc::new(open_scene(&r.scene, r.width, r.height)?);
     super::check_not_inputs(&outputs, &super::inputs_of(&scene, r))?;
+    super::note_assumptions(&scene, r.quiet);
     let (w, h) = (scene.camera.width, scene.camera.height);
     let roi = super::region_of(r.roi, w, h)?;
     let reference = load_reference(ref_path, w, h)?;

@@ -479,6 +479,15 @@ pub fn main() -> i32 {
     }
 }
 
+/// What bdpm assumed to make the scene (a bare OBJ), on stderr unless quiet.
+pub fn note_assumptions(scene: &Scene, quiet: bool) {
+    if !quiet {
+        for n in &scene.notes {
+            eprintln!("note: {n}");
+        }
+    }
+}
+
 /// The human-readable report on standard output, or on standard error where an output is
 /// written to standard output (`-`): the text never lands inside an EXR, JSON or CSV stream.
 fn report_text(text: &str, outputs: &[Option<&Path>]) {

@@ -48,6 +48,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         }
     }
     let scene = open_scene(&a.scene, a.width, a.height)?;
+    note_assumptions(&scene, a.quiet);
     check_not_inputs(&outputs, &inputs_of(&scene, a))?;
     let mut settings = settings_for(&scene, a)?;
     let (w, h) = (scene.camera.width, scene.camera.height);

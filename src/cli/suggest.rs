@@ -217,6 +217,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         a.render.height,
     )?);
     super::check_not_inputs(&outputs, &super::inputs_of(&scene, &a.render))?;
+    super::note_assumptions(&scene, a.render.quiet);
     let first = settings_for(&scene, &a.render)?;
     let (w, h) = (scene.camera.width, scene.camera.height);
     let reference = match &a.render.reference {

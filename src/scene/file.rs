@@ -116,7 +116,91 @@ fn finite3(a: [f32; 3]) -> bool {
 /// The largest scene file read (a scene of 100000 point lights is about 10 MB).
 pub const MAX_SCENE_FILE: u64 = 64 << 20;
 
-/// Load a scene file from disk.
+/// A bare OBJ (and its MTLs) as a scene: a camera outside its bounding box on the side
+/// (+z, -z, +x or -x, +y up) from which the most surface area faces it (a closed model
+/// shows half its area from any side and is seen from +z, the OBJ convention; an open box
+/// is seen through its opening), framing it with a 40 degree field of view at 256x256; its
+/// emissive materials as lights, or, where it has none, a point light at the camera. What
+/// was assumed is in `Scene::notes`.
+fn obj_scene(path: &Path, shown: &str, resolver: &FsResolver) -> Result<Scene, SceneError> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let mesh = load_obj(&name, resolver)?;
+    if mesh.tris.is_empty() {
+        return Err(err(shown, "the OBJ has no faces"));
+    }
+    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    for t in &mesh.tris {
+        for v in t {
+            lo = lo.min(*v);
+            hi = hi.max(*v);
+        }
+    }
+    let centre = 0.5 * (lo + hi);
+    let radius = (0.5 * (hi - lo).length()).max(1e-6);
+    let vfov = 40f32;
+    let distance = radius / (0.5 * vfov.to_radians()).tan() * 1.1;
+    // The side whose direction most of the area faces (a 5% margin keeps +z on a tie).
+    let sides = [
+        (Vec3::Z, "+z"),
+        (Vec3::NEG_Z, "-z"),
+        (Vec3::X, "+x"),
+        (Vec3::NEG_X, "-x"),
+    ];
+    let facing = |d: Vec3| -> f32 {
+        mesh.tris
+            .iter()
+            .map(|t| {
+                let n = (t[1] - t[0]).cross(t[2] - t[0]);
+                0.5 * n.dot(d).max(0.0)
+            })
+            .sum()
+    };
+    let areas: Vec<f32> = sides.iter().map(|(d, _)| facing(*d)).collect();
+    let mut pick = 0;
+    for k in 1..sides.len() {
+        if areas[k] > areas[pick] * 1.05 {
+            pick = k;
+        }
+    }
+    let (towards, side) = sides[pick];
+    let extent = 0.5 * (hi - lo).abs().dot(towards.abs());
+    let eye = centre + towards * (distance + extent);
+    let forward = -towards;
+    let camera = Camera {
+        eye,
+        forward,
+        right: forward.cross(Vec3::Y).normalize(),
+        up: Vec3::Y,
+        tan_half_vfov: (0.5 * vfov.to_radians()).tan(),
+        width: 256,
+        height: 256,
+    };
+    let emissive = mesh.emission.iter().any(|e| e.max_element() > 0.0);
+    let mut notes = vec![format!(
+        "{shown}: no scene file; the camera looks at the model's centre from {side} (256x256, 40 degrees)"
+    )];
+    let points = if emissive {
+        notes.push("its emissive materials are the lights".into());
+        Vec::new()
+    } else {
+        // Irradiance pi at the model's centre: a white Lambert surface there reads about 1.
+        let d2 = (eye - centre).length_squared();
+        let i = std::f32::consts::PI * d2;
+        notes.push(format!(
+            "no emissive material: a point light at the camera, intensity {i:.3e} W/sr"
+        ));
+        vec![(eye, Vec3::splat(i))]
+    };
+    let mut scene =
+        Scene::from_parts(shown, camera, vec![mesh], points, RenderDefaults::default())?;
+    scene.notes = notes;
+    Ok(scene)
+}
+
+/// Load a scene file from disk: scene TOML, or a bare OBJ (`obj_scene`).
 pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
     let shown = path.display().to_string();
     // Its kind and size first, from the metadata: opening a FIFO would wait for a writer,
@@ -129,7 +213,10 @@ pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
             "the scene is not a regular file (a folder, a FIFO or a device)",
         ));
     }
-    if m.len() > MAX_SCENE_FILE {
+    let is_obj = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("obj"));
+    if !is_obj && m.len() > MAX_SCENE_FILE {
         return Err(err(
             &shown,
             format!(
@@ -138,8 +225,6 @@ pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
             ),
         ));
     }
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| err(&shown, format!("cannot read the scene file: {e}")))?;
     let dir = path
         .parent()
         .map(Path::to_path_buf)
@@ -153,10 +238,18 @@ pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
         dir,
         read: Default::default(),
     };
-    let mut scene = parse_scene(&shown, &text, &resolver)?;
+    let mut scene = if is_obj {
+        obj_scene(path, &shown, &resolver)?
+    } else {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| err(&shown, format!("cannot read the scene file: {e}")))?;
+        parse_scene(&shown, &text, &resolver)?
+    };
+    // A bare OBJ is read through the resolver: it is not listed twice.
     scene.sources = std::iter::once(path.to_path_buf())
         .chain(resolver.read.into_inner())
         .collect();
+    scene.sources.dedup();
     Ok(scene)
 }
 

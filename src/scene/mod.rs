@@ -116,6 +116,8 @@ pub struct Scene {
     /// The files the scene was read from: the scene file, its meshes and their MTLs (empty
     /// for an embedded scene).
     pub sources: Vec<std::path::PathBuf>,
+    /// What bdpm assumed to make the scene (a bare OBJ opened without a scene file).
+    pub notes: Vec<String>,
 }
 
 /// A ray's first surface: where, how precisely, which way it faces, what it is made of.
@@ -267,6 +269,7 @@ impl Scene {
             tri_light,
             defaults,
             sources: Vec::new(),
+            notes: Vec::new(),
         };
         let powers: Vec<f32> = (0..scene.lights.len())
             .map(|i| luminance(scene.light_power(i)).max(0.0))

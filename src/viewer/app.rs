@@ -151,6 +151,10 @@ impl App {
             Some(Err(e)) => (crate::scene::default_scene().ok(), Some(format!("{e:#}"))),
         };
         let name = sc.as_ref().map(|s| s.name.clone()).unwrap_or_default();
+        let notes = sc
+            .as_ref()
+            .filter(|s| !s.notes.is_empty())
+            .map(|s| s.notes.join("; "));
         // A new snapshot asks for a frame within SNAPSHOT_FRAME: requests coalesce, so the
         // window is redrawn at most about 4 times a second for the render's progress (input
         // is drawn at once). Drawing is the UI's main cost where the GPU is emulated on the
@@ -161,6 +165,11 @@ impl App {
         if let Some(e) = &err {
             if let Ok(mut s) = worker.shared.lock() {
                 s.error = Some(e.clone());
+            }
+        }
+        if let Some(n) = notes {
+            if let Ok(mut s) = worker.shared.lock() {
+                s.message = Some(n);
             }
         }
         App {

@@ -328,6 +328,9 @@ impl Worker {
             }
             Command::LoadScene(name) => match crate::scene::open_scene(&name, None, None) {
                 Ok(scene) => {
+                    if !scene.notes.is_empty() {
+                        self.message(scene.notes.join("; "));
+                    }
                     let scene = Arc::new(scene);
                     let s = Settings::from_scene(&scene);
                     match Renderer::new(scene, s) {
