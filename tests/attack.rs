@@ -74,6 +74,22 @@ fn the_corpus_is_answered_as_it_says() {
         &[],
     )
     .unwrap();
+    // A camera that looks away from everything, and a scene with a value of the wrong type.
+    std::fs::write(
+        d.join("away.toml"),
+        std::fs::read_to_string(&s).unwrap().replace(
+            "target = [0.278, 0.273, 0.0]",
+            "target = [0.278, 0.273, -2.0]",
+        ),
+    )
+    .unwrap();
+    std::fs::write(
+        d.join("badtype.toml"),
+        std::fs::read_to_string(&s)
+            .unwrap()
+            .replace("width = 16", "width = \"16\""),
+    )
+    .unwrap();
     let before = listing(&d);
     let cases = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -202,5 +218,64 @@ fn converge_ends_on_one_signal_with_143() {
         t.elapsed()
     );
     assert_eq!(status.code(), Some(143));
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// The brightest light accepted keeps every channel of the EXR finite: the paper's box at
+/// 32x32 with its point light at the limit, the moments (squares of the radiance) included.
+#[test]
+fn the_brightest_light_accepted_stays_finite() {
+    let d = fresh("bright");
+    let limit = bdpm::scene::MAX_EMISSION;
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/paper_cornell.toml"
+    ))
+    .unwrap()
+    .replace(
+        "intensity = [1.0, 1.0, 1.0]",
+        &format!("intensity = [{limit:e}, {limit:e}, {limit:e}]"),
+    )
+    .replace(
+        "obj = \"cornell_gray.obj\"",
+        concat!(
+            "obj = \"",
+            env!("CARGO_MANIFEST_DIR"),
+            "/assets/cornell_gray.obj\""
+        ),
+    );
+    let s = d.join("bright.toml");
+    std::fs::write(&s, text).unwrap();
+    let scene = std::sync::Arc::new(
+        bdpm::scene::open_scene(s.to_str().unwrap(), Some(32), Some(32)).unwrap(),
+    );
+    let settings = bdpm::render::Settings::from_scene(&scene);
+    let mut r = bdpm::render::Renderer::new(scene, settings).unwrap();
+    for _ in 0..8 {
+        r.iterate();
+    }
+    let mut largest = 0f32;
+    for (name, c) in bdpm::output::exr::channels(&r) {
+        if name.starts_with("tail.") || name.starts_with("raw.B") || name.starts_with("raw.F") {
+            // NaN where not estimable; never infinite.
+            assert!(c.iter().all(|x| !x.is_infinite()), "{name} has inf");
+            continue;
+        }
+        assert!(c.iter().all(|x| x.is_finite()), "{name} is not finite");
+        largest = largest.max(c.iter().fold(0f32, |a, &b| a.max(b.abs())));
+    }
+    assert!(
+        largest < f32::MAX / 1e6,
+        "largest channel value {largest:e}"
+    );
+    // One step past the limit is refused, naming it.
+    let over = std::fs::read_to_string(&s)
+        .unwrap()
+        .replace(&format!("{limit:e}, {limit:e}, {limit:e}"), "2e12, 1, 1");
+    std::fs::write(&s, over).unwrap();
+    let e = bdpm::scene::open_scene(s.to_str().unwrap(), None, None)
+        .err()
+        .unwrap();
+    assert!(format!("{e:#}").contains("at most 1e12"), "{e:#}");
     std::fs::remove_dir_all(&d).ok();
 }

@@ -472,6 +472,15 @@ pub fn main() -> i32 {
                     t += &format!("wrote {}\n", p.display());
                 }
                 report_text(&t, &[args.out.as_deref(), args.summary.as_deref()]);
+                if s.iterations > 0 && s.mean_rgb.iter().all(|&c| c <= 0.0) {
+                    eprintln!(
+                        "warning: the image is black after {} iterations: no light reaches the camera. \
+                         Likely causes: the camera looks away from the geometry or from outside a closed \
+                         box, the light is inside a closed object or outside the scene, every material is \
+                         black, or the lights have zero intensity",
+                        s.iterations
+                    );
+                }
             }
             exit_code_after(&format!("{} iterations of {}", s.iterations, s.scene))
         }

@@ -277,8 +277,20 @@ pub fn embedded_scene(name: &str) -> Result<Scene, SceneError> {
 
 /// Parse scene TOML; meshes are read through `resolver`.
 pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<Scene, SceneError> {
-    let file: SceneFile = toml::from_str(text)
-        .map_err(|e| err(shown, format!("malformed scene TOML: {}", e.message())))?;
+    let file: SceneFile = toml::from_str(text).map_err(|e| {
+        // Where: the line and column of the span toml reports, and the line itself.
+        let place = e.span().map_or(String::new(), |sp| {
+            let before = &text[..sp.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let col = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+            let src = text.lines().nth(line - 1).unwrap_or("").trim();
+            format!(" at line {line}, column {col} (`{src}`)")
+        });
+        err(
+            shown,
+            format!("malformed scene TOML{place}: {}", e.message()),
+        )
+    })?;
     let cam = file
         .camera
         .ok_or_else(|| err(shown, "no [camera] table: a scene needs a camera"))?;
@@ -348,13 +360,14 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
     }
     if let Some(l) = file.light.iter().find(|l| {
         let p = vec3(l.intensity);
-        p.max_element() > 1e30
+        p.max_element() > super::MAX_EMISSION
     }) {
         return Err(err(
             shown,
             format!(
-                "light intensity {:?} is too large (at most 1e30 per channel: the accumulators square it)",
-                l.intensity
+                "light intensity {:?} is too large (at most {:e} per channel: the EXR stores the moments, squares of the radiance, as 32-bit floats)",
+                l.intensity,
+                super::MAX_EMISSION
             ),
         ));
     }

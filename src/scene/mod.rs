@@ -139,6 +139,12 @@ pub struct SurfaceHit {
 }
 
 /// One mesh ready for the scene: triangles, per-triangle material and emission.
+/// The brightest light accepted, per channel (a point light's intensity in W/sr, or an
+/// area light's Ke): the EXR stores the moments, squares of the radiance, as 32-bit floats,
+/// and a pixel beside a light of 1e12 keeps them six orders of magnitude below f32's
+/// largest value in the paper's box (tests/attack.rs).
+pub const MAX_EMISSION: f32 = 1e12;
+
 pub struct MeshData {
     pub tris: Vec<[Vec3; 3]>,
     pub normals: Vec<Option<[Vec3; 3]>>,

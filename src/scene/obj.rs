@@ -221,13 +221,14 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
     if let Some((m, (_, e))) = mats
         .iter()
         .zip(&parsed)
-        .find(|(_, (_, e))| e.max_element().is_nan() || e.max_element() > 1e30)
+        .find(|(_, (_, e))| e.max_element().is_nan() || e.max_element() > super::MAX_EMISSION)
     {
         return Err(err(
             &shown,
             format!(
-                "material \"{}\": emission Ke {e} is too large (at most 1e30: the accumulators square it)",
-                m.name
+                "material \"{}\": emission Ke {e} is too large (at most {:e}: the EXR stores the moments, squares of the radiance, as 32-bit floats)",
+                m.name,
+                super::MAX_EMISSION
             ),
         ));
     }
