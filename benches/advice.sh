@@ -7,6 +7,10 @@
 #   paper    the paper's box at 64x64 and NF 100000, NB 4: is a change recommended, and at
 #            equal time does it lower the total error (variance + bias^2) against a long
 #            reference rendered with another seed (its own variance taken out)?
+#   timing   the timing model against measurement: over 10 pilots (the paper's box, 128x128,
+#            NF 20000, NB 4), the predicted ratio of seconds per iteration at counts 2x and 4x
+#            away (NF up, or NF down and NB up) over the current counts' against the measured
+#            one (medians over 16 iterations, each rendered right after the current counts).
 #   converge the paper's box and the tame box (light 9 cm lower): apply the recommendation
 #            until bdpm keeps the counts, then count over seeds how often it recommends a
 #            further change (and, where it does, the measured speed-up from --validate).
@@ -17,7 +21,7 @@
 set -euo pipefail
 BIN="$(realpath "${1:-target/release/bdpm}")"
 shift || true
-parts="${*:-paper converge}"
+parts="${*:-paper converge timing}"
 cd "$(dirname "$0")/.."
 tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT
@@ -105,4 +109,37 @@ if [[ " $parts " == *" converge "* ]]; then
     echo "  converged: NF $cnf NB $cnb"
     recount "$1" "$cnf" "$cnb" "$4"
   done
+fi
+
+if [[ " $parts " == *" timing "* ]]; then
+  echo "== the timing model at 2x and 4x: predicted / measured ratio of seconds per iteration"
+  T128=(--width 128 --height 128)
+  within2=0; within4=0; n2=0; n4=0
+  for seed in $(seq 21 30); do
+    sj="$tmp/t-$seed.json"
+    "$BIN" suggest $PAPER "${T128[@]}" --nf 20000 --nb 4 --seed "$seed" --rounds 1 --quiet \
+      ${PILOT_ITERS:+--pilot-iters "$PILOT_ITERS"} --summary "$sj" >/dev/null
+    line="  seed $seed:"
+    for c in "2 40000 4" "2 10000 8" "4 80000 4" "4 5000 16"; do
+      set -- $c
+      f="$1"; nf="$2"; nb="$3"
+      for k in base new; do
+        if [[ $k == base ]]; then a=20000; b=4; else a=$nf; b=$nb; fi
+        "$BIN" render $PAPER "${T128[@]}" --nf "$a" --nb "$b" --iters 16 --seed "$seed" \
+          --components every --quiet --summary "$tmp/m-$k.json" >/dev/null
+      done
+      r="$(jq -n --slurpfile m "$sj" --slurpfile b "$tmp/m-base.json" --slurpfile n "$tmp/m-new.json" \
+        --argjson nf "$nf" --argjson nb "$nb" '
+        ($m[0].timing_model) as $t | (128 * 128) as $p |
+        def T(f; b): $t.t0 + $t.t_light * f + $p * b * ($t.t_camera + $t.t_merge * f);
+        (T($nf; $nb) / T(20000; 4)) /
+          ($n[0].seconds_per_iteration.total / $b[0].seconds_per_iteration.total)')"
+      ok="$(jq -n "($r - 1) | fabs <= (if $f == 2 then 0.10 else 0.20 end)")"
+      line+=" ${f}x($nf,$nb) $(printf '%.3f' "$r")"
+      if [[ $f == 2 ]]; then n2=$((n2 + 1)); [[ $ok == true ]] && within2=$((within2 + 1)); fi
+      if [[ $f == 4 ]]; then n4=$((n4 + 1)); [[ $ok == true ]] && within4=$((within4 + 1)); fi
+    done
+    echo "$line"
+  done
+  echo "  within 10% at 2x: $within2 of $n2; within 20% at 4x: $within4 of $n4"
 fi

@@ -497,7 +497,7 @@ fn outputs_that_are_inputs_are_refused() {
             "--nb",
             "4",
             "--pilot-iters",
-            "6",
+            "9",
             "-q",
         ])
         .args(["--nb-map-out", map.to_str().unwrap()])
@@ -549,7 +549,7 @@ fn outputs_that_are_inputs_are_refused() {
         cmd.args(c);
         match c[0] {
             "render" => cmd.args(["--iters", "1", "--nf", "500", "--nb", "2", "-q"]),
-            "suggest" => cmd.args(["--nf", "500", "--nb", "4", "--pilot-iters", "6", "-q"]),
+            "suggest" => cmd.args(["--nf", "500", "--nb", "4", "--pilot-iters", "9", "-q"]),
             _ => cmd.args(["--seconds", "0.5", "-q"]),
         };
         let o = cmd.output().unwrap();

@@ -157,7 +157,7 @@ fn the_error_against_a_reference() {
             "--nb",
             "2",
             "--pilot-iters",
-            "6",
+            "9",
         ])
         .args(["--reference", refp.to_str().unwrap(), "--summary"])
         .arg(&sj)
@@ -365,7 +365,7 @@ fn converge_charts_every_method_against_a_reference() {
             "--seconds",
             "0.4",
             "--pilot-iters",
-            "6",
+            "9",
             "-q",
         ])
         .args(["--reference", reference.to_str().unwrap()])

@@ -136,7 +136,7 @@ fn exr_reference_names_what_the_writer_emits() {
         "--nb",
         "4",
         "--pilot-iters",
-        "6",
+        "9",
         "--rounds",
         "1",
         "--nb-map-out",

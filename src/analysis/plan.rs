@@ -460,6 +460,9 @@ pub fn plan(
     o: &PlanOptions,
     stats: &crate::noise::RegionStats,
 ) -> Result<Plan> {
+    // Long: the suggestion is made in one place from one set of sums (uniform optimum, its
+    // range, the robust decision, the per-pixel map against it), so every field of `Suggestion`
+    // comes from the same numbers.
     let PlanOptions {
         roi,
         absolute,

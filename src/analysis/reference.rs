@@ -314,6 +314,8 @@ pub fn reference_error(
     r: &Reference,
     nested: bool,
 ) -> Result<ReferenceError> {
+    // Long: one pass over the pixels accumulates every part of the split for every jackknife
+    // replicate; the parts must use the same weights to add up.
     let idx: Vec<usize> = idx.collect();
     let mean_ref = idx.iter().map(|&p| r.y[p]).sum::<f64>() / idx.len().max(1) as f64;
     if !idx.is_empty() && mean_ref <= 0.0 {

@@ -121,8 +121,8 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
     let Some(ref_path) = &r.reference else {
         bail!("converge needs --reference REF.exr: the image the error is measured against");
     };
-    if a.pilot_iters < 6 {
-        bail!("--pilot-iters must be at least 6 (the pilot cycles a 3x2 design of counts)");
+    if a.pilot_iters < 9 {
+        bail!("--pilot-iters must be at least 9 (the pilot cycles a 3x3 design of counts)");
     }
     if let Some(p) = &a.plot {
         if p.extension().is_none_or(|e| !e.eq_ignore_ascii_case("png")) {

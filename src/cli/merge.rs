@@ -81,6 +81,8 @@ fn settings_of(info: &ShardInfo, shown: &str) -> Result<Settings> {
 
 /// Merge per the arguments; returns what the merged state holds.
 pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
+    // Long: the merge's checks and steps in order (outputs, shards, states, identity, the sum,
+    // outputs committed together).
     super::check_threads(a.threads)?;
     if matches!(
         crate::output::atomic::target(&a.out)?,

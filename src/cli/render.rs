@@ -5,6 +5,9 @@ use anyhow::Context;
 
 /// Render per the arguments; returns the renderer and the summary (used by tests too).
 pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
+    // Long: the command's steps in the order they must run (checks, scene, settings,
+    // iterations, analysis, outputs prepared, then committed together), each a few lines; the
+    // outputs commit atomically at the end, so the steps share the pending list.
     let entered = Instant::now();
     let mut outside = Outside::default();
     let mut outputs: Vec<(&str, &Path)> = Vec::new();

@@ -18,7 +18,7 @@ use std::time::Instant;
 pub struct SuggestArgs {
     #[command(flatten)]
     pub render: RenderArgs,
-    /// Pilot iterations (cycled over NF at 1/2, 1, 2x and NB at 1/2, 1x, to fit the timing model).
+    /// Pilot iterations (cycled over NF and NB each at 1/2, 1 and 2x, to fit the timing model).
     /// 48: on the paper's scene a heavy-tailed camera term read from 24 iterations is so low
     /// that the decision near the optimum flips from seed to seed (benches/advice.sh).
     #[arg(long, default_value_t = 48)]
@@ -136,8 +136,10 @@ fn measure(
     })
 }
 
-/// The pilot: `iters` iterations spanning the box a suggestion may move in (NF at 1/2, 1 and
-/// 2 times, NB at 1/2 and 1 times the current counts), then the timing model fitted to them.
+/// The pilot: `iters` iterations spanning the box a suggestion may move in (NF and NB each at
+/// 1/2, 1 and 2 times the current counts, a 3x3 design), then the timing model fitted to
+/// them. NB at 2x too: fitted from NB at 1/2 and 1x only, the model overstated the time at
+/// twice the camera paths by up to 21% (benches/advice.sh, part timing).
 /// The renderer returned is back at the base counts, its components kept.
 pub fn pilot(
     scene: &Arc<crate::scene::Scene>,
@@ -148,16 +150,18 @@ pub fn pilot(
     for k in 0..iters {
         let mut s = base.clone();
         s.nf = ((base.nf as f64 * [1.0, 0.5, 2.0][(k % 3) as usize]).round() as u64).max(2);
-        if (k / 3) % 2 == 1 {
-            s.nb = (base.nb / 2).max(1);
-        }
+        s.nb = match (k / 3) % 3 {
+            0 => base.nb,
+            1 => (base.nb / 2).max(1),
+            _ => base.nb.saturating_mul(2).min(1 << 24),
+        };
         r.update(s)?;
         r.iterate();
         if interrupted().is_some() {
             break;
         }
     }
-    if r.iteration < 6 {
+    if r.iteration < 9 {
         bail!(
             "interrupted after {} pilot iterations: too few to fit the timing model",
             r.iteration
@@ -169,6 +173,8 @@ pub fn pilot(
 }
 
 pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
+    // Long: the command's steps in order (checks, scene, the rounds of pilot and plan, the map,
+    // validation, outputs committed together).
     let r = &a.render;
     for (flag, unused) in [
         ("--out", r.out.is_some()),
@@ -202,8 +208,8 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     if a.rounds < 1 {
         bail!("--rounds must be at least 1 (got 0)");
     }
-    if a.pilot_iters < 6 {
-        bail!("--pilot-iters must be at least 6 (the pilot cycles a 3x2 design of counts)");
+    if a.pilot_iters < 9 {
+        bail!("--pilot-iters must be at least 9 (the pilot cycles a 3x3 design of counts)");
     }
     if !(a.target_rms.is_finite() && a.target_rms > 0.0) {
         bail!(

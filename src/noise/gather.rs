@@ -483,6 +483,8 @@ impl PixelGather {
 
     /// Finish the pixel: the iteration's estimates (noise-model.md §3, sparse form).
     pub fn finish(&mut self) -> IterEstimates {
+        // Long: a pixel's moments from its camera paths' merges in one pass (the sums of the
+        // U-statistics need each path's values once).
         debug_assert!(self.first[..self.n_first].is_sorted_by_key(|m| m.j));
         debug_assert!(self.scattered[..self.n_scattered].is_sorted_by_key(|m| m.j));
         // sr = sum_ij M_ij^2, sm2 = sum_i M_i^2, sm12 = sum_i M_i^even M_i^odd (camera halves)

@@ -359,6 +359,9 @@ pub fn region_stats<'a>(
     est: Estimator,
     nf: f64,
 ) -> RegionStats {
+    // Long: one pass over the region's pixels computes every replicate (all blocks, each block
+    // left out, each pair) with one scratch per thread; split, the passes would read the
+    // accumulators again (the region statistics are the viewer's largest cost).
     let lit = lit(pixels);
     let first = first_pass(&lit);
     let m = first.m;

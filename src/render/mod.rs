@@ -295,6 +295,8 @@ impl Renderer {
 
     /// Run one iteration on the current rayon pool.
     pub fn iterate(&mut self) -> IterationStats {
+        // Long: the iteration's phases in order (light paths, photon map, camera pass,
+        // accumulation), each timed, sharing the renderer's buffers.
         let t_start = Instant::now();
         let s = self.settings.clone();
         let scene = self.scene.clone();

@@ -277,6 +277,8 @@ pub fn embedded_scene(name: &str) -> Result<Scene, SceneError> {
 
 /// Parse scene TOML; meshes are read through `resolver`.
 pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<Scene, SceneError> {
+    // Long: the scene file's tables checked in order, each message naming the key and value it
+    // found.
     let file: SceneFile = toml::from_str(text).map_err(|e| {
         // Where: the line and column of the span toml reports, and the line itself.
         let place = e.span().map_or(String::new(), |sp| {

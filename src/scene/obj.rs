@@ -142,6 +142,8 @@ fn parse_material(m: &tobj::Material, shown: &str, warnings: &mut Vec<String>) -
 
 /// Load one OBJ (and its MTL) through the resolver.
 pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneError> {
+    // Long: reading an OBJ with tobj and checking every face, material and value it gives, in
+    // file order, so each message names what it found where.
     let shown = resolver.display(name);
     let text = resolver
         .read(name)

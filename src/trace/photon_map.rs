@@ -103,6 +103,9 @@ impl PhotonMap {
     /// Build anew from `paths`, reusing this map's memory (an iteration's map is tens of
     /// megabytes: fresh pages would cost their faults and zeroing every iteration).
     pub fn rebuild(&mut self, paths: &LightPaths, radius: f32) {
+        // Long: the photon map's build (hash, count, prefix sums, scatter, the MIS side tables)
+        // in one function: its phases reuse each other's buffers and are timed as one phase of
+        // the iteration.
         let n = paths.len();
         let size = n.max(1).next_power_of_two() as u32;
         let mask = size - 1;

@@ -9,6 +9,9 @@ use eframe::egui::{self, Color32, Pos2, Rect, Sense, Vec2};
 
 impl App {
     pub(super) fn image_view(&mut self, ui: &mut egui::Ui) {
+        // Long: the image panel drawn top to bottom in egui's immediate mode (toolbar, image,
+        // zoom and pan, probe, region drag): each part reads and writes the same view state,
+        // and split apart they would pass it around piecemeal.
         ui.horizontal(|ui| {
             // Each label before its widget.
             let l = ui.label("view");

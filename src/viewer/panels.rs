@@ -9,6 +9,9 @@ use std::path::PathBuf;
 
 impl App {
     pub(super) fn controls(&mut self, ui: &mut egui::Ui) {
+        // Long: the side panel drawn top to bottom in egui's immediate mode; its sections share
+        // the settings being edited and the commit rule of `edit`, which must see every field
+        // of the frame.
         ui.heading("bdpm");
         ui.label("Bidirectional photon mapping: where the noise comes from.");
         ui.separator();

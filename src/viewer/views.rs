@@ -202,6 +202,7 @@ pub fn render(
     exposure_stops: f32,
     tm: ToneMap,
 ) -> (Vec<u8>, Option<ColourBar>, f32) {
+    // Long: one match arm per view mode, each a few lines.
     let n = s.image.len();
     let mut out = Vec::with_capacity(n * 4);
     match mode {

@@ -219,6 +219,7 @@ impl Worker {
 
     /// Apply one command; returns false on shutdown.
     fn apply(&mut self, c: Command) -> bool {
+        // Long: one match arm per command; each arm is short.
         match c {
             Command::Shutdown => return false,
             Command::Pause => self.paused = true,
@@ -450,6 +451,9 @@ impl Worker {
     /// about once a second (less often where they cost more than 12.5 ms), or at once after
     /// any command (`Publish::AfterCommand`) or a new region.
     fn publish(&mut self, why: Publish) {
+        // Long: a snapshot is assembled in one place, in the order its parts depend on each
+        // other (noise, the analysis when due, the tracks, the goal), under one timing of its
+        // own cost.
         let changed = why == Publish::AfterCommand;
         let Some(r) = &self.renderer else { return };
         let (w, h) = (r.width, r.height);

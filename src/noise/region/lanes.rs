@@ -170,6 +170,9 @@ impl Lanes {
         acc: &mut [f64],
         scratch: &mut [f64],
     ) {
+        // Long: the replicates' loop written out operation for operation, mirrored by its AVX2
+        // twin (lanes/avx2.rs) and tested equal to it bit for bit; split, the two would no
+        // longer read side by side.
         let LaneInput(a, t, cols, groups, k3, valid) = *p;
         let n = self.reps;
         // The pixel's sums that the quantities read, a column per sum: the used blocks',
