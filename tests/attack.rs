@@ -279,3 +279,55 @@ fn the_brightest_light_accepted_stays_finite() {
     assert!(format!("{e:#}").contains("at most 1e12"), "{e:#}");
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// The memory estimate (which refuses a run over its limit) sees the mesh: 80000 triangles
+/// add at least 100 bytes each to it (the triangles, their attributes and the BVH).
+#[test]
+fn the_memory_estimate_counts_the_mesh() {
+    let d = fresh("mesh-bytes");
+    let mut obj = String::new();
+    let n = 200;
+    for i in 0..=n {
+        for j in 0..=n {
+            obj += &format!("v {} 0 {}\n", i as f32 / n as f32, j as f32 / n as f32);
+        }
+    }
+    for i in 0..n {
+        for j in 0..n {
+            let a = i * (n + 1) + j + 1;
+            obj += &format!(
+                "f {} {} {}\nf {} {} {}\n",
+                a,
+                a + n + 1,
+                a + 1,
+                a + 1,
+                a + n + 1,
+                a + n + 2
+            );
+        }
+    }
+    std::fs::write(d.join("grid.obj"), obj).unwrap();
+    let small = scene(&d);
+    let big = d.join("big.toml");
+    std::fs::write(
+        &big,
+        std::fs::read_to_string(&small)
+            .unwrap()
+            .replace("q.obj", "grid.obj"),
+    )
+    .unwrap();
+    let estimate = |p: &Path| {
+        let scene = bdpm::scene::open_scene(p.to_str().unwrap(), None, None).unwrap();
+        let s = bdpm::render::Settings::from_scene(&scene);
+        (
+            bdpm::render::memory_estimate(&scene, &s, 16, 16, 1, None, 16),
+            scene.tri_vertices.len(),
+        )
+    };
+    let (e_small, t_small) = estimate(&small);
+    let (e_big, t_big) = estimate(&big);
+    assert_eq!(t_big - t_small, 2 * n * n - 2);
+    let per = (e_big - e_small) as f64 / (t_big - t_small) as f64;
+    assert!(per >= 100.0, "{per} bytes per triangle");
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -111,14 +111,15 @@ pub struct Held {
     pub planes: u64,
 }
 
-/// Memory a run needs: the program, the photons, every pixel's accumulator and outputs, and
-/// the camera-pass scratch. Before the first iteration (`held` None; what the limit is
+/// Memory a run needs: the program, the scene (its triangles and BVH, `Scene::bytes`), the
+/// photons, every pixel's accumulator and outputs, and the camera-pass scratch. Before the first iteration (`held` None; what the limit is
 /// checked against) the photons are NF times `photons_per_path` and the scratch holds the
 /// camera paths of one group of pixels per thread (`camera_path_bytes`, and the merges
 /// expected of a pixel at the largest NB), and a run of `iterations` writes min(iterations,
 /// BLOCKS) block planes
 /// (u64::MAX: a run of unknown length, all of them); after, what the renderer holds.
-/// Checked against measured peak RSS in tests/cli.rs.
+/// Checked against measured peak RSS in tests/cli_outputs.rs; the mesh's part in
+/// tests/attack.rs.
 pub fn memory_estimate(
     scene: &Scene,
     s: &Settings,
@@ -161,6 +162,7 @@ pub fn memory_estimate(
         }
     };
     PROCESS_BYTES
+        .saturating_add(scene.bytes())
         .saturating_add(photons)
         .saturating_add(pixels.saturating_mul(pixel_bytes(planes)))
         .saturating_add(scratch)

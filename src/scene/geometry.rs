@@ -65,6 +65,19 @@ pub struct Geometry {
     pub bounds_max: Vec3,
 }
 
+impl Geometry {
+    /// Bytes the geometry holds: its triangles, the BVH and the small-scene blocks.
+    pub fn bytes(&self) -> u64 {
+        use crate::arch::bytes_of;
+        bytes_of(&self.tris)
+            + bytes_of(&self.original)
+            + bytes_of(&self.bvh.nodes)
+            + bytes_of(&self.bvh.primitive_indices)
+            + self.bvh.exact_node_aabbs.as_ref().map_or(0, bytes_of)
+            + bytes_of(&self.blocks)
+    }
+}
+
 pub(crate) fn to_triangle(t: &[Vec3; 3]) -> Triangle {
     Triangle {
         v0: t[0].into(),

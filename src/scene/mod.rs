@@ -158,6 +158,23 @@ pub fn luminance(c: Vec3) -> f32 {
 }
 
 impl Scene {
+    /// Bytes the scene holds while it renders: its triangles and their attributes, the
+    /// geometry and its BVH, the lights (the memory estimate counts them).
+    pub fn bytes(&self) -> u64 {
+        use crate::arch::bytes_of;
+        self.geometry.bytes()
+            + bytes_of(&self.tri_vertices)
+            + bytes_of(&self.tri_normals)
+            + bytes_of(&self.tri_ng)
+            + bytes_of(&self.tri_material)
+            + bytes_of(&self.tri_emission)
+            + bytes_of(&self.materials)
+            + bytes_of(&self.lights)
+            + bytes_of(&self.light_cdf)
+            + bytes_of(&self.light_prob)
+            + bytes_of(&self.tri_light)
+    }
+
     /// A scene of no geometry and one point light, named `name`, seen by a `width` x `height`
     /// camera: for a renderer that is never iterated, only read (`bdpm merge` writes the
     /// merged shards' snapshot through it; the EXR needs the accumulators and the name).
@@ -196,7 +213,15 @@ impl Scene {
         // Faces of zero area and exact copies of a face (the same three corners, in any
         // order) are dropped before the BVH build: obvhs's builder is quadratic on
         // coincident triangles (10k copies of one face took 3 s, 100k over two minutes).
-        let mut seen = std::collections::HashSet::new();
+        // Keyed by the corners' bits with rustc-hash's hasher: the standard library's SipHash
+        // made this check about a quarter of a large mesh's start-up.
+        let total: usize = meshes.iter().map(|m| m.tris.len()).sum();
+        let mut seen: rustc_hash::FxHashSet<[[u32; 3]; 3]> =
+            rustc_hash::FxHashSet::with_capacity_and_hasher(total, Default::default());
+        tri_vertices.reserve_exact(total);
+        tri_normals.reserve_exact(total);
+        tri_material.reserve_exact(total);
+        tri_emission.reserve_exact(total);
         let (mut degenerate, mut duplicate) = (0usize, 0usize);
         for m in meshes {
             for (k, t) in m.tris.iter().enumerate() {
@@ -211,7 +236,12 @@ impl Scene {
                     continue;
                 }
                 let mat = m.material[k];
-                let id = match materials.iter().position(|x| *x == mat) {
+                // Faces come in runs of one material: the last one first.
+                let last = materials.len().wrapping_sub(1);
+                let id = match (materials.last() == Some(&mat))
+                    .then_some(last)
+                    .or_else(|| materials.iter().position(|x| *x == mat))
+                {
                     Some(i) => i,
                     None => {
                         materials.push(mat);
@@ -224,6 +254,8 @@ impl Scene {
                 tri_emission.push(m.emission[k]);
             }
         }
+        // Freed before the BVH is built: the build's peak is the load's.
+        drop(seen);
         if degenerate + duplicate > 0 {
             eprintln!(
                 "warning: {name}: left out {degenerate} face(s) of zero area and {duplicate} duplicate face(s)"
