@@ -20,15 +20,9 @@ fn analytic_image(h: f64) -> Vec<f64> {
         .collect()
 }
 
-fn error_at(radius: f32, iters: usize, seed: u64) -> ReferenceError {
-    let scene = plane_scene(1.0, RES);
-    let mut s = settings(50_000, 2, radius, Integrator::Bdpm);
-    s.seed = seed;
-    let mut r = Renderer::new(scene, s).unwrap();
-    for _ in 0..iters {
-        r.iterate();
-    }
-    let reference = Reference {
+/// The plane's exact image as a noise-free reference.
+fn analytic_reference() -> Reference {
+    Reference {
         width: RES,
         height: RES,
         y: analytic_image(1.0),
@@ -37,7 +31,18 @@ fn error_at(radius: f32, iters: usize, seed: u64) -> ReferenceError {
         var_unknown: None,
         origin: Vec::new(),
         rgb: Vec::new(),
-    };
+    }
+}
+
+fn error_at(radius: f32, iters: usize, seed: u64) -> ReferenceError {
+    let scene = plane_scene(1.0, RES);
+    let mut s = settings(50_000, 2, radius, Integrator::Bdpm);
+    s.seed = seed;
+    let mut r = Renderer::new(scene, s).unwrap();
+    for _ in 0..iters {
+        r.iterate();
+    }
+    let reference = analytic_reference();
     reference_error(&r.accum, r.roi_pixels([0, 0, RES, RES]), &reference, false).unwrap()
 }
 
@@ -160,16 +165,7 @@ fn one_report_holds_the_table_and_the_error() {
         r.iterate();
     }
     let roi = [0, 0, RES, RES];
-    let rf = Reference {
-        width: RES,
-        height: RES,
-        y: analytic_image(1.0),
-        var: None,
-        iters: None,
-        var_unknown: None,
-        origin: Vec::new(),
-        rgb: Vec::new(),
-    };
+    let rf = analytic_reference();
     let rep = Report::of(
         &r,
         &ReportOptions {
