@@ -6,6 +6,7 @@ use bdpm::viewer::worker::Command;
 use bdpm::viewer::App;
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
+use std::path::Path;
 use std::time::Duration;
 
 #[path = "common/viewer.rs"]
@@ -120,6 +121,17 @@ fn save_exr_writes_a_file_with_its_layers() {
         .find(|p| p.extension().is_some_and(|x| x == "exr"))
         .expect("an EXR");
     let e = bdpm::output::exr::read_exr(&file).unwrap();
+    // Named by the iterations it holds, and naming its scene by an absolute path.
+    let attr = |k: &str| e.attributes.iter().find(|a| a.0 == k).unwrap().1.clone();
+    let name = file.file_name().unwrap().to_string_lossy().to_string();
+    assert_eq!(
+        name,
+        format!(
+            "bdpm-snapshot-{:05}.exr",
+            attr("iterations").parse::<u64>().unwrap()
+        )
+    );
+    assert!(Path::new(&attr("scene")).is_absolute(), "{}", attr("scene"));
     let (w, hh, chans) = (e.width, e.height, e.channels);
     assert_eq!((w, hh), (32, 32));
     for name in ["R", "G", "B", "terms.camera", "sigma.predicted", "raw.F"] {

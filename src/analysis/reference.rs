@@ -119,7 +119,8 @@ impl Reference {
             crate::noise::Estimator::U => "u",
             crate::noise::Estimator::Split => "split",
         };
-        get("scene") == Some(r.scene.name.as_str())
+        get("scene").map(crate::output::exr::scene_identity)
+            == Some(crate::output::exr::scene_identity(&r.scene.name))
             && get("seed") == Some(s.seed.to_string().as_str())
             && get("first_iteration") == Some(r.first_iteration.to_string().as_str())
             && get("estimator") == Some(est)

@@ -156,6 +156,12 @@ pub fn prepare_snapshot(
     prepare_compressed(path, r.width, r.height, chans, &attrs, compression)
 }
 
+/// The scene as the EXR names it: its absolute path where it is a file (a relative name
+/// would mean nothing beside a file written elsewhere), else its name (`embedded:...`).
+pub fn scene_identity(name: &str) -> String {
+    std::fs::canonicalize(name).map_or_else(|_| name.to_string(), |p| p.display().to_string())
+}
+
 fn attributes(r: &Renderer, seconds: f64) -> Vec<(String, AttributeValue)> {
     let s = &r.settings;
     let est = match s.estimator {
@@ -189,7 +195,7 @@ fn attributes(r: &Renderer, seconds: f64) -> Vec<(String, AttributeValue)> {
         ("seconds".into(), AttributeValue::F64(seconds)),
         (
             "scene".into(),
-            AttributeValue::Text(Text::from(r.scene.name.as_str())),
+            AttributeValue::Text(Text::from(scene_identity(&r.scene.name).as_str())),
         ),
         ("estimator".into(), AttributeValue::Text(Text::from(est))),
         (

@@ -221,10 +221,9 @@ impl App {
             match i {
                 Intent::Worker(c) => self.worker.send(c),
                 Intent::SaveExr => {
-                    let n = self.snapshot.as_ref().map_or(0, |s| s.iteration);
-                    let path = self.exr_dir.join(format!("bdpm-snapshot-{n:05}.exr"));
-                    self.status = format!("saving {} ...", path.display());
-                    self.worker.send(Command::SaveExr(path));
+                    // The worker names the file by the iterations it holds when it writes.
+                    self.status = format!("saving into {} ...", self.exr_dir.display());
+                    self.worker.send(Command::SaveExr(self.exr_dir.clone()));
                 }
                 Intent::SavePng => {
                     if let Some(s) = &self.snapshot {

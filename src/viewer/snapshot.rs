@@ -27,6 +27,7 @@ pub enum Command {
     Target(f64),
     /// Render until this goal, then pause.
     Goal(Goal),
+    /// Save the EXR snapshot into this folder (named by the iterations it holds).
     SaveExr(PathBuf),
     /// Load an RGB EXR of the image's size as image A, the reference the error is measured
     /// against (the same loading as `render --reference`).

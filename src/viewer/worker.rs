@@ -329,6 +329,10 @@ impl Worker {
             }
             Command::LoadScene(name) => match crate::scene::open_scene(&name, None, None) {
                 Ok(scene) => {
+                    // What was said of the last scene (a save, a pin) does not carry over.
+                    if let Ok(mut sh) = self.shared.lock() {
+                        sh.message = None;
+                    }
                     if !scene.notes.is_empty() {
                         self.message(scene.notes.join("; "));
                     }
@@ -359,8 +363,9 @@ impl Worker {
                 }
                 Err(e) => self.error(format!("{e:#}")),
             },
-            Command::SaveExr(path) => match &self.renderer {
+            Command::SaveExr(dir) => match &self.renderer {
                 Some(r) => {
+                    let path = dir.join(format!("bdpm-snapshot-{:05}.exr", r.iterations_run()));
                     match crate::output::exr::write_exr(
                         r,
                         &path,
