@@ -369,3 +369,38 @@ fn a_chart_without_two_points_says_so() {
         "the rms and the sigma chart"
     );
 }
+
+/// Apply goes on by itself, as `suggest --rounds` does: after iterations at the applied
+/// counts it either takes the next step (saying so, the counts the step names then running)
+/// or says where the steps end; a change of settings by hand ends them.
+#[test]
+fn apply_steps_toward_the_optimum_and_says_where_it_ends() {
+    let mut h = harness();
+    wait(&mut h, "a suggestion", |a| {
+        a.snapshot.as_ref().is_some_and(|s| s.suggestion.is_some())
+    });
+    h.state_mut()
+        .push(Command::ApplySuggestion { per_pixel: false });
+    h.step();
+    wait(&mut h, "Apply's next step or its end", |a| {
+        a.status.starts_with("Apply")
+    });
+    let status = h.state().status.clone();
+    eprintln!("{status}");
+    if let Some(rest) = status.strip_prefix("Apply, step ") {
+        // "Apply, step 2: NF 1234, NB 5 (...)": those counts run next.
+        let nums: Vec<u64> = rest
+            .split(|c: char| !c.is_ascii_digit())
+            .filter(|t| !t.is_empty())
+            .take(3)
+            .map(|t| t.parse().unwrap())
+            .collect();
+        wait(&mut h, "the step's counts", |a| {
+            a.snapshot
+                .as_ref()
+                .is_some_and(|s| s.settings.nf == nums[1] && s.settings.nb as u64 == nums[2])
+        });
+    } else {
+        assert!(status.starts_with("Apply: the steps end at NF"), "{status}");
+    }
+}

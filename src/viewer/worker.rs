@@ -20,6 +20,12 @@ pub const PUBLISH_EVERY: Duration = Duration::from_millis(250);
 
 pub use super::snapshot::*;
 
+/// Steps Apply takes by itself after the first (`suggest --rounds` 4 is the first and three more).
+const APPLY_STEPS: u32 = 3;
+/// Iterations at the applied counts before the next step is judged: the statistics and the
+/// timing model then hold the new counts.
+const STEP_ITERATIONS: u64 = 24;
+
 /// Why a snapshot is published.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Publish {
@@ -111,6 +117,11 @@ struct Worker {
     last_publish: Instant,
     last_plan: Instant,
     plan: Option<(Suggestion, Option<plan::PixelPlan>)>,
+    /// The iteration the plan was made at.
+    plan_at: u64,
+    /// Apply's steps toward the optimum (`suggest --rounds`): the steps left, and the
+    /// iteration the last one was applied at.
+    stepping: Option<(u32, u64)>,
     tail_map: Option<Arc<Vec<[f32; 3]>>>,
     /// Whether the tail map is shown (`Command::ShowTails`).
     tails_shown: bool,
@@ -170,6 +181,8 @@ impl Worker {
             last_publish: now - Duration::from_secs(1),
             last_plan: now - Duration::from_secs(10),
             plan: None,
+            plan_at: 0,
+            stepping: None,
             tail_map: None,
             tails_shown: false,
             stats: None,
@@ -220,6 +233,13 @@ impl Worker {
     /// Apply one command; returns false on shutdown.
     fn apply(&mut self, c: Command) -> bool {
         // Long: one match arm per command; each arm is short.
+        // A change the user makes ends Apply's steps.
+        if matches!(
+            c,
+            Command::Settings(_) | Command::Reset | Command::LoadScene(_)
+        ) {
+            self.stepping = None;
+        }
         match c {
             Command::Shutdown => return false,
             Command::Pause => self.paused = true,
@@ -267,6 +287,11 @@ impl Worker {
                 }
             }
             Command::ApplySuggestion { per_pixel } => {
+                // The uniform Apply goes on by itself, as `suggest --rounds` does.
+                self.stepping = match (&self.renderer, per_pixel) {
+                    (Some(r), false) => Some((APPLY_STEPS, r.iteration)),
+                    _ => None,
+                };
                 if let (Some(r), Some((sug, map))) = (&mut self.renderer, &self.plan) {
                     let mut s = r.settings.clone();
                     match (per_pixel, map) {
@@ -447,7 +472,61 @@ impl Worker {
                 } else {
                     Publish::Periodic
                 });
+                self.step_toward_optimum();
             }
+        }
+    }
+
+    /// After Apply: once a plan has been made from `STEP_ITERATIONS` iterations at the
+    /// applied counts, apply it again while it is recommended and ends on the edge of the
+    /// box the timing model is trusted in (the optimum lies beyond), at most `APPLY_STEPS`
+    /// times, saying each step; stop, saying why, otherwise.
+    fn step_toward_optimum(&mut self) {
+        let Some((left, at)) = self.stepping else {
+            return;
+        };
+        let Some(r) = &mut self.renderer else {
+            self.stepping = None;
+            return;
+        };
+        if self.plan_at < at + STEP_ITERATIONS {
+            return;
+        }
+        let Some((sug, _)) = &self.plan else {
+            self.stepping = None;
+            return;
+        };
+        if sug.recommended && sug.at_trust_edge && left > 0 {
+            let mut s = r.settings.clone();
+            s.nf = sug.nf;
+            s.nb = sug.nb;
+            s.nb_map = None;
+            let msg = format!(
+                "Apply, step {}: NF {}, NB {} ({})",
+                APPLY_STEPS - left + 2,
+                sug.nf,
+                sug.nb,
+                sug.decided_by
+            );
+            match r.update(s) {
+                Ok(()) => {
+                    self.stepping = Some((left - 1, r.iteration));
+                    self.message(msg);
+                }
+                Err(e) => {
+                    self.stepping = None;
+                    self.error(format!("{e:#}"));
+                }
+            }
+        } else {
+            let msg = format!(
+                "Apply: the steps end at NF {}, NB {} ({})",
+                r.settings.nf,
+                r.settings.nb,
+                sug.recommendation()
+            );
+            self.stepping = None;
+            self.message(msg);
         }
     }
 
@@ -511,6 +590,7 @@ impl Worker {
             self.flagged = flagged;
             if planned {
                 self.plan = report.plan.map(|p| (p.suggestion, p.map));
+                self.plan_at = r.iteration;
             }
         }
         let region_stats = self.stats.as_ref().map(|s| s.1).unwrap_or_default();
