@@ -11,6 +11,7 @@
 #            NF 20000, NB 4), the predicted ratio of seconds per iteration at counts 2x and 4x
 #            away (NF up, or NF down and NB up) over the current counts' against the measured
 #            one (medians over 16 iterations, each rendered right after the current counts).
+#            UNDESIGNED=1: the model a render at fixed counts fits from its phases instead.
 #   converge the paper's box and the tame box (light 9 cm lower): apply the recommendation
 #            until bdpm keeps the counts, then count over seeds how often it recommends a
 #            further change (and, where it does, the measured speed-up from --validate).
@@ -117,8 +118,14 @@ if [[ " $parts " == *" timing "* ]]; then
   within2=0; within4=0; n2=0; n4=0
   for seed in $(seq 21 30); do
     sj="$tmp/t-$seed.json"
-    "$BIN" suggest $PAPER "${T128[@]}" --nf 20000 --nb 4 --seed "$seed" --rounds 1 --quiet \
-      ${PILOT_ITERS:+--pilot-iters "$PILOT_ITERS"} --summary "$sj" >/dev/null
+    if [[ -n "${UNDESIGNED:-}" ]]; then
+      # The model a render at fixed counts fits from its phases (what the viewer has).
+      "$BIN" render $PAPER "${T128[@]}" --nf 20000 --nb 4 --seed "$seed" --iters 48 \
+        --components every --quiet --summary "$sj" >/dev/null
+    else
+      "$BIN" suggest $PAPER "${T128[@]}" --nf 20000 --nb 4 --seed "$seed" --rounds 1 --quiet \
+        ${PILOT_ITERS:+--pilot-iters "$PILOT_ITERS"} --summary "$sj" >/dev/null
+    fi
     line="  seed $seed:"
     for c in "2 40000 4" "2 10000 8" "4 80000 4" "4 5000 16"; do
       set -- $c
