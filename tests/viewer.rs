@@ -145,6 +145,14 @@ fn apply_sets_the_suggested_counts() {
     wait(&mut h, "a suggestion", |a| {
         a.snapshot.as_ref().is_some_and(|s| s.suggestion.is_some())
     });
+    // Paused, the suggestion shown is the one Apply applies (no newer plan is made, and
+    // Apply's next steps wait for iterations).
+    h.state_mut().push(Command::Pause);
+    h.step();
+    wait(&mut h, "the pause", |a| {
+        a.snapshot.as_ref().is_some_and(|s| s.paused)
+    });
+    h.run_steps(3);
     let g = h
         .state()
         .snapshot
@@ -158,7 +166,8 @@ fn apply_sets_the_suggested_counts() {
         (g.nf, g.nb) != (cur.nf, cur.nb),
         "the suggestion must differ from the current counts for Apply to be tested"
     );
-    h.get_by_label("Apply").click();
+    // By its accessibility action: the button may lie below the panel's visible part.
+    h.get_by_label("Apply").click_accesskit();
     h.step();
     wait(&mut h, "the suggested counts", |a| {
         a.snapshot

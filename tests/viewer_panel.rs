@@ -404,3 +404,24 @@ fn apply_steps_toward_the_optimum_and_says_where_it_ends() {
         assert!(status.starts_with("Apply: the steps end at NF"), "{status}");
     }
 }
+
+/// The side panel says how old its analysis is, and the worker never lets it grow older
+/// than its cap, whatever the statistics cost.
+#[test]
+fn the_analysis_shows_its_age_and_keeps_its_cadence() {
+    let mut h = harness();
+    wait(&mut h, "a suggestion", |a| {
+        a.snapshot.as_ref().is_some_and(|s| s.suggestion.is_some())
+    });
+    h.run_steps(2);
+    let age = h.state().snapshot.as_ref().unwrap().analysis_age;
+    assert!(
+        age <= bdpm::viewer::worker::ANALYSIS_AGE_MAX.as_secs_f64() + 1.0,
+        "{age} s"
+    );
+    let label = format!("(updated {age:.0} s ago)");
+    assert!(
+        h.query_by_label(&label).is_some() || h.query_by_label_contains("(updated ").is_some(),
+        "no age label"
+    );
+}

@@ -2,7 +2,6 @@
 //! the probe under the pointer and the colour bar.
 
 use super::app::App;
-use super::panels::probe;
 use super::views::{self, ColourBar, ToneMap, ViewMode};
 use super::worker::Command;
 use eframe::egui::{self, Color32, Pos2, Rect, Sense, Vec2};
@@ -367,4 +366,30 @@ fn colour_bar(ui: &mut egui::Ui, r: Rect, bar: &ColourBar) {
         font,
         Color32::LIGHT_GRAY,
     );
+}
+
+/// The pixel probe: what the hovered pixel holds.
+fn probe(ui: &mut egui::Ui, s: &super::worker::Snapshot, x: u32, y: u32, i: usize) {
+    let c = s.image[i];
+    let n = &s.noise[i];
+    ui.label(format!("pixel ({x}, {y})"));
+    ui.label(format!("RGB {:.4} {:.4} {:.4}", c[0], c[1], c[2]));
+    ui.label(format!("L {:.5}   NB {}", n.l, s.nb[i]));
+    let root =
+        |v: Option<f64>| v.map_or("n/a".to_string(), |x| format!("{:.4}", x.max(0.0).sqrt()));
+    if let Some(t) = n.terms {
+        ui.label(format!(
+            "terms: interaction {}  camera {}  light {}",
+            root(Some(t[0])),
+            root(Some(t[1])),
+            root(Some(t[2]))
+        ));
+    } else {
+        ui.label("terms: not estimable yet");
+    }
+    ui.label(format!(
+        "sigma predicted {}  measured {}",
+        root(n.var_predicted),
+        root(n.var_measured)
+    ));
 }

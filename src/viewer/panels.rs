@@ -386,7 +386,10 @@ impl App {
     }
 
     pub(super) fn suggestions(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
-        ui.label("Suggestions");
+        ui.horizontal(|ui| {
+            ui.label("Suggestions");
+            ui.small(format!("(updated {:.0} s ago)", snap.analysis_age));
+        });
         let Some(g) = &snap.suggestion else {
             ui.small("(after a few iterations with NB >= 2)");
             return;
@@ -623,31 +626,6 @@ fn region_table(ui: &mut egui::Ui, s: &Snapshot) {
             format!("(!) {w}: the measured sigma and the time to target may still rise."),
         );
     }
-}
-
-pub(super) fn probe(ui: &mut egui::Ui, s: &Snapshot, x: u32, y: u32, i: usize) {
-    let c = s.image[i];
-    let n = &s.noise[i];
-    ui.label(format!("pixel ({x}, {y})"));
-    ui.label(format!("RGB {:.4} {:.4} {:.4}", c[0], c[1], c[2]));
-    ui.label(format!("L {:.5}   NB {}", n.l, s.nb[i]));
-    let root =
-        |v: Option<f64>| v.map_or("n/a".to_string(), |x| format!("{:.4}", x.max(0.0).sqrt()));
-    if let Some(t) = n.terms {
-        ui.label(format!(
-            "terms: interaction {}  camera {}  light {}",
-            root(Some(t[0])),
-            root(Some(t[1])),
-            root(Some(t[2]))
-        ));
-    } else {
-        ui.label("terms: not estimable yet");
-    }
-    ui.label(format!(
-        "sigma predicted {}  measured {}",
-        root(n.var_predicted),
-        root(n.var_measured)
-    ));
 }
 
 fn asset_scenes() -> Vec<String> {

@@ -130,6 +130,8 @@ pub struct Snapshot {
     pub starvation: Option<Vec<f32>>,
     pub region: [u32; 4],
     pub region_stats: RegionStats,
+    /// Seconds since the region statistics and the suggestion were computed.
+    pub analysis_age: f64,
     /// Per-pixel tail shapes [interaction, camera, light] (8x8 tiles; NaN: not diagnosable).
     pub tail_map: Option<Arc<Vec<[f32; 3]>>>,
     pub rms_track: Vec<RmsPoint>,

@@ -28,6 +28,10 @@ const APPLY_STEPS: u32 = 3;
 /// timing model then hold the new counts.
 const STEP_ITERATIONS: u64 = 24;
 
+/// The oldest the analysis (region statistics, suggestion) may be when a snapshot is
+/// published.
+pub const ANALYSIS_AGE_MAX: Duration = Duration::from_secs(10);
+
 /// Why a snapshot is published.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Publish {

@@ -20,7 +20,10 @@ impl Worker {
         // At most an eightieth of the worker's time goes to them: the render waits meanwhile
         // (at 160x160 they take about 85 ms on two cores, 120 ms with the tail map, so
         // they are recomputed every 7-10 s; a change or a new region recomputes them at once).
-        let every = Duration::from_secs(1).max(self.stats_cost * 80);
+        // Under load their cost grows with the competition: the cadence is capped at
+        // ANALYSIS_AGE_MAX, so the panel is never older than that (the worker's share is then
+        // larger than an eightieth).
+        let every = analysis_every(self.stats_cost);
         let due = changed
             || self.last_plan.elapsed() >= every
             || self.stats.as_ref().is_none_or(|s| s.0 != region);
@@ -236,6 +239,7 @@ impl Worker {
                 .and_then(|p| p.1.as_ref().map(|m| m.starvation.clone())),
             region,
             region_stats,
+            analysis_age: self.last_plan.elapsed().as_secs_f64(),
             tail_map: self.tail_map.clone(),
             rms_track: self.rms_track.clone(),
             sigma_track: self.sigma_track.clone(),
@@ -304,5 +308,30 @@ impl Worker {
             self.stepping = None;
             self.message(msg);
         }
+    }
+}
+
+/// How often the analysis is redone when its last run took `cost`: an eightieth of the
+/// worker's time, at most once a second, and at least every `ANALYSIS_AGE_MAX`.
+pub(super) fn analysis_every(cost: Duration) -> Duration {
+    Duration::from_secs(1).max(cost * 80).min(ANALYSIS_AGE_MAX)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_cadence_is_an_eightieth_within_its_bounds() {
+        assert_eq!(
+            analysis_every(Duration::from_millis(5)),
+            Duration::from_secs(1)
+        );
+        assert_eq!(
+            analysis_every(Duration::from_millis(100)),
+            Duration::from_secs(8)
+        );
+        // Under load the statistics cost more; the panel is still redone every 10 s.
+        assert_eq!(analysis_every(Duration::from_secs(2)), ANALYSIS_AGE_MAX);
     }
 }
