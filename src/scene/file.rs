@@ -117,7 +117,7 @@ fn finite3(a: [f32; 3]) -> bool {
 pub const MAX_SCENE_FILE: u64 = 64 << 20;
 
 /// A bare OBJ (and its MTLs) as a scene: a camera outside its bounding box on the side
-/// (+z, -z, +x or -x, +y up) from which the most surface area faces it (a closed model
+/// (+z, -z, +x or -x with +y up; +y or -y) from which the most surface area faces it (a closed model
 /// shows half its area from any side and is seen from +z, the OBJ convention; an open box
 /// is seen through its opening), framing it with a 40 degree field of view at 256x256; its
 /// emissive materials as lights, or, where it has none, a point light at the camera. What
@@ -143,11 +143,14 @@ fn obj_scene(path: &Path, shown: &str, resolver: &FsResolver) -> Result<Scene, S
     let vfov = 40f32;
     let distance = radius / (0.5 * vfov.to_radians()).tan() * 1.1;
     // The side whose direction most of the area faces (a 5% margin keeps +z on a tie).
+    // (the camera's side, its up, its name); from above or below, +y is not up.
     let sides = [
-        (Vec3::Z, "+z"),
-        (Vec3::NEG_Z, "-z"),
-        (Vec3::X, "+x"),
-        (Vec3::NEG_X, "-x"),
+        (Vec3::Z, Vec3::Y, "+z"),
+        (Vec3::NEG_Z, Vec3::Y, "-z"),
+        (Vec3::X, Vec3::Y, "+x"),
+        (Vec3::NEG_X, Vec3::Y, "-x"),
+        (Vec3::Y, Vec3::NEG_Z, "+y"),
+        (Vec3::NEG_Y, Vec3::Z, "-y"),
     ];
     let facing = |d: Vec3| -> f32 {
         mesh.tris
@@ -158,22 +161,23 @@ fn obj_scene(path: &Path, shown: &str, resolver: &FsResolver) -> Result<Scene, S
             })
             .sum()
     };
-    let areas: Vec<f32> = sides.iter().map(|(d, _)| facing(*d)).collect();
+    let areas: Vec<f32> = sides.iter().map(|(d, _, _)| facing(*d)).collect();
     let mut pick = 0;
     for k in 1..sides.len() {
         if areas[k] > areas[pick] * 1.05 {
             pick = k;
         }
     }
-    let (towards, side) = sides[pick];
+    let (towards, up, side) = sides[pick];
     let extent = 0.5 * (hi - lo).abs().dot(towards.abs());
     let eye = centre + towards * (distance + extent);
     let forward = -towards;
+    let right = forward.cross(up).normalize();
     let camera = Camera {
         eye,
         forward,
-        right: forward.cross(Vec3::Y).normalize(),
-        up: Vec3::Y,
+        right,
+        up: right.cross(forward),
         tan_half_vfov: (0.5 * vfov.to_radians()).tan(),
         width: 256,
         height: 256,

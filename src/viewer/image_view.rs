@@ -22,7 +22,13 @@ impl App {
                         ui.selectable_value(
                             &mut self.mode,
                             m,
-                            format!("{} {}", m.key(), m.label()),
+                            // The number is the key that selects the view; the views past
+                            // 9 have none.
+                            if m.key() <= 9 {
+                                format!("{} {}", m.key(), m.label())
+                            } else {
+                                m.label().to_string()
+                            },
                         );
                     }
                 })
