@@ -600,4 +600,27 @@ fn a_bare_obj_renders_and_says_what_was_assumed() {
         let mean = v["mean_rgb"][1].as_f64().unwrap();
         assert!(mean > 0.01, "{obj}: the image is dark ({mean})");
     }
+    // A lone ground quad, its face turned down: seen from below, lit by the headlight.
+    std::fs::write(d.join("ground.obj"), GOOD_OBJ).unwrap();
+    let json = d.join("ground.json");
+    let o = bdpm()
+        .arg("render")
+        .arg(d.join("ground.obj"))
+        .args([
+            "--iters",
+            "2",
+            "--width",
+            "16",
+            "--height",
+            "16",
+            "--summary",
+        ])
+        .arg(&json)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && err.contains("from -y"), "{err}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert!(v["mean_rgb"][1].as_f64().unwrap() > 0.01, "{v}");
 }
