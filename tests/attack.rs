@@ -331,3 +331,72 @@ fn the_memory_estimate_counts_the_mesh() {
     assert!(per >= 100.0, "{per} bytes per triangle");
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// A second signal while the outputs are written ends the run at once and leaves no
+/// temporary file behind (and no output: none was committed).
+#[test]
+#[cfg(target_os = "linux")]
+fn a_second_signal_while_writing_leaves_no_temporary_file() {
+    let d = fresh("second");
+    let s = scene(&d);
+    let out = d.join("big.exr");
+    let mut child = Command::new(BIN)
+        .args([
+            "render",
+            s.to_str().unwrap(),
+            "--width",
+            "1536",
+            "--height",
+            "1536",
+        ])
+        .args([
+            "--iters",
+            "1",
+            "--nf",
+            "100",
+            "--nb",
+            "1",
+            "--compression",
+            "zip",
+            "-q",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let kill = |pid: u32| {
+        Command::new("kill")
+            .args(["-TERM", &pid.to_string()])
+            .status()
+            .unwrap()
+    };
+    // The first signal as soon as the run is under way; it finishes the iteration and
+    // writes. The second the moment a temporary file appears.
+    std::thread::sleep(Duration::from_millis(200));
+    kill(child.id());
+    let start = Instant::now();
+    let tmp_seen = loop {
+        let any = listing(&d).iter().any(|n| n.contains(".tmp"));
+        if any || start.elapsed() > Duration::from_secs(60) {
+            break any;
+        }
+        if let Ok(Some(_)) = child.try_wait() {
+            break false;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    if tmp_seen {
+        kill(child.id());
+    }
+    let status = child.wait().unwrap();
+    assert!(tmp_seen, "no temporary file appeared ({:?})", listing(&d));
+    assert_eq!(status.code(), Some(143));
+    let left: Vec<String> = listing(&d)
+        .into_iter()
+        .filter(|n| n.contains(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+    assert!(!out.exists());
+    std::fs::remove_dir_all(&d).ok();
+}

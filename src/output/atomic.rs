@@ -144,6 +144,8 @@ pub fn write_atomic(
 /// Dropped without `commit`, it removes the temporary file.
 pub struct Pending {
     tmp: PathBuf,
+    /// While it exists, a second signal removes the temporary file before ending the run.
+    _registered: crate::signal::TempRegistration,
     target: Target,
     shown: PathBuf,
     what: String,
@@ -168,6 +170,7 @@ pub fn prepare(
         Target::Stream(_) => tmp_for(&std::env::temp_dir().join("bdpm-stream"))?,
     };
     let mut p = Pending {
+        _registered: crate::signal::register_temp(&tmp),
         tmp,
         target,
         shown: path.to_path_buf(),
