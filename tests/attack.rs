@@ -400,3 +400,49 @@ fn a_second_signal_while_writing_leaves_no_temporary_file() {
     assert!(!out.exists());
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// Two runs writing the same outputs at once leave the set of one of them: the EXR and the
+/// JSON always name the same seed.
+#[test]
+fn two_runs_writing_the_same_outputs_leave_one_runs_set() {
+    let d = fresh("concurrent");
+    let s = scene(&d);
+    let (exr, json) = (d.join("same.exr"), d.join("same.json"));
+    for round in 0..16 {
+        let spawn = |seed: &str| {
+            Command::new(BIN)
+                .args([
+                    "render",
+                    s.to_str().unwrap(),
+                    "--width",
+                    "96",
+                    "--height",
+                    "96",
+                ])
+                .args(["--iters", "2", "--seed", seed, "-q", "--out"])
+                .arg(&exr)
+                .arg("--summary")
+                .arg(&json)
+                .spawn()
+                .unwrap()
+        };
+        let (mut a, mut b) = (spawn("1"), spawn("2"));
+        assert!(a.wait().unwrap().success() && b.wait().unwrap().success());
+        let e = bdpm::output::exr::read_exr(&exr).unwrap();
+        let exr_seed = e
+            .attributes
+            .iter()
+            .find(|x| x.0 == "seed")
+            .unwrap()
+            .1
+            .clone();
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert_eq!(
+            exr_seed,
+            v["seed"].to_string(),
+            "round {round}: a mixed set"
+        );
+    }
+    std::fs::remove_dir_all(&d).ok();
+}

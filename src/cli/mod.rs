@@ -335,6 +335,17 @@ pub fn prepare_text(path: &Path, text: &str) -> Result<crate::output::atomic::Pe
 
 /// Put every prepared output in place; if one fails, remove those already placed.
 pub fn commit_all(pending: Vec<crate::output::atomic::Pending>) -> Result<()> {
+    // Two runs committing outputs into the same folders take turns, so that each run's set
+    // lands whole (the EXR and the JSON of one run, never of two): an advisory lock on each
+    // folder for the few renames, in one order (no deadlock), released when it ends.
+    let mut folders: Vec<PathBuf> = pending
+        .iter()
+        .filter_map(|p| p.file_target())
+        .filter_map(|f| f.parent().map(Path::to_path_buf))
+        .collect();
+    folders.sort();
+    folders.dedup();
+    let _locks: Vec<std::fs::File> = folders.iter().filter_map(|d| lock_folder(d)).collect();
     let mut placed: Vec<PathBuf> = Vec::new();
     for p in pending {
         let target = p.file_target();
@@ -347,6 +358,26 @@ pub fn commit_all(pending: Vec<crate::output::atomic::Pending>) -> Result<()> {
         placed.extend(target);
     }
     Ok(())
+}
+
+/// An exclusive advisory lock on a folder (flock on its descriptor; None where the folder
+/// cannot be opened or the platform has no flock: the renames then go unguarded).
+fn lock_folder(dir: &Path) -> Option<std::fs::File> {
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    let f = std::fs::File::open(dir).ok()?;
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::fd::AsRawFd;
+        // SAFETY: flock on a descriptor this function owns.
+        if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX) } != 0 {
+            return None;
+        }
+    }
+    Some(f)
 }
 
 /// The region `--roi` names (the whole image without it), checked against the image's size.
