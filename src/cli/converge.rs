@@ -148,9 +148,17 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
     let pool = crate::render::thread_pool(r.threads, |_| {})?;
     let mut rows = Vec::new();
     pool.install(|| -> Result<()> {
-        let mut run = |method, s: Settings, offset| -> Result<()> {
+        let quiet = r.quiet;
+        let mut run = |method, s: Settings, offset: f64| -> Result<()> {
             let r = Renderer::new(scene.clone(), s)?;
+            let before = rows.len();
             curve(method, r, offset, seconds, roi, &reference, &mut rows);
+            // A method with no point is said, not dropped in silence.
+            if rows.len() == before && !quiet && interrupted().is_none() {
+                eprintln!(
+                    "note: {method}: no point within {seconds} s (its curve starts after {offset:.2} s of pilot, and a point needs a whole iteration): give more --seconds"
+                );
+            }
             Ok(())
         };
         run("bdpm", base.clone(), 0.0)?;
