@@ -446,3 +446,52 @@ fn two_runs_writing_the_same_outputs_leave_one_runs_set() {
     }
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// A shard's EXR and its state file belong together: an EXR swapped for another shard's, or
+/// truncated, behind its state is refused by merge, naming it.
+#[test]
+fn merge_refuses_an_exr_that_is_not_its_states() {
+    let d = fresh("swap");
+    let s = scene(&d);
+    for (name, first) in [("s0.exr", "0"), ("s1.exr", "2")] {
+        let o = Command::new(BIN)
+            .args(["render", s.to_str().unwrap(), "--iters", "2", "-q"])
+            .args(["--first-iteration", first, "--out"])
+            .arg(d.join(name))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let merge = || {
+        Command::new(BIN)
+            .arg("merge")
+            .arg(d.join("s0.exr"))
+            .arg(d.join("s1.exr"))
+            .arg("--out")
+            .arg(d.join("m.exr"))
+            .arg("-q")
+            .output()
+            .unwrap()
+    };
+    let o = merge();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::remove_file(d.join("m.exr")).unwrap();
+    std::fs::remove_file(bdpm::output::shard::state_path(&d.join("m.exr"))).unwrap();
+    // Shard 0's EXR replaced by shard 1's.
+    let original = std::fs::read(d.join("s0.exr")).unwrap();
+    std::fs::copy(d.join("s1.exr"), d.join("s0.exr")).unwrap();
+    let o = merge();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("s0.exr") && err.contains("not the image its state file describes"),
+        "{err}"
+    );
+    // Truncated.
+    std::fs::write(d.join("s0.exr"), &original[..original.len() / 3]).unwrap();
+    let o = merge();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(!d.join("m.exr").exists());
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -134,6 +134,7 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
     let first_name = a.shards[0].display().to_string();
     for (k, p) in a.shards.iter().enumerate() {
         let r = open_state(p)?;
+        crate::output::shard::check_run(p, &r.info)?;
         let name = p.display().to_string();
         if let Some(m) = &mut merged {
             let before = if k == 1 {
@@ -149,9 +150,11 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
             merged = Some(r.info.clone());
         }
     }
-    let Some(info) = merged else {
+    let Some(mut info) = merged else {
         bail!("no shards given");
     };
+    // The merge is a run of its own: its EXR and state file carry a new identity.
+    info.run = crate::output::shard::new_run_id();
     if info.count() == 0 {
         bail!("{first_name}: the shards hold no iterations");
     }
@@ -191,7 +194,13 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
             &a.out,
             info.seconds,
             Vec::new(),
-            vec![("iteration_ranges".to_string(), ranges)],
+            vec![
+                ("iteration_ranges".to_string(), ranges),
+                (
+                    "run".to_string(),
+                    exr::prelude::AttributeValue::Text(exr::prelude::Text::from(info.run.as_str())),
+                ),
+            ],
             a.compression,
         )
     })?];

@@ -192,6 +192,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     // Every output to its temporary file first; all put in place only when all are written.
     let t = Instant::now();
     let mut pending = Vec::new();
+    let run = state.as_ref().map(|_| crate::output::shard::new_run_id());
     if let Some(p) = &a.out {
         let extra = match &reference_image {
             Some(rf) => vec![(
@@ -200,12 +201,21 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
             )],
             None => Vec::new(),
         };
+        // A shard's EXR and state file carry one run identity, which `merge` checks.
+        let attrs = match &run {
+            Some(id) => vec![(
+                "run".to_string(),
+                exr::prelude::AttributeValue::Text(exr::prelude::Text::from(id.as_str())),
+            )],
+            None => Vec::new(),
+        };
         pending.push(pool.install(|| {
-            crate::output::exr::prepare_exr_with(&r, p, seconds, extra, a.compression)
+            crate::output::exr::prepare_snapshot(&r, p, seconds, extra, attrs, a.compression)
         })?);
     }
     if let Some(p) = &state {
-        let info = crate::output::shard::ShardInfo::of(&r, seconds);
+        let mut info = crate::output::shard::ShardInfo::of(&r, seconds);
+        info.run = run.clone().unwrap_or_default();
         pending.push(crate::output::shard::prepare_state(p, &info, &r.accum)?);
     }
     let mut scale = None;

@@ -59,6 +59,65 @@ pub struct ShardInfo {
     pub iterations: Vec<[u64; 2]>,
     /// Render seconds, summed over the shards.
     pub seconds: f64,
+    /// The identity of the run that wrote this state and the EXR beside it (the EXR's `run`
+    /// attribute): `merge` checks that the two belong together. Empty in older state files.
+    #[serde(default)]
+    pub run: String,
+}
+
+/// A new run identity: the process, the time and a count, in hex.
+pub fn new_run_id() -> String {
+    static COUNT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    format!(
+        "{:x}-{:x}-{:x}",
+        std::process::id(),
+        nanos,
+        COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+    )
+}
+
+/// The `run` attribute of the EXR `exr` (its header alone is read), checked against the
+/// state's: an EXR swapped, or rewritten by another run, behind its state file is refused.
+pub fn check_run(exr: &Path, info: &ShardInfo) -> Result<()> {
+    if info.run.is_empty() {
+        return Ok(());
+    }
+    let bad = |e: ::exr::error::Error| {
+        anyhow::anyhow!(
+            "{}: the shard's EXR is damaged or truncated ({e}): render the shard again",
+            exr.display()
+        )
+    };
+    let file = std::io::BufReader::new(
+        std::fs::File::open(exr).with_context(|| format!("{}", exr.display()))?,
+    );
+    let reader = ::exr::block::read(file, false).map_err(bad)?;
+    let meta = reader.meta_data().clone();
+    // Every chunk read (not decoded): a truncated file or a broken offset table fails here.
+    for chunk in reader.all_chunks(false).map_err(bad)? {
+        chunk.map_err(bad)?;
+    }
+    let run = meta.headers.first().and_then(|h| {
+        h.own_attributes
+            .other
+            .get(&::exr::prelude::Text::from("run"))
+            .and_then(|v| match v {
+                ::exr::prelude::AttributeValue::Text(t) => Some(t.to_string()),
+                _ => None,
+            })
+    });
+    if run.as_deref() != Some(info.run.as_str()) {
+        anyhow::bail!(
+            "{}: the EXR is not the image its state file describes (its run {}, the state's {}): render the shard again",
+            exr.display(),
+            run.as_deref().unwrap_or("none"),
+            info.run
+        );
+    }
+    Ok(())
 }
 
 impl ShardInfo {
@@ -85,6 +144,7 @@ impl ShardInfo {
                 Vec::new()
             },
             seconds,
+            run: String::new(),
         }
     }
 
@@ -526,172 +586,4 @@ impl StateReader {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_record_round_trips_bit_for_bit() {
-        let mut a = PixelRecord::default();
-        a.core.rgb = [1.5, -0.0, 3.25e-300];
-        a.core.total.n = [4.0, 3.0, 2.0, 1.0, 0.0, 4.0];
-        a.core.total.x = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9];
-        a.blocks[3].n = [1, 1, 1, 0, 0, 1];
-        a.blocks[5].n = [3, 2, 1, 1, 0, 3];
-        a.blocks[3].x[2] = std::f64::consts::PI;
-        for x in [5.0, 1.0, 9.0, -2.0] {
-            a.core.tails.camera.add(x);
-            a.core.tails.interaction[1].add(-x);
-        }
-        a.core.tails.camera_draws = 7;
-        a.core.tails.s_draws = u32::MAX;
-        let mut buf = Vec::new();
-        encode(a.view(), &mut buf);
-        assert_eq!(buf.len(), RECORD_BYTES);
-        let b = decode(&buf).unwrap();
-        let mut again = Vec::new();
-        encode(b.view(), &mut again);
-        assert_eq!(buf, again);
-        assert_eq!(b.core.tails.camera.values(), [9.0, 5.0, 1.0, -2.0]);
-        // A tail list out of order, or a NaN sum, is refused.
-        let mut bad = buf.clone();
-        let first_top = 3 * 8 + 15 * 8 + BLOCKS * (6 * 4 + 9 * 8) + 1;
-        bad[first_top..first_top + 4].copy_from_slice(&(-100f32).to_le_bytes());
-        assert!(decode(&bad).is_none());
-        let mut nan = buf.clone();
-        nan[..8].copy_from_slice(&f64::NAN.to_le_bytes());
-        assert!(decode(&nan).is_none());
-        // So are counts that do not add up to their total, or a block count above the
-        // block's iterations.
-        let mut sum = buf.clone();
-        sum[3 * 8..3 * 8 + 8].copy_from_slice(&5.0f64.to_le_bytes());
-        assert!(decode(&sum).is_none());
-        let block3 = 3 * 8 + 15 * 8 + 3 * (6 * 4 + 9 * 8);
-        let mut over = buf.clone();
-        over[block3..block3 + 4].copy_from_slice(&0u32.to_le_bytes());
-        assert!(decode(&over).is_none());
-        // So is a NaN in a block's sums, or an infinite tail value.
-        let block0 = 3 * 8 + 15 * 8 + 6 * 4;
-        let mut nan = buf.clone();
-        nan[block0..block0 + 8].copy_from_slice(&f64::NAN.to_le_bytes());
-        assert!(decode(&nan).is_none());
-        let mut inf = buf.clone();
-        inf[first_top..first_top + 4].copy_from_slice(&f32::INFINITY.to_le_bytes());
-        assert!(decode(&inf).is_none());
-    }
-
-    #[test]
-    fn overlapping_or_foreign_shards_are_named() {
-        let base = ShardInfo {
-            scene: "s.toml".into(),
-            scene_fingerprint: "00".into(),
-            width: 4,
-            height: 4,
-            nf: 10,
-            nb: 2,
-            radius: 0.1,
-            diffuse_depth: 1,
-            max_length: 8,
-            seed: 1,
-            estimator: "u".into(),
-            integrator: "bdpm".into(),
-            components: "thinned".into(),
-            stats: true,
-            iterations: vec![[0, 4]],
-            seconds: 1.0,
-        };
-        let later = ShardInfo {
-            iterations: vec![[4, 8]],
-            ..base.clone()
-        };
-        assert_eq!(base.mismatch("a", &later, "b"), None);
-        let overlap = ShardInfo {
-            iterations: vec![[3, 5]],
-            ..base.clone()
-        };
-        let m = base.mismatch("a", &overlap, "b").unwrap();
-        assert!(m.contains("both hold 3-3"), "{m}");
-        let radius = ShardInfo {
-            radius: 0.2,
-            ..later.clone()
-        };
-        let m = base.mismatch("a", &radius, "b").unwrap();
-        assert!(m.contains("radius 0.2 differs from 0.1 in a"), "{m}");
-        // The same contents under another name are the same scene; other contents are not.
-        let renamed = ShardInfo {
-            scene: "../s.toml".into(),
-            ..later.clone()
-        };
-        assert_eq!(base.mismatch("a", &renamed, "b"), None);
-        let other = ShardInfo {
-            scene_fingerprint: "01".into(),
-            ..later.clone()
-        };
-        assert!(base
-            .mismatch("a", &other, "b")
-            .unwrap()
-            .contains("scene contents"));
-        for (what, o) in [
-            (
-                "components",
-                ShardInfo {
-                    components: "every".into(),
-                    ..later.clone()
-                },
-            ),
-            (
-                "stats",
-                ShardInfo {
-                    stats: false,
-                    ..later.clone()
-                },
-            ),
-            (
-                "size",
-                ShardInfo {
-                    width: 8,
-                    scene_fingerprint: "02".into(),
-                    ..later.clone()
-                },
-            ),
-        ] {
-            let m = base.mismatch("a", &o, "b").unwrap();
-            assert!(m.contains(what), "{what}: {m}");
-        }
-        // Headers no render writes.
-        for bad in [
-            ShardInfo {
-                nf: 0,
-                ..base.clone()
-            },
-            ShardInfo {
-                radius: -1.0,
-                ..base.clone()
-            },
-            ShardInfo {
-                iterations: vec![],
-                ..base.clone()
-            },
-            ShardInfo {
-                seconds: f64::NAN,
-                ..base.clone()
-            },
-            ShardInfo {
-                iterations: vec![[0, u64::MAX]],
-                ..base.clone()
-            },
-        ] {
-            assert!(bad.implausible().is_some(), "{bad:?}");
-        }
-        assert_eq!(base.implausible(), None);
-        let mut all = base.clone();
-        all.absorb(&later);
-        assert_eq!(all.ranges_text(), "0-7");
-        assert_eq!(all.count(), 8);
-        all.absorb(&ShardInfo {
-            iterations: vec![[12, 16]],
-            ..base.clone()
-        });
-        assert_eq!(all.ranges_text(), "0-7, 12-15");
-        assert_eq!(all.count(), 12);
-    }
-}
+mod tests;
