@@ -211,7 +211,7 @@ impl Pending {
                         out.flush()?;
                     }
                     Some(d) => {
-                        let mut f = std::fs::OpenOptions::new().write(true).open(d)?;
+                        let mut f = open_stream(d)?;
                         f.write_all(&bytes)?;
                     }
                 }
@@ -233,6 +233,33 @@ impl Drop for Pending {
             let _ = std::fs::remove_file(&self.tmp);
         }
     }
+}
+
+/// Open a character device or FIFO for writing without waiting: a FIFO nobody reads would
+/// block the open until a reader came, past any signal. Opened non-blocking, it fails at
+/// once (ENXIO), and is then made blocking again for the write.
+fn open_stream(d: &Path) -> Result<std::fs::File> {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::fd::AsRawFd;
+        use std::os::unix::fs::OpenOptionsExt;
+        let f = std::fs::OpenOptions::new()
+            .write(true)
+            .custom_flags(libc::O_NONBLOCK)
+            .open(d)
+            .map_err(|e| match e.raw_os_error() {
+                Some(libc::ENXIO) => anyhow::anyhow!("no process is reading the FIFO"),
+                _ => anyhow::Error::from(e),
+            })?;
+        // SAFETY: fcntl on a descriptor this function owns.
+        unsafe {
+            let fl = libc::fcntl(f.as_raw_fd(), libc::F_GETFL);
+            libc::fcntl(f.as_raw_fd(), libc::F_SETFL, fl & !libc::O_NONBLOCK);
+        }
+        Ok(f)
+    }
+    #[cfg(not(target_os = "linux"))]
+    Ok(std::fs::OpenOptions::new().write(true).open(d)?)
 }
 
 /// Check early that an output file can be created, so a long render never ends in an
