@@ -235,22 +235,34 @@ impl Drop for Pending {
     }
 }
 
-/// Open a character device or FIFO for writing without waiting: a FIFO nobody reads would
-/// block the open until a reader came, past any signal. Opened non-blocking, it fails at
-/// once (ENXIO), and is then made blocking again for the write.
+/// Open a character device or FIFO for writing without waiting past a signal: a FIFO nobody
+/// reads would block the open until a reader came. Opened non-blocking, it fails at once
+/// (ENXIO) while no reader is there; it is tried again for up to a second (a reader started
+/// beside the run may come a moment later), then refused, and made blocking for the write.
 fn open_stream(d: &Path) -> Result<std::fs::File> {
     #[cfg(target_os = "linux")]
     {
         use std::os::fd::AsRawFd;
         use std::os::unix::fs::OpenOptionsExt;
-        let f = std::fs::OpenOptions::new()
-            .write(true)
-            .custom_flags(libc::O_NONBLOCK)
-            .open(d)
-            .map_err(|e| match e.raw_os_error() {
-                Some(libc::ENXIO) => anyhow::anyhow!("no process is reading the FIFO"),
-                _ => anyhow::Error::from(e),
-            })?;
+        let start = std::time::Instant::now();
+        let f = loop {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .custom_flags(libc::O_NONBLOCK)
+                .open(d)
+            {
+                Ok(f) => break f,
+                Err(e) if e.raw_os_error() == Some(libc::ENXIO) => {
+                    if start.elapsed() > std::time::Duration::from_secs(1)
+                        || crate::signal::interrupted().is_some()
+                    {
+                        bail!("no process is reading the FIFO");
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(5));
+                }
+                Err(e) => return Err(e.into()),
+            }
+        };
         // SAFETY: fcntl on a descriptor this function owns.
         unsafe {
             let fl = libc::fcntl(f.as_raw_fd(), libc::F_GETFL);
