@@ -338,6 +338,19 @@ pub fn term_boxes(
     })
 }
 
+/// The per-term parts [interaction, camera, light] of the one-iteration variance of
+/// components `comps` under NB `nbs` (in the same order) at `nf`.
+fn map_parts(comps: &[Component], nbs: impl Iterator<Item = u32>, nf: f64) -> [f64; 3] {
+    comps.iter().zip(nbs).fold([0.0; 3], |acc, (c, n)| {
+        let n = n as f64;
+        [
+            acc[0] + c.alpha / (nf * n),
+            acc[1] + c.beta / n,
+            acc[2] + c.phi / nf,
+        ]
+    })
+}
+
 /// What made or blocked a decision, in one line.
 fn decision_words(
     g: &robust::Guarantee,
@@ -529,14 +542,7 @@ pub fn plan(
     // map: the regularised components under it) and at the suggestion.
     let parts_at = |nf: f64, nb: f64| [sums.a / (nf * nb), sums.b / nb, sums.f / nf];
     let cur_parts = match &base.nb_map {
-        Some(m) => pc.comps.iter().zip(&pc.idx).fold([0.0; 3], |acc, (c, &p)| {
-            let n = m[p] as f64;
-            [
-                acc[0] + c.alpha / (nf * n),
-                acc[1] + c.beta / n,
-                acc[2] + c.phi / nf,
-            ]
-        }),
+        Some(m) => map_parts(&pc.comps, pc.idx.iter().map(|&p| m[p]), nf),
         None => parts_at(nf, nb),
     };
     let t_cur = match &base.nb_map {
@@ -602,14 +608,7 @@ pub fn plan(
         }
         // The map against the uniform suggestion, with the same boxes.
         let ppf = pp.nf as f64;
-        let pp_parts = pc.comps.iter().zip(&pp.nb).fold([0.0; 3], |acc, (c, &n)| {
-            let n = n as f64;
-            [
-                acc[0] + c.alpha / (ppf * n),
-                acc[1] + c.beta / n,
-                acc[2] + c.phi / ppf,
-            ]
-        });
+        let pp_parts = map_parts(&pc.comps, pp.nb.iter().copied(), ppf);
         let t_pp = model.seconds(ppf, full.iter().map(|&x| x as f64).sum::<f64>());
         let over: [robust::Term; 3] = std::array::from_fn(|k| robust::Term {
             cur: new_parts[k],

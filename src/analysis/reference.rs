@@ -115,10 +115,7 @@ impl Reference {
         };
         let num = |k: &str| get(k).and_then(|v| v.parse::<f64>().ok());
         let s = &r.settings;
-        let est = match s.estimator {
-            crate::noise::Estimator::U => "u",
-            crate::noise::Estimator::Split => "split",
-        };
+        let est = s.estimator.name();
         get("scene").map(crate::output::exr::scene_identity)
             == Some(crate::output::exr::scene_identity(&r.scene.name))
             && get("seed") == Some(s.seed.to_string().as_str())

@@ -196,10 +196,7 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
             Vec::new(),
             vec![
                 ("iteration_ranges".to_string(), ranges),
-                (
-                    "run".to_string(),
-                    exr::prelude::AttributeValue::Text(exr::prelude::Text::from(info.run.as_str())),
-                ),
+                crate::output::shard::run_attribute(&info.run),
             ],
             a.compression,
         )

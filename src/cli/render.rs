@@ -202,13 +202,10 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
             None => Vec::new(),
         };
         // A shard's EXR and state file carry one run identity, which `merge` checks.
-        let attrs = match &run {
-            Some(id) => vec![(
-                "run".to_string(),
-                exr::prelude::AttributeValue::Text(exr::prelude::Text::from(id.as_str())),
-            )],
-            None => Vec::new(),
-        };
+        let attrs: Vec<_> = run
+            .iter()
+            .map(|id| crate::output::shard::run_attribute(id))
+            .collect();
         pending.push(pool.install(|| {
             crate::output::exr::prepare_snapshot(&r, p, seconds, extra, attrs, a.compression)
         })?);

@@ -21,6 +21,16 @@ pub enum Estimator {
     Split,
 }
 
+impl Estimator {
+    /// Its name in the EXR header and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Estimator::U => "u",
+            Estimator::Split => "split",
+        }
+    }
+}
+
 /// One iteration's estimates for one pixel. `None`: not estimable at these counts.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct IterEstimates {

@@ -3,7 +3,6 @@
 //! with the settings. Written to a temporary file and renamed, so a failed write never
 //! leaves a half-written file behind.
 
-use crate::noise::Estimator;
 use crate::output::atomic::Pending;
 use crate::render::Renderer;
 use anyhow::{bail, Context, Result};
@@ -164,10 +163,7 @@ pub fn scene_identity(name: &str) -> String {
 
 fn attributes(r: &Renderer, seconds: f64) -> Vec<(String, AttributeValue)> {
     let s = &r.settings;
-    let est = match s.estimator {
-        Estimator::U => "u",
-        Estimator::Split => "split",
-    };
+    let est = s.estimator.name();
     vec![
         ("nf".into(), AttributeValue::F64(s.nf as f64)),
         ("nb".into(), AttributeValue::F64(s.nb as f64)),

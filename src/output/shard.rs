@@ -65,6 +65,14 @@ pub struct ShardInfo {
     pub run: String,
 }
 
+/// The EXR header attribute that carries a run identity.
+pub fn run_attribute(id: &str) -> (String, ::exr::prelude::AttributeValue) {
+    (
+        "run".to_string(),
+        ::exr::prelude::AttributeValue::Text(::exr::prelude::Text::from(id)),
+    )
+}
+
 /// A new run identity: the process, the time and a count, in hex.
 pub fn new_run_id() -> String {
     static COUNT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
