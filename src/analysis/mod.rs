@@ -2,6 +2,7 @@
 //! the plan and suggestion made from them, and the error against a reference. Uses `output` to
 //! read references, and the stages below; the command line and the viewer present it.
 
+pub mod bias;
 pub mod optimise;
 pub mod plan;
 pub mod reference;

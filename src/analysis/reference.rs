@@ -276,29 +276,31 @@ impl ReferenceError {
 /// The weights of the split: 1 / (Yref^2 + eps) for a clean reference; for a noisy one the
 /// same of the mean of its 3x3 neighbours without the pixel (its own noise left out).
 fn weights(r: &Reference, idx: &[usize], eps: f64, clean: bool) -> Vec<f64> {
-    let (w, h) = (r.width as usize, r.height as usize);
+    if clean {
+        idx.iter().map(|&p| 1.0 / (r.y[p] * r.y[p] + eps)).collect()
+    } else {
+        neighbour_weights(&r.y, r.width, r.height, idx, eps)
+    }
+}
+
+/// 1 / (m_p^2 + eps) with m_p the mean of image `y`'s 3x3 neighbours of pixel p without p
+/// itself (p's own value where it has none): a weight its own noise does not enter.
+pub fn neighbour_weights(y: &[f64], width: u32, height: u32, idx: &[usize], eps: f64) -> Vec<f64> {
+    let (w, h) = (width as usize, height as usize);
     idx.iter()
         .map(|&p| {
-            let y = if clean {
-                r.y[p]
-            } else {
-                let (x0, y0) = (p % w, p / w);
-                let (mut s, mut n) = (0.0, 0.0);
-                for yy in y0.saturating_sub(1)..(y0 + 2).min(h) {
-                    for xx in x0.saturating_sub(1)..(x0 + 2).min(w) {
-                        if (xx, yy) != (x0, y0) {
-                            s += r.y[yy * w + xx];
-                            n += 1.0;
-                        }
+            let (x0, y0) = (p % w, p / w);
+            let (mut s, mut n) = (0.0, 0.0);
+            for yy in y0.saturating_sub(1)..(y0 + 2).min(h) {
+                for xx in x0.saturating_sub(1)..(x0 + 2).min(w) {
+                    if (xx, yy) != (x0, y0) {
+                        s += y[yy * w + xx];
+                        n += 1.0;
                     }
                 }
-                if n > 0.0 {
-                    s / n
-                } else {
-                    r.y[p]
-                }
-            };
-            1.0 / (y * y + eps)
+            }
+            let m = if n > 0.0 { s / n } else { y[p] };
+            1.0 / (m * m + eps)
         })
         .collect()
 }

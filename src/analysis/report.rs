@@ -3,6 +3,7 @@
 //! `Report::of` for what they show, so a new statistic is added once. The region table,
 //! the JSON summaries and the viewer's side panel are views of a `Report`.
 
+use crate::analysis::bias::{self, ErrorEstimate};
 use crate::analysis::plan::{self, Plan, PlanOptions};
 use crate::analysis::reference::{self, Reference, ReferenceError};
 use crate::analysis::timing::TimingModel;
@@ -32,6 +33,9 @@ pub struct Report {
     /// Why no plan could be made, where one was asked for.
     pub plan_error: Option<String>,
     pub reference: Option<ReferenceError>,
+    /// The error estimated without a reference (variance and the merges' bias, from the
+    /// nested radii); None for the path tracer, or where not estimable yet.
+    pub estimate: Option<ErrorEstimate>,
     /// Why the reference could not be compared with, where one was given.
     pub reference_problem: Option<String>,
     /// Seconds spent on the statistics, the plan and the reference error.
@@ -70,11 +74,19 @@ impl Report {
                 }
             }
         };
+        let estimate = match r.settings.integrator {
+            crate::render::Integrator::Bdpm => {
+                let c = &r.scene.camera;
+                bias::error_estimate(&r.accum, c.width, c.height, r.roi_pixels(o.roi))
+            }
+            crate::render::Integrator::Path => None,
+        };
         Report {
             stats,
             plan,
             plan_error,
             reference,
+            estimate,
             reference_problem,
             seconds: [t_stats, t_plan, t.elapsed().as_secs_f64()],
         }

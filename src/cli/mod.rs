@@ -260,6 +260,9 @@ pub struct Summary {
     pub suggestion: Option<crate::analysis::plan::Suggestion>,
     /// The error against `--reference`, over the region.
     pub reference: Option<crate::analysis::reference::ReferenceError>,
+    /// The error over the region estimated without a reference: the variance of the mean
+    /// image and the merges' bias from the nested radii (docs/noise-model.md §8).
+    pub error_estimate: Option<crate::analysis::bias::ErrorEstimate>,
     pub memory: Memory,
     /// Where the time outside the iterations went.
     pub outside: Outside,
@@ -492,6 +495,9 @@ pub fn main() -> i32 {
                 );
                 if s.integrator == Integrator::Bdpm && !args.no_stats {
                     t += &region_table(&s);
+                }
+                if let Some(e) = &s.error_estimate {
+                    t += &format!("{}\n{}\n", e.line(), e.advice());
                 }
                 if let Some(e) = &s.reference {
                     t += &reference_line(e);

@@ -143,6 +143,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     let reference_image = reference;
     let roi_stats = report.stats;
     let reference = report.reference_or_fail()?;
+    let error_estimate = report.estimate;
     let suggestion = report.plan.map(|p| p.suggestion);
     outside.statistics = report.seconds[0] + report.seconds[2];
     outside.suggestion = report.seconds[1];
@@ -172,6 +173,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         timing_model,
         suggestion,
         reference,
+        error_estimate,
         memory: Memory {
             estimate_before_bytes: crate::render::memory_estimate(
                 &r.scene, s, w, h, threads, None, iters,

@@ -7,7 +7,7 @@ use super::*;
 /// every pixel stored block-major (block g of all pixels together, a plane). Iteration i
 /// writes plane i mod BLOCKS only, so a run of fewer iterations than BLOCKS never touches
 /// the planes it has not reached (zeroed memory: pages cost nothing until written), and a
-/// pass that reads only the accumulators reads 376 bytes a pixel, not 1912.
+/// pass that reads only the accumulators reads 392 bytes a pixel, not 2056.
 #[derive(Clone, Debug, Default)]
 pub struct Accum {
     pixels: Vec<PixelAccum>,
@@ -96,6 +96,12 @@ impl Accum {
         a.add(b, rgb, e);
     }
 
+    /// Add iteration `iteration`'s image and nested-radius differences to pixel `p`.
+    pub fn add_image(&mut self, p: usize, iteration: u64, rgb: [f64; 3], s: f64, d: [f64; 2]) {
+        let (a, b) = self.slot(p, iteration);
+        a.add_image(b, rgb, s, d);
+    }
+
     /// Add iteration `iteration`'s image only to pixel `p`.
     pub fn add_image_only(&mut self, p: usize, iteration: u64, rgb: [f64; 3], s: f64) {
         let (a, b) = self.slot(p, iteration);
@@ -156,6 +162,9 @@ impl Accum {
             }
             for k in 0..9 {
                 b.x[k] += ob.x[k];
+            }
+            for k in 0..2 {
+                b.d[k] += ob.d[k];
             }
         }
         let (t, u) = (&mut a.tails, &o.core.tails);

@@ -45,6 +45,9 @@ pub struct IterEstimates {
     /// `camera_paths`.
     pub camera_top: tail::Top,
     pub camera_paths: u32,
+    /// The nested-radius differences of S: [S(r) - S(r/sqrt2), S(r/sqrt2) - S(r/2)], the
+    /// same merges counted within the smaller radii with their kernels (analysis/bias.rs).
+    pub nested: [f64; 2],
 }
 
 /// Estimates computed directly from a dense matrix `c[i][j]` (NF rows, n columns):
@@ -142,6 +145,9 @@ impl Moments {
 pub struct Sums {
     pub n: [f64; 6],
     pub x: [f64; 9],
+    /// Sums over all iterations of the nested-radius differences (`IterEstimates::nested`;
+    /// zero where nothing was merged, and for the path tracer).
+    pub d: [f64; 2],
 }
 
 /// Index into `Sums::n`.
@@ -176,6 +182,9 @@ impl Sums {
         for k in 0..9 {
             self.x[k] += o.x[k];
         }
+        for k in 0..2 {
+            self.d[k] += o.d[k];
+        }
     }
     pub fn minus(&self, o: &Sums) -> Sums {
         let mut r = *self;
@@ -184,6 +193,9 @@ impl Sums {
         }
         for k in 0..9 {
             r.x[k] -= o.x[k];
+        }
+        for k in 0..2 {
+            r.d[k] -= o.d[k];
         }
         r
     }
@@ -227,11 +239,15 @@ impl Sums {
     }
 }
 
-/// One block's sums, stored compactly: u32 counts, f64 sums (96 bytes).
+/// One block's sums, stored compactly: u32 counts, f64 sums, f32 nested-radius
+/// differences (104 bytes).
 #[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Zeroable)]
 pub struct Block {
     pub n: [u32; 6],
     pub x: [f64; 9],
+    /// Sums of the nested-radius differences (`Sums::d`); f32, as they only feed the bias
+    /// estimate, whose noise is far above their rounding.
+    pub d: [f32; 2],
 }
 
 impl Block {
@@ -244,6 +260,7 @@ impl Block {
         Sums {
             n: self.n.map(|c| c as f64),
             x: self.x,
+            d: self.d.map(|d| d as f64),
         }
     }
 }
@@ -288,8 +305,8 @@ impl Tails {
 }
 
 /// Everything accumulated for one pixel but its blocks: the image, the running total of its
-/// blocks, and the tails. 24 + 120 + 228 = 372 bytes, 376 aligned; with its [`BLOCKS`]
-/// blocks of 96 bytes (kept in [`Accum`]'s planes) 1912 bytes a pixel (tested).
+/// blocks, and the tails. 24 + 136 + 228 = 388 bytes, 392 aligned; with its [`BLOCKS`]
+/// blocks of 104 bytes (kept in [`Accum`]'s planes) 2056 bytes a pixel (tested).
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Zeroable)]
 pub struct PixelAccum {
     pub rgb: [f64; 3],
@@ -307,7 +324,7 @@ impl Default for PixelAccum {
 impl PixelAccum {
     /// Add one iteration's estimates; `block` is the iteration's block of this pixel.
     pub fn add(&mut self, block: &mut Block, rgb: [f64; 3], e: &IterEstimates) {
-        let mut d = Self::image_delta(e.s);
+        let mut d = Self::image_delta(e.s, e.nested);
         d.n[count::EST] = 1.0;
         d.x[sum::CM] = e.cm;
         if let Some(x) = e.l2_u {
@@ -340,16 +357,25 @@ impl PixelAccum {
         }
     }
 
-    /// Add the image only (the reference path tracer, or stats switched off).
+    /// Add the image only (the reference path tracer).
     pub fn add_image_only(&mut self, block: &mut Block, rgb: [f64; 3], s: f64) {
-        let d = Self::image_delta(s);
+        self.add_image(block, rgb, s, [0.0; 2]);
+    }
+
+    /// Add the image and its nested-radius differences (stats switched off).
+    pub fn add_image(&mut self, block: &mut Block, rgb: [f64; 3], s: f64, nested: [f64; 2]) {
+        let d = Self::image_delta(s, nested);
         self.apply(block, rgb, &d, s);
     }
 
-    /// One iteration's image part: its count and S, S, S^2 since the counts changed.
+    /// One iteration's image part: its count and S, S, S^2 since the counts changed, and
+    /// the nested-radius differences.
     #[inline(always)]
-    fn image_delta(s: f64) -> Sums {
-        let mut d = Sums::default();
+    fn image_delta(s: f64, nested: [f64; 2]) -> Sums {
+        let mut d = Sums {
+            d: nested,
+            ..Sums::default()
+        };
         d.n[count::ALL] = 1.0;
         d.n[count::MEAS] = 1.0;
         d.x[sum::S] = s;
@@ -369,6 +395,9 @@ impl PixelAccum {
         }
         for k in 0..9 {
             b.x[k] += d.x[k];
+        }
+        for k in 0..2 {
+            b.d[k] += d.d[k] as f32;
         }
         self.total.add(d);
         self.tails.s.add(s);

@@ -277,10 +277,10 @@ fn estimators_match_exact_moments_and_the_law_matches_the_variance() {
 #[test]
 fn an_accumulator_is_the_size_the_docs_state() {
     // docs/noise-model.md §6.1 and README state it; memory estimates use it.
-    assert_eq!(std::mem::size_of::<PixelAccum>(), 376);
+    assert_eq!(std::mem::size_of::<PixelAccum>(), 392);
     assert_eq!(
         std::mem::size_of::<PixelAccum>() + BLOCKS * std::mem::size_of::<Block>(),
-        1912
+        2056
     );
 }
 

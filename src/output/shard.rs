@@ -8,10 +8,11 @@
 //! shard also writes a state file beside its EXR (`NAME.exr.state`), laid out as follows
 //! (all numbers little-endian):
 //!
-//! - 8 bytes: `BDPMSTA1`;
+//! - 8 bytes: `BDPMSTA2`;
 //! - u64: the length of the JSON header that follows, then the header ([`ShardInfo`]);
 //! - per pixel, row-major, [`RECORD_BYTES`] bytes: the RGB sum (3 f64), the running totals
-//!   (6 counts as f64, 9 sums as f64), the 16 blocks (6 counts as u32, 9 sums as f64 each),
+//!   (6 counts as f64, 9 sums as f64, 2 nested-radius sums as f64), the 16 blocks (6 counts
+//!   as u32, 9 sums as f64, 2 nested-radius sums as f32 each),
 //!   the six tail lists (camera, light upper and lower, interaction upper and lower, S: a u8
 //!   length and 8 f32 each, largest first) and the three draw counts (u32).
 //!
@@ -28,11 +29,13 @@ use serde::{Deserialize, Serialize};
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
-const MAGIC: &[u8; 8] = b"BDPMSTA1";
+const MAGIC: &[u8; 8] = b"BDPMSTA2";
+/// The signature of the format before the nested-radius sums.
+const MAGIC_1: &[u8; 8] = b"BDPMSTA1";
 
 /// Bytes of one pixel's record in a state file.
 pub const RECORD_BYTES: usize =
-    3 * 8 + 15 * 8 + BLOCKS * (6 * 4 + 9 * 8) + 6 * (1 + TOP * 4) + 3 * 4;
+    3 * 8 + 17 * 8 + BLOCKS * (6 * 4 + 9 * 8 + 2 * 4) + 6 * (1 + TOP * 4) + 3 * 4;
 
 /// What identifies a shard's render and which iterations it holds (the state file's header).
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
@@ -370,10 +373,13 @@ fn encode(a: Pixel<'_>, out: &mut Vec<u8>) {
     a.rgb.iter().for_each(|&x| put_f64(out, x));
     a.total.n.iter().for_each(|&x| put_f64(out, x));
     a.total.x.iter().for_each(|&x| put_f64(out, x));
+    a.total.d.iter().for_each(|&x| put_f64(out, x));
     for b in (0..BLOCKS).map(|g| a.block(g)) {
         b.n.iter()
             .for_each(|&c| out.extend_from_slice(&c.to_le_bytes()));
         b.x.iter().for_each(|&x| put_f64(out, x));
+        b.d.iter()
+            .for_each(|&x| out.extend_from_slice(&x.to_le_bytes()));
     }
     let t = &a.tails;
     for top in t.tops() {
@@ -415,7 +421,13 @@ fn decode(b: &[u8]) -> Option<PixelRecord> {
     let mut c = Cursor { b, at: 0 };
     let mut r = PixelRecord::default();
     let a = &mut r.core;
-    for x in a.rgb.iter_mut().chain(&mut a.total.n).chain(&mut a.total.x) {
+    for x in a
+        .rgb
+        .iter_mut()
+        .chain(&mut a.total.n)
+        .chain(&mut a.total.x)
+        .chain(&mut a.total.d)
+    {
         *x = c.f64()?;
     }
     for blk in r.blocks.iter_mut() {
@@ -424,6 +436,9 @@ fn decode(b: &[u8]) -> Option<PixelRecord> {
         }
         for x in blk.x.iter_mut() {
             *x = c.f64()?;
+        }
+        for x in blk.d.iter_mut() {
+            *x = c.f32()?;
         }
     }
     for top in r.core.tails.tops_mut() {
@@ -455,8 +470,10 @@ pub fn finite(a: Pixel<'_>) -> bool {
         .iter()
         .chain(&a.total.n)
         .chain(&a.total.x)
+        .chain(&a.total.d)
         .chain((0..BLOCKS).flat_map(|g| a.block(g).x.iter()))
         .all(|x| x.is_finite())
+        && (0..BLOCKS).all(|g| a.block(g).d.iter().all(|x| x.is_finite()))
         && t.tops()
             .iter()
             .all(|top| top.values().iter().all(|x| x.is_finite()))
@@ -519,6 +536,11 @@ pub fn open_state(exr: &Path) -> Result<StateReader> {
     reader
         .read_exact(&mut magic)
         .map_err(|_| bad("too short"))?;
+    if &magic == MAGIC_1 {
+        return Err(bad(
+            "written by an older bdpm, without the nested-radius sums: render the shard again",
+        ));
+    }
     if &magic != MAGIC {
         return Err(bad("wrong signature"));
     }

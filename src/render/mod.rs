@@ -361,7 +361,7 @@ impl Renderer {
                             let (acc, b) = (&mut row[x as usize], &mut blocks[x as usize]);
                             match &px.estimates {
                                 Some(e) => acc.add(b, px.rgb, e),
-                                None => acc.add_image_only(b, px.rgb, lum3(px.rgb)),
+                                None => acc.add_image(b, px.rgb, lum3(px.rgb), px.nested),
                             }
                         };
                         render_row(&scene, map, &cs, y as u32, w, nb, scr, &mut c, out);

@@ -94,6 +94,8 @@ const QUERY_BATCH: usize = 64;
 pub struct PixelSample {
     pub rgb: [f64; 3],
     pub estimates: Option<IterEstimates>,
+    /// The nested-radius differences of its luminance (`IterEstimates::nested`).
+    pub nested: [f64; 2],
 }
 
 /// Trace camera path j of pixel (x, y); push its merge vertices; return its emission E_j.
@@ -223,6 +225,11 @@ fn trace_camera_path_any(
 /// (STATS) each handed to the pixel's gather. Its own function, its sums local: in the loop
 /// of `render_pixels`, whose calls they would live across, the compiler keeps them in memory.
 ///
+/// `nested` adds the nested-radius differences of the merges' luminance: each merge counted
+/// again within r/sqrt2 and r/2, with those radii's kernels (2x and 4x the density) and the
+/// same MIS weight (the weights at r: the differences then estimate the bias at r).
+/// [S(r) - S(r/sqrt2), S(r/sqrt2) - S(r/2)] before the division by NF n.
+///
 /// `shared`: the pixel has more than one camera path, whose first diffuse vertices share
 /// their light paths (the gather groups those merges through its index); a pixel of one
 /// camera path meets a light path there about once, and all its merges go to the
@@ -238,9 +245,11 @@ fn merge_batch<const STATS: bool>(
     inv_area: f32,
     gather: &mut PixelGather,
     shared: bool,
-    mut sum: DVec3,
-) -> DVec3 {
+    (mut sum, mut nested): (DVec3, [f64; 2]),
+) -> (DVec3, [f64; 2]) {
     let mut sink = gather.sink(if STATS { hits.len() } else { 0 });
+    let r2 = map.radius() * map.radius();
+    let (half, quarter) = (0.5 * r2, 0.25 * r2);
     for h in hits {
         let (q, k) = (h.query(), h.photon());
         let v = &verts[q as usize];
@@ -252,8 +261,12 @@ fn merge_batch<const STATS: bool>(
         let w = 1.0 / (1.0 + light + v.cam_sum);
         let c = v.tp_f * ph.power * (w * inv_area);
         sum += c.as_dvec3();
+        let y = luminance(c);
+        let d2 = (map.position(k) - v.pos).length_squared();
+        let (in_h, in_q) = ((d2 <= half) as u32 as f32, (d2 <= quarter) as u32 as f32);
+        nested[0] += (y * (1.0 - 2.0 * in_h)) as f64;
+        nested[1] += (y * (2.0 * in_h - 4.0 * in_q)) as f64;
         if STATS {
-            let y = luminance(c);
             if shared && v.m == 1 {
                 sink.first(v.path, ph.path, y);
             } else {
@@ -261,7 +274,7 @@ fn merge_batch<const STATS: bool>(
             }
         }
     }
-    sum
+    (sum, nested)
 }
 
 /// Camera paths per group of pixels: a row's pixels are rendered in groups of at least this
@@ -370,7 +383,7 @@ pub fn render_pixels(
                 }
             }
         }
-        let mut rgb_m = DVec3::ZERO;
+        let mut rgb_m = (DVec3::ZERO, [0.0; 2]);
         let mut q = vs;
         while q < ve {
             if q == batch_end {
@@ -398,14 +411,19 @@ pub fn render_pixels(
             next = stop;
             q = end;
         }
-        let estimates = s.stats.then(|| gather.finish());
         let n = n as f64;
+        let (rgb_m, nested) = (rgb_m.0, rgb_m.1.map(|d| d / (s.nf as f64 * n)));
+        let estimates = s.stats.then(|| IterEstimates {
+            nested,
+            ..gather.finish()
+        });
         let rgb = rgb_e / n + rgb_m / (s.nf as f64 * n);
         out(
             span.x,
             PixelSample {
                 rgb: rgb.to_array(),
                 estimates,
+                nested,
             },
         );
         (vs, es) = (ve, ee);

@@ -307,6 +307,13 @@ impl PhotonMap {
         self.stride
     }
 
+    /// The position of the photon with map index `k`.
+    #[inline(always)]
+    pub fn position(&self, k: u32) -> Vec3 {
+        let (b, l) = (&self.pos[k as usize / 4], k as usize % 4);
+        Vec3::new(b.x[l], b.y[l], b.z[l])
+    }
+
     /// The photon with map index `k`.
     #[inline]
     pub fn record(&self, k: u32) -> &MergeRecord {

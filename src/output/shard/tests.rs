@@ -9,6 +9,8 @@ fn a_record_round_trips_bit_for_bit() {
     a.blocks[3].n = [1, 1, 1, 0, 0, 1];
     a.blocks[5].n = [3, 2, 1, 1, 0, 3];
     a.blocks[3].x[2] = std::f64::consts::PI;
+    a.core.total.d = [0.25, -1e-9];
+    a.blocks[3].d = [0.25, -1e-9];
     for x in [5.0, 1.0, 9.0, -2.0] {
         a.core.tails.camera.add(x);
         a.core.tails.interaction[1].add(-x);
@@ -25,7 +27,7 @@ fn a_record_round_trips_bit_for_bit() {
     assert_eq!(b.core.tails.camera.values(), [9.0, 5.0, 1.0, -2.0]);
     // A tail list out of order, or a NaN sum, is refused.
     let mut bad = buf.clone();
-    let first_top = 3 * 8 + 15 * 8 + BLOCKS * (6 * 4 + 9 * 8) + 1;
+    let first_top = 3 * 8 + 17 * 8 + BLOCKS * (6 * 4 + 9 * 8 + 2 * 4) + 1;
     bad[first_top..first_top + 4].copy_from_slice(&(-100f32).to_le_bytes());
     assert!(decode(&bad).is_none());
     let mut nan = buf.clone();
@@ -36,14 +38,22 @@ fn a_record_round_trips_bit_for_bit() {
     let mut sum = buf.clone();
     sum[3 * 8..3 * 8 + 8].copy_from_slice(&5.0f64.to_le_bytes());
     assert!(decode(&sum).is_none());
-    let block3 = 3 * 8 + 15 * 8 + 3 * (6 * 4 + 9 * 8);
+    let block3 = 3 * 8 + 17 * 8 + 3 * (6 * 4 + 9 * 8 + 2 * 4);
     let mut over = buf.clone();
     over[block3..block3 + 4].copy_from_slice(&0u32.to_le_bytes());
     assert!(decode(&over).is_none());
     // So is a NaN in a block's sums, or an infinite tail value.
-    let block0 = 3 * 8 + 15 * 8 + 6 * 4;
+    let block0 = 3 * 8 + 17 * 8 + 6 * 4;
     let mut nan = buf.clone();
     nan[block0..block0 + 8].copy_from_slice(&f64::NAN.to_le_bytes());
+    assert!(decode(&nan).is_none());
+    // And in the nested-radius sums, of the total or of a block.
+    let mut nan = buf.clone();
+    nan[3 * 8 + 15 * 8..3 * 8 + 16 * 8].copy_from_slice(&f64::NAN.to_le_bytes());
+    assert!(decode(&nan).is_none());
+    let block0_d = block0 + 9 * 8;
+    let mut nan = buf.clone();
+    nan[block0_d..block0_d + 4].copy_from_slice(&f32::NAN.to_le_bytes());
     assert!(decode(&nan).is_none());
     let mut inf = buf.clone();
     inf[first_top..first_top + 4].copy_from_slice(&f32::INFINITY.to_le_bytes());

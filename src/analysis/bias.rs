@@ -1,0 +1,258 @@
+//! The error of a render without a reference: its variance and the bias of its merges,
+//! estimated from the run itself through the nested radii (docs/noise-model.md §8).
+//!
+//! Every merge is also counted within r/sqrt2 and r/2, with those radii's kernels and the
+//! same MIS weight (camera_pass.rs): each iteration gives a pixel the differences
+//! D1 = S(r) - S(r/sqrt2) and D2 = S(r/sqrt2) - S(r/2) of the same photons. Where the bias
+//! of the estimate goes as c r^p,
+//!     E[D1] = c r^p (1 - 2^(-p/2)),  E[D2] = 2^(-p/2) E[D1],
+//! so the bias at r is E[D1] / (1 - 2^(-p/2)), and 2^p = E[D1]^2 / E[D2]^2. Over a region,
+//! with the weights of the error split against a reference (reference.rs), here taken from
+//! the render's own 3x3 neighbourhood without the pixel:
+//!     M_k    = mean_p w_p E[D_k,p]^2, each E[D]^2 estimated by the mean's square less its
+//!              variance (from the spread of the block means), so that noise is not read as
+//!              bias;
+//!     p      = log2(M_1 / M_2), clamped to [P_MIN, P_MAX];
+//!     bias^2 = M_1 / (1 - 2^(-p/2))^2,
+//! and the variance of the mean image as in the split, mean_p w_p Var(Y_p). The whole chain
+//! is recomputed without each iteration block and jackknifed for its standard errors.
+//! Where p's interval reaches below P_RELIABLE the factor is not known well (it grows without
+//! bound as p falls): bias^2 is then a lower bound, and marked unreliable.
+
+use crate::analysis::reference::ValueSe;
+use crate::noise::{count, jackknife, Accum, BLOCKS};
+use serde::Serialize;
+
+/// The exponent's range. Below 2 the bias is that of an edge or a crease (a pixel that a
+/// step in the density crosses has a bias of order r, a corner of the kernel's disc cut by
+/// another surface less), 2 is a smooth density's curvature, above 2 only where the
+/// curvature vanishes. Below 0.3 the factor exceeds 10: nothing measured that steep is
+/// trusted.
+pub const P_MIN: f64 = 0.3;
+pub const P_MAX: f64 = 3.0;
+/// Below this lower end of p's interval (p - 2 se) bias^2 is a lower bound.
+pub const P_RELIABLE: f64 = 0.5;
+
+/// bias(r) / E[D1] at exponent p.
+pub fn factor(p: f64) -> f64 {
+    1.0 / (1.0 - (-p / 2.0).exp2())
+}
+
+/// The error of the current mean image over a region, estimated without a reference.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct ErrorEstimate {
+    pub pixels: usize,
+    /// mean_p w_p Var(Y_p): the noise the mean image still has.
+    pub variance: ValueSe,
+    /// The relative squared bias of the merges at the current radius.
+    pub bias2: ValueSe,
+    /// variance + bias^2.
+    pub total: ValueSe,
+    /// The exponent of the bias in r, as used (clamped); its se.
+    pub p: ValueSe,
+    /// Whether bias^2 stands above twice its standard error.
+    pub resolved: bool,
+    /// Whether bias^2 is known as a value (not only as a lower bound).
+    pub reliable: bool,
+}
+
+/// One replicate's sums over the region: [M1, M2, variance].
+type Parts = [f64; 3];
+
+/// A replicate's (exponent, bias^2, variance); the exponent None where not estimable.
+type Chain = (Option<f64>, f64, f64);
+
+/// The estimate for a replicate's sums; the exponent clamped to [P_MIN, P_MAX].
+fn chain(a: &Parts, np: f64) -> Chain {
+    let (m1, m2, var) = (a[0] / np, a[1] / np, a[2] / np);
+    let p_raw = (m1 > 0.0 && m2 > 0.0).then(|| (m1 / m2).log2());
+    let p = p_raw.unwrap_or(2.0).clamp(P_MIN, P_MAX);
+    let bias2 = m1 * factor(p).powi(2);
+    (p_raw.map(|x| x.clamp(P_MIN, P_MAX)), bias2, var)
+}
+
+/// The estimated square of a pixel's mean difference E[D]^2, from its block sums (n_g
+/// iterations summing to d_g), with block `skip` left out: the mean's square less its
+/// variance, the spread of the block means (between-block sum of squares over G - 1). None
+/// with fewer than two blocks.
+fn mean_square(n: &[f64; BLOCKS], d: &[f64; BLOCKS], skip: Option<usize>) -> Option<f64> {
+    let (mut s0, mut s1, mut s2, mut g) = (0.0, 0.0, 0.0, 0.0);
+    for b in 0..BLOCKS {
+        if n[b] > 0.0 && Some(b) != skip {
+            s0 += n[b];
+            s1 += d[b];
+            s2 += d[b] * d[b] / n[b];
+            g += 1.0;
+        }
+    }
+    if g < 2.0 {
+        return None;
+    }
+    let mean = s1 / s0;
+    let ss = (s2 - s1 * mean).max(0.0);
+    Some(mean * mean - ss / ((g - 1.0) * s0))
+}
+
+/// The error of the mean image over the pixels `idx` of a `width` x `height` render, from
+/// its nested-radius sums and its measured variance. None where fewer than three blocks hold
+/// iterations (no spread to tell noise from bias) or the region is dark.
+pub fn error_estimate(
+    accum: &Accum,
+    width: u32,
+    height: u32,
+    idx: impl Iterator<Item = usize>,
+) -> Option<ErrorEstimate> {
+    let idx: Vec<usize> = idx.collect();
+    let y: Vec<f64> = accum.iter().map(|a| a.totals().l()).collect();
+    let mean_y = idx.iter().map(|&p| y[p]).sum::<f64>() / idx.len().max(1) as f64;
+    if idx.is_empty() || mean_y <= 0.0 || !mean_y.is_finite() {
+        return None;
+    }
+    let eps = (0.01 * mean_y).powi(2).max(f64::MIN_POSITIVE);
+    let wts = crate::analysis::reference::neighbour_weights(&y, width, height, &idx, eps);
+    let written: Vec<usize> = (0..BLOCKS).filter(|&g| accum.written(g)).collect();
+    let mut sizes = [0.0f64; BLOCKS];
+    for &p in &idx {
+        for &g in &written {
+            sizes[g] = sizes[g].max(accum.pixel(p).block(g).n[count::ALL] as f64);
+        }
+    }
+    if sizes.iter().filter(|&&s| s > 0.0).count() < 3 {
+        return None;
+    }
+    let pos: Vec<usize> = (0..idx.len()).collect();
+    // Per replicate (0: all blocks, g + 1: without block g), fixed chunks added in order.
+    let parts = crate::noise::region::per_chunk(&pos, |chunk| {
+        let mut acc = [[0.0f64; 3]; BLOCKS + 1];
+        for &q in chunk {
+            let a = accum.pixel(idx[q]);
+            let w = wts[q];
+            let mut n = [0.0; BLOCKS];
+            let mut d = [[0.0; BLOCKS]; 2];
+            for &g in &written {
+                let b = a.block(g);
+                n[g] = b.n[count::ALL] as f64;
+                d[0][g] = b.d[0] as f64;
+                d[1][g] = b.d[1] as f64;
+            }
+            let t = a.totals();
+            for (r, skip) in
+                std::iter::once((0, None)).chain(written.iter().map(|&g| (g + 1, Some(g))))
+            {
+                let s = match skip {
+                    None => t,
+                    Some(g) => t.minus(&a.block(g).sums()),
+                };
+                let nn = s.n[count::ALL];
+                if nn <= 0.0 {
+                    continue;
+                }
+                for k in 0..2 {
+                    acc[r][k] += w * mean_square(&n, &d[k], skip).unwrap_or(0.0);
+                }
+                acc[r][2] += w * s.var_measured().map_or(0.0, |v| v / nn);
+            }
+        }
+        acc
+    });
+    let mut acc = [[0.0f64; 3]; BLOCKS + 1];
+    for a in parts {
+        for r in 0..=BLOCKS {
+            for k in 0..3 {
+                acc[r][k] += a[r][k];
+            }
+        }
+    }
+    let np = idx.len() as f64;
+    let full = chain(&acc[0], np);
+    let reps: Vec<(f64, Chain)> = (0..BLOCKS)
+        .filter(|&g| sizes[g] > 0.0)
+        .map(|g| (sizes[g], chain(&acc[g + 1], np)))
+        .collect();
+    let jack = |value: f64, f: &dyn Fn(&Chain) -> Option<f64>| {
+        let minus: Option<Vec<(f64, f64)>> =
+            reps.iter().map(|(m, c)| f(c).map(|x| (*m, x))).collect();
+        ValueSe {
+            value: Some(value),
+            se: minus
+                .and_then(|m| jackknife::jackknife(value, &m))
+                .map(|j| j.se),
+        }
+    };
+    let (p, bias2, var) = full;
+    let bias2 = jack(bias2, &|c| Some(c.1));
+    let variance = jack(var, &|c| Some(c.2));
+    let total = jack(full.1 + var, &|c| Some(c.1 + c.2));
+    let p = match p {
+        Some(pv) => jack(pv, &|c| c.0),
+        None => ValueSe::default(),
+    };
+    let resolved = matches!((bias2.value, bias2.se), (Some(b), Some(s)) if b > 2.0 * s);
+    let reliable = matches!((p.value, p.se), (Some(v), Some(s)) if v - 2.0 * s >= P_RELIABLE);
+    Some(ErrorEstimate {
+        pixels: idx.len(),
+        variance,
+        bias2,
+        total,
+        p,
+        resolved,
+        reliable,
+    })
+}
+
+impl ErrorEstimate {
+    /// What helps, in one line.
+    pub fn advice(&self) -> String {
+        let (Some(b), Some(v)) = (self.bias2.value, self.variance.value) else {
+            return "the error is not estimable yet".into();
+        };
+        if !self.resolved {
+            return "no bias resolved (bias^2 within twice its se of 0): more rays help".into();
+        }
+        let bound = if self.reliable {
+            ""
+        } else {
+            " (a lower bound)"
+        };
+        if b > v {
+            format!(
+                "the bias dominates{bound}: a smaller radius helps, more rays do not \
+                 (bias^2 {:.0}% of the total)",
+                100.0 * b / (b + v)
+            )
+        } else {
+            format!(
+                "the noise dominates: more rays help (bias^2{bound} {:.0}% of the total)",
+                100.0 * b / (b + v)
+            )
+        }
+    }
+
+    /// The estimate as one line of text.
+    pub fn line(&self) -> String {
+        let f = |x: &ValueSe| match (x.value, x.se) {
+            (Some(v), Some(s)) => format!("{v:.3e} ± {s:.1e}"),
+            (Some(v), None) => format!("{v:.3e} ± ?"),
+            _ => "not estimable".into(),
+        };
+        let p = match (self.p.value, self.p.se) {
+            (Some(v), Some(s)) => format!("p {v:.2} ± {s:.2}"),
+            (Some(v), None) => format!("p {v:.2} ± ?"),
+            _ => "p not estimable".into(),
+        };
+        format!(
+            "estimated rel MSE {} = variance {} + bias^2 {}{} ({p})",
+            f(&self.total),
+            f(&self.variance),
+            f(&self.bias2),
+            if self.reliable || !self.resolved {
+                ""
+            } else {
+                " (lower bound)"
+            },
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests;
