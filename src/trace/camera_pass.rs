@@ -248,8 +248,6 @@ fn merge_batch<const STATS: bool>(
     (mut sum, mut nested): (DVec3, [f64; 2]),
 ) -> (DVec3, [f64; 2]) {
     let mut sink = gather.sink(if STATS { hits.len() } else { 0 });
-    let r2 = map.radius() * map.radius();
-    let (half, quarter) = (0.5 * r2, 0.25 * r2);
     for h in hits {
         let (q, k) = (h.query(), h.photon());
         let v = &verts[q as usize];
@@ -262,8 +260,8 @@ fn merge_batch<const STATS: bool>(
         let c = v.tp_f * ph.power * (w * inv_area);
         sum += c.as_dvec3();
         let y = luminance(c);
-        let d2 = (map.position(k) - v.pos).length_squared();
-        let (in_h, in_q) = ((d2 <= half) as u32 as f32, (d2 <= quarter) as u32 as f32);
+        let (in_h, in_q) = h.nested();
+        let (in_h, in_q) = (in_h as u32 as f32, in_q as u32 as f32);
         nested[0] += (y * (1.0 - 2.0 * in_h)) as f64;
         nested[1] += (y * (2.0 * in_h - 4.0 * in_q)) as f64;
         if STATS {

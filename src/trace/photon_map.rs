@@ -67,13 +67,17 @@ struct PosBlock {
 
 impl PosBlock {
     /// Bit l set if photon l of the block is within r (r2 = r^2) of (px, py, pz) and its
-    /// light path has at most `budget` segments. The same arithmetic as
+    /// light path has at most `budget` segments; bit 4 + l if it is also within r/sqrt2, bit
+    /// 8 + l within r/2 (the nested radii, `Hit::nested`). The same arithmetic as
     /// `(pos - p).length_squared() <= r2` photon by photon, lane by lane.
     #[inline(always)]
     fn pass(&self, px: Vec4, py: Vec4, pz: Vec4, r2: Vec4, budget: Vec4) -> u32 {
         let (dx, dy, dz) = (self.x - px, self.y - py, self.z - pz);
         let d2 = dx * dx + dy * dy + dz * dz;
-        (d2.cmple(r2) & self.segments.cmple(budget)).bitmask()
+        let ok = self.segments.cmple(budget);
+        (d2.cmple(r2) & ok).bitmask()
+            | ((d2.cmple(r2 * 0.5) & ok).bitmask() << 4)
+            | ((d2.cmple(r2 * 0.25) & ok).bitmask() << 8)
     }
 }
 
@@ -307,13 +311,6 @@ impl PhotonMap {
         self.stride
     }
 
-    /// The position of the photon with map index `k`.
-    #[inline(always)]
-    pub fn position(&self, k: u32) -> Vec3 {
-        let (b, l) = (&self.pos[k as usize / 4], k as usize % 4);
-        Vec3::new(b.x[l], b.y[l], b.z[l])
-    }
-
     /// The photon with map index `k`.
     #[inline]
     pub fn record(&self, k: u32) -> &MergeRecord {
@@ -417,6 +414,10 @@ impl PhotonMap {
     /// `gather` in the baseline code, on any processor.
     #[inline(always)]
     pub(crate) fn gather_any(&self, queries: &[Query], scratch: &mut GatherScratch) {
+        assert!(
+            queries.len() <= QUERY_MASK as usize,
+            "too many queries for a hit's bits"
+        );
         scratch.n_hits = 0;
         if self.recs.is_empty() {
             return;
@@ -456,12 +457,13 @@ impl PhotonMap {
                     // one bounds check for the four (each index below is provably < 4)
                     let w: &mut [Hit; 4] = (&mut buf[len..len + 4]).try_into().unwrap();
                     let (b0, b1, b2) = (m & 1, (m >> 1) & 1, (m >> 2) & 1);
-                    let hit = Hit::new(q, t).0;
-                    w[0] = Hit(hit);
-                    w[b0 as usize] = Hit(hit + (1 << 32));
-                    w[(b0 + b1) as usize] = Hit(hit + (2 << 32));
-                    w[(b0 + b1 + b2) as usize] = Hit(hit + (3 << 32));
-                    len += (b0 + b1 + b2 + (m >> 3)) as usize; // no popcnt in the baseline
+                    let hit = Hit::new(q, t, 0).0;
+                    let lane = |l: u64| hit + (l << 32) + (Hit::nested_bits(m, l as u32) << 30);
+                    w[0] = Hit(lane(0));
+                    w[b0 as usize] = Hit(lane(1));
+                    w[(b0 + b1) as usize] = Hit(lane(2));
+                    w[(b0 + b1 + b2) as usize] = Hit(lane(3));
+                    len += (b0 + b1 + b2 + ((m >> 3) & 1)) as usize; // no popcnt in the baseline
                 });
             }
             for h in &buf[..len] {
@@ -476,11 +478,12 @@ impl PhotonMap {
                     budget,
                     slot,
                 } = queries[q as usize];
-                self.scan(p, budget, s, e, |t, mut m| {
+                self.scan(p, budget, s, e, |t, all| {
+                    let mut m = all & 0xF;
                     while m != 0 {
-                        let k = t + m.trailing_zeros();
-                        self.prefetch_hit(k, slot);
-                        buf[len] = Hit::new(q, k);
+                        let l = m.trailing_zeros();
+                        self.prefetch_hit(t + l, slot);
+                        buf[len] = Hit::new(q, t + l, Hit::nested_bits(all, l) as u32);
                         len += 1;
                         m &= m - 1;
                     }
@@ -492,7 +495,8 @@ impl PhotonMap {
 
     /// Test photons [s, e) against a query at p with a path-length budget, a block of four
     /// at a time: `f(t, m)` for the block starting at photon t, bit l of m set if photon
-    /// t + l is in the range and passes.
+    /// t + l is in the range and passes, bits 4 + l and 8 + l if it is within the nested
+    /// radii too (`PosBlock::pass`).
     #[inline(always)]
     fn scan(&self, p: Vec3, budget: u32, s: u32, e: u32, mut f: impl FnMut(u32, u32)) {
         let (px, py, pz) = (Vec4::splat(p.x), Vec4::splat(p.y), Vec4::splat(p.z));
@@ -504,7 +508,7 @@ impl PhotonMap {
             }
             f(
                 4 * blk,
-                self.pos[blk as usize].pass(px, py, pz, r2, budget) & allow,
+                self.pos[blk as usize].pass(px, py, pz, r2, budget) & (allow * 0x111),
             );
             allow = 0xF;
         }
@@ -525,26 +529,40 @@ impl PhotonMap {
 /// `gather` writes its hits without a branch.
 const DENSE: usize = 48;
 
-/// A photon found by a query: photon << 32 | query, written with one store.
+/// A photon found by a query: photon << 32 | nested << 30 | query, written with one store.
+/// `nested`: bit 0 if the photon is within r/sqrt2 of the query, bit 1 within r/2.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Hit(u64);
 
 impl Hit {
     #[inline(always)]
-    fn new(query: u32, photon: u32) -> Hit {
-        Hit(((photon as u64) << 32) | query as u64)
+    fn new(query: u32, photon: u32, nested: u32) -> Hit {
+        Hit(((photon as u64) << 32) | ((nested as u64) << 30) | query as u64)
+    }
+    /// The nested bits of lane l of a block's mask (`PosBlock::pass`).
+    #[inline(always)]
+    fn nested_bits(m: u32, l: u32) -> u64 {
+        (((m >> (4 + l)) & 1) | (((m >> (8 + l)) & 1) << 1)) as u64
     }
     /// Index of the query in the batch.
     #[inline(always)]
     pub fn query(self) -> u32 {
-        self.0 as u32
+        self.0 as u32 & QUERY_MASK
     }
     /// Index of the photon in the map (`PhotonMap::record`).
     #[inline(always)]
     pub fn photon(self) -> u32 {
         (self.0 >> 32) as u32
     }
+    /// Whether the photon lies within r/sqrt2 and within r/2 of the query.
+    #[inline(always)]
+    pub fn nested(self) -> (bool, bool) {
+        ((self.0 >> 30) & 1 != 0, (self.0 >> 31) & 1 != 0)
+    }
 }
+
+/// The bits of a hit that hold its query: at most 2^30 queries a call.
+const QUERY_MASK: u32 = (1 << 30) - 1;
 
 /// Reusable buffers of `PhotonMap::gather`.
 #[derive(Default)]

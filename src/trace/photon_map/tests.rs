@@ -84,7 +84,10 @@ fn query_finds_exactly_the_photons_within_the_radius() {
         let mut expected = Vec::new();
         for (i, q) in queries.iter().enumerate() {
             map.gather(std::slice::from_ref(q), &mut single);
-            expected.extend(single.hits().iter().map(|h| Hit::new(i as u32, h.photon())));
+            expected.extend(single.hits().iter().map(|h| {
+                let (a, b) = h.nested();
+                Hit::new(i as u32, h.photon(), a as u32 | (b as u32) << 1)
+            }));
         }
         assert!(
             expected.len() > min_hits,
