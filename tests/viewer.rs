@@ -204,6 +204,20 @@ fn offscreen_snapshots_of_the_main_views() {
             .is_some_and(|s| s.suggestion.is_some() && s.iteration >= 40)
     });
     h.state_mut().push(Command::Pause);
+    // The error without a reference is in the snapshot, its map has values, and the panel
+    // shows it.
+    {
+        let s = h.state().snapshot.clone().unwrap();
+        let e = s
+            .error_estimate
+            .expect("an error estimate after 40 iterations");
+        assert!(e.variance.value.is_some_and(|v| v > 0.0), "{}", e.line());
+        let map = s.bias_map.clone().expect("a bias map");
+        assert!(map.iter().filter(|v| v.is_finite()).count() > map.len() / 2);
+        h.run_steps(3);
+        let shown = h.query_by_label_contains("Without a reference").is_some();
+        assert!(shown, "the panel shows the error estimate");
+    }
     let out = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("viewer-snapshots");
     std::fs::create_dir_all(&out).unwrap();
     for mode in [
@@ -211,6 +225,7 @@ fn offscreen_snapshots_of_the_main_views() {
         ViewMode::Components,
         ViewMode::SigmaPredicted,
         ViewMode::Starvation,
+        ViewMode::BiasRatio,
     ] {
         h.state_mut().mode = mode;
         h.run_steps(3);

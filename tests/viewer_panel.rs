@@ -325,8 +325,10 @@ fn samples_per_pixel_count_what_was_traced() {
     more.nb = 8;
     h.state_mut().push(Command::Settings(more));
     h.state_mut().push(Command::Goal(Goal::Iterations(3)));
+    // (A snapshot published after the new counts but before the new goal is still paused
+    // at 5: the wait asks for the iterations too, and the goal must stop them at 8.)
     wait(&mut h, "3 more at NB 8", |a| {
-        paused(a) && a.snapshot.as_ref().is_some_and(|s| s.settings.nb == 8)
+        paused(a) && iteration(a) >= 8 && a.snapshot.as_ref().is_some_and(|s| s.settings.nb == 8)
     });
     let s = h.state().snapshot.clone().unwrap();
     assert_eq!(s.iteration, 8);

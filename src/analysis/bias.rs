@@ -200,6 +200,59 @@ pub fn error_estimate(
     })
 }
 
+/// Half the side of the box over which `bias_map` pools pixels (5 x 5).
+pub const MAP_RADIUS: usize = 2;
+
+/// Per pixel, bias^2 over the variance of the mean, both pooled over the 5 x 5 box around
+/// it (raw per-pixel estimates of the bias are noise), with the region's exponent `p`: the
+/// ratio of the box's summed bias^2 estimates to its summed variances; NaN where the box has
+/// no measured variance or too few blocks. A map to see where the bias dominates, not a
+/// per-pixel measurement.
+pub fn bias_map(accum: &Accum, width: u32, height: u32, p: f64) -> Vec<f32> {
+    use rayon::prelude::*;
+    let f2 = factor(p.clamp(P_MIN, P_MAX)).powi(2);
+    let written: Vec<usize> = (0..BLOCKS).filter(|&g| accum.written(g)).collect();
+    // Per pixel (bias^2, variance of the mean), unpooled.
+    let parts: Vec<(f64, f64)> = accum
+        .par_iter()
+        .map(|a| {
+            let (mut n, mut d) = ([0.0; BLOCKS], [0.0; BLOCKS]);
+            for &g in &written {
+                let b = a.block(g);
+                n[g] = b.n[count::ALL] as f64;
+                d[g] = b.d[0] as f64;
+            }
+            let t = a.totals();
+            let v = t
+                .var_measured()
+                .map_or(f64::NAN, |v| v / t.n[count::ALL].max(1.0));
+            (mean_square(&n, &d, None).map_or(f64::NAN, |m| m * f2), v)
+        })
+        .collect();
+    let (w, h) = (width as usize, height as usize);
+    (0..w * h)
+        .into_par_iter()
+        .map(|q| {
+            let (x0, y0) = (q % w, q / w);
+            let (mut b, mut v) = (0.0, 0.0);
+            for y in y0.saturating_sub(MAP_RADIUS)..(y0 + MAP_RADIUS + 1).min(h) {
+                for x in x0.saturating_sub(MAP_RADIUS)..(x0 + MAP_RADIUS + 1).min(w) {
+                    let (pb, pv) = parts[y * w + x];
+                    if pb.is_finite() && pv.is_finite() {
+                        b += pb;
+                        v += pv;
+                    }
+                }
+            }
+            if v > 0.0 {
+                (b.max(0.0) / v) as f32
+            } else {
+                f32::NAN
+            }
+        })
+        .collect()
+}
+
 impl ErrorEstimate {
     /// What helps, in one line.
     pub fn advice(&self) -> String {

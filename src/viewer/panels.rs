@@ -620,6 +620,11 @@ fn region_table(ui: &mut egui::Ui, s: &Snapshot) {
             }
         });
     ui.small("relative noise of one iteration, as in the paper's Fig. 3; ± one jackknife standard error; k: tail shape");
+    if let Some(e) = &s.error_estimate {
+        ui.label(format!("Without a reference: {}", e.line()))
+            .on_hover_text("The image's relative MSE over the region: its variance and the merges' bias, estimated from the nested radii r/√2 and r/2 (docs/noise-model.md §8)");
+        ui.label(e.advice());
+    }
     if let Some(w) = crate::analysis::text::flag_words(r) {
         ui.colored_label(
             Color32::from_rgb(255, 140, 60),

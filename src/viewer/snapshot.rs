@@ -142,5 +142,9 @@ pub struct Snapshot {
     pub reference: Option<RefImage>,
     /// The error against A over the region (None without A).
     pub reference_error: Option<crate::analysis::reference::ReferenceError>,
+    /// The error over the region estimated without a reference (the nested radii).
+    pub error_estimate: Option<crate::analysis::bias::ErrorEstimate>,
+    /// Per pixel, estimated bias^2 over variance, pooled over 5 x 5 (`analysis::bias::bias_map`).
+    pub bias_map: Option<Arc<Vec<f32>>>,
     pub error_track: Vec<ErrorPoint>,
 }

@@ -22,10 +22,12 @@ pub enum ViewMode {
     Difference,
     /// (B - A) over the noise of that difference: beyond +-2, more than noise (a bias).
     BiasZ,
+    /// Estimated bias^2 over the variance, without a reference (the nested radii).
+    BiasRatio,
 }
 
 impl ViewMode {
-    pub const ALL: [ViewMode; 13] = [
+    pub const ALL: [ViewMode; 14] = [
         ViewMode::Image,
         ViewMode::Components,
         ViewMode::SigmaMeasured,
@@ -39,6 +41,7 @@ impl ViewMode {
         ViewMode::Tails,
         ViewMode::Difference,
         ViewMode::BiasZ,
+        ViewMode::BiasRatio,
     ];
 
     pub fn label(&self) -> &'static str {
@@ -56,6 +59,7 @@ impl ViewMode {
             ViewMode::Tails => "Reliability (tail shape k)",
             ViewMode::Difference => "B - A (relative)",
             ViewMode::BiasZ => "B - A over its noise (bias)",
+            ViewMode::BiasRatio => "Bias² / variance (estimated)",
         }
     }
 
@@ -178,6 +182,7 @@ pub fn scalar(s: &Snapshot, mode: ViewMode, p: usize) -> f32 {
                 _ => f32::NAN,
             }
         }),
+        ViewMode::BiasRatio => s.bias_map.as_ref().map_or(f32::NAN, |m| m[p]),
         ViewMode::Image | ViewMode::Components => f32::NAN,
     }
 }
@@ -274,6 +279,17 @@ pub fn render(
                         "(B - A) / sqrt(Var B + Var A): noise alone stays within +-2; coherent colour beyond it is bias"
                     } else {
                         "no image A: load a reference or pin the render (Reference panel)"
+                    },
+                },
+                ViewMode::BiasRatio => ColourBar {
+                    lo: 1.0 / 16.0,
+                    hi: 16.0,
+                    diverging: true,
+                    log2: true,
+                    unit: if s.bias_map.is_some() {
+                        "estimated bias^2 / variance of the image, pooled over 5x5 pixels (red: the bias dominates, a smaller radius helps; blue: noise, more rays help; a map, not a per-pixel measurement)"
+                    } else {
+                        "bias^2 / variance: waiting for three iteration blocks"
                     },
                 },
                 ViewMode::NbMap => {

@@ -146,6 +146,9 @@ struct Worker {
     sigma_track: Vec<SigmaPoint>,
     reference: Option<RefImage>,
     reference_error: Option<crate::analysis::reference::ReferenceError>,
+    /// The error estimated without a reference over the region, and the bias map.
+    error_estimate: Option<crate::analysis::bias::ErrorEstimate>,
+    bias_map: Option<Arc<Vec<f32>>>,
     error_track: Vec<ErrorPoint>,
 }
 
@@ -201,6 +204,8 @@ impl Worker {
             sigma_track: Vec::new(),
             reference: None,
             reference_error: None,
+            error_estimate: None,
+            bias_map: None,
             error_track: Vec::new(),
         };
         if let Some(scene) = scene {

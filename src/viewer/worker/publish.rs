@@ -61,6 +61,15 @@ impl Worker {
             };
             let flagged = !report.stats.terms_reliable();
             self.stats = Some((region, report.stats));
+            self.error_estimate = report.estimate;
+            self.bias_map = report.estimate.map(|e| {
+                Arc::new(crate::analysis::bias::bias_map(
+                    &r.accum,
+                    w,
+                    h,
+                    e.p.value.unwrap_or(2.0),
+                ))
+            });
             // A term newly flagged: back to gathering every iteration (the flags, not the
             // standard errors, drive the schedule: see render::Schedule).
             self.restart_schedule |= flagged && !self.flagged;
@@ -248,6 +257,8 @@ impl Worker {
             goal: self.goal.clone(),
             reference: self.reference.clone(),
             reference_error: self.reference_error,
+            error_estimate: self.error_estimate,
+            bias_map: self.bias_map.clone(),
             error_track: self.error_track.clone(),
         };
         if let Ok(mut s) = self.shared.lock() {

@@ -1,0 +1,115 @@
+//! The bias estimated without a reference (nested radii) against the bias measured with one,
+//! on the paper's box at 64x64 and its counts NF 100000, NB 4 (docs/noise-model.md §8).
+//!
+//! The reference is bdpm itself at a quarter of the radius, rendered for BDPM_REF_ITERS
+//! iterations (default 40000) with another seed; what the split against it measures is the bias at r less
+//! that at r/4, which the estimate predicts as bias(r) (1 - 4^(-p)). Regions come from the
+//! reference: the hot spot (luminance over 3x the image's median), the edges (a neighbour's
+//! luminance differing by over 30%), the rest. For BDPM_SEEDS seeds (default 5), each after
+//! BDPM_ITERS iterations (default 2000: at 64x64 the bias^2 of the hot spot and the edges
+//! reaches the variance after about a thousand), prints per region the variance, the bias^2
+//! measured against the reference, the estimate and their ratio (of the biases, not their
+//! squares), and counts the ratios within [0.6, 1.6] where bias^2 >= the variance.
+//! `cargo bench --bench bias`
+
+#[path = "../tests/common/mod.rs"]
+mod common;
+use bdpm::analysis::bias::error_estimate;
+use bdpm::analysis::reference::{reference_error, Reference};
+use bdpm::render::{Integrator, Renderer};
+use common::{paper_scene, settings};
+use std::time::Instant;
+
+fn main() {
+    let env = |k: &str, d: u64| {
+        std::env::var(k)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(d)
+    };
+    let (ref_iters, seeds, iters) = (
+        env("BDPM_REF_ITERS", 40000),
+        env("BDPM_SEEDS", 5),
+        env("BDPM_ITERS", 2000),
+    );
+    let res = 64;
+    let scene = paper_scene(res, res);
+    let radius = 0.008333 * scene.size();
+    let mut s = settings(100_000, 4, radius / 4.0, Integrator::Bdpm);
+    s.seed = 1000;
+    let mut reference = Renderer::new(scene.clone(), s).unwrap();
+    let t = Instant::now();
+    for _ in 0..ref_iters {
+        reference.iterate();
+    }
+    let rf = Reference::from_run(&reference.accum, res, res);
+    println!(
+        "reference: radius r/4, {} iterations in {:.0} s",
+        reference.iterations_run(),
+        t.elapsed().as_secs_f64()
+    );
+    // The regions, from the reference's luminance.
+    let y = &rf.y;
+    let mut sorted = y.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    let w = res as usize;
+    let hot: Vec<usize> = (0..y.len()).filter(|&p| y[p] > 3.0 * median).collect();
+    let edge: Vec<usize> = (0..y.len())
+        .filter(|&p| y[p] <= 3.0 * median && y[p] > 0.0)
+        .filter(|&p| {
+            let (x0, y0) = (p % w, p / w);
+            [(0, 1), (2, 1), (1, 0), (1, 2)].iter().any(|&(dx, dy)| {
+                let (x, yy) = ((x0 + dx).wrapping_sub(1), (y0 + dy).wrapping_sub(1));
+                x < w && yy < w && (y[yy * w + x] / y[p] - 1.0).abs() > 0.3
+            })
+        })
+        .collect();
+    let rest: Vec<usize> = (0..y.len())
+        .filter(|p| !hot.contains(p) && !edge.contains(p))
+        .collect();
+    let regions = [
+        ("hot spot", hot),
+        ("edges", edge),
+        ("rest", rest),
+        ("image", (0..y.len()).collect()),
+    ];
+    let (mut within, mut dominated) = (0, 0);
+    for seed in 1..=seeds {
+        let mut s = settings(100_000, 4, radius, Integrator::Bdpm);
+        s.seed = seed;
+        let mut r = Renderer::new(scene.clone(), s).unwrap();
+        for _ in 0..iters {
+            r.iterate();
+        }
+        for (name, idx) in &regions {
+            let e = error_estimate(&r.accum, res, res, idx.iter().copied()).unwrap();
+            let m = reference_error(&r.accum, idx.iter().copied(), &rf, false).unwrap();
+            let (b, p) = (e.bias2.value.unwrap(), e.p.value.unwrap_or(2.0));
+            let predicted = b * (1.0 - 4f64.powf(-p)).powi(2);
+            let mb = m.bias2.value.unwrap();
+            let ratio = (predicted / mb).sqrt();
+            if mb >= e.variance.value.unwrap() && *name != "image" {
+                dominated += 1;
+                within += (0.6..=1.6).contains(&ratio) as u32;
+            }
+            println!(
+                "seed {seed} {name:9} {:5} px: variance {:.2e}, measured bias^2 {mb:.2e} ± {:.1e} \
+                 (reference's {:.1e}), estimated {b:.2e} ± {:.1e} p {p:.2} ± {:.2}{}; \
+                 as measured {predicted:.2e}, bias ratio {:.2}",
+                idx.len(),
+                e.variance.value.unwrap(),
+                m.bias2.se.unwrap_or(f64::NAN),
+                m.reference_variance.unwrap_or(f64::NAN),
+                e.bias2.se.unwrap_or(f64::NAN),
+                e.p.se.unwrap_or(f64::NAN),
+                if e.reliable { "" } else { " (lower bound)" },
+                ratio,
+            );
+        }
+    }
+    println!(
+        "where bias^2 >= the variance (hot spot, edges, rest; {iters} iterations): the estimated \
+         bias within [0.6, 1.6] of the measured in {within} of {dominated}"
+    );
+}
