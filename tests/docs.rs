@@ -141,10 +141,15 @@ fn exr_reference_names_what_the_writer_emits() {
         "1",
         "--nb-map-out",
         &p("map.exr"),
+        "--then-render",
+        "0.01",
+        "--out",
+        &p("mix.exr"),
     ]);
     run(&as_args(&m));
     let read = |n: &str| bdpm::output::exr::read_exr(&d.join(n)).unwrap();
     let (a, b, merged, map) = (read("a.exr"), read("b.exr"), read("m.exr"), read("map.exr"));
+    let mix = read("mix.exr");
     let doc = std::fs::read_to_string(Path::new(ROOT).join("docs/exr.md")).unwrap();
     let channels = |e: &[&bdpm::output::exr::ExrContents]| {
         sorted(
@@ -155,7 +160,7 @@ fn exr_reference_names_what_the_writer_emits() {
     };
     assert_eq!(
         sorted(table_names(&doc, "## Snapshot channels")),
-        channels(&[&a, &b, &merged]),
+        channels(&[&a, &b, &merged, &mix]),
         "snapshot channels"
     );
     assert_eq!(
@@ -164,7 +169,7 @@ fn exr_reference_names_what_the_writer_emits() {
         "NB map channels"
     );
     let attrs = sorted(
-        [&a, &b, &merged]
+        [&a, &b, &merged, &mix]
             .iter()
             .flat_map(|x| x.attributes.iter().map(|c| c.0.clone()))
             .collect(),

@@ -3,6 +3,7 @@
 //! read references, and the stages below; the command line and the viewer present it.
 
 pub mod bias;
+pub mod mixture;
 pub mod optimise;
 pub mod plan;
 pub mod reference;

@@ -42,6 +42,10 @@ pub struct SuggestArgs {
     /// Render this many seconds at the current and at the suggested counts and measure.
     #[arg(long, allow_negative_numbers = true)]
     pub validate: Option<f64>,
+    /// Then render this many seconds at the final counts, keeping the last pilot's iterations:
+    /// the image combines both with the weights the law gives (`--out` writes it).
+    #[arg(long, allow_negative_numbers = true)]
+    pub then_render: Option<f64>,
 }
 
 #[derive(Serialize, Clone, Debug)]
@@ -100,6 +104,18 @@ pub struct SuggestSummary {
     /// The pilot's error against `--reference` over the region: what the counts can change
     /// (the variance) and what they cannot (bias^2).
     pub reference: Option<crate::analysis::reference::ReferenceError>,
+    /// `--then-render`: the render after the pilot, and how the pilot's iterations were
+    /// weighted in its image.
+    pub then_render: Option<ThenRender>,
+}
+
+/// The render after the pilot, the pilot's iterations kept (`analysis::mixture`).
+#[derive(Serialize, Clone, Debug)]
+pub struct ThenRender {
+    pub seconds: f64,
+    pub nf: u64,
+    pub nb: u32,
+    pub mixture: crate::analysis::mixture::Mixture,
 }
 
 fn measure(
@@ -177,7 +193,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     // validation, outputs committed together).
     let r = &a.render;
     for (flag, unused) in [
-        ("--out", r.out.is_some()),
+        ("--out", r.out.is_some() && a.then_render.is_none()),
         ("--figures", r.figures.is_some()),
         ("--iters", r.iters.is_some()),
         ("--seconds", r.seconds.is_some()),
@@ -190,6 +206,9 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         }
     }
     let mut outputs: Vec<(&str, &Path)> = Vec::new();
+    if let Some(p) = &r.out {
+        outputs.push(("--out", p));
+    }
     if let Some(p) = &r.summary {
         outputs.push(("--summary", p));
     }
@@ -200,9 +219,11 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     for (_, p) in &outputs {
         crate::output::atomic::check_writable(p)?;
     }
-    if let Some(v) = a.validate {
-        if !(v.is_finite() && v > 0.0) {
-            bail!("--validate must be a positive number of seconds (got {v})");
+    for (flag, v) in [("--validate", a.validate), ("--then-render", a.then_render)] {
+        if let Some(v) = v {
+            if !(v.is_finite() && v > 0.0) {
+                bail!("{flag} must be a positive number of seconds (got {v})");
+            }
         }
     }
     if a.rounds < 1 {
@@ -247,7 +268,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         // optimum lies beyond it. Each round's pilot is fresh (its counts differ).
         let mut base = first.clone();
         let mut rounds: Vec<Round> = Vec::new();
-        let (model, plan, reference) = loop {
+        let (model, plan, reference, mut last_pilot) = loop {
             let (r, model) = pilot(&scene, &base, a.pilot_iters)?;
             let report = Report::of(
                 &r,
@@ -279,7 +300,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                 && (rounds.len() as u32) < a.rounds.max(1)
                 && interrupted().is_none();
             if !more {
-                break (model, plan, report.reference);
+                break (model, plan, report.reference, r);
             }
             base.nf = g.nf;
             base.nb = g.nb;
@@ -339,6 +360,45 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                 })
             }
         };
+        // The render after the pilot: the last pilot's renderer goes on at the final counts,
+        // its moments kept, and its image combines both parts by the law's weights.
+        let then_render = match a.then_render {
+            None => None,
+            Some(secs) => {
+                let r = &mut last_pilot;
+                let segment = crate::analysis::mixture::Segment::of(r);
+                let mut s = r.settings.clone();
+                (s.nf, s.nb) = best;
+                r.update(s)?;
+                let start = Instant::now();
+                let t0 = r.iteration;
+                while r.iteration < t0 + 2
+                    || (start.elapsed().as_secs_f64() < secs && interrupted().is_none())
+                {
+                    r.iterate();
+                }
+                let seconds = start.elapsed().as_secs_f64();
+                let stats = r.region(roi);
+                let sums = crate::analysis::plan::plan(r, &model, &opts, &stats)
+                    .map(|p| crate::analysis::optimise::sums(&p.comps))?;
+                let m = crate::analysis::mixture::combine(r, &segment, &sums);
+                if let Some(p) = &a.render.out {
+                    pending.push(crate::output::exr::prepare_mixture(
+                        r,
+                        p,
+                        seconds,
+                        (&m.image, (m.pilot_iterations, m.pilot_weight)),
+                        a.render.compression,
+                    )?);
+                }
+                Some(ThenRender {
+                    seconds,
+                    nf: best.0,
+                    nb: best.1,
+                    mixture: m,
+                })
+            }
+        };
         let summary = SuggestSummary {
             scene: scene.name.clone(),
             interrupted: interrupted().is_some(),
@@ -358,6 +418,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
             suggestion,
             validation,
             reference,
+            then_render,
         };
         if let Some(p) = &a.render.summary {
             pending.push(super::prepare_text(
@@ -476,6 +537,13 @@ pub fn report(s: &SuggestSummary) -> String {
         if let Some(v) = e.verdict() {
             t += &format!("  {v}\n");
         }
+    }
+    if let Some(tr) = &s.then_render {
+        let m = &tr.mixture;
+        t += &format!(
+            "rendered {:.1} s at NF {} NB {}: {} iterations after the pilot's {} kept, weighted {:.2} (law-predicted relative variance of the image {:.2e}: {:.2e} without the pilot)\n",
+            tr.seconds, tr.nf, tr.nb, m.final_iterations, m.pilot_iterations, m.pilot_weight, m.variance_mixture, m.variance_final
+        );
     }
     if let Some(v) = &s.validation {
         t += &format!(

@@ -155,6 +155,30 @@ pub fn prepare_snapshot(
     prepare_compressed(path, r.width, r.height, chans, &attrs, compression)
 }
 
+/// The snapshot of a render whose image combines a kept pilot with the iterations after it
+/// (`analysis::mixture`): R, G, B are the combined `image`, every other layer the renderer's
+/// own (its moments pool both parts); the attributes `pilot_iterations` and `pilot_weight`
+/// say how: `pilot` = (its iterations, their weight).
+pub fn prepare_mixture(
+    r: &Renderer,
+    path: &Path,
+    seconds: f64,
+    (image, pilot): (&[[f32; 3]], (u64, f64)),
+    compression: ExrCompression,
+) -> Result<Pending> {
+    let mut chans = channels(r);
+    for (k, (_, col)) in chans.iter_mut().take(3).enumerate() {
+        *col = image.iter().map(|c| c[k]).collect();
+    }
+    let mut attrs = attributes(r, seconds);
+    attrs.push((
+        "pilot_iterations".into(),
+        AttributeValue::I32(pilot.0.min(i32::MAX as u64) as i32),
+    ));
+    attrs.push(("pilot_weight".into(), AttributeValue::F64(pilot.1)));
+    prepare_compressed(path, r.width, r.height, chans, &attrs, compression)
+}
+
 /// The scene as the EXR names it: its absolute path where it is a file (a relative name
 /// would mean nothing beside a file written elsewhere), else its name (`embedded:...`).
 pub fn scene_identity(name: &str) -> String {
