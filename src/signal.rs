@@ -85,6 +85,7 @@ pub fn remove_registered_temps() {
 }
 
 /// The signal that interrupted the run, if one did.
+#[inline]
 pub fn interrupted() -> Option<i32> {
     match STOP.load(Ordering::SeqCst) {
         0 => None,

@@ -221,6 +221,72 @@ fn converge_ends_on_one_signal_with_143() {
     std::fs::remove_dir_all(&d).ok();
 }
 
+/// One SIGTERM inside one long iteration (a radius the size of the scene: millions of merges
+/// a batch) ends the render within a second or two with 143: the EXR and the summary hold
+/// what was done, the last iteration on part of the image, and say so. A shard, which must
+/// hold whole iterations, writes nothing.
+#[test]
+#[cfg(unix)]
+fn a_signal_inside_a_long_iteration_stops_it() {
+    let d = fresh("long-iteration");
+    let s = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/paper_cornell.toml");
+    for shard in [false, true] {
+        let (out, summary) = (
+            d.join(format!("o{shard}.exr")),
+            d.join(format!("o{shard}.json")),
+        );
+        let mut cmd = Command::new(BIN);
+        cmd.args([
+            "render",
+            s.to_str().unwrap(),
+            "--radius-rel",
+            "1",
+            "--nf",
+            "100000",
+            "--nb",
+            "100",
+        ])
+        .args([
+            "--width", "16", "--height", "16", "--iters", "3", "-q", "--out",
+        ])
+        .arg(&out)
+        .arg("--summary")
+        .arg(&summary);
+        if shard {
+            cmd.args(["--first-iteration", "0"]);
+        }
+        let mut child = cmd.stderr(std::process::Stdio::piped()).spawn().unwrap();
+        std::thread::sleep(Duration::from_millis(1500));
+        let t = Instant::now();
+        let ok = Command::new("kill")
+            .args(["-TERM", &child.id().to_string()])
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok);
+        let status = child.wait().unwrap();
+        let mut err = String::new();
+        std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+        assert!(
+            t.elapsed() < Duration::from_secs(3),
+            "{:?} after the signal: {err}",
+            t.elapsed()
+        );
+        assert_eq!(status.code(), Some(143), "{err}");
+        if shard {
+            assert!(err.contains("a shard holds whole iterations"), "{err}");
+            assert!(!out.exists() && !summary.exists(), "{:?}", listing(&d));
+        } else {
+            let j: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+            assert_eq!(j["partial_last_iteration"], true, "{j}");
+            assert!(bdpm::output::exr::read_exr(&out).is_ok());
+            assert!(err.contains("only some pixels hold it"), "{err}");
+        }
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
+
 /// The brightest light accepted keeps every channel of the EXR finite: the paper's box at
 /// 32x32 with its point light at the limit, the moments (squares of the radiance) included.
 #[test]

@@ -110,13 +110,14 @@ fn nnls2(rows: &[(f64, f64, f64)]) -> (f64, f64) {
 /// where the counts never varied, a regression keeps one term (the data supports no more)
 /// and `from_design` is false.
 pub fn fit(history: &[IterationStats]) -> Option<TimingModel> {
-    if history.is_empty() {
+    if history.iter().all(|h| h.partial) {
         return None;
     }
     // Robustness: one row per distinct (NF, camera paths), each value the median over the
     // iterations at those counts, so a stalled iteration cannot pull the fit.
     let mut groups: Vec<((u64, u64), Vec<&IterationStats>)> = Vec::new();
-    for h in history {
+    // An iteration a signal stopped partway timed only part of its work: left out.
+    for h in history.iter().filter(|h| !h.partial) {
         let key = (h.nf, h.counts.camera_paths);
         match groups.iter_mut().find(|g| g.0 == key) {
             Some(g) => g.1.push(h),
@@ -130,6 +131,7 @@ pub fn fit(history: &[IterationStats]) -> Option<TimingModel> {
         .iter()
         .map(|(_, g)| IterationStats {
             iteration: 0,
+            partial: false,
             nf: g[0].nf,
             seconds: crate::render::PhaseSeconds {
                 total: med(g, &|h| h.seconds.total),
@@ -233,6 +235,7 @@ mod tests {
                 photons_found: 2 * paths * nf / 10_000,
                 ..Default::default()
             },
+            partial: false,
         }
     }
 

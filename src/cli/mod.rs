@@ -232,6 +232,9 @@ pub struct Summary {
     pub scene: String,
     /// The run was cut short by a signal (its outputs hold the iterations finished).
     pub interrupted: bool,
+    /// The signal came inside the last iteration's camera pass: only some pixels hold it
+    /// (the EXR's `iterations` layer counts each pixel's own).
+    pub partial_last_iteration: bool,
     pub integrator: Integrator,
     pub estimator: Estimator,
     pub width: u32,
@@ -404,7 +407,7 @@ fn exit_code_after(what: &str) -> i32 {
         None => 0,
         Some(sig) => {
             eprintln!(
-                "interrupted by {}: the outputs hold {what} (finished iterations only)",
+                "interrupted by {}: the outputs hold {what}",
                 signal_name(sig)
             );
             128 + sig
@@ -448,7 +451,7 @@ pub fn main() -> i32 {
                         let outs = [a.render.summary.as_deref(), a.nb_map_out.as_deref()];
                         report_text(&suggest::report(&s), &outs);
                     }
-                    exit_code_after(&s.scene)
+                    exit_code_after(&format!("{} (finished iterations only)", s.scene))
                 }
                 Err(e) => failed(&e),
             };
@@ -460,7 +463,7 @@ pub fn main() -> i32 {
                         let t = format!("{}wrote {}\n", converge::report(&rows), a.csv.display());
                         report_text(&t, &[Some(a.csv.as_path()), a.plot.as_deref()]);
                     }
-                    exit_code_after(&a.render.scene)
+                    exit_code_after(&format!("{} (finished iterations only)", a.render.scene))
                 }
                 Err(e) => failed(&e),
             };
@@ -519,7 +522,16 @@ pub fn main() -> i32 {
                     );
                 }
             }
-            exit_code_after(&format!("{} iterations of {}", s.iterations, s.scene))
+            exit_code_after(&format!(
+                "{} iterations of {}{}",
+                s.iterations,
+                s.scene,
+                if s.partial_last_iteration {
+                    ", the last stopped partway: only some pixels hold it (the EXR's `iterations` layer counts each pixel's)"
+                } else {
+                    " (finished iterations only)"
+                }
+            ))
         }
         Err(e) => failed(&e),
     }

@@ -121,6 +121,16 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     });
     bar.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();
+    // A signal inside an iteration's camera pass leaves it on part of the image. A plain
+    // render writes what was done (each pixel's statistics count its own iterations); a
+    // shard must hold whole iterations for `merge`, so it writes nothing.
+    let partial = r.history.last().is_some_and(|st| st.partial);
+    if partial && state.is_some() {
+        bail!(
+            "interrupted inside iteration {}: a shard holds whole iterations only, so nothing was written (render the shard again)",
+            r.iteration - 1
+        );
+    }
     let (spi, cpi) = per_iteration(&r.history);
     let timing_model = crate::analysis::timing::fit(&r.history);
     let plan_options = crate::analysis::plan::PlanOptions {
@@ -151,6 +161,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     let mut summary = Summary {
         scene: r.scene.name.clone(),
         interrupted: interrupted().is_some(),
+        partial_last_iteration: partial,
         integrator: s.integrator,
         estimator: s.estimator,
         width: w,

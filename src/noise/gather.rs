@@ -50,6 +50,9 @@ pub struct PixelGather {
     /// Scratch of `finish`: light paths met again (repeats possible), their merges.
     again: Vec<u32>,
     repeated: Vec<Merge>,
+    /// A signal stopped `finish` partway: its estimates are not the pixel's, and the tables
+    /// are cleared.
+    abandoned: bool,
 }
 
 /// A merge of light path `i` with camera path `j`, luminance `y` (MIS-weighted).
@@ -381,6 +384,17 @@ impl PixelGather {
         room(&mut self.entries, MIN_INDEX / 2);
     }
 
+    /// `finish` stopped by a signal: the caller sees the signal and drops the pixel; the
+    /// tables are cleared for whatever pixel comes next on this scratch.
+    #[cold]
+    fn abandon(&mut self) -> IterEstimates {
+        self.abandoned = false;
+        self.seen.fill(0);
+        self.n_entries = 0;
+        self.reset_index();
+        IterEstimates::default()
+    }
+
     /// Double the index (and the room for entries).
     #[cold]
     fn grow(&mut self) {
@@ -422,6 +436,13 @@ impl PixelGather {
         let (mut s, mut r) = (*sr, std::mem::replace(run, RunSums::new()));
         let mut done = self.n_first;
         for (p, m) in self.first[start..self.n_first].iter().enumerate() {
+            // Millions of merges in one pixel (a radius near the scene's size): a signal is
+            // checked every 65536 of them, and the pixel abandoned (`finish`).
+            if p & 0xFFFF == 0xFFFF && crate::signal::interrupted().is_some() {
+                done = self.n_first;
+                self.abandoned = true;
+                break;
+            }
             let k = match t.probe(m.i) {
                 Ok(k) => k,
                 Err(_) if t.n_entries == room => {
@@ -499,6 +520,9 @@ impl PixelGather {
             }
             self.grow();
         }
+        if self.abandoned {
+            return self.abandon();
+        }
         run.flush(&mut self.am, &mut self.am_even_light, &mut self.qm);
         // Scattered merges: mark their light paths; those marked already are met again.
         let ns = self.n_scattered;
@@ -528,10 +552,18 @@ impl PixelGather {
                 en.cur_j = u32::MAX;
             }
             let repeated = std::mem::take(&mut self.repeated);
-            for &m in &repeated[..n_rep] {
+            for (k, &m) in repeated[..n_rep].iter().enumerate() {
+                // (a signal checked every 65536, as in `group_first`)
+                if k & 0xFFFF == 0xFFFF && crate::signal::interrupted().is_some() {
+                    self.abandoned = true;
+                    break;
+                }
                 self.add_repeated(m, &mut sr);
             }
             self.repeated = repeated;
+            if self.abandoned {
+                return self.abandon();
+            }
         }
         for en in &self.entries[..self.n_entries] {
             sm2 += en.m * en.m;

@@ -121,6 +121,9 @@ pub struct IterationStats {
     pub nf: u64,
     pub seconds: PhaseSeconds,
     pub counts: Counts,
+    /// A signal stopped the camera pass inside this iteration: only some pixels hold it
+    /// (each pixel's statistics count its own iterations).
+    pub partial: bool,
 }
 
 mod memory;
@@ -325,6 +328,12 @@ impl Renderer {
                     &mut buf.paths,
                 );
                 let t1 = Instant::now();
+                // A signal during the light paths: the iteration is abandoned before any
+                // pixel holds it (the light paths check it chunk by chunk).
+                if crate::signal::interrupted().is_some() {
+                    st.seconds.total = t_start.elapsed().as_secs_f64();
+                    return st;
+                }
                 st.counts.light_paths = buf.paths.paths;
                 st.counts.photons = buf.paths.len() as u64;
                 buf.map.rebuild(&buf.paths, s.radius);
@@ -383,6 +392,7 @@ impl Renderer {
                 st.counts.camera_paths = counters.camera_paths;
                 st.counts.merge_queries = counters.merge_queries;
                 st.counts.photons_found = counters.photons_found;
+                st.partial = counters.skipped;
             }
             Integrator::Path => {
                 let t0 = Instant::now();

@@ -39,6 +39,8 @@ pub struct PassCounters {
     /// their ratio is used, to split the wall time of the phase.
     pub camera_seconds: f64,
     pub merge_seconds: f64,
+    /// A signal stopped the pass: some pixels were not rendered.
+    pub skipped: bool,
 }
 
 impl PassCounters {
@@ -48,6 +50,7 @@ impl PassCounters {
         self.photons_found += o.photons_found;
         self.camera_seconds += o.camera_seconds;
         self.merge_seconds += o.merge_seconds;
+        self.skipped |= o.skipped;
         self
     }
 }
@@ -89,6 +92,9 @@ impl Scratch {
 
 /// Merge queries gathered together, so that their memory reads overlap (`PhotonMap::gather`).
 const QUERY_BATCH: usize = 64;
+
+/// Hits merged between two checks for a signal (a few milliseconds of merging).
+const MERGE_PIECE: usize = 1 << 16;
 
 /// The result of one pixel in one iteration.
 pub struct PixelSample {
@@ -306,6 +312,11 @@ pub fn render_row(
 ) {
     let mut x0 = 0;
     while x0 < width {
+        // A signal: the rest of the row is not rendered (the iteration ends partial).
+        if crate::signal::interrupted().is_some() {
+            counters.skipped = true;
+            return;
+        }
         let (mut x1, mut paths) = (x0, 0);
         while x1 < width && paths < GROUP_PATHS {
             paths += nb(x1);
@@ -349,6 +360,12 @@ pub fn render_pixels(
         let n = nb(x);
         let pixel = y as u64 * scene.camera.width as u64 + x as u64;
         for j in 0..n {
+            // A pixel of very many camera paths checks for a signal as it goes; the group is
+            // then not written at all.
+            if j % 4096 == 4095 && crate::signal::interrupted().is_some() {
+                counters.skipped = true;
+                return;
+            }
             let e = trace_camera_path(scene, s, x, y, j, pixel, verts, chain);
             emission.push(e);
         }
@@ -385,6 +402,12 @@ pub fn render_pixels(
         let mut q = vs;
         while q < ve {
             if q == batch_end {
+                // Each batch checks for a signal: at a huge radius one batch merges millions
+                // of photons. This pixel and the rest of the group are then not written.
+                if crate::signal::interrupted().is_some() {
+                    counters.skipped = true;
+                    return;
+                }
                 (batch, batch_end, next) = (q, (q + QUERY_BATCH).min(verts.len()), 0);
                 queries.clear();
                 queries.extend(verts[batch..batch_end].iter().map(|v| Query {
@@ -401,20 +424,33 @@ pub fn render_pixels(
             let lim = (end - batch) as u32;
             let stop = next + hits[next..].partition_point(|h| h.query() < lim);
             let (v, qs, h) = (&verts[batch..batch_end], &queries[..], &hits[next..stop]);
-            rgb_m = if s.stats {
-                merge_batch::<true>(map, v, qs, h, inv_area, gather, n > 1, rgb_m)
-            } else {
-                merge_batch::<false>(map, v, qs, h, inv_area, gather, n > 1, rgb_m)
-            };
+            // In pieces of MERGE_PIECE hits, a signal checked between them where there are
+            // several (a huge radius: millions of merges a batch); the same sums in the same
+            // order either way.
+            for piece in h.chunks(MERGE_PIECE) {
+                if h.len() > MERGE_PIECE && crate::signal::interrupted().is_some() {
+                    counters.skipped = true;
+                    return;
+                }
+                rgb_m = if s.stats {
+                    merge_batch::<true>(map, v, qs, piece, inv_area, gather, n > 1, rgb_m)
+                } else {
+                    merge_batch::<false>(map, v, qs, piece, inv_area, gather, n > 1, rgb_m)
+                };
+            }
             next = stop;
             q = end;
         }
         let n = n as f64;
+        let estimates = s.stats.then(|| gather.finish());
+        // A signal during the pixel's merges (`PixelGather::finish` checks too): the pixel
+        // and the rest of the group are not written.
+        if crate::signal::interrupted().is_some() {
+            counters.skipped = true;
+            return;
+        }
         let (rgb_m, nested) = (rgb_m.0, rgb_m.1.map(|d| d / (s.nf as f64 * n)));
-        let estimates = s.stats.then(|| IterEstimates {
-            nested,
-            ..gather.finish()
-        });
+        let estimates = estimates.map(|e| IterEstimates { nested, ..e });
         let rgb = rgb_e / n + rgb_m / (s.nf as f64 * n);
         out(
             span.x,

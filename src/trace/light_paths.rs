@@ -171,6 +171,10 @@ pub fn trace_light_paths_into(scene: &Scene, s: &LightSettings, out: &mut LightP
     out.parts.resize_with(chunks, Default::default);
     out.parts.par_iter_mut().enumerate().for_each(|(c, part)| {
         part.clear();
+        // A signal: the rest is skipped (the caller abandons the iteration).
+        if crate::signal::interrupted().is_some() {
+            return;
+        }
         let c = c as u64;
         let mut verts = Vec::with_capacity(s.max_length as usize + 1);
         let mut sums = vec![0.0; stride];
