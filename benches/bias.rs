@@ -9,7 +9,8 @@
 //! BDPM_ITERS iterations (default 2000: at 64x64 the bias^2 of the hot spot and the edges
 //! reaches the variance after about a thousand), prints per region the variance, the bias^2
 //! measured against the reference, the estimate and their ratio (of the biases, not their
-//! squares), and counts the ratios within [0.6, 1.6] where bias^2 >= the variance.
+//! squares), and counts the ratios within [0.6, 1.6] over the hot spot and the edges, and
+//! among them where bias^2 >= the variance.
 //! `cargo bench --bench bias`
 
 #[path = "../tests/common/mod.rs"]
@@ -75,6 +76,7 @@ fn main() {
         ("image", (0..y.len()).collect()),
     ];
     let (mut within, mut dominated) = (0, 0);
+    let (mut within_all, mut all) = (0, 0);
     for seed in 1..=seeds {
         let mut s = settings(100_000, 4, radius, Integrator::Bdpm);
         s.seed = seed;
@@ -89,9 +91,13 @@ fn main() {
             let predicted = b * (1.0 - 4f64.powf(-p)).powi(2);
             let mb = m.bias2.value.unwrap();
             let ratio = (predicted / mb).sqrt();
-            if mb >= e.variance.value.unwrap() && *name != "image" {
-                dominated += 1;
-                within += (0.6..=1.6).contains(&ratio) as u32;
+            if *name == "hot spot" || *name == "edges" {
+                all += 1;
+                within_all += (0.6..=1.6).contains(&ratio) as u32;
+                if mb >= e.variance.value.unwrap() {
+                    dominated += 1;
+                    within += (0.6..=1.6).contains(&ratio) as u32;
+                }
             }
             println!(
                 "seed {seed} {name:9} {:5} px: variance {:.2e}, measured bias^2 {mb:.2e} ± {:.1e} \
@@ -109,7 +115,7 @@ fn main() {
         }
     }
     println!(
-        "where bias^2 >= the variance (hot spot, edges, rest; {iters} iterations): the estimated \
-         bias within [0.6, 1.6] of the measured in {within} of {dominated}"
+        "hot spot and edges after {iters} iterations: the estimated bias within [0.6, 1.6] of the \
+         measured in {within_all} of {all}; where bias^2 >= the variance, in {within} of {dominated}"
     );
 }
