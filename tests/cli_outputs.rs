@@ -434,6 +434,57 @@ fn converge_charts_every_method_against_a_reference() {
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("converge needs --reference"));
     assert!(!csv2.exists());
+    // A list of radii: one method per radius, and bias^2 grows with the radius (here 16x
+    // apart: the larger radius's bias^2 stands above the smaller's at the last sample).
+    let csv3 = d.join("radii.csv");
+    let o = bdpm()
+        .args([
+            "converge",
+            scene,
+            "--seconds",
+            "0.4",
+            "--pilot-iters",
+            "9",
+            "-q",
+        ])
+        .args(["--radius-rel", "0.004,0.064"])
+        .args(["--reference", reference.to_str().unwrap()])
+        .args(["--csv", csv3.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&csv3).unwrap();
+    let last = |m: &str| -> Vec<f64> {
+        let row = text.lines().rfind(|l| l.starts_with(&format!("{m},")));
+        let row = row.unwrap_or_else(|| panic!("no {m} in {text}"));
+        row.split(',').skip(1).map(|x| x.parse().unwrap()).collect()
+    };
+    let (small, large) = (last("bdpm-r0.004"), last("bdpm-r0.064"));
+    assert!(
+        large[4] > small[4],
+        "bias^2 {} at r0.064, {} at r0.004",
+        large[4],
+        small[4]
+    );
+    assert!(
+        !text.contains("\nbdpm,"),
+        "no method at the scene's radius: {text}"
+    );
+    // render takes one radius.
+    let o = bdpm()
+        .args([
+            "render",
+            scene,
+            "--iters",
+            "1",
+            "-q",
+            "--radius-rel",
+            "0.01,0.02",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("converge takes a list"));
     let _ = std::fs::remove_dir_all(&d);
 }
 

@@ -35,7 +35,7 @@ pub struct ConvergeArgs {
 /// One sample of a curve.
 #[derive(Clone, Debug)]
 pub struct Row {
-    pub method: &'static str,
+    pub method: String,
     /// Render time so far (the pilot's included; the error's own computation not).
     pub seconds: f64,
     pub iterations: u64,
@@ -44,7 +44,8 @@ pub struct Row {
     pub bias2: f64,
 }
 
-/// The methods, in the order they run, with their plot colours.
+/// The methods, in the order they run, with their plot colours. With a list of radii
+/// (`--radius-rel A,B,..`) the first is one `bdpm-rA` method per radius instead.
 pub const METHODS: [(&str, [u8; 3]); 4] = [
     ("bdpm", [60, 120, 230]),
     ("bdpm-suggested", [230, 120, 40]),
@@ -52,12 +53,37 @@ pub const METHODS: [(&str, [u8; 3]); 4] = [
     ("path", [200, 50, 60]),
 ];
 
+/// Colours of the methods past the four of `METHODS` (one per extra radius).
+const MORE_COLOURS: [[u8; 3]; 4] = [
+    [140, 60, 200],
+    [20, 160, 170],
+    [120, 120, 120],
+    [190, 160, 20],
+];
+
+/// The methods present in `rows`, in order of first appearance, with their colours: those of
+/// `METHODS` by name, the others (the radii) from `MORE_COLOURS` in turn.
+fn methods_of(rows: &[Row]) -> Vec<(String, [u8; 3])> {
+    let mut out: Vec<(String, [u8; 3])> = Vec::new();
+    let mut more = MORE_COLOURS.iter().cycle();
+    for r in rows {
+        if !out.iter().any(|m| m.0 == r.method) {
+            let c = match METHODS.iter().find(|m| m.0 == r.method) {
+                Some(m) => m.1,
+                None => *more.next().unwrap_or(&MORE_COLOURS[0]),
+            };
+            out.push((r.method.clone(), c));
+        }
+    }
+    out
+}
+
 /// Samples are taken from this render time on, each 1.5 times the one before, and at the end.
 const FIRST_SAMPLE: f64 = 0.02;
 const SAMPLE_RATIO: f64 = 1.5;
 
 fn curve(
-    method: &'static str,
+    method: &str,
     mut r: Renderer,
     offset: f64,
     budget: f64,
@@ -84,7 +110,7 @@ fn curve(
             };
             let v = |x: crate::analysis::reference::ValueSe| x.value.unwrap_or(f64::NAN);
             rows.push(Row {
-                method,
+                method: method.to_string(),
                 seconds: t,
                 iterations: r.iteration,
                 rel_mse: v(e.rel_mse),
@@ -144,12 +170,25 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
     let roi = super::region_of(r.roi, w, h)?;
     let reference = load_reference(ref_path, w, h)?;
     reference.check_region(roi, ref_path)?;
-    let base = settings_for(&scene, r)?;
+    // `--radius-rel` may be a list here: one render of the scene's counts per radius.
+    let radii = r.radius_rel.clone();
+    let radius_settings = radii
+        .iter()
+        .map(|&f| {
+            let mut one = r.clone();
+            one.radius_rel = vec![f];
+            settings_for(&scene, &one)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let base = match radius_settings.first() {
+        Some(s) if radii.len() > 1 => s.clone(),
+        _ => settings_for(&scene, r)?,
+    };
     let pool = crate::render::thread_pool(r.threads, |_| {})?;
     let mut rows = Vec::new();
     pool.install(|| -> Result<()> {
         let quiet = r.quiet;
-        let mut run = |method, s: Settings, offset: f64| -> Result<()> {
+        let mut run = |method: &str, s: Settings, offset: f64| -> Result<()> {
             let r = Renderer::new(scene.clone(), s)?;
             let before = rows.len();
             curve(method, r, offset, seconds, roi, &reference, &mut rows);
@@ -161,7 +200,14 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
             }
             Ok(())
         };
-        run("bdpm", base.clone(), 0.0)?;
+        // One method per radius where a list is given; the suggestions are made at the first.
+        if radii.len() > 1 {
+            for (&f, rs) in radii.iter().zip(&radius_settings) {
+                run(&format!("bdpm-r{}", super::num(f)), rs.clone(), 0.0)?;
+            }
+        } else {
+            run("bdpm", base.clone(), 0.0)?;
+        }
         // The suggestion from a pilot at the scene's counts; its time starts both curves.
         let start = Instant::now();
         let (pilot, model) = super::suggest::pilot(&scene, &base, a.pilot_iters)?;
@@ -215,7 +261,7 @@ pub fn csv(rows: &[Row]) -> String {
 pub fn report(rows: &[Row]) -> String {
     let mut s =
         String::from("method           seconds  iterations  rel MSE     variance    bias^2\n");
-    for (m, _) in METHODS {
+    for (m, _) in methods_of(rows) {
         if let Some(r) = rows.iter().rev().find(|r| r.method == m) {
             s.push_str(&format!(
                 "{:<16} {:>7.2}  {:>10}  {:<10.3e}  {:<10.3e}  {:.3e}\n",
@@ -476,8 +522,10 @@ pub fn plot(rows: &[Row], width: u32, height: u32) -> (u32, u32, Vec<u8>) {
     };
     let pts: Vec<(f64, f64)> = rows
         .iter()
-        .filter(|r| r.seconds > 0.0 && r.rel_mse > 0.0 && r.rel_mse.is_finite())
-        .map(|r| (r.seconds.log10(), r.rel_mse.log10()))
+        .filter(|r| r.seconds > 0.0)
+        .flat_map(|r| [r.rel_mse, r.bias2].map(|y| (r.seconds, y)))
+        .filter(|&(_, y)| y > 0.0 && y.is_finite())
+        .map(|(x, y)| (x.log10(), y.log10()))
         .collect();
     if pts.is_empty() {
         return (width, height, img);
@@ -489,7 +537,19 @@ pub fn plot(rows: &[Row], width: u32, height: u32) -> (u32, u32, Vec<u8>) {
     let (y0, y1) = (lo(|p| p.1), hi_(|p| p.1).max(lo(|p| p.1) + 1.0));
     // Margins: the left for the y labels, the bottom for the x labels and the axis name,
     // the top for the key.
-    let (ml, mr, mt, mb) = (64i64, 36i64, 44i64, 52i64);
+    // The key wraps into rows of the chart's width; the top margin grows with them.
+    let methods = methods_of(rows);
+    let mut key = Vec::new();
+    let (mut kx, mut ky) = (64 + 40, 8i64);
+    for (name, c) in &methods {
+        let w = 16 + text_width(name, 2) + 14;
+        if kx + w > wi && kx > 64 + 40 {
+            (kx, ky) = (64 + 40, ky + 18);
+        }
+        key.push((kx, ky, name.as_str(), *c));
+        kx += w;
+    }
+    let (ml, mr, mt, mb) = (64i64, 36i64, 44i64 + (ky - 8), 52i64);
     let sx = |x: f64| ml + ((x - x0) / (x1 - x0) * (wi - ml - mr) as f64).round() as i64;
     let sy = |y: f64| hi - mb - ((y - y0) / (y1 - y0) * (hi - mt - mb) as f64).round() as i64;
     let grid = [210, 210, 210];
@@ -526,37 +586,57 @@ pub fn plot(rows: &[Row], width: u32, height: u32) -> (u32, u32, Vec<u8>) {
         ink,
     );
     text_at(&mut put, "rel MSE", ml + 4, mt - 18, 2, ink);
-    let mut kx = ml + 40;
-    for (name, c) in METHODS.iter() {
+    for &(kx, ky, name, c) in &key {
         for dy in 0..12 {
             for dx in 0..12 {
-                put(kx + dx, 8 + dy, *c);
+                put(kx + dx, ky + dy, c);
             }
         }
-        text_at(&mut put, name, kx + 16, 8, 2, *c);
-        kx += 16 + text_width(name, 2) + 14;
+        text_at(&mut put, name, kx + 16, ky, 2, c);
     }
-    for (name, c) in METHODS.iter() {
-        let p: Vec<(i64, i64)> = rows
-            .iter()
-            .filter(|r| r.method == *name && r.seconds > 0.0 && r.rel_mse > 0.0)
-            .map(|r| (sx(r.seconds.log10()), sy(r.rel_mse.log10())))
-            .collect();
-        for s in p.windows(2) {
-            let ((ax, ay), (bx, by)) = (s[0], s[1]);
-            let n = (bx - ax).abs().max((by - ay).abs()).max(1);
-            for i in 0..=n {
-                let x = ax + (bx - ax) * i / n;
-                let y = ay + (by - ay) * i / n;
-                for (ox, oy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                    put(x + ox, y + oy, *c);
+    let note = "dashed bias2";
+    text_at(
+        &mut put,
+        note,
+        wi - mr - text_width(note, 2),
+        mt - 18,
+        2,
+        ink,
+    );
+    // Each method's rel MSE, solid with its points, and its bias^2 dashed (where positive:
+    // noise can make the split's bias^2 negative, and a log axis has no room for it).
+    for (name, c) in &methods {
+        for dashed in [false, true] {
+            let p: Vec<(i64, i64)> = rows
+                .iter()
+                .filter(|r| r.method == *name && r.seconds > 0.0)
+                .map(|r| (r.seconds, if dashed { r.bias2 } else { r.rel_mse }))
+                .filter(|&(_, y)| y > 0.0 && y.is_finite())
+                .map(|(x, y)| (sx(x.log10()), sy(y.log10())))
+                .collect();
+            let mut run = 0i64;
+            for s in p.windows(2) {
+                let ((ax, ay), (bx, by)) = (s[0], s[1]);
+                let n = (bx - ax).abs().max((by - ay).abs()).max(1);
+                for i in 0..=n {
+                    run += 1;
+                    if dashed && (run / 6) % 2 == 1 {
+                        continue;
+                    }
+                    let x = ax + (bx - ax) * i / n;
+                    let y = ay + (by - ay) * i / n;
+                    for (ox, oy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                        put(x + ox, y + oy, *c);
+                    }
                 }
             }
-        }
-        for &(x, y) in &p {
-            for dy in -2..=2 {
-                for dx in -2..=2 {
-                    put(x + dx, y + dy, *c);
+            if !dashed {
+                for &(x, y) in &p {
+                    for dy in -2..=2 {
+                        for dx in -2..=2 {
+                            put(x + dx, y + dy, *c);
+                        }
+                    }
                 }
             }
         }
@@ -570,7 +650,16 @@ mod tests {
 
     #[test]
     fn every_label_of_the_chart_has_its_glyphs() {
-        let labels = ["seconds", "rel MSE", "1e-3", "1e0", "1e12", "-."];
+        let labels = [
+            "seconds",
+            "rel MSE",
+            "1e-3",
+            "1e0",
+            "1e12",
+            "-.",
+            "dashed bias2",
+            "bdpm-r0.5",
+        ];
         for text in METHODS.iter().map(|m| m.0).chain(labels) {
             for ch in text.chars().filter(|c| *c != ' ') {
                 assert!(FONT.iter().any(|(f, _)| *f == ch), "{ch:?} of {text:?}");

@@ -72,9 +72,10 @@ pub struct RenderArgs {
     /// Merge radius (scene units).
     #[arg(long, conflicts_with = "radius_rel", allow_negative_numbers = true)]
     pub radius: Option<f64>,
-    /// Merge radius relative to the largest side of the scene's bounding box.
-    #[arg(long, allow_negative_numbers = true)]
-    pub radius_rel: Option<f64>,
+    /// Merge radius relative to the largest side of the scene's bounding box (`converge`
+    /// takes a list, A,B,..: one method per radius).
+    #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
+    pub radius_rel: Vec<f64>,
     /// Diffuse scatterings a camera path may make (merges at the first D + 1 diffuse vertices).
     #[arg(long)]
     pub diffuse_depth: Option<u32>,
@@ -178,7 +179,13 @@ fn num(x: f64) -> String {
 /// Settings from the scene's defaults and the command line.
 pub fn settings_for(scene: &Scene, a: &RenderArgs) -> Result<Settings> {
     let mut s = Settings::from_scene(scene);
-    let (radius, from) = match (a.radius, a.radius_rel) {
+    if a.radius_rel.len() > 1 {
+        bail!(
+            "--radius-rel takes one radius here (got {} values; converge takes a list)",
+            a.radius_rel.len()
+        );
+    }
+    let (radius, from) = match (a.radius, a.radius_rel.first().copied()) {
         (Some(r), _) => (r, format!("--radius {}", num(r))),
         (None, Some(f)) => (
             f * scene.size() as f64,
