@@ -50,6 +50,11 @@ fn path_tracer_matches_the_analytic_plane() {
 /// The caustics scene (971 triangles: the BVH) scaled by `k` about the origin: its camera
 /// moved with it, its directions and radiances unchanged.
 fn scaled_caustics(k: f32, res: u32) -> std::sync::Arc<bdpm::scene::Scene> {
+    std::sync::Arc::new(try_scaled_caustics(k, res).unwrap())
+}
+
+/// `scaled_caustics`, or why the scene is refused.
+fn try_scaled_caustics(k: f32, res: u32) -> Result<bdpm::scene::Scene, bdpm::scene::SceneError> {
     use bdpm::scene::{Light, MeshData, Scene};
     let s = bdpm::scene::load_scene(std::path::Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -79,8 +84,7 @@ fn scaled_caustics(k: f32, res: u32) -> std::sync::Arc<bdpm::scene::Scene> {
         .collect();
     let mut camera = s.camera.with_resolution(res, res);
     camera.eye *= k;
-    let scene = Scene::from_parts("caustics", camera, vec![mesh], points, s.defaults).unwrap();
-    std::sync::Arc::new(scene)
+    Scene::from_parts("caustics", camera, vec![mesh], points, s.defaults)
 }
 
 #[test]
@@ -99,11 +103,23 @@ fn the_image_does_not_depend_on_the_scenes_size() {
     };
     let (m1, se1) = mean(1.0);
     assert!(m1 > 0.01 && se1 < 0.1 * m1, "unit box: {m1} +- {se1}");
-    for k in [1e-4f32, 1e3] {
+    // And at both ends of the sizes accepted (bdpm::scene::MIN_SIZE, MAX_SIZE): just
+    // outside them the scene is refused, saying the range.
+    let own = scaled_caustics(1.0, 24).size();
+    let (lo, hi) = (bdpm::scene::MIN_SIZE / own, bdpm::scene::MAX_SIZE / own);
+    for k in [1e-4f32, 1e3, lo * 1.001, hi * 0.999] {
         let (m, se) = mean(k);
         assert!(
             (m - m1).abs() < 4.0 * (se + se1),
             "scale {k}: {m} +- {se} against {m1} +- {se1}"
+        );
+    }
+    for k in [lo * 0.9, hi * 1.1] {
+        let msg = try_scaled_caustics(k, 24).err().map(|e| e.to_string());
+        let msg = msg.unwrap_or_else(|| format!("scale {k} accepted"));
+        assert!(
+            msg.contains("outside the range bdpm renders correctly"),
+            "{msg}"
         );
     }
 }

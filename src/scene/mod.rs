@@ -286,6 +286,21 @@ impl Scene {
                 "the scene has no light: add a [[light]] or a material with Ke > 0",
             ));
         }
+        // The scales bdpm renders correctly (tests/analytic.rs renders the caustics box at
+        // both ends: the same mean image as at its own size; at 1/2 of the smallest and 5x
+        // the largest it went dark or lost half its light).
+        if let Some(size) = extent(&tri_vertices) {
+            if !(MIN_SIZE..=MAX_SIZE).contains(&size) {
+                return Err(err(
+                    name,
+                    format!(
+                        "the scene's size {size:e} (the largest side of its bounding box) is outside \
+                         the range bdpm renders correctly, [{MIN_SIZE:e}, {MAX_SIZE:e}] scene units: \
+                         scale the scene"
+                    ),
+                ));
+            }
+        }
         let geometry = Geometry::build(&tri_vertices);
         let tri_ng = tri_vertices
             .iter()
@@ -394,9 +409,24 @@ impl Scene {
     }
 
     /// Largest side of the scene's bounding box.
+    /// The largest side of the scene's (padded) bounding box.
     pub fn size(&self) -> f32 {
         (self.geometry.bounds_max - self.geometry.bounds_min).max_element()
     }
+}
+
+/// The smallest and the largest scene size (the largest side of the geometry's bounding
+/// box) accepted: between them a scene renders the same image at any scale (tested at both
+/// ends).
+pub const MIN_SIZE: f32 = 1e-8;
+pub const MAX_SIZE: f32 = 1e8;
+
+/// The largest side of the triangles' bounding box; None without triangles.
+fn extent(tris: &[[Vec3; 3]]) -> Option<f32> {
+    let mut it = tris.iter().flatten();
+    let first = *it.next()?;
+    let (lo, hi) = it.fold((first, first), |(lo, hi), v| (lo.min(*v), hi.max(*v)));
+    Some((hi - lo).max_element())
 }
 
 /// When the noise components are gathered. The image and the measured variance are
