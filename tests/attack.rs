@@ -176,6 +176,21 @@ fn a_render_removes_a_stale_shard_state() {
     std::fs::remove_dir_all(&d).ok();
 }
 
+/// Wait `ms`, send `child` one SIGTERM, and wait for it: its status and how long it took
+/// after the signal.
+#[cfg(unix)]
+fn term_after(child: &mut std::process::Child, ms: u64) -> (std::process::ExitStatus, Duration) {
+    std::thread::sleep(Duration::from_millis(ms));
+    let t = Instant::now();
+    let ok = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok);
+    (child.wait().unwrap(), t.elapsed())
+}
+
 /// One SIGTERM ends converge and merge as it ends render: with 143, soon.
 #[test]
 #[cfg(unix)]
@@ -203,20 +218,8 @@ fn converge_ends_on_one_signal_with_143() {
         .arg(d.join("c.csv"))
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(1500));
-    let t = Instant::now();
-    let ok = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap()
-        .success();
-    assert!(ok);
-    let status = child.wait().unwrap();
-    assert!(
-        t.elapsed() < Duration::from_secs(5),
-        "{:?} after the signal",
-        t.elapsed()
-    );
+    let (status, after) = term_after(&mut child, 1500);
+    assert!(after < Duration::from_secs(5), "{after:?} after the signal");
     assert_eq!(status.code(), Some(143));
     std::fs::remove_dir_all(&d).ok();
 }
@@ -256,21 +259,12 @@ fn a_signal_inside_a_long_iteration_stops_it() {
             cmd.args(["--first-iteration", "0"]);
         }
         let mut child = cmd.stderr(std::process::Stdio::piped()).spawn().unwrap();
-        std::thread::sleep(Duration::from_millis(1500));
-        let t = Instant::now();
-        let ok = Command::new("kill")
-            .args(["-TERM", &child.id().to_string()])
-            .status()
-            .unwrap()
-            .success();
-        assert!(ok);
-        let status = child.wait().unwrap();
+        let (status, after) = term_after(&mut child, 1500);
         let mut err = String::new();
         std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
         assert!(
-            t.elapsed() < Duration::from_secs(3),
-            "{:?} after the signal: {err}",
-            t.elapsed()
+            after < Duration::from_secs(3),
+            "{after:?} after the signal: {err}"
         );
         assert_eq!(status.code(), Some(143), "{err}");
         if shard {
