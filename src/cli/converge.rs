@@ -10,7 +10,7 @@ use crate::analysis::plan::{plan, PlanOptions};
 use crate::analysis::reference::{load_reference, Reference};
 use crate::analysis::report::{Report, ReportOptions};
 use crate::render::{Integrator, Renderer, Settings};
-use crate::scene::{open_scene, Scene};
+use crate::scene::Scene;
 use anyhow::{bail, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -163,7 +163,9 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
     for (_, p) in &outputs {
         crate::output::atomic::check_writable(p)?;
     }
-    let scene: Arc<Scene> = Arc::new(open_scene(&r.scene, r.width, r.height)?);
+    let scene: Arc<Scene> = Arc::new(super::open_scene_shown(
+        &r.scene, r.width, r.height, r.quiet,
+    )?);
     super::check_not_inputs(&outputs, &super::inputs_of(&scene, r))?;
     super::note_assumptions(&scene, r.quiet);
     let (w, h) = (scene.camera.width, scene.camera.height);

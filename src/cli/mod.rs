@@ -176,6 +176,54 @@ fn num(x: f64) -> String {
     }
 }
 
+/// `open_scene`, with a spinner on stderr that names the loading phase once loading has
+/// taken half a second (a mesh of millions of triangles takes seconds); none when quiet.
+pub fn open_scene_shown(
+    name: &str,
+    width: Option<u32>,
+    height: Option<u32>,
+    quiet: bool,
+) -> Result<Scene> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    if quiet {
+        return open_scene(name, width, height);
+    }
+    let done = std::sync::Arc::new(AtomicBool::new(false));
+    let shown = {
+        let (done, name) = (done.clone(), name.to_string());
+        std::thread::spawn(move || {
+            let start = std::time::Instant::now();
+            let mut bar: Option<indicatif::ProgressBar> = None;
+            while !done.load(Ordering::Relaxed) {
+                std::thread::sleep(std::time::Duration::from_millis(100));
+                if start.elapsed().as_millis() < 500 {
+                    continue;
+                }
+                let b = bar.get_or_insert_with(|| {
+                    let b = indicatif::ProgressBar::new_spinner();
+                    if let Ok(st) = indicatif::ProgressStyle::with_template(
+                        "{spinner} loading {msg} [{elapsed}]",
+                    ) {
+                        b.set_style(st);
+                    }
+                    b
+                });
+                if let Some(p) = crate::scene::progress::current() {
+                    b.set_message(format!("{name}: {p}"));
+                }
+                b.tick();
+            }
+            if let Some(b) = bar {
+                b.finish_and_clear();
+            }
+        })
+    };
+    let r = open_scene(name, width, height);
+    done.store(true, Ordering::Relaxed);
+    let _ = shown.join();
+    r
+}
+
 /// Settings from the scene's defaults and the command line.
 pub fn settings_for(scene: &Scene, a: &RenderArgs) -> Result<Settings> {
     let mut s = Settings::from_scene(scene);

@@ -6,7 +6,6 @@ use crate::analysis::plan::{PlanOptions, Suggestion, TRUST};
 use crate::analysis::report::{Report, ReportOptions};
 use crate::analysis::timing::{self, TimingModel};
 use crate::render::{Renderer, Settings};
-use crate::scene::open_scene;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::Serialize;
@@ -238,10 +237,11 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
             a.target_rms
         );
     }
-    let scene = Arc::new(open_scene(
+    let scene = Arc::new(super::open_scene_shown(
         &a.render.scene,
         a.render.width,
         a.render.height,
+        a.render.quiet,
     )?);
     super::check_not_inputs(&outputs, &super::inputs_of(&scene, &a.render))?;
     super::note_assumptions(&scene, a.render.quiet);

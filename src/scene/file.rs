@@ -407,6 +407,7 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
 
 /// Load the scene a command names, with the resolution overrides applied.
 pub fn open_scene(name: &str, width: Option<u32>, height: Option<u32>) -> anyhow::Result<Scene> {
+    let _loading = super::progress::Loading::start();
     let mut scene = match name.strip_prefix("embedded:") {
         Some(n) => embedded_scene(n)?,
         None => load_scene(Path::new(name))?,

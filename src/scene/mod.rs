@@ -11,6 +11,7 @@ pub mod geometry;
 pub mod material;
 mod obj;
 pub mod offset;
+pub mod progress;
 
 pub use file::{
     default_scene, embedded_scene, load_scene, open_scene, parse_scene, EmbeddedResolver, Resolver,
@@ -216,6 +217,8 @@ impl Scene {
         // Keyed by the corners' bits with rustc-hash's hasher: the standard library's SipHash
         // made this check about a quarter of a large mesh's start-up.
         let total: usize = meshes.iter().map(|m| m.tris.len()).sum();
+        progress::set_triangles(total);
+        progress::set(progress::Phase::Faces);
         let mut seen: rustc_hash::FxHashSet<[[u32; 3]; 3]> =
             rustc_hash::FxHashSet::with_capacity_and_hasher(total, Default::default());
         tri_vertices.reserve_exact(total);
@@ -301,6 +304,7 @@ impl Scene {
                 ));
             }
         }
+        progress::set(progress::Phase::Tree);
         let geometry = Geometry::build(&tri_vertices);
         let tri_ng = tri_vertices
             .iter()

@@ -495,6 +495,14 @@ impl App {
 
     pub(super) fn status_bar(&self, ui: &mut egui::Ui) {
         ui.horizontal(|ui| {
+            // A scene loading in the worker (seconds for a large mesh): its phase, redrawn
+            // while it lasts.
+            if let Some(p) = crate::scene::progress::current() {
+                ui.colored_label(Color32::from_rgb(120, 200, 255), format!("loading: {p}"));
+                ui.separator();
+                ui.ctx()
+                    .request_repaint_after(std::time::Duration::from_millis(200));
+            }
             if let Some(s) = &self.snapshot {
                 let last = s.history.last();
                 let spi = last.map_or(0.0, |h| h.seconds.total);
