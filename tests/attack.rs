@@ -90,6 +90,8 @@ fn the_corpus_is_answered_as_it_says() {
             .replace("width = 16", "width = \"16\""),
     )
     .unwrap();
+    // An OBJ whose face points past its vertices.
+    std::fs::write(d.join("badface.obj"), "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 9\n").unwrap();
     let before = listing(&d);
     let cases = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),

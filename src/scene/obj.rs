@@ -141,6 +141,66 @@ fn parse_material(m: &tobj::Material, shown: &str, warnings: &mut Vec<String>) -
 }
 
 /// Load one OBJ (and its MTL) through the resolver.
+/// Where an OBJ the reader refused goes wrong, for its message (tobj's errors name no line):
+/// the first vertex, normal or texture line whose numbers do not parse, or face whose index
+/// does not parse or points past what was defined before it ("at line 12 (`f 1 2 9`):
+/// vertex 9 of 4"). None where no line is to blame.
+fn locate_problem(text: &str) -> Option<String> {
+    // Long: one pass over the lines with the three counts a face's indices are checked
+    // against.
+    let mut counts = [0i64; 3]; // v, vt, vn
+    for (k, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        let Some(key) = words.next() else { continue };
+        let at = |why: String| format!("at line {} (`{}`): {why}", k + 1, line.trim());
+        let kinds = ["vertex", "texture coordinate", "normal"];
+        match key {
+            "v" | "vt" | "vn" => {
+                let need = if key == "vt" { 1 } else { 3 };
+                let nums: Vec<&str> = words.collect();
+                if let Some(bad) = nums.iter().find(|w| w.parse::<f32>().is_err()) {
+                    return Some(at(format!("`{bad}` is not a number")));
+                }
+                if nums.len() < need {
+                    return Some(at(format!("{need} numbers needed, {} given", nums.len())));
+                }
+                counts[match key {
+                    "v" => 0,
+                    "vt" => 1,
+                    _ => 2,
+                }] += 1;
+            }
+            "f" => {
+                let corners: Vec<&str> = words.collect();
+                if corners.len() < 3 {
+                    return Some(at(format!(
+                        "a face needs 3 corners, {} given",
+                        corners.len()
+                    )));
+                }
+                for c in corners {
+                    for (j, part) in c.split('/').take(3).enumerate() {
+                        if part.is_empty() && j > 0 {
+                            continue;
+                        }
+                        let Ok(i) = part.parse::<i64>() else {
+                            return Some(at(format!("`{part}` is not an index")));
+                        };
+                        let n = counts[j];
+                        // 1-based, or negative: counted back from the last defined.
+                        let ok = (i > 0 && i <= n) || (i < 0 && -i <= n);
+                        if !ok {
+                            return Some(at(format!("{} {i} of {n} defined before it", kinds[j])));
+                        }
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    None
+}
+
 pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneError> {
     // Long: reading an OBJ with tobj and checking every face, material and value it gives, in
     // file order, so each message names what it found where.
@@ -189,12 +249,16 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
         })
     }))
     .map_err(|_| {
+        let at = locate_problem(&text).map_or(String::new(), |w| format!(", {w}"));
         err(
             &shown,
-            "the OBJ/MTL reader failed on this file (malformed input)",
+            format!("the OBJ/MTL reader failed on this file (malformed input){at}"),
         )
     })?;
-    let (models, mats) = loaded.map_err(|e| err(&shown, format!("malformed OBJ: {e}")))?;
+    let (models, mats) = loaded.map_err(|e| {
+        let at = locate_problem(&text).map_or(String::new(), |w| format!(", {w}"));
+        err(&shown, format!("malformed OBJ: {e}{at}"))
+    })?;
     let mats = match mats {
         Ok(m) => m,
         Err(e) => {
@@ -322,4 +386,38 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
         return Err(err(&shown, "the OBJ has no faces"));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::locate_problem;
+
+    #[test]
+    fn a_refused_obj_names_its_line() {
+        let base = "v 0 0 0\nv 1 0 0\nv 1 1 0\n";
+        let say = |tail: &str| locate_problem(&format!("{base}{tail}"));
+        assert_eq!(
+            say("f 1 2 9\n").as_deref(),
+            Some("at line 4 (`f 1 2 9`): vertex 9 of 3 defined before it")
+        );
+        assert_eq!(
+            say("vn 0 0 1\nf 1//1 2//2 3//1\n").as_deref(),
+            Some("at line 5 (`f 1//1 2//2 3//1`): normal 2 of 1 defined before it")
+        );
+        assert_eq!(
+            say("v 1 x 0\n").as_deref(),
+            Some("at line 4 (`v 1 x 0`): `x` is not a number")
+        );
+        assert_eq!(
+            say("f 1 2\n").as_deref(),
+            Some("at line 4 (`f 1 2`): a face needs 3 corners, 2 given")
+        );
+        assert_eq!(
+            say("f 1 a 3\n").as_deref(),
+            Some("at line 4 (`f 1 a 3`): `a` is not an index")
+        );
+        // Negative indices count back; a good file has nothing to blame.
+        assert_eq!(say("f -1 -2 -3\nf 1 2 3\n"), None);
+        assert!(say("f -4 1 2\n").is_some());
+    }
 }
