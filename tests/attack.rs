@@ -91,7 +91,11 @@ fn the_corpus_is_answered_as_it_says() {
     )
     .unwrap();
     // An OBJ whose face points past its vertices.
-    std::fs::write(d.join("badface.obj"), "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 9\n").unwrap();
+    std::fs::write(
+        d.join("badface.obj"),
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 9\n",
+    )
+    .unwrap();
     let before = listing(&d);
     let cases = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),

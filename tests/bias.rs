@@ -63,7 +63,12 @@ fn the_plane_under_a_point_light_has_a_bias_of_order_r_squared() {
         assert!(e.resolved && e.reliable, "{say}");
         let (p, ps) = (e.p.value.unwrap(), e.p.se.unwrap());
         if radius == 0.25 {
+            // Where the r^2 term is all of the bias, the two agree within their sampling
+            // errors (3 se of the difference): a wrong factor (2 where 4 is due, say) would
+            // be 0.7x.
             assert!((p - 2.0).abs() <= 2.0 * ps, "{say}");
+            let se = (e.bias2.se.unwrap().powi(2) + m.bias2.se.unwrap().powi(2)).sqrt();
+            assert!((b - mb).abs() <= 3.0 * se, "{say}");
         }
         assert!((0.6..=1.6).contains(&ratio), "{say}");
     }

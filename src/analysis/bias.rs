@@ -15,9 +15,11 @@
 //!     p      = log2(M_1 / M_2), clamped to [P_MIN, P_MAX];
 //!     bias^2 = M_1 / (1 - 2^(-p/2))^2,
 //! and the variance of the mean image as in the split, mean_p w_p Var(Y_p). The whole chain
-//! is recomputed without each iteration block and jackknifed for its standard errors.
+//! is recomputed without each iteration block (the weights held at the whole run's) and
+//! jackknifed for its standard errors; the values reported are the plug-in ones.
 //! Where p's interval reaches below P_RELIABLE the factor is not known well (it grows without
-//! bound as p falls): bias^2 is then a lower bound, and marked unreliable.
+//! bound as p falls): bias^2 is then M_1 alone, the lower bound the first difference sets,
+//! and marked unreliable.
 
 use crate::analysis::reference::ValueSe;
 use crate::noise::{count, jackknife, Accum, BLOCKS};
@@ -59,16 +61,17 @@ pub struct ErrorEstimate {
 /// One replicate's sums over the region: [M1, M2, variance].
 type Parts = [f64; 3];
 
-/// A replicate's (exponent, bias^2, variance); the exponent None where not estimable.
-type Chain = (Option<f64>, f64, f64);
+/// A replicate's (exponent as estimated, before clamping, bias^2, variance, M1); the
+/// exponent None where not estimable.
+type Chain = (Option<f64>, f64, f64, f64);
 
-/// The estimate for a replicate's sums; the exponent clamped to [P_MIN, P_MAX].
+/// The estimate for a replicate's sums: bias^2 with the exponent clamped to [P_MIN, P_MAX]
+/// (2 where it is not estimable), and M1, the square of the first difference alone.
 fn chain(a: &Parts, np: f64) -> Chain {
     let (m1, m2, var) = (a[0] / np, a[1] / np, a[2] / np);
     let p_raw = (m1 > 0.0 && m2 > 0.0).then(|| (m1 / m2).log2());
-    let p = p_raw.unwrap_or(2.0).clamp(P_MIN, P_MAX);
-    let bias2 = m1 * factor(p).powi(2);
-    (p_raw.map(|x| x.clamp(P_MIN, P_MAX)), bias2, var)
+    let p = p_raw.map_or(2.0, |x| x.clamp(P_MIN, P_MAX));
+    (p_raw, m1 * factor(p).powi(2), var, m1)
 }
 
 /// The estimated square of a pixel's mean difference E[D]^2, from its block sums (n_g
@@ -179,16 +182,34 @@ pub fn error_estimate(
                 .map(|j| j.se),
         }
     };
-    let (p, bias2, var) = full;
-    let bias2 = jack(bias2, &|c| Some(c.1));
+    let (p, _, var, _) = full;
+    // The exponent's se from the replicates' exponents as estimated (clamping them would
+    // shrink it); reported clamped. Known only where every replicate has one.
+    let p_raw = p.map(|pv| jack(pv, &|c| c.0));
+    // Reliable: the exponent's interval stays above P_RELIABLE. Otherwise the factor is not
+    // known (it grows without bound as p falls), and bias^2 is given as the lower bound the
+    // first difference alone sets: the bias is D1 + D2 + ..., terms of one sign where it
+    // goes as a power of r, so at least D1 (the factor's least value, 1, as p grows).
+    let reliable = matches!(
+        p_raw.map(|x| (x.value, x.se)),
+        Some((Some(v), Some(s))) if v - 2.0 * s >= P_RELIABLE
+    );
+    let bias2 = if reliable {
+        jack(full.1, &|c| Some(c.1))
+    } else {
+        jack(full.3, &|c| Some(c.3))
+    };
+    let pick = |c: &Chain| if reliable { c.1 } else { c.3 };
     let variance = jack(var, &|c| Some(c.2));
-    let total = jack(full.1 + var, &|c| Some(c.1 + c.2));
-    let p = match p {
-        Some(pv) => jack(pv, &|c| c.0),
+    let total = jack(pick(&full) + var, &|c| Some(pick(c) + c.2));
+    let resolved = matches!((bias2.value, bias2.se), (Some(b), Some(s)) if b > 2.0 * s);
+    let p = match p_raw {
+        Some(x) => ValueSe {
+            value: x.value.map(|v| v.clamp(P_MIN, P_MAX)),
+            se: x.se,
+        },
         None => ValueSe::default(),
     };
-    let resolved = matches!((bias2.value, bias2.se), (Some(b), Some(s)) if b > 2.0 * s);
-    let reliable = matches!((p.value, p.se), (Some(v), Some(s)) if v - 2.0 * s >= P_RELIABLE);
     Some(ErrorEstimate {
         pixels: idx.len(),
         variance,

@@ -72,10 +72,11 @@ fn a_mean_square_less_its_variance_is_unbiased() {
 
 #[test]
 fn the_exponent_and_the_bias_are_recovered_within_their_error_bars() {
-    // For each exponent, 30 seeds: the share of seeds whose 2-se interval covers the true
-    // value must reach what the jackknife's 15 degrees of freedom give (about 0.94), less
-    // three binomial sd of 30 seeds (0.13): at least 24 of 30.
-    for (p, c, sigma) in [(2.0, 0.05, 0.05), (1.0, 0.05, 0.05), (0.7, 0.08, 0.02)] {
+    // For each exponent, 30 seeds, with noise small enough that p's interval stays above
+    // 0.5 (the estimate is then reliable in every seed): the share of seeds whose 2-se
+    // interval covers the true value must reach what the jackknife's 15 degrees of freedom
+    // give (about 0.94), less three binomial sd of 30 seeds (0.13): at least 24 of 30.
+    for (p, c, sigma) in [(2.0, 0.05, 0.05), (1.0, 0.05, 0.02), (0.7, 0.08, 0.01)] {
         let truth = c * c * W;
         let (mut cover_b, mut cover_p) = (0, 0);
         for seed in 0..30 {
@@ -84,7 +85,7 @@ fn the_exponent_and_the_bias_are_recovered_within_their_error_bars() {
             let (pv, ps) = (e.p.value.unwrap(), e.p.se.unwrap());
             cover_b += ((b - truth).abs() <= 2.0 * bs) as u32;
             cover_p += ((pv - p).abs() <= 2.0 * ps) as u32;
-            assert!(e.resolved, "p {p} seed {seed}: {}", e.line());
+            assert!(e.resolved && e.reliable, "p {p} seed {seed}: {}", e.line());
             // no image noise: the variance is 0 and the total is the bias
             assert_eq!(e.variance.value, Some(0.0));
             assert_eq!(e.total.value, e.bias2.value);
@@ -119,11 +120,30 @@ fn no_bias_is_not_read_from_noise() {
 
 #[test]
 fn a_shallow_exponent_gives_a_lower_bound() {
-    // p = 0.4 with noise: the interval for p reaches below 0.5, and bias^2 is marked as a
-    // lower bound (its factor grows without bound as p falls).
-    let e = estimate(&synthetic(0.05, 0.4, 0.02, 64, 5));
-    assert!(e.resolved && !e.reliable, "{}", e.line());
-    assert!(e.line().contains("lower bound"), "{}", e.line());
+    // p = 0.6 under noise large enough that p's interval reaches below 0.5: bias^2 is then
+    // the first difference's square alone, at most the truth (within its se), and said to be
+    // a lower bound. With the noise 20 times smaller the same bias is measured, reliable.
+    let (c, p) = (0.05, 0.6);
+    let truth = c * c * W;
+    let noisy = estimate(&synthetic(c, p, 0.05, 64, 5));
+    assert!(!noisy.reliable, "{}", noisy.line());
+    let (b, s) = (noisy.bias2.value.unwrap(), noisy.bias2.se.unwrap());
+    assert!(
+        b <= truth + 2.0 * s,
+        "{} against the truth {truth:.3e}",
+        noisy.line()
+    );
+    let first = c * (1.0 - (-p / 2.0f64).exp2());
+    assert!((b - first * first * W).abs() <= 3.0 * s, "{}", noisy.line());
+    assert!(noisy.line().contains("lower bound"), "{}", noisy.line());
+    let clean = estimate(&synthetic(c, p, 0.0025, 64, 5));
+    assert!(clean.reliable && clean.resolved, "{}", clean.line());
+    let (b, s) = (clean.bias2.value.unwrap(), clean.bias2.se.unwrap());
+    assert!(
+        (b - truth).abs() <= 3.0 * s,
+        "{} against {truth:.3e}",
+        clean.line()
+    );
 }
 
 #[test]

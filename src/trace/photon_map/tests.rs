@@ -106,6 +106,24 @@ fn query_finds_exactly_the_photons_within_the_radius() {
             want.sort();
             assert_eq!(got, want, "r = {radius}");
         }
+        // The nested bits of every hit are the photon's distance tests at r/sqrt2 and r/2
+        // (the bias estimate's radii), as the brute force computes them.
+        let by_path = |k: u32| &brute[map.record(k).path as usize];
+        for h in batch.hits() {
+            let q = queries[h.query() as usize].pos;
+            let d2 = (by_path(h.photon()).pos - q).length_squared();
+            let r2 = radius * radius;
+            assert_eq!(
+                h.nested(),
+                (d2 <= r2 * 0.5, d2 <= r2 * 0.25),
+                "r = {radius}"
+            );
+        }
+        let inner = batch.hits().iter().filter(|h| h.nested().1).count();
+        assert!(
+            inner > 0 && inner < batch.hits().len(),
+            "r = {radius}: {inner}"
+        );
     }
 }
 
