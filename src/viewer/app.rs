@@ -27,6 +27,8 @@ impl From<Command> for Intent {
 
 pub struct App {
     pub worker: WorkerHandle,
+    /// When input last came (`now_ms`): the worker's frames slow down after IDLE_AFTER.
+    last_input: Arc<std::sync::atomic::AtomicU64>,
     pub snapshot: Option<Arc<Snapshot>>,
     pub(super) texture: Option<egui::TextureHandle>,
     pub(super) texture_key: (u64, ViewMode, u32, ToneMap, bool),
@@ -92,6 +94,21 @@ pub struct Prefs {
 
 /// The longest a new snapshot waits for its frame.
 pub const SNAPSHOT_FRAME: std::time::Duration = std::time::Duration::from_millis(250);
+
+/// After this long without input the window is idle: a new snapshot then waits up to
+/// IDLE_FRAME for its frame. Where the processor draws the window (no GPU), four frames a
+/// second took the render 30% of its speed beside an idle window (benches/ui_throughput.py).
+pub const IDLE_AFTER: std::time::Duration = std::time::Duration::from_secs(2);
+pub const IDLE_FRAME: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// Milliseconds since the first call: the clock of the last input.
+fn now_ms() -> u64 {
+    static EPOCH: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
+    EPOCH
+        .get_or_init(std::time::Instant::now)
+        .elapsed()
+        .as_millis() as u64
+}
 
 const TONES: [ToneMap; 3] = [ToneMap::Filmic, ToneMap::Reinhard, ToneMap::Clamp];
 
@@ -159,8 +176,12 @@ impl App {
         // window is redrawn at most about 4 times a second for the render's progress (input
         // is drawn at once). Drawing is the UI's main cost where the GPU is emulated on the
         // processor (Mesa's llvmpipe took 1.4 cores at 10 frames a second beside the render).
+        let last_input = Arc::new(std::sync::atomic::AtomicU64::new(now_ms()));
+        let seen = last_input.clone();
         let worker = worker::spawn(sc.map(Arc::new), None, move || {
-            repaint_ctx.request_repaint_after(SNAPSHOT_FRAME)
+            let quiet = now_ms().saturating_sub(seen.load(std::sync::atomic::Ordering::Relaxed));
+            let idle = quiet > IDLE_AFTER.as_millis() as u64;
+            repaint_ctx.request_repaint_after(if idle { IDLE_FRAME } else { SNAPSHOT_FRAME })
         });
         if let Some(e) = &err {
             if let Ok(mut s) = worker.shared.lock() {
@@ -173,6 +194,7 @@ impl App {
             }
         }
         App {
+            last_input,
             worker,
             snapshot: None,
             texture: None,
@@ -457,6 +479,10 @@ impl eframe::App for App {
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
         }
         ctx.request_repaint_after(std::time::Duration::from_secs(1));
+        if ctx.input(|i| !i.events.is_empty()) {
+            self.last_input
+                .store(now_ms(), std::sync::atomic::Ordering::Relaxed);
+        }
         self.poll();
         self.shortcuts(&ctx);
         // The worker keeps the tail map current only while it is on screen.
