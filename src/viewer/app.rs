@@ -181,7 +181,14 @@ impl App {
         let worker = worker::spawn(sc.map(Arc::new), None, move || {
             let quiet = now_ms().saturating_sub(seen.load(std::sync::atomic::Ordering::Relaxed));
             let idle = quiet > IDLE_AFTER.as_millis() as u64;
-            repaint_ctx.request_repaint_after(if idle { IDLE_FRAME } else { SNAPSHOT_FRAME })
+            let wait = if idle { IDLE_FRAME } else { SNAPSHOT_FRAME };
+            repaint_ctx.request_repaint_after(wait);
+            // An idle window is sent snapshots no faster than it draws them.
+            if idle {
+                IDLE_FRAME
+            } else {
+                worker::PUBLISH_EVERY
+            }
         });
         if let Some(e) = &err {
             if let Ok(mut s) = worker.shared.lock() {

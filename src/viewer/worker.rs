@@ -76,11 +76,12 @@ impl Drop for WorkerHandle {
     }
 }
 
-/// Start the worker on `scene`; `repaint` is called after each publication.
+/// Start the worker on `scene`; `repaint` is called after each publication and returns how
+/// long the next one may wait (PUBLISH_EVERY while the window is in use, longer while idle).
 pub fn spawn(
     scene: Option<Arc<Scene>>,
     settings: Option<Settings>,
-    repaint: impl Fn() + Send + 'static,
+    repaint: impl Fn() -> Duration + Send + 'static,
 ) -> WorkerHandle {
     let (tx, rx) = channel();
     let shared = Arc::new(Mutex::new(Shared::default()));
@@ -117,7 +118,9 @@ struct Worker {
     paused: bool,
     region: Option<[u32; 4]>,
     target: f64,
-    repaint: Box<dyn Fn() + Send>,
+    repaint: Box<dyn Fn() -> Duration + Send>,
+    /// The least time between two publications, as the window last asked.
+    publish_every: Duration,
     seq: u64,
     started: Instant,
     last_publish: Instant,
@@ -175,7 +178,7 @@ impl Worker {
         shared: Arc<Mutex<Shared>>,
         scene: Option<Arc<Scene>>,
         settings: Option<Settings>,
-        repaint: Box<dyn Fn() + Send>,
+        repaint: Box<dyn Fn() -> Duration + Send>,
     ) -> Self {
         let now = Instant::now();
         let mut w = Worker {
@@ -185,6 +188,7 @@ impl Worker {
             region: None,
             target: 0.01,
             repaint,
+            publish_every: PUBLISH_EVERY,
             seq: 0,
             started: now,
             last_publish: now - Duration::from_secs(1),
@@ -477,7 +481,10 @@ impl Worker {
                     (Goal::Seconds(t), _) => self.goal_start.1.elapsed().as_secs_f64() >= t,
                     _ => false,
                 };
-            if (iterated && self.last_publish.elapsed() >= PUBLISH_EVERY) || changed || goal_due {
+            if (iterated && self.last_publish.elapsed() >= self.publish_every)
+                || changed
+                || goal_due
+            {
                 self.publish(if changed {
                     Publish::AfterCommand
                 } else {
