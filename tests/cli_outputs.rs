@@ -358,8 +358,10 @@ fn converge_charts_every_method_against_a_reference() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let (csv, png) = (d.join("c.csv"), d.join("c.png"));
-    let o = bdpm()
-        .args([
+    // converge on the tiny scene for 0.4 s a method against the reference.
+    let converge = || {
+        let mut c = bdpm();
+        c.args([
             "converge",
             scene,
             "--seconds",
@@ -368,7 +370,10 @@ fn converge_charts_every_method_against_a_reference() {
             "9",
             "-q",
         ])
-        .args(["--reference", reference.to_str().unwrap()])
+        .args(["--reference", reference.to_str().unwrap()]);
+        c
+    };
+    let o = converge()
         .args([
             "--csv",
             csv.to_str().unwrap(),
@@ -437,18 +442,8 @@ fn converge_charts_every_method_against_a_reference() {
     // A list of radii: one method per radius, and bias^2 grows with the radius (here 16x
     // apart: the larger radius's bias^2 stands above the smaller's at the last sample).
     let csv3 = d.join("radii.csv");
-    let o = bdpm()
-        .args([
-            "converge",
-            scene,
-            "--seconds",
-            "0.4",
-            "--pilot-iters",
-            "9",
-            "-q",
-        ])
+    let o = converge()
         .args(["--radius-rel", "0.004,0.064"])
-        .args(["--reference", reference.to_str().unwrap()])
         .args(["--csv", csv3.to_str().unwrap()])
         .output()
         .unwrap();
