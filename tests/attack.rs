@@ -287,6 +287,59 @@ fn a_signal_inside_a_long_iteration_stops_it() {
     std::fs::remove_dir_all(&d).ok();
 }
 
+/// One SIGTERM while a large mesh loads (about a million triangles: seconds of parsing and
+/// building the tree, neither of which can be stopped midway) ends the run at once with 143,
+/// nothing written.
+#[test]
+#[cfg(unix)]
+fn a_signal_while_loading_ends_the_run_at_once() {
+    let d = fresh("loading");
+    let obj = d.join("grid.obj");
+    let n = 700;
+    let mut text = String::with_capacity(40 << 20);
+    for y in 0..=n {
+        for x in 0..=n {
+            text.push_str(&format!(
+                "v {} {} 0\n",
+                x as f32 / n as f32,
+                y as f32 / n as f32
+            ));
+        }
+    }
+    for y in 0..n {
+        for x in 0..n {
+            let a = y * (n + 1) + x + 1;
+            text.push_str(&format!("f {a} {} {} {}\n", a + 1, a + n + 2, a + n + 1));
+        }
+    }
+    std::fs::write(&obj, text).unwrap();
+    let out = d.join("o.exr");
+    let mut child = Command::new(BIN)
+        .args([
+            "render",
+            obj.to_str().unwrap(),
+            "--iters",
+            "1",
+            "-q",
+            "--out",
+        ])
+        .arg(&out)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (status, after) = term_after(&mut child, 700);
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(143), "{err}");
+    assert!(
+        after < Duration::from_secs(1),
+        "{after:?} after the signal: {err}"
+    );
+    assert!(err.contains("while loading the scene"), "{err}");
+    assert!(!out.exists(), "{:?}", listing(&d));
+    std::fs::remove_dir_all(&d).ok();
+}
+
 /// The brightest light accepted keeps every channel of the EXR finite: the paper's box at
 /// 32x32 with its point light at the limit, the moments (squares of the radiance) included.
 #[test]

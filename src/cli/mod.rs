@@ -176,52 +176,62 @@ fn num(x: f64) -> String {
     }
 }
 
-/// `open_scene`, with a spinner on stderr that names the loading phase once loading has
-/// taken half a second (a mesh of millions of triangles takes seconds); none when quiet.
+/// `open_scene` on a thread of its own, with a spinner on stderr that names the loading phase
+/// once loading has taken half a second (a mesh of millions of triangles takes seconds; none
+/// when quiet). A signal meanwhile ends the wait at once: nothing has been written yet, and
+/// the parser and the tree's builder cannot be stopped midway, so the load is left behind.
 pub fn open_scene_shown(
     name: &str,
     width: Option<u32>,
     height: Option<u32>,
     quiet: bool,
 ) -> Result<Scene> {
-    use std::sync::atomic::{AtomicBool, Ordering};
-    if quiet {
-        return open_scene(name, width, height);
+    let (tx, rx) = std::sync::mpsc::channel();
+    {
+        let name = name.to_string();
+        std::thread::Builder::new()
+            .name("bdpm-load".into())
+            .spawn(move || {
+                let _ = tx.send(open_scene(&name, width, height));
+            })?;
     }
-    let done = std::sync::Arc::new(AtomicBool::new(false));
-    let shown = {
-        let (done, name) = (done.clone(), name.to_string());
-        std::thread::spawn(move || {
-            let start = std::time::Instant::now();
-            let mut bar: Option<indicatif::ProgressBar> = None;
-            while !done.load(Ordering::Relaxed) {
-                std::thread::sleep(std::time::Duration::from_millis(100));
-                if start.elapsed().as_millis() < 500 {
-                    continue;
-                }
-                let b = bar.get_or_insert_with(|| {
-                    let b = indicatif::ProgressBar::new_spinner();
-                    if let Ok(st) = indicatif::ProgressStyle::with_template(
-                        "{spinner} loading {msg} [{elapsed}]",
-                    ) {
-                        b.set_style(st);
-                    }
-                    b
-                });
-                if let Some(p) = crate::scene::progress::current() {
-                    b.set_message(format!("{name}: {p}"));
-                }
-                b.tick();
+    let start = std::time::Instant::now();
+    let mut bar: Option<indicatif::ProgressBar> = None;
+    let result = loop {
+        match rx.recv_timeout(std::time::Duration::from_millis(100)) {
+            Ok(r) => break r,
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                break Err(anyhow::anyhow!("{name}: the scene's loader stopped"))
             }
-            if let Some(b) = bar {
-                b.finish_and_clear();
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+        }
+        if let Some(sig) = interrupted() {
+            break Err(anyhow::anyhow!(
+                "{name}: interrupted by {} while loading the scene: nothing was written",
+                signal_name(sig)
+            ));
+        }
+        if quiet || start.elapsed().as_millis() < 500 {
+            continue;
+        }
+        let b = bar.get_or_insert_with(|| {
+            let b = indicatif::ProgressBar::new_spinner();
+            if let Ok(st) =
+                indicatif::ProgressStyle::with_template("{spinner} loading {msg} [{elapsed}]")
+            {
+                b.set_style(st);
             }
-        })
+            b
+        });
+        if let Some(p) = crate::scene::progress::current() {
+            b.set_message(format!("{name}: {p}"));
+        }
+        b.tick();
     };
-    let r = open_scene(name, width, height);
-    done.store(true, Ordering::Relaxed);
-    let _ = shown.join();
-    r
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    result
 }
 
 /// Settings from the scene's defaults and the command line.
