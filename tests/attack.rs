@@ -287,6 +287,35 @@ fn a_signal_inside_a_long_iteration_stops_it() {
     std::fs::remove_dir_all(&d).ok();
 }
 
+/// One SIGTERM during `suggest --validate` ends it at once with 143: the summary is written,
+/// the validation left out of it.
+#[test]
+#[cfg(unix)]
+fn a_signal_during_validation_leaves_it_out() {
+    let d = fresh("validate");
+    let summary = d.join("v.json");
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tiny.toml");
+    let mut child = Command::new(BIN)
+        .args(["suggest", scene, "--validate", "30", "-q", "--summary"])
+        .arg(&summary)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (status, after) = term_after(&mut child, 2500);
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(143), "{err}");
+    assert!(
+        after < Duration::from_secs(2),
+        "{after:?} after the signal: {err}"
+    );
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert_eq!(j["interrupted"], true, "{j}");
+    assert!(j["validation"].is_null(), "{j}");
+    std::fs::remove_dir_all(&d).ok();
+}
+
 /// One SIGTERM while a large mesh loads (about a million triangles: seconds of parsing and
 /// building the tree, neither of which can be stopped midway) ends the run at once with 143,
 /// nothing written.

@@ -298,7 +298,7 @@ pub struct Summary {
     /// The run was cut short by a signal (its outputs hold the iterations finished).
     pub interrupted: bool,
     /// The signal came inside the last iteration's camera pass: only some pixels hold it
-    /// (the EXR's `iterations` layer counts each pixel's own).
+    /// (the EXR's `count.iterations` channel counts each pixel's own).
     pub partial_last_iteration: bool,
     pub integrator: Integrator,
     pub estimator: Estimator,
@@ -592,7 +592,7 @@ pub fn main() -> i32 {
                 s.iterations,
                 s.scene,
                 if s.partial_last_iteration {
-                    ", the last stopped partway: only some pixels hold it (the EXR's `iterations` layer counts each pixel's)"
+                    ", the last stopped partway: only some pixels hold it (the EXR's `count.iterations` channel counts each pixel's)"
                 } else {
                     " (finished iterations only)"
                 }

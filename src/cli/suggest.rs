@@ -123,11 +123,18 @@ fn measure(
     seconds: f64,
     roi: [u32; 4],
     weights: &[(usize, f64)],
-) -> Result<Measured> {
+) -> Result<Option<Measured>> {
     let mut r = Renderer::new(scene, s)?;
     let start = Instant::now();
-    while r.iteration < 2 || (start.elapsed().as_secs_f64() < seconds && interrupted().is_none()) {
+    // Two iterations at least (a measured variance needs them), unless a signal comes: an
+    // iteration it stops before its camera pass is not counted, so waiting for two would
+    // never end.
+    while interrupted().is_none() && (r.iteration < 2 || start.elapsed().as_secs_f64() < seconds) {
         r.iterate();
+    }
+    if r.iteration < 2 {
+        // Interrupted first: no measurement (the summary then holds no validation).
+        return Ok(None);
     }
     let _ = roi;
     let mut sum = 0.0;
@@ -142,13 +149,13 @@ fn measure(
     }
     let k = weights.len().max(1) as f64;
     let nb = r.settings.mean_nb();
-    Ok(Measured {
+    Ok(Some(Measured {
         nf: r.settings.nf,
         nb,
         iterations: r.iteration,
         final_variance: sum / k,
         final_variance_se: var.sqrt() / k,
-    })
+    }))
 }
 
 /// The pilot: `iters` iterations spanning the box a suggestion may move in (NF and NB each at
@@ -329,26 +336,31 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         }
         // Validation compares the counts the run started at with the counts it ends at.
         let best = (final_nf, final_nb);
+        // A signal during the validation leaves it out (each part needs two iterations).
         let validation = match a.validate {
             None => None,
-            Some(secs) => {
+            Some(secs) => (|| -> Result<Option<Validation>> {
                 let weights: Vec<(usize, f64)> =
                     idx.iter().copied().zip(weights.iter().copied()).collect();
                 let mut s = first.clone();
                 s.seed = first.seed.wrapping_add(1000);
-                let cur = measure(scene.clone(), s.clone(), secs, roi, &weights)?;
+                let Some(cur) = measure(scene.clone(), s.clone(), secs, roi, &weights)? else {
+                    return Ok(None);
+                };
                 s.nf = best.0;
                 s.nb = best.1;
-                let sug = measure(scene.clone(), s.clone(), secs, roi, &weights)?;
+                let Some(sug) = measure(scene.clone(), s.clone(), secs, roi, &weights)? else {
+                    return Ok(None);
+                };
                 let ppm = match &map {
                     Some(pp) => {
                         s.nf = pp.nf;
                         s.nb_map = Some(Arc::new(pp.nb.clone()));
-                        Some(measure(scene.clone(), s, secs, roi, &weights)?)
+                        measure(scene.clone(), s, secs, roi, &weights)?
                     }
                     None => None,
                 };
-                Some(Validation {
+                Ok(Some(Validation {
                     seconds: secs,
                     measured_speedup: cur.final_variance / sug.final_variance,
                     measured_speedup_per_pixel: ppm
@@ -357,8 +369,8 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                     current: cur,
                     suggested: sug,
                     per_pixel: ppm,
-                })
-            }
+                }))
+            })()?,
         };
         // The render after the pilot: the last pilot's renderer goes on at the final counts,
         // its moments kept, and its image combines both parts by the law's weights.
@@ -372,8 +384,9 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                 r.update(s)?;
                 let start = Instant::now();
                 let t0 = r.iteration;
-                while r.iteration < t0 + 2
-                    || (start.elapsed().as_secs_f64() < secs && interrupted().is_none())
+                // (a signal ends it at once: the pilot alone then makes the image)
+                while interrupted().is_none()
+                    && (r.iteration < t0 + 2 || start.elapsed().as_secs_f64() < secs)
                 {
                     r.iterate();
                 }
