@@ -166,15 +166,18 @@ fn one_report_holds_the_table_and_the_error() {
     }
     let roi = [0, 0, RES, RES];
     let rf = analytic_reference();
-    let rep = Report::of(
-        &r,
-        &ReportOptions {
-            roi,
-            stats: true,
-            plan: None,
-            reference: Some((&rf, false)),
-        },
-    );
+    let report = |rf: &Reference| {
+        Report::of(
+            &r,
+            &ReportOptions {
+                roi,
+                stats: true,
+                plan: None,
+                reference: Some((rf, false)),
+            },
+        )
+    };
+    let rep = report(&rf);
     assert_eq!(rep.stats, r.region(roi));
     assert_eq!(
         rep.reference,
@@ -184,15 +187,7 @@ fn one_report_holds_the_table_and_the_error() {
         y: vec![0.0; (RES * RES) as usize],
         ..rf
     };
-    let rep = Report::of(
-        &r,
-        &ReportOptions {
-            roi,
-            stats: true,
-            plan: None,
-            reference: Some((&zero, false)),
-        },
-    );
+    let rep = report(&zero);
     assert_eq!(rep.reference, None);
     assert!(rep.reference_problem.unwrap().contains("zero"));
     assert_eq!(rep.stats, r.region(roi));

@@ -74,26 +74,64 @@ fn chain(a: &Parts, np: f64) -> Chain {
     (p_raw, m1 * factor(p).powi(2), var, m1)
 }
 
-/// The estimated square of a pixel's mean difference E[D]^2, from its block sums (n_g
-/// iterations summing to d_g), with block `skip` left out: the mean's square less its
-/// variance, the spread of the block means (between-block sum of squares over G - 1). None
-/// with fewer than two blocks.
-fn mean_square(n: &[f64; BLOCKS], d: &[f64; BLOCKS], skip: Option<usize>) -> Option<f64> {
-    let (mut s0, mut s1, mut s2, mut g) = (0.0, 0.0, 0.0, 0.0);
-    for b in 0..BLOCKS {
-        if n[b] > 0.0 && Some(b) != skip {
-            s0 += n[b];
-            s1 += d[b];
-            s2 += d[b] * d[b] / n[b];
-            g += 1.0;
+/// The sums over a pixel's filled blocks that `Spread::mean_square` needs: iterations,
+/// differences, their squares over the iterations, and the blocks counted. A replicate
+/// without one block subtracts that block's terms (no second pass over the blocks).
+#[derive(Clone, Copy, Default)]
+struct Spread {
+    s0: f64,
+    s1: f64,
+    s2: f64,
+    g: f64,
+}
+
+impl Spread {
+    fn of(n: &[f64; BLOCKS], d: &[f64; BLOCKS]) -> Spread {
+        let mut s = Spread::default();
+        for b in (0..BLOCKS).filter(|&b| n[b] > 0.0) {
+            s.s0 += n[b];
+            s.s1 += d[b];
+            s.s2 += d[b] * d[b] / n[b];
+            s.g += 1.0;
+        }
+        s
+    }
+
+    /// The same without block `b` (of `n` iterations summing to `d`; nothing if empty).
+    fn without(self, n: f64, d: f64) -> Spread {
+        if n <= 0.0 {
+            return self;
+        }
+        Spread {
+            s0: self.s0 - n,
+            s1: self.s1 - d,
+            s2: self.s2 - d * d / n,
+            g: self.g - 1.0,
         }
     }
-    if g < 2.0 {
-        return None;
+
+    /// The estimated square of the pixel's mean difference E[D]^2: the mean's square less
+    /// its variance, the spread of the block means (between-block sum of squares over
+    /// G - 1). None with fewer than two blocks.
+    fn mean_square(self) -> Option<f64> {
+        if self.g < 2.0 {
+            return None;
+        }
+        let mean = self.s1 / self.s0;
+        let ss = (self.s2 - self.s1 * mean).max(0.0);
+        Some(mean * mean - ss / ((self.g - 1.0) * self.s0))
     }
-    let mean = s1 / s0;
-    let ss = (s2 - s1 * mean).max(0.0);
-    Some(mean * mean - ss / ((g - 1.0) * s0))
+}
+
+/// `Spread::mean_square` of the blocks (n_g iterations summing to d_g), block `skip` left
+/// out.
+fn mean_square(n: &[f64; BLOCKS], d: &[f64; BLOCKS], skip: Option<usize>) -> Option<f64> {
+    let s = Spread::of(n, d);
+    match skip {
+        Some(b) => s.without(n[b], d[b]),
+        None => s,
+    }
+    .mean_square()
 }
 
 /// The error of the mean image over the pixels `idx` of a `width` x `height` render, from
@@ -138,6 +176,7 @@ pub fn error_estimate(
                 d[0][g] = b.d[0] as f64;
                 d[1][g] = b.d[1] as f64;
             }
+            let spread = [Spread::of(&n, &d[0]), Spread::of(&n, &d[1])];
             let t = a.totals();
             for (r, skip) in
                 std::iter::once((0, None)).chain(written.iter().map(|&g| (g + 1, Some(g))))
@@ -151,7 +190,11 @@ pub fn error_estimate(
                     continue;
                 }
                 for k in 0..2 {
-                    acc[r][k] += w * mean_square(&n, &d[k], skip).unwrap_or(0.0);
+                    let sp = match skip {
+                        Some(g) => spread[k].without(n[g], d[k][g]),
+                        None => spread[k],
+                    };
+                    acc[r][k] += w * sp.mean_square().unwrap_or(0.0);
                 }
                 acc[r][2] += w * s.var_measured().map_or(0.0, |v| v / nn);
             }

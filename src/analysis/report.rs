@@ -17,7 +17,8 @@ use std::time::Instant;
 pub struct ReportOptions<'a> {
     /// The region [x0, y0, x1, y1).
     pub roi: [u32; 4],
-    /// The region statistics (the table); off where only the error is wanted.
+    /// The region statistics (the table) and the error estimated without a reference; off
+    /// where only the error against a reference is wanted.
     pub stats: bool,
     /// The plan and suggestion, from this timing model.
     pub plan: Option<(&'a TimingModel, PlanOptions)>,
@@ -74,12 +75,14 @@ impl Report {
                 }
             }
         };
+        // Part of the statistics: not computed where only the error is wanted (converge's
+        // points).
         let estimate = match r.settings.integrator {
-            crate::render::Integrator::Bdpm => {
+            crate::render::Integrator::Bdpm if o.stats => {
                 let c = &r.scene.camera;
                 bias::error_estimate(&r.accum, c.width, c.height, r.roi_pixels(o.roi))
             }
-            crate::render::Integrator::Path => None,
+            _ => None,
         };
         Report {
             stats,
