@@ -151,9 +151,18 @@ pub fn error_estimate(
     }
     let eps = (0.01 * mean_y).powi(2).max(f64::MIN_POSITIVE);
     let wts = crate::analysis::reference::neighbour_weights(&y, width, height, &idx, eps);
+    error_estimate_weighted(accum, &idx, &wts)
+}
+
+/// `error_estimate` with the pixels' weights given (`wts[k]` for pixel `idx[k]`): the
+/// radius decision weighs the bias as the plan weighs the variance, so that the two add.
+pub fn error_estimate_weighted(accum: &Accum, idx: &[usize], wts: &[f64]) -> Option<ErrorEstimate> {
+    if idx.is_empty() || idx.len() != wts.len() {
+        return None;
+    }
     let written: Vec<usize> = (0..BLOCKS).filter(|&g| accum.written(g)).collect();
     let mut sizes = [0.0f64; BLOCKS];
-    for &p in &idx {
+    for &p in idx {
         for &g in &written {
             sizes[g] = sizes[g].max(accum.pixel(p).block(g).n[count::ALL] as f64);
         }

@@ -6,6 +6,7 @@ pub mod bias;
 pub mod mixture;
 pub mod optimise;
 pub mod plan;
+pub mod radius;
 pub mod reference;
 pub mod report;
 pub mod robust;

@@ -51,6 +51,9 @@ pub struct Suggestion {
     pub sums: optimise::Sums,
     #[serde(skip)]
     pub bounds: Bounds,
+    /// Each term's box of scalings (`term_boxes`), for decisions made from this suggestion.
+    #[serde(skip)]
+    pub boxes: [(f64, f64, bool); 3],
 }
 
 impl Suggestion {
@@ -597,6 +600,7 @@ pub fn plan(
         per_pixel: None,
         sums,
         bounds,
+        boxes,
     };
     let mut map = None;
     if want_map {

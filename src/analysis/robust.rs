@@ -155,6 +155,55 @@ pub fn guarantee(terms: &[Term; 3], t_cur: f64, t_new: f64, timing_error: f64) -
     }
 }
 
+/// One part of an error that an unknown factor `s` in `[lo, hi]` scales (`hi` may be
+/// infinite): it adds `s cur` to the error before a change and `s new` after it. A part of
+/// only one side (a bias that a change of radius removes, or one it brings) has the other 0.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Part {
+    pub cur: f64,
+    pub new: f64,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+/// The least and the greatest of `sum s cur / sum s new` over the box of the parts' factors.
+///
+/// The ratio is linear-fractional in each factor, so its extremes over the box lie at the
+/// box's corners; all corners are visited (a decision has a few parts). At a corner where
+/// some factors are infinite the ratio is the limit as they grow: its least value over the
+/// rates at which they grow is the least `cur / new` among them, its greatest the greatest.
+pub fn ratio_range(parts: &[Part]) -> [f64; 2] {
+    assert!(parts.len() <= 16, "ratio_range visits 2^n corners");
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for corner in 0u32..(1 << parts.len()) {
+        let (mut num, mut den) = (0.0, 0.0);
+        let (mut inf_lo, mut inf_hi): (Option<f64>, Option<f64>) = (None, None);
+        for (k, p) in parts.iter().enumerate() {
+            let s = if corner >> k & 1 == 1 { p.hi } else { p.lo }.max(0.0);
+            let (c, n) = (p.cur.max(0.0), p.new.max(0.0));
+            if s.is_infinite() {
+                if c > 0.0 || n > 0.0 {
+                    let r = if n > 0.0 { c / n } else { f64::INFINITY };
+                    inf_lo = Some(inf_lo.map_or(r, |x| x.min(r)));
+                    inf_hi = Some(inf_hi.map_or(r, |x| x.max(r)));
+                }
+            } else {
+                num += s * c;
+                den += s * n;
+            }
+        }
+        let (a, b) = match (inf_lo, inf_hi) {
+            (Some(a), Some(b)) => (a, b),
+            _ if den > 0.0 => (num / den, num / den),
+            _ if num > 0.0 => (f64::INFINITY, f64::INFINITY),
+            _ => continue,
+        };
+        lo = lo.min(a);
+        hi = hi.max(b);
+    }
+    [lo, hi]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -265,6 +314,58 @@ mod tests {
         let g = guarantee(&t3, 1.0, 1.0, 0.0);
         let corner = (0.5 + 0.1) / (0.25 + 0.2);
         assert!((g.guaranteed - corner).abs() < 1e-12, "{g:?} vs {corner}");
+    }
+
+    /// `ratio_range` against a dense search over random boxes (an open box searched to 1e6),
+    /// parts of one side included.
+    #[test]
+    fn ratio_range_is_the_boxs_range() {
+        let mut rng = Rng::new(9, 0, Purpose::PathTracer, 0);
+        let mut u = || rng.uniform() as f64;
+        for case in 0..200 {
+            let parts: Vec<Part> = (0..4)
+                .map(|k| {
+                    let (cur, new) = match k {
+                        3 => (0.0, u()),
+                        2 => (u(), 0.0),
+                        _ => (u(), u() + 1e-3),
+                    };
+                    let lo = u();
+                    let hi = if u() < 0.3 { f64::INFINITY } else { lo + u() };
+                    Part { cur, new, lo, hi }
+                })
+                .collect();
+            let [lo, hi] = ratio_range(&parts);
+            let grid = |p: &Part| -> Vec<f64> {
+                let top = if p.hi.is_infinite() { 1e6 } else { p.hi };
+                (0..=12)
+                    .map(|i| p.lo + (top - p.lo) * (i as f64 / 12.0).powi(3))
+                    .collect()
+            };
+            let g: Vec<Vec<f64>> = parts.iter().map(grid).collect();
+            let (mut smin, mut smax) = (f64::INFINITY, 0.0f64);
+            for &a in &g[0] {
+                for &b in &g[1] {
+                    for &c in &g[2] {
+                        for &d in &g[3] {
+                            let s = [a, b, c, d];
+                            let num: f64 = (0..4).map(|k| s[k] * parts[k].cur).sum();
+                            let den: f64 = (0..4).map(|k| s[k] * parts[k].new).sum();
+                            if den > 0.0 {
+                                smin = smin.min(num / den);
+                                smax = smax.max(num / den);
+                            }
+                        }
+                    }
+                }
+            }
+            assert!(lo <= smin * (1.0 + 1e-9), "case {case}: {lo} vs {smin}");
+            assert!(lo >= smin * 0.98 - 1e-4, "case {case}: {lo} vs {smin}");
+            assert!(hi >= smax * (1.0 - 1e-9), "case {case}: {hi} vs {smax}");
+            if hi.is_finite() {
+                assert!(hi <= smax * 1.02 + 1e-4, "case {case}: {hi} vs {smax}");
+            }
+        }
     }
 
     /// A change that favours every term is guaranteed its smallest ratio at worst, whatever
