@@ -73,3 +73,74 @@ fn the_plane_under_a_point_light_has_a_bias_of_order_r_squared() {
         assert!((0.6..=1.6).contains(&ratio), "{say}");
     }
 }
+
+/// The radius decision on the plane, where the bias is large, smooth (p = 2) and reliably
+/// estimated: each radius's own pilot, plan and bias (as `suggest --budget` makes them).
+/// With a budget so long that the variance is negligible the decision goes to the smaller
+/// radius, whose bias^2 is a quarter; with one so short that the bias is negligible it never
+/// goes smaller (the variance grows as the radius shrinks). The exponents measured across
+/// the radii are the law's: bias^2 as r^4 within its noise, the interaction term falling
+/// with r. (The radii of the first test, where the bias stands far above the noise.)
+#[test]
+fn the_radius_decision_follows_the_bias_and_the_noise() {
+    use bdpm::analysis::plan::PlanOptions;
+    use bdpm::analysis::radius::{decide, RadiusPoint};
+    use bdpm::analysis::report::{Report, ReportOptions};
+    let (h, res) = (1.0f32, 24);
+    let scene = plane_scene(h, res);
+    let roi = [4, 4, 20, 20];
+    let opts = PlanOptions {
+        roi,
+        absolute: false,
+        target_rms: 0.01,
+        per_pixel: false,
+    };
+    let base = settings(100_000, 4, 0.3, Integrator::Bdpm);
+    let points: Vec<RadiusPoint> = [1.0f64, 0.71, 1.41]
+        .iter()
+        .map(|&f| {
+            let mut s = base.clone();
+            s.radius = (0.3 * f) as f32;
+            let (r, m) = bdpm::cli::suggest::pilot(&scene, &s, 160).unwrap();
+            let rep = Report::of(
+                &r,
+                &ReportOptions {
+                    roi,
+                    stats: true,
+                    plan: Some((&m, opts)),
+                    reference: None,
+                },
+            );
+            RadiusPoint::of(&r, &rep.plan.unwrap(), &m, f, (100_000, 4))
+        })
+        .collect();
+    let long = decide(points.clone(), 1e9);
+    let say = format!("{long:#?}");
+    assert!(long.recommended && long.factor == 0.71, "{say}");
+    let b = |f: f64| {
+        let p = long.points.iter().find(|p| p.factor == f).unwrap();
+        (p.bias2.value.unwrap(), p.bias2.se.unwrap(), p.bias_reliable)
+    };
+    for f in [0.71, 1.0, 1.41] {
+        assert!(b(f).2, "bias at x{f} unreliable: {say}");
+    }
+    // bias^2 as r^4: x4 per step of sqrt 2 (x3.9 and x4.0 from the factors' rounding),
+    // within 3 se of the ratio (the r^4 term's share lowers it at the larger radii: 20% more).
+    for (lo, hi) in [(0.71f64, 1.0f64), (1.0, 1.41)] {
+        let (x, sx, _) = b(lo);
+        let (y, sy, _) = b(hi);
+        let ratio = y / x;
+        let se = ratio * ((sx / x).powi(2) + (sy / y).powi(2)).sqrt();
+        eprintln!("bias^2 x{lo} -> x{hi}: {ratio:.2} ± {se:.2}");
+        assert!(
+            (ratio - (hi / lo).powi(4)).abs() <= 3.0 * se + 0.2 * (hi / lo).powi(4),
+            "x{lo} -> x{hi}: {ratio:.2} ± {se:.2}: {say}"
+        );
+    }
+    let e = long.exponents;
+    assert!(e.interaction.unwrap() < -0.5, "{say}");
+    eprintln!("{}\n{:?}", long.decided_by, e);
+    let short = decide(points, 1e-3);
+    eprintln!("{}", short.decided_by);
+    assert!(short.factor >= 1.0, "{short:#?}");
+}

@@ -16,6 +16,9 @@ use serde::Serialize;
 pub struct Suggestion {
     pub nf: u64,
     pub nb: u32,
+    /// The merge radius the suggestion is made at (scene units): the render's, or the one
+    /// `suggest --budget` chose.
+    pub radius: f64,
     /// The optimum lies on the edge of the trusted range: apply it and suggest again.
     pub at_trust_edge: bool,
     pub predicted_speedup: f64,
@@ -576,6 +579,7 @@ pub fn plan(
     let mut suggestion = Suggestion {
         nf: best.nf,
         nb: best.nb,
+        radius: base.radius as f64,
         at_trust_edge: (best.nf == bounds.nf_min && bounds.nf_min > 2)
             || best.nf == bounds.nf_max
             || (best.nb == bounds.nb_min && bounds.nb_min > 2)

@@ -286,6 +286,36 @@ pub fn decide(mut points: Vec<RadiusPoint>, budget: f64) -> RadiusDecision {
     }
 }
 
+/// The budget at which `--target-error x` is decided: the time the scene's radius needs to
+/// reach `x` at its counts (T V / (x - bias^2)), or where its bias^2 alone exceeds `x`, the
+/// least time any radius tried needs. At that budget a radius whose error is lower reaches
+/// `x` sooner.
+pub fn budget_for_target(points: &[RadiusPoint], x: f64) -> anyhow::Result<f64> {
+    let time = |p: &RadiusPoint| {
+        let b = p.bias2.value.unwrap_or(0.0).max(0.0);
+        if b < x {
+            p.seconds_per_iteration * p.variance_per_iteration() / (x - b)
+        } else {
+            f64::INFINITY
+        }
+    };
+    let base = points
+        .iter()
+        .find(|p| p.factor == 1.0)
+        .map_or(f64::INFINITY, time);
+    let least = points.iter().map(time).fold(f64::INFINITY, f64::min);
+    if base.is_finite() {
+        Ok(base)
+    } else if least.is_finite() {
+        Ok(least)
+    } else {
+        anyhow::bail!(
+            "--target-error {x}: the estimated bias^2 exceeds it at every radius tried \
+             (a smaller radius in --radii may reach it)"
+        )
+    }
+}
+
 /// What made or blocked the radius decision, in one line.
 fn words(
     points: &[RadiusPoint],

@@ -41,7 +41,7 @@ pub struct Cli {
 pub enum Command {
     /// Render a scene headless; write an EXR and a JSON summary.
     Render(RenderArgs),
-    /// Run a pilot, fit the timing model and suggest NF and NB (uniform and per pixel).
+    /// Run a pilot, fit the timing model and suggest NF and NB (uniform and per pixel), and with --budget the radius.
     Suggest(suggest::SuggestArgs),
     /// Render each method for the same wall time and chart its error against a reference
     /// (CSV, PNG): BDPM at the scene's and at the suggested counts, and the path tracer.

@@ -2,7 +2,8 @@
 //! `--validate`) the proof: equal-time renders at the current and the suggested counts.
 
 use super::{interrupted, settings_for, RenderArgs};
-use crate::analysis::plan::{PlanOptions, Suggestion, TRUST};
+use crate::analysis::plan::{Plan, PlanOptions, Suggestion, TRUST};
+use crate::analysis::radius::RadiusPoint;
 use crate::analysis::report::{Report, ReportOptions};
 use crate::analysis::timing::{self, TimingModel};
 use crate::render::{Renderer, Settings};
@@ -45,6 +46,22 @@ pub struct SuggestArgs {
     /// the image combines both with the weights the law gives (`--out` writes it).
     #[arg(long, allow_negative_numbers = true)]
     pub then_render: Option<f64>,
+    /// The seconds the render will run: the radius is then chosen too (a pilot at each of
+    /// --radii, the counts best for each), for the least variance + bias^2 after that time.
+    #[arg(long, allow_negative_numbers = true, conflicts_with = "target_error")]
+    pub budget: Option<f64>,
+    /// A target total error (relative MSE, variance + bias^2): the radius and the counts that
+    /// reach it soonest (as --budget, at the time the counts alone would need).
+    #[arg(long, allow_negative_numbers = true)]
+    pub target_error: Option<f64>,
+    /// The radii tried with --budget or --target-error, as factors of the scene's.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0.5,0.71,1.41,2",
+        allow_negative_numbers = true
+    )]
+    pub radii: Vec<f64>,
 }
 
 #[derive(Serialize, Clone, Debug)]
@@ -96,6 +113,11 @@ pub struct SuggestSummary {
     /// the counts the last round ran at.
     pub final_nf: u64,
     pub final_nb: u32,
+    /// The merge radius to render at (scene units): the scene's unless the radius decision
+    /// recommends another.
+    pub final_radius: f64,
+    /// `--budget` / `--target-error`: every radius's pilot and the choice among them.
+    pub radius_decision: Option<crate::analysis::radius::RadiusDecision>,
     pub timing_model: TimingModel,
     pub timing_fit: &'static str,
     pub suggestion: Suggestion,
@@ -232,6 +254,21 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
             }
         }
     }
+    for (flag, v) in [("--budget", a.budget), ("--target-error", a.target_error)] {
+        if let Some(v) = v {
+            if !(v.is_finite() && v > 0.0) {
+                bail!("{flag} must be a positive finite number (got {v})");
+            }
+        }
+    }
+    if a.radii.is_empty() || a.radii.len() > 8 {
+        bail!("--radii takes 1 to 8 factors (got {})", a.radii.len());
+    }
+    for &f in &a.radii {
+        if !(f.is_finite() && (1.0 / 16.0..=16.0).contains(&f)) || f == 1.0 {
+            bail!("--radii: each factor of the scene's radius must lie in [1/16, 16] and not be 1 (got {f})");
+        }
+    }
     if a.rounds < 1 {
         bail!("--rounds must be at least 1 (got 0)");
     }
@@ -313,11 +350,71 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
             base.nb = g.nb;
         };
         let last = rounds.last().expect("one round at least");
-        let (final_nf, final_nb) = if last.recommended {
+        let (mut final_nf, mut final_nb) = if last.recommended {
             (last.suggested_nf, last.suggested_nb)
         } else {
             (last.nf, last.nb)
         };
+        let (mut model, mut plan) = (model, plan);
+        let radius_decision = match (a.budget, a.target_error) {
+            (None, None) if interrupted().is_none() => None,
+            _ if interrupted().is_some() => None,
+            (budget, target) => {
+                let common = (final_nf, final_nb);
+                let mut points = vec![RadiusPoint::of(&last_pilot, &plan, &model, 1.0, common)];
+                // Per radius tried: its model and plan, and its renderer where a render follows.
+                let mut kept: Vec<Option<(Option<Renderer>, TimingModel, Plan)>> = vec![None];
+                for &f in &a.radii {
+                    let mut s = first.clone();
+                    (s.nf, s.nb) = common;
+                    s.radius = (first.radius as f64 * f) as f32;
+                    let (r, m) = pilot(&scene, &s, a.pilot_iters)?;
+                    let report = Report::of(
+                        &r,
+                        &ReportOptions {
+                            roi,
+                            stats: true,
+                            plan: Some((&m, opts)),
+                            reference: None,
+                        },
+                    );
+                    let Some(pl) = report.plan else {
+                        bail!("at radius x{f}: {}", report.plan_error.unwrap_or_default());
+                    };
+                    points.push(RadiusPoint::of(&r, &pl, &m, f, common));
+                    // Kept for the render after the pilot, where one follows.
+                    kept.push(Some((a.then_render.map(|_| r), m, pl)));
+                    if interrupted().is_some() {
+                        break;
+                    }
+                }
+                let budget = match (budget, target) {
+                    (Some(b), _) => b,
+                    (None, Some(x)) => crate::analysis::radius::budget_for_target(&points, x)?,
+                    (None, None) => unreachable!(),
+                };
+                let factors: Vec<f64> = points.iter().map(|p| p.factor).collect();
+                let d = crate::analysis::radius::decide(points, budget);
+                if d.recommended {
+                    let k = factors
+                        .iter()
+                        .position(|&f| f == d.factor)
+                        .expect("the chosen radius was tried");
+                    let p = &d.points[d.chosen];
+                    (final_nf, final_nb) = (p.nf, p.nb);
+                    if let Some((r, m, pl)) = kept[k].take() {
+                        (model, plan) = (m, pl);
+                        if let Some(r) = r {
+                            last_pilot = r;
+                        }
+                    }
+                }
+                Some(d)
+            }
+        };
+        let final_radius = radius_decision
+            .as_ref()
+            .map_or(first.radius as f64, |d| d.radius);
         let (suggestion, idx, weights) = (plan.suggestion, plan.idx, plan.weights);
         let map = plan.map;
         let mut pending = Vec::new();
@@ -344,11 +441,14 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                     idx.iter().copied().zip(weights.iter().copied()).collect();
                 let mut s = first.clone();
                 s.seed = first.seed.wrapping_add(1000);
+                // (variance only: the radius's bias is not in it)
+                let radius_final = final_radius as f32;
                 let Some(cur) = measure(scene.clone(), s.clone(), secs, roi, &weights)? else {
                     return Ok(None);
                 };
                 s.nf = best.0;
                 s.nb = best.1;
+                s.radius = radius_final;
                 let Some(sug) = measure(scene.clone(), s.clone(), secs, roi, &weights)? else {
                     return Ok(None);
                 };
@@ -422,6 +522,8 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
             rounds,
             final_nf,
             final_nb,
+            final_radius,
+            radius_decision,
             timing_model: model,
             timing_fit: if model.from_design {
                 "design"
@@ -512,10 +614,22 @@ pub fn report(s: &SuggestSummary) -> String {
         "  within 10% of the best: NF in [{}, {}], NB in [{}, {}]\n",
         g.nf_range[0], g.nf_range[1], g.nb_range[0], g.nb_range[1]
     );
-    if s.rounds.len() > 1 || (s.final_nf, s.final_nb) != (s.nf, s.nb) {
+    if let Some(d) = &s.radius_decision {
+        t += &radius_table(d);
+    }
+    let moved = s.radius_decision.as_ref().is_some_and(|d| d.recommended);
+    if s.rounds.len() > 1 || (s.final_nf, s.final_nb) != (s.nf, s.nb) || moved {
         t += &format!(
-            "render at NF {} NB {} (started from NF {} NB {})\n",
-            s.final_nf, s.final_nb, s.nf, s.nb
+            "render at NF {} NB {}{} (started from NF {} NB {})\n",
+            s.final_nf,
+            s.final_nb,
+            if moved {
+                format!(" radius {:.4e}", s.final_radius)
+            } else {
+                String::new()
+            },
+            s.nf,
+            s.nb
         );
     }
     if let Some(p) = &g.per_pixel {
@@ -570,5 +684,51 @@ pub fn report(s: &SuggestSummary) -> String {
             );
         }
     }
+    t
+}
+
+/// The radius decision as a table: every radius's counts, cost and predicted error after the
+/// budget, the choice and how the measured quantities go with r.
+fn radius_table(d: &crate::analysis::radius::RadiusDecision) -> String {
+    let mut t = format!(
+        "radius for a budget of {:.3} s (a pilot at each radius, the counts best for each):\n\
+         \x20 radius        NF     NB     s/it   variance     bias^2 (+- 2 se)          total\n",
+        d.budget_seconds
+    );
+    for (k, p) in d.points.iter().enumerate() {
+        let b = p.bias2.value.unwrap_or(f64::NAN);
+        let se = p
+            .bias2
+            .se
+            .map_or("?".to_string(), |s| format!("{:.1e}", 2.0 * s));
+        t += &format!(
+            "  x{:<5.2} {:>9} {:>6} {:>8.3e} {:>10.3e} {:>10.3e} +- {:<8}{:<6} {:>10.3e}{}\n",
+            p.factor,
+            p.nf,
+            p.nb,
+            p.seconds_per_iteration,
+            p.variance_at_budget,
+            b,
+            se,
+            if p.bias_reliable { "" } else { " (>=)" },
+            p.error_at_budget,
+            if k == d.chosen { "  <- chosen" } else { "" }
+        );
+    }
+    t += &format!(
+        "  {}: {}\n",
+        if d.recommended { "recommended" } else { "kept" },
+        d.decided_by
+    );
+    let e = &d.exponents;
+    let x = |v: Option<f64>| v.map_or("?".to_string(), |v| format!("{v:.2}"));
+    t += &format!(
+        "  across the radii: interaction ~ r^{}, camera ~ r^{}, light ~ r^{}, seconds per iteration ~ r^{}, bias^2 ~ r^{}\n",
+        x(e.interaction),
+        x(e.camera),
+        x(e.light),
+        x(e.seconds),
+        x(e.bias2)
+    );
     t
 }
