@@ -6,7 +6,9 @@
 # Parts (all by default):
 #   paper    the paper's box at 64x64 and NF 100000, NB 4: is a change recommended, and at
 #            equal time does it lower the total error (variance + bias^2) against a long
-#            reference rendered with another seed (its own variance taken out)?
+#            reference rendered with another seed, or REF (an EXR of the same size: an
+#            independent one from benches/reference/mitsuba_reference.py), its own variance
+#            taken out?
 #   timing   the timing model against measurement: over 10 pilots (the paper's box, 128x128,
 #            NF 20000, NB 4), the predicted ratio of seconds per iteration at counts 2x and 4x
 #            away (NF up, or NF down and NB up) over the current counts' against the measured
@@ -21,6 +23,7 @@
 # (suggest's --pilot-iters; its default where unset).
 set -euo pipefail
 BIN="$(realpath "${1:-target/release/bdpm}")"
+EXTREF="${REF:+$(realpath "$REF")}"
 shift || true
 parts="${*:-paper converge timing}"
 cd "$(dirname "$0")/.."
@@ -52,8 +55,13 @@ if [[ " $parts " == *" paper "* ]]; then
     "recommended $(field .suggestion.recommended "$s")"
   echo "  decided by: $(field .suggestion.decided_by "$s")"
   ref="$tmp/ref.exr"
-  "$BIN" render $PAPER "${SIZE[@]}" --nf 100000 --nb 4 --seed 999 --seconds "${REF_SECONDS:-240}" \
-    --quiet --out "$ref" >/dev/null
+  if [[ -n "$EXTREF" ]]; then
+    ref="$EXTREF"
+    echo "reference: $REF"
+  else
+    "$BIN" render $PAPER "${SIZE[@]}" --nf 100000 --nb 4 --seed 999 --seconds "${REF_SECONDS:-240}" \
+      --quiet --out "$ref" >/dev/null
+  fi
   for t in ${BUDGETS:-2 8}; do
     ratios=()
     for seed in ${RENDER_SEEDS:-11 12 13 14 15}; do

@@ -111,10 +111,10 @@ fn the_radius_decision_follows_the_bias_and_the_noise() {
                     reference: None,
                 },
             );
-            RadiusPoint::of(&r, &rep.plan.unwrap(), &m, f, (100_000, 4))
+            RadiusPoint::of(&r, &rep.plan.unwrap(), &m, f, (100_000, 4), None)
         })
         .collect();
-    let long = decide(points.clone(), 1e9);
+    let long = decide(points.clone(), 1e9, None);
     let say = format!("{long:#?}");
     assert!(long.recommended && long.factor == 0.71, "{say}");
     let b = |f: f64| {
@@ -140,7 +140,7 @@ fn the_radius_decision_follows_the_bias_and_the_noise() {
     let e = long.exponents;
     assert!(e.interaction.unwrap() < -0.5, "{say}");
     eprintln!("{}\n{:?}", long.decided_by, e);
-    let short = decide(points, 1e-3);
+    let short = decide(points, 1e-3, None);
     eprintln!("{}", short.decided_by);
     assert!(short.factor >= 1.0, "{short:#?}");
 }

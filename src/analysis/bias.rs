@@ -144,14 +144,23 @@ pub fn error_estimate(
     idx: impl Iterator<Item = usize>,
 ) -> Option<ErrorEstimate> {
     let idx: Vec<usize> = idx.collect();
+    let wts = split_weights(accum, width, height, &idx)?;
+    error_estimate_weighted(accum, &idx, &wts)
+}
+
+/// The error split's weights for the pixels `idx` (reference.rs): 1 / (m_p^2 + eps), m_p the
+/// mean of the render's own 3x3 neighbours of p without p, eps (1% of the region's mean)^2.
+/// None where the region is empty or dark.
+pub fn split_weights(accum: &Accum, width: u32, height: u32, idx: &[usize]) -> Option<Vec<f64>> {
     let y: Vec<f64> = accum.iter().map(|a| a.totals().l()).collect();
     let mean_y = idx.iter().map(|&p| y[p]).sum::<f64>() / idx.len().max(1) as f64;
     if idx.is_empty() || mean_y <= 0.0 || !mean_y.is_finite() {
         return None;
     }
     let eps = (0.01 * mean_y).powi(2).max(f64::MIN_POSITIVE);
-    let wts = crate::analysis::reference::neighbour_weights(&y, width, height, &idx, eps);
-    error_estimate_weighted(accum, &idx, &wts)
+    Some(crate::analysis::reference::neighbour_weights(
+        &y, width, height, idx, eps,
+    ))
 }
 
 /// `error_estimate` with the pixels' weights given (`wts[k]` for pixel `idx[k]`): the
@@ -379,6 +388,8 @@ impl ErrorEstimate {
         )
     }
 }
+
+pub mod ladder;
 
 #[cfg(test)]
 mod tests;

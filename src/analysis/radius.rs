@@ -3,8 +3,9 @@
 //! Each candidate radius gets a pilot of its own (its moments, its timing model and its
 //! nested-radius bias: nothing is carried over from another radius by an assumed power of r),
 //! and from it a point: the best counts at that radius, their variance per iteration, their
-//! seconds per iteration and the bias^2, weighed as the plan weighs the variance so that the
-//! two add. After a budget of B seconds the total error at a radius is
+//! seconds per iteration and the bias^2, both weighted per pixel as the error against a
+//! reference is (the error split's weights), so that they add to the error `render
+//! --reference` measures. After a budget of B seconds the total error at a radius is
 //!     E = T V / B + bias^2,
 //! and a change from the scene's radius to another one is made by the one-sided rule the
 //! counts follow (robust.rs): the ratio of the errors is linear-fractional in each unknown
@@ -14,7 +15,7 @@
 //! never moves to a larger radius on it; a smaller radius's bias^2 is bounded by the scene
 //! radius's (a bias that goes as a positive power of r falls with r).
 
-use crate::analysis::bias::{self, P_MIN};
+use crate::analysis::bias::{self, ladder::Ladder, P_MAX, P_MIN};
 use crate::analysis::plan::Plan;
 use crate::analysis::reference::ValueSe;
 use crate::analysis::robust::{self, Part, MIN_GAIN, TERM_NAMES};
@@ -42,7 +43,7 @@ pub struct RadiusPoint {
     pub t_camera: f64,
     pub t_merge: f64,
     /// The count-free components' region means [alpha, beta, phi] (noise-model.md §2),
-    /// weighted as the plan weighs.
+    /// with the error split's weights.
     pub moments: [f64; 3],
     /// The one-iteration variance's parts [interaction, camera, light] at (nf, nb).
     pub parts: [f64; 3],
@@ -51,6 +52,9 @@ pub struct RadiusPoint {
     pub p: ValueSe,
     pub bias_reliable: bool,
     pub bias_resolved: bool,
+    /// Where bias^2 comes from: "ladder" (the steps between the radii's pilots,
+    /// bias/ladder.rs) where that is reliable, else "nested" (this pilot's nested radii).
+    pub bias_from: &'static str,
     /// The range bias^2 may lie in (the upper end null where unbounded).
     pub bias2_range: [f64; 2],
     /// The variance after the budget, T V / B, and the total error with bias^2.
@@ -59,6 +63,9 @@ pub struct RadiusPoint {
     /// Each term's box of scalings (plan::term_boxes).
     #[serde(skip)]
     pub boxes: [(f64, f64, bool); 3],
+    /// The weights of the plan's pixels (`plan.idx`) in the error: the split's.
+    #[serde(skip)]
+    pub weights: Vec<f64>,
     #[serde(skip)]
     pub timing_error: f64,
 }
@@ -66,26 +73,39 @@ pub struct RadiusPoint {
 impl RadiusPoint {
     /// The point of a pilot at radius `factor` times the scene's: its renderer (back at the
     /// counts it was centred on), its plan and timing model; `common` the counts every
-    /// radius's pilot was centred on. Where the bias is not estimable (too few blocks) its range
-    /// is open above.
+    /// radius's pilot was centred on; `counts` the counts to take at this radius where they
+    /// are fixed (the scene's radius: the counts-only rounds' result). Where the bias is not
+    /// estimable (too few blocks) its range is open above.
     pub fn of(
         r: &Renderer,
         plan: &Plan,
         model: &TimingModel,
         factor: f64,
         common: (u64, u32),
+        counts: Option<(u64, u32)>,
     ) -> RadiusPoint {
         let g = &plan.suggestion;
-        let (nf, nb) = if g.recommended {
-            (g.nf, g.nb)
-        } else {
-            (r.settings.nf, r.settings.nb)
+        let (nf, nb) = match counts {
+            Some(c) => c,
+            None if g.recommended => (g.nf, g.nb),
+            None => (r.settings.nf, r.settings.nb),
         };
         let pixels = (r.width * r.height) as f64;
-        let np = g.sums.pixels.max(1) as f64;
-        let s = &g.sums;
         let (f, n) = (nf as f64, nb as f64);
-        let e = bias::error_estimate_weighted(&r.accum, &plan.idx, &plan.weights);
+        // The error split's weights (those of `render --reference` and of the error
+        // estimate), for the variance and the bias alike: the plan's components carry the
+        // plan's weights, which are taken out.
+        let w = bias::split_weights(&r.accum, r.width, r.height, &plan.idx)
+            .unwrap_or_else(|| plan.weights.clone());
+        let np = plan.idx.len().max(1) as f64;
+        let mut s = [0.0f64; 3];
+        for ((c, &pw), &sw) in plan.comps.iter().zip(&plan.weights).zip(&w) {
+            let k = if pw > 0.0 { sw / pw } else { 0.0 };
+            s[0] += k * c.alpha;
+            s[1] += k * c.beta;
+            s[2] += k * c.phi;
+        }
+        let e = bias::error_estimate_weighted(&r.accum, &plan.idx, &w);
         let (bias2, p, reliable, resolved) = match &e {
             Some(e) => (e.bias2, e.p, e.reliable, e.resolved),
             None => (ValueSe::default(), ValueSe::default(), false, false),
@@ -112,12 +132,14 @@ impl RadiusPoint {
             seconds_at_common_counts: model.seconds(common.0 as f64, common.1 as f64 * pixels),
             t_camera: model.t_camera,
             t_merge: model.t_merge,
-            moments: [s.a / np, s.b / np, s.f / np],
-            parts: [s.a / (f * n) / np, s.b / n / np, s.f / f / np],
+            moments: [s[0] / np, s[1] / np, s[2] / np],
+            parts: [s[0] / (f * n) / np, s[1] / n / np, s[2] / f / np],
+            weights: w,
             bias2,
             p,
             bias_reliable: reliable,
             bias_resolved: resolved,
+            bias_from: "nested",
             bias2_range,
             variance_at_budget: f64::NAN,
             error_at_budget: f64::NAN,
@@ -182,6 +204,8 @@ pub struct RadiusDecision {
     pub best_predicted: usize,
     pub decided_by: String,
     pub exponents: Exponents,
+    /// The bias across the radii's pilots (None: fewer than three radii or blocks).
+    pub ladder: Option<Ladder>,
 }
 
 /// The parts of the error ratio between the points `a` (before) and `b` (after), for
@@ -211,14 +235,69 @@ fn parts_between(a: &RadiusPoint, b: &RadiusPoint, budget: f64) -> Vec<Part> {
     parts
 }
 
+/// The parts of the error ratio from the scene's radius `a` to a smaller one `b` with the
+/// biases coupled: b's bias^2 is at most f^(2 P_MIN) times a's, for the same unknown a's
+/// (bias ~ c r^p with p >= P_MIN), so a single part carries both, open above where a's is
+/// known only from below. It decides where a's bias^2 is bounded below and b's is not
+/// measured well enough to bound it on its own.
+fn coupled(a: &RadiusPoint, b: &RadiusPoint, budget: f64) -> Vec<Part> {
+    let mut parts = parts_between(a, b, budget);
+    parts.truncate(3);
+    parts.push(Part {
+        cur: 1.0,
+        new: b.factor.powf(2.0 * P_MIN),
+        lo: a.bias2_range[0],
+        hi: a.bias2_range[1],
+    });
+    parts
+}
+
 /// Choose among `points` (each radius's, `base` the scene's) for a budget of `budget`
-/// seconds.
-pub fn decide(mut points: Vec<RadiusPoint>, budget: f64) -> RadiusDecision {
+/// seconds. Where the ladder over the same radii is reliable, its bias^2 replaces each
+/// pilot's own nested estimate (it spans all the radii, each with its own weights).
+pub fn decide(mut points: Vec<RadiusPoint>, budget: f64, ladder: Option<Ladder>) -> RadiusDecision {
     points.sort_by(|a, b| a.factor.total_cmp(&b.factor));
+    if let Some(l) = ladder.as_ref().filter(|l| l.reliable) {
+        for p in &mut points {
+            let Some(k) = l.factors.iter().position(|&f| f == p.factor) else {
+                continue;
+            };
+            let b = l.bias2[k];
+            let (v, se) = (b.value.unwrap_or(0.0), b.se.unwrap_or(f64::INFINITY));
+            p.bias2 = b;
+            p.p = l.p;
+            p.bias_reliable = se.is_finite();
+            p.bias_resolved = v > 2.0 * se;
+            p.bias_from = "ladder";
+            p.bias2_range = if se.is_finite() {
+                [(v - 2.0 * se).max(0.0), v + 2.0 * se]
+            } else {
+                [0.0, f64::INFINITY]
+            };
+        }
+    }
     let base = points
         .iter()
         .position(|p| p.factor == 1.0)
         .expect("the scene's radius is among the points");
+    // The scene radius's bias^2 is at least each step down to a smaller radius f allows:
+    // C (1 - f^p)^2 <= C (1 - f^P_MAX)^2 (bias/ladder.rs).
+    if let Some(l) = &ladder {
+        for (f, q) in &l.below {
+            if let (Some(v), Some(se)) = (q.value, q.se) {
+                let lo = (v - 2.0 * se).max(0.0) / (1.0 - f.powf(P_MAX)).powi(2);
+                let r = &mut points[base].bias2_range;
+                r[0] = r[0].max(lo.min(r[1]));
+            }
+        }
+    }
+    {
+        let b = &mut points[base];
+        let lo = b.bias2_range[0];
+        if b.bias2.value.is_none_or(|v| v < lo) {
+            b.bias2.value = Some(lo);
+        }
+    }
     // A smaller radius's bias^2 is at most the scene radius's, scaled by the least exponent
     // the estimate allows: bias ~ c r^p with p >= P_MIN.
     let top = points[base].bias2_range[1];
@@ -235,7 +314,14 @@ pub fn decide(mut points: Vec<RadiusPoint>, budget: f64) -> RadiusDecision {
     let e0 = points[base].error_at_budget;
     let guaranteed: Vec<f64> = points
         .iter()
-        .map(|p| robust::ratio_range(&parts_between(&points[base], p, budget))[0])
+        .map(|p| {
+            let apart = robust::ratio_range(&parts_between(&points[base], p, budget))[0];
+            if p.factor < 1.0 {
+                apart.max(robust::ratio_range(&coupled(&points[base], p, budget))[0])
+            } else {
+                apart
+            }
+        })
         .collect();
     let best_predicted = (0..points.len())
         .min_by(|&a, &b| {
@@ -263,12 +349,15 @@ pub fn decide(mut points: Vec<RadiusPoint>, budget: f64) -> RadiusDecision {
                 .iter()
                 .map(|p| (p.factor, p.seconds_at_common_counts)),
         ),
-        bias2: power_law(
-            points
-                .iter()
-                .filter(|p| p.bias_resolved && p.bias_reliable)
-                .map(|p| (p.factor, p.bias2.value.unwrap_or(0.0))),
-        ),
+        bias2: match ladder.as_ref().filter(|l| l.reliable) {
+            Some(l) => l.p.value.map(|p| 2.0 * p),
+            None => power_law(
+                points
+                    .iter()
+                    .filter(|p| p.bias_resolved && p.bias_reliable)
+                    .map(|p| (p.factor, p.bias2.value.unwrap_or(0.0))),
+            ),
+        },
     };
     RadiusDecision {
         budget_seconds: budget,
@@ -283,6 +372,7 @@ pub fn decide(mut points: Vec<RadiusPoint>, budget: f64) -> RadiusDecision {
         decided_by,
         exponents,
         points,
+        ladder,
     }
 }
 

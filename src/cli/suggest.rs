@@ -2,6 +2,7 @@
 //! `--validate`) the proof: equal-time renders at the current and the suggested counts.
 
 use super::{interrupted, settings_for, RenderArgs};
+use crate::analysis::bias::ladder::Rung;
 use crate::analysis::plan::{Plan, PlanOptions, Suggestion, TRUST};
 use crate::analysis::radius::RadiusPoint;
 use crate::analysis::report::{Report, ReportOptions};
@@ -361,14 +362,25 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
             _ if interrupted().is_some() => None,
             (budget, target) => {
                 let common = (final_nf, final_nb);
-                let mut points = vec![RadiusPoint::of(&last_pilot, &plan, &model, 1.0, common)];
-                // Per radius tried: its model and plan, and its renderer where a render follows.
-                let mut kept: Vec<Option<(Option<Renderer>, TimingModel, Plan)>> = vec![None];
-                for &f in &a.radii {
+                // A pilot at each radius, all centred on the same counts with the same seed:
+                // they trace the same paths, and the steps between them measure the bias
+                // (bias/ladder.rs).
+                // Each pilot runs --pilot-iters iterations, or with --budget as many as 5% of
+                // the budget buys at the counts, if more: the bias needs them, and the chosen
+                // radius's pilot is kept by --then-render.
+                let iters = match budget {
+                    Some(b) => {
+                        let px = (w * h) as f64;
+                        let t = model.seconds(common.0 as f64, common.1 as f64 * px);
+                        ((0.05 * b / t.max(1e-9)).ceil() as u64).clamp(a.pilot_iters, 4096)
+                    }
+                    None => a.pilot_iters,
+                };
+                let pilot_at = |f: f64| -> Result<(Renderer, TimingModel, Plan)> {
                     let mut s = first.clone();
                     (s.nf, s.nb) = common;
                     s.radius = (first.radius as f64 * f) as f32;
-                    let (r, m) = pilot(&scene, &s, a.pilot_iters)?;
+                    let (r, m) = pilot(&scene, &s, iters)?;
                     let report = Report::of(
                         &r,
                         &ReportOptions {
@@ -378,23 +390,47 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                             reference: None,
                         },
                     );
-                    let Some(pl) = report.plan else {
-                        bail!("at radius x{f}: {}", report.plan_error.unwrap_or_default());
-                    };
-                    points.push(RadiusPoint::of(&r, &pl, &m, f, common));
-                    // Kept for the render after the pilot, where one follows.
-                    kept.push(Some((a.then_render.map(|_| r), m, pl)));
+                    match report.plan {
+                        Some(pl) => Ok((r, m, pl)),
+                        None => bail!("at radius x{f}: {}", report.plan_error.unwrap_or_default()),
+                    }
+                };
+                // The scene radius's: the last round's pilot where it ran at those counts.
+                let fresh = if (last_pilot.settings.nf, last_pilot.settings.nb) == common
+                    && iters == a.pilot_iters
+                {
+                    None
+                } else {
+                    Some(pilot_at(1.0)?)
+                };
+                let (r0, m0, pl0) = match &fresh {
+                    Some((r, m, pl)) => (r, m, pl),
+                    None => (&last_pilot, &model, &plan),
+                };
+                let mut points = vec![RadiusPoint::of(r0, pl0, m0, 1.0, common, Some(common))];
+                let (idx0, wts0) = (pl0.idx.clone(), points[0].weights.clone());
+                let mut rungs = vec![Rung::of(&r0.accum, &idx0, 1.0)];
+                drop(fresh);
+                // Per radius tried: its model and plan, and its renderer where a render follows.
+                let mut kept: Vec<Option<(Option<Renderer>, TimingModel, Plan)>> = vec![None];
+                for &f in &a.radii {
                     if interrupted().is_some() {
                         break;
                     }
+                    let (r, m, pl) = pilot_at(f)?;
+                    rungs.push(Rung::of(&r.accum, &idx0, f));
+                    points.push(RadiusPoint::of(&r, &pl, &m, f, common, None));
+                    // Kept for the render after the pilot, where one follows.
+                    kept.push(Some((a.then_render.map(|_| r), m, pl)));
                 }
+                let ladder = crate::analysis::bias::ladder::ladder(&rungs, &wts0);
                 let budget = match (budget, target) {
                     (Some(b), _) => b,
                     (None, Some(x)) => crate::analysis::radius::budget_for_target(&points, x)?,
                     (None, None) => unreachable!(),
                 };
                 let factors: Vec<f64> = points.iter().map(|p| p.factor).collect();
-                let d = crate::analysis::radius::decide(points, budget);
+                let d = crate::analysis::radius::decide(points, budget, ladder);
                 if d.recommended {
                     let k = factors
                         .iter()
@@ -720,6 +756,17 @@ fn radius_table(d: &crate::analysis::radius::RadiusDecision) -> String {
         if d.recommended { "recommended" } else { "kept" },
         d.decided_by
     );
+    if let Some(l) = &d.ladder {
+        let (p, se) = (l.p.value.unwrap_or(f64::NAN), l.p.se.unwrap_or(f64::NAN));
+        t += &format!(
+            "  bias^2 across the radii (the steps between their pilots): p {p:.2} +- {se:.2}, {}\n",
+            if l.reliable {
+                "reliable: the table's bias^2"
+            } else {
+                "not reliable: each pilot's own nested estimate instead"
+            }
+        );
+    }
     let e = &d.exponents;
     let x = |v: Option<f64>| v.map_or("?".to_string(), |v| format!("{v:.2}"));
     t += &format!(

@@ -36,6 +36,7 @@ fn pt(
         },
         bias_reliable: reliable,
         bias_resolved: b > 2.0 * se,
+        bias_from: "nested",
         bias2_range: range,
         variance_at_budget: f64::NAN,
         error_at_budget: f64::NAN,
@@ -47,6 +48,7 @@ fn pt(
             }
         }),
         timing_error: 0.1,
+        weights: Vec::new(),
     }
 }
 
@@ -60,7 +62,7 @@ fn a_larger_radius_that_removes_noise_is_chosen() {
         pt(1.0, 1.0, [1.0, 0.1, 0.1], (0.0, 1e-4, true), None),
         pt(2.0, 1.0, [0.5, 0.1, 0.1], (1e-3, 1e-4, true), None),
     ];
-    let d = decide(pts, 10.0);
+    let d = decide(pts, 10.0, None);
     assert_eq!(d.base, 0);
     assert!((d.points[0].error_at_budget - 0.12).abs() < 1e-12);
     assert!((d.points[1].error_at_budget - 0.071).abs() < 1e-12);
@@ -90,7 +92,7 @@ fn a_lower_bound_blocks_a_larger_radius() {
         pt(1.0, 1.0, [1.0, 0.1, 0.1], (0.0, 1e-4, true), None),
         pt(2.0, 1.0, [0.5, 0.1, 0.1], (1e-3, 1e-4, false), None),
     ];
-    let d = decide(pts, 10.0);
+    let d = decide(pts, 10.0, None);
     assert!(!d.recommended && d.chosen == 0, "{d:?}");
     assert_eq!(d.best_predicted, 1);
     assert!(d.decided_by.contains("lower bound"), "{}", d.decided_by);
@@ -114,13 +116,13 @@ fn a_long_budget_goes_to_a_smaller_radius() {
         ]
     };
     for reliable_small in [true, false] {
-        let d = decide(make(reliable_small), 10_000.0);
+        let d = decide(make(reliable_small), 10_000.0, None);
         assert!(d.recommended && d.factor == 0.5, "{reliable_small}: {d:?}");
         if !reliable_small {
             let top = (1e-2 + 2e-4) * 0.5f64.powf(2.0 * P_MIN);
             assert!((d.points[0].bias2_range[1] - top).abs() < 1e-15);
         }
-        let d = decide(make(reliable_small), 1.0);
+        let d = decide(make(reliable_small), 1.0, None);
         assert!(!d.recommended && d.chosen == 1, "{d:?}");
     }
 }
@@ -135,7 +137,7 @@ fn a_heavy_term_the_radius_does_not_help_blocks_it() {
         pt(1.0, 1.0, [1.0, 0.5, 0.0], (0.0, 1e-4, true), Some(1)),
         pt(2.0, 1.3, [0.3, 0.5, 0.0], (0.0, 1e-4, true), Some(1)),
     ];
-    let d = decide(pts, 10.0);
+    let d = decide(pts, 10.0, None);
     assert!(d.points[1].error_at_budget < d.points[0].error_at_budget);
     assert!(!d.recommended, "{d:?}");
     assert!(
@@ -164,7 +166,7 @@ fn near_the_optimum_it_keeps_and_the_exponents_are_fitted() {
             p
         })
         .collect();
-    let d = decide(pts, 10.0);
+    let d = decide(pts, 10.0, None);
     assert!(!d.recommended, "{d:?}");
     assert!((d.guaranteed_gain - 1.0).abs() < 1e-12);
     let e = d.exponents;
@@ -173,4 +175,33 @@ fn near_the_optimum_it_keeps_and_the_exponents_are_fitted() {
     assert!((e.light.unwrap() - 0.5).abs() < 1e-9);
     assert!((e.seconds.unwrap() - 1.5).abs() < 1e-9);
     assert!((e.bias2.unwrap() - 4.0).abs() < 1e-9);
+}
+
+/// A smaller radius whose own bias^2 is not measured, from a scene radius whose bias^2 is
+/// known only from below: the coupled bound (the smaller radius's bias^2 at most
+/// f^(2 P_MIN) times the scene radius's, whatever that is) still decides, where the two
+/// biases taken apart could not.
+#[test]
+fn a_bias_known_from_below_decides_a_smaller_radius() {
+    let pts = vec![
+        pt(0.5, 1.0, [0.2, 0.0, 0.0], (0.0, 1e-3, false), None),
+        pt(1.0, 1.0, [0.1, 0.0, 0.0], (1e-2, 1e-4, false), None),
+    ];
+    let d = decide(pts, 100.0, None);
+    let k = 0.5f64.powf(2.0 * P_MIN);
+    // The worst corner: the variance high (1.1, the new radius's time 10% slow) and the
+    // scene radius's bias^2 at its lower end 9.8e-3.
+    let worst = (1.1e-3 + 9.8e-3) / (1.1 * 1.1 * 2e-3 + k * 9.8e-3);
+    assert!(d.recommended && d.factor == 0.5, "{d:?}");
+    assert!(
+        (d.guaranteed_gain - worst).abs() < 1e-9,
+        "{} vs {worst}",
+        d.guaranteed_gain
+    );
+    // Without that lower bound (bias^2 not resolved from 0) it keeps.
+    let pts = vec![
+        pt(0.5, 1.0, [0.2, 0.0, 0.0], (0.0, 1e-3, false), None),
+        pt(1.0, 1.0, [0.1, 0.0, 0.0], (1e-4, 1e-4, false), None),
+    ];
+    assert!(!decide(pts, 100.0, None).recommended);
 }
