@@ -11,6 +11,8 @@
 //! measured against the reference, the estimate and their ratio (of the biases, not their
 //! squares), and counts the ratios within [0.6, 1.6] over the hot spot and the edges, and
 //! among them where bias^2 >= the variance.
+//! BDPM_REF_EXR=FILE takes an independent reference instead (an unbiased one, as
+//! benches/reference/mitsuba_reference.py renders: the estimate is then compared as it is).
 //! `cargo bench --bench bias`
 
 #[path = "../tests/common/mod.rs"]
@@ -36,19 +38,28 @@ fn main() {
     let res = 64;
     let scene = paper_scene(res, res);
     let radius = 0.008333 * scene.size();
-    let mut s = settings(100_000, 4, radius / 4.0, Integrator::Bdpm);
-    s.seed = 1000;
-    let mut reference = Renderer::new(scene.clone(), s).unwrap();
-    let t = Instant::now();
-    for _ in 0..ref_iters {
-        reference.iterate();
-    }
-    let rf = Reference::from_run(&reference.accum, res, res);
-    println!(
-        "reference: radius r/4, {} iterations in {:.0} s",
-        reference.iterations_run(),
-        t.elapsed().as_secs_f64()
-    );
+    let external = std::env::var("BDPM_REF_EXR").ok();
+    let rf = match &external {
+        Some(path) => {
+            println!("reference: {path}");
+            bdpm::analysis::reference::load_reference(std::path::Path::new(path), res, res).unwrap()
+        }
+        None => {
+            let mut s = settings(100_000, 4, radius / 4.0, Integrator::Bdpm);
+            s.seed = 1000;
+            let mut reference = Renderer::new(scene.clone(), s).unwrap();
+            let t = Instant::now();
+            for _ in 0..ref_iters {
+                reference.iterate();
+            }
+            println!(
+                "reference: radius r/4, {} iterations in {:.0} s",
+                reference.iterations_run(),
+                t.elapsed().as_secs_f64()
+            );
+            Reference::from_run(&reference.accum, res, res)
+        }
+    };
     // The regions, from the reference's luminance.
     let y = &rf.y;
     let mut sorted = y.clone();
@@ -88,7 +99,12 @@ fn main() {
             let e = error_estimate(&r.accum, res, res, idx.iter().copied()).unwrap();
             let m = reference_error(&r.accum, idx.iter().copied(), &rf, false).unwrap();
             let (b, p) = (e.bias2.value.unwrap(), e.p.value.unwrap_or(2.0));
-            let predicted = b * (1.0 - 4f64.powf(-p)).powi(2);
+            // Against bdpm at r/4 the split measures b(r) - b(r/4).
+            let predicted = if external.is_some() {
+                b
+            } else {
+                b * (1.0 - 4f64.powf(-p)).powi(2)
+            };
             let mb = m.bias2.value.unwrap();
             let ratio = (predicted / mb).sqrt();
             if *name == "hot spot" || *name == "edges" {

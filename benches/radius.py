@@ -72,7 +72,10 @@ def main():
                         f"{d['guaranteed_gain']:.2f}x)")
                 if not d["recommended"]:
                     ratios.append(1.0)
-                    print(line + ": the same render, ratio 1", flush=True)
+                    bp = d["points"][d["best_predicted"]]
+                    print(line + f"; best predicted x{bp['factor']:.2f} "
+                          f"{b['error_at_budget'] / bp['error_at_budget']:.2f}x: the same render, "
+                          f"ratio 1; {d['decided_by']}", flush=True)
                     continue
                 c = d["points"][d["chosen"]]
                 e_counts = error(bdpm, ref, b["nf"], b["nb"], b["radius"], seconds, seed + 500, tmp)

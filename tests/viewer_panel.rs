@@ -427,3 +427,49 @@ fn the_analysis_shows_its_age_and_keeps_its_cadence() {
         "no age label"
     );
 }
+
+/// The exposure slider's double-click resets it to 0 EV: a single click off its centre sets
+/// the value under the pointer, a second pair of clicks in quick succession at the same
+/// place resets it (the slider's own click sets the value first, the double-click then 0).
+#[test]
+fn a_double_click_on_the_exposure_slider_resets_it() {
+    let mut h = harness();
+    wait(&mut h, "the first snapshot", |a| iteration(a) >= 1);
+    h.state_mut().exposure = 7.5;
+    h.run_steps(2);
+    let r = h.get_by_label("exposure +7.5 EV").rect();
+    let pos = egui::pos2(r.left() + 0.75 * r.width(), r.center().y);
+    let click = |h: &egui_kittest::Harness<'_, App>| {
+        for pressed in [true, false] {
+            h.event(egui::Event::PointerButton {
+                pos,
+                button: egui::PointerButton::Primary,
+                pressed,
+                modifiers: egui::Modifiers::default(),
+            });
+        }
+    };
+    h.event(egui::Event::PointerMoved(pos));
+    click(&h);
+    h.run_steps(2);
+    let single = h.state().exposure;
+    assert!(
+        single > 1.0 && single < 7.0,
+        "a click at 3/4 of the slider sets about +4 EV, got {single}"
+    );
+    // Two clicks in one frame (the harness gives each queued event a frame of its own, 0.25 s
+    // apart, and egui's double-click delay is 0.3 s: the events go into one frame's input).
+    for _ in 0..2 {
+        for pressed in [true, false] {
+            h.input_mut().events.push(egui::Event::PointerButton {
+                pos,
+                button: egui::PointerButton::Primary,
+                pressed,
+                modifiers: egui::Modifiers::default(),
+            });
+        }
+    }
+    h.step();
+    h.run_steps(2);
+    assert_eq!(h.state().exposure, 0.0, "after {single}");
+}

@@ -468,6 +468,18 @@ fn words(
                     "; the {} term is heavy-tailed, and at x{:.2} it gains only {c:.2}x",
                     TERM_NAMES[k], b.factor
                 );
+                // The factor on that term's estimate at which the predicted gain falls to 1.
+                let (cu, nu) = (
+                    a.seconds_per_iteration * a.parts[k] / budget,
+                    b.seconds_per_iteration * b.parts[k] / budget,
+                );
+                let (n0, d0) = (a.error_at_budget - cu, b.error_at_budget - nu);
+                if nu > cu && n0 > d0 {
+                    w += &format!(
+                        " (the gain falls to 1 only if it is {:.1}x its estimate)",
+                        (n0 - d0) / (nu - cu)
+                    );
+                }
             }
         }
     }

@@ -46,7 +46,8 @@ impl App {
                     )
                     .labelled_by(l.id)
                     .on_hover_text("Exposure in stops; double-click: back to 0 EV");
-                if r.double_clicked() {
+                // A slider senses drags only: its double-click needs the click sense added.
+                if r.interact(egui::Sense::click()).double_clicked() {
                     self.exposure = 0.0;
                 }
                 if self.exposure != 0.0

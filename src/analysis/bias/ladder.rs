@@ -70,10 +70,13 @@ pub struct Ladder {
     pub reliable: bool,
 }
 
+/// A fit: (p as fitted, p as used, C at it).
+type Fit = (f64, f64, f64);
+
 /// The exponent over [0.05, 6] and C that fit `q` in logs (the steps with Q_k > 0, each with
 /// weight `wk[k]`), and C at the exponent clamped to [P_MIN, P_MAX]: (p as fitted, p as used,
 /// C at it). None with fewer than two positive steps.
-fn fit(q: &[f64], f: &[f64], wk: &[f64]) -> Option<(f64, f64, f64)> {
+fn fit(q: &[f64], f: &[f64], wk: &[f64]) -> Option<Fit> {
     let used: Vec<usize> = (0..q.len()).filter(|&k| q[k] > 0.0).collect();
     if used.len() < 2 {
         return None;
@@ -210,11 +213,11 @@ pub fn ladder(rungs: &[Rung], wts: &[f64]) -> Option<Ladder> {
         })
         .collect();
     let (p_raw, p, c) = fit(&q[0][..m - 1], &f, &wk)?;
-    let reps: Vec<(f64, Option<(f64, f64, f64)>)> = blocks
+    let reps: Vec<(f64, Option<Fit>)> = blocks
         .iter()
         .map(|&g| (sizes[g], fit(&q[g + 1][..m - 1], &f, &wk)))
         .collect();
-    let jack = |value: f64, pick: &dyn Fn(&(f64, f64, f64), usize) -> f64, k: usize| {
+    let jack = |value: f64, pick: &dyn Fn(&Fit, usize) -> f64, k: usize| {
         let minus: Option<Vec<(f64, f64)>> = reps
             .iter()
             .map(|(s, x)| x.as_ref().map(|x| (*s, pick(x, k))))

@@ -205,3 +205,23 @@ fn a_bias_known_from_below_decides_a_smaller_radius() {
     ];
     assert!(!decide(pts, 100.0, None).recommended);
 }
+
+/// Where a heavy-tailed term blocks a radius, the words give the factor on that term's
+/// estimate at which the predicted gain falls to 1: (E0 - c0 - E' + c') / (c' - c0) for its
+/// parts c0, c' after the budget.
+#[test]
+fn the_words_give_the_breaking_factor() {
+    let pts = vec![
+        pt(0.5, 1.0, [0.1, 0.5, 0.0], (0.1, 1e-3, true), Some(1)),
+        pt(1.0, 1.0, [0.05, 0.4, 0.0], (0.4, 1e-3, true), Some(1)),
+    ];
+    let d = decide(pts, 10.0, None);
+    assert!(!d.recommended, "{d:?}");
+    // E0 = 0.045 + 0.4 = 0.445 (camera part 0.04), E' = 0.06 + 0.1 = 0.16 (camera 0.05):
+    // s = (0.405 - 0.11) / 0.01 = 29.5.
+    assert!(
+        d.decided_by.contains("29.5x its estimate"),
+        "{}",
+        d.decided_by
+    );
+}
