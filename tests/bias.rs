@@ -111,7 +111,7 @@ fn the_radius_decision_follows_the_bias_and_the_noise() {
                     reference: None,
                 },
             );
-            RadiusPoint::of(&r, &rep.plan.unwrap(), &m, f, (100_000, 4), None)
+            RadiusPoint::of(&r, &rep.plan.unwrap(), &m, f, (100_000, 4), None, None)
         })
         .collect();
     let long = decide(points.clone(), 1e9, None);

@@ -76,6 +76,17 @@ fn converge_charts_every_method_against_a_reference() {
             c.last().unwrap().0 >= 0.4,
             "{m} ends before the budget: {c:?}"
         );
+        if m.starts_with("bdpm-") {
+            // The suggested methods continue the pilot: its 9 iterations are in their first
+            // point, which is of the kept image's rel MSE alone (no measured variance).
+            assert!(c[0].1 > 9, "{m}: {c:?}");
+            let first = rows.iter().find(|r| r[0] == m).unwrap();
+            assert_eq!(
+                (first[4].as_str(), first[5].as_str()),
+                ("NaN", "NaN"),
+                "{first:?}"
+            );
+        }
         if m == "bdpm" {
             // Variance falls as 1/time: over 10x the time the error must fall (the bias
             // of this radius is far below the first sample's noise).

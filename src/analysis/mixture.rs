@@ -96,11 +96,13 @@ pub fn weights(
 }
 
 /// Combine the pilot segment `pilot` with what `r` rendered after it at its current counts
-/// (uniform), weighted by the region's sums `s`.
+/// (uniform, or an NB map taken at its mean), weighted by the region's sums `s`.
 pub fn combine(r: &Renderer, pilot: &Segment, s: &Sums) -> Mixture {
     let np = pilot.counts.len() as u64;
     let nf_total = r.iteration.saturating_sub(np);
-    let c = (r.settings.nf as f64, r.settings.nb as f64);
+    // (an NB map's mean: the weights only set how much each part counts, and any pair of
+    // weights leaves the image unbiased)
+    let c = (r.settings.nf as f64, r.settings.mean_nb());
     let (w, v) = weights(s, &pilot.counts, c, nf_total);
     let [vp, vf, vm] = v.map(|x| x / s.pixels.max(1) as f64);
     let (inv_p, inv_f) = (1.0 / np.max(1) as f64, 1.0 / nf_total.max(1) as f64);

@@ -83,6 +83,7 @@ impl RadiusPoint {
         factor: f64,
         common: (u64, u32),
         counts: Option<(u64, u32)>,
+        pixels: Option<(&[usize], &[f64])>,
     ) -> RadiusPoint {
         let g = &plan.suggestion;
         let (nf, nb) = match counts {
@@ -90,22 +91,40 @@ impl RadiusPoint {
             None if g.recommended => (g.nf, g.nb),
             None => (r.settings.nf, r.settings.nb),
         };
-        let pixels = (r.width * r.height) as f64;
+        let image = (r.width * r.height) as f64;
         let (f, n) = (nf as f64, nb as f64);
         // The error split's weights (those of `render --reference` and of the error
-        // estimate), for the variance and the bias alike: the plan's components carry the
-        // plan's weights, which are taken out.
-        let w = bias::split_weights(&r.accum, r.width, r.height, &plan.idx)
-            .unwrap_or_else(|| plan.weights.clone());
-        let np = plan.idx.len().max(1) as f64;
-        let mut s = [0.0f64; 3];
-        for ((c, &pw), &sw) in plan.comps.iter().zip(&plan.weights).zip(&w) {
-            let k = if pw > 0.0 { sw / pw } else { 0.0 };
-            s[0] += k * c.alpha;
-            s[1] += k * c.beta;
-            s[2] += k * c.phi;
+        // estimate), for the variance and the bias alike, over this pilot's pixels or those
+        // given (the scene radius's, so that every radius is weighed alike): the plan's
+        // components carry the plan's weights, which are taken out.
+        let (idx, w): (Vec<usize>, Vec<f64>) = match pixels {
+            Some((i, w)) => (i.to_vec(), w.to_vec()),
+            None => (
+                plan.idx.clone(),
+                bias::split_weights(&r.accum, r.width, r.height, &plan.idx)
+                    .unwrap_or_else(|| plan.weights.clone()),
+            ),
+        };
+        // The plan's component of each pixel (pixels it has none for count as none).
+        let mut at = vec![usize::MAX; r.accum.len()];
+        for (k, &p) in plan.idx.iter().enumerate() {
+            at[p] = k;
         }
-        let e = bias::error_estimate_weighted(&r.accum, &plan.idx, &w);
+        let mut s = [0.0f64; 3];
+        let mut used = 0usize;
+        for (&p, &sw) in idx.iter().zip(&w) {
+            let Some(k) = at.get(p).copied().filter(|&k| k != usize::MAX) else {
+                continue;
+            };
+            let (c, pw) = (&plan.comps[k], plan.weights[k]);
+            let x = if pw > 0.0 { sw / pw } else { 0.0 };
+            s[0] += x * c.alpha;
+            s[1] += x * c.beta;
+            s[2] += x * c.phi;
+            used += 1;
+        }
+        let np = used.max(1) as f64;
+        let e = bias::error_estimate_weighted(&r.accum, &idx, &w);
         let (bias2, p, reliable, resolved) = match &e {
             Some(e) => (e.bias2, e.p, e.reliable, e.resolved),
             None => (ValueSe::default(), ValueSe::default(), false, false),
@@ -128,8 +147,8 @@ impl RadiusPoint {
             radius: r.settings.radius as f64,
             nf,
             nb,
-            seconds_per_iteration: model.seconds(f, n * pixels),
-            seconds_at_common_counts: model.seconds(common.0 as f64, common.1 as f64 * pixels),
+            seconds_per_iteration: model.seconds(f, n * image),
+            seconds_at_common_counts: model.seconds(common.0 as f64, common.1 as f64 * image),
             t_camera: model.t_camera,
             t_merge: model.t_merge,
             moments: [s[0] / np, s[1] / np, s[2] / np],
@@ -206,6 +225,8 @@ pub struct RadiusDecision {
     pub exponents: Exponents,
     /// The bias across the radii's pilots (None: fewer than three radii or blocks).
     pub ladder: Option<Ladder>,
+    /// Radii left out, and why (a pilot that failed).
+    pub skipped: Vec<String>,
 }
 
 /// The parts of the error ratio between the points `a` (before) and `b` (after), for
@@ -252,13 +273,14 @@ fn coupled(a: &RadiusPoint, b: &RadiusPoint, budget: f64) -> Vec<Part> {
     parts
 }
 
-/// Choose among `points` (each radius's, `base` the scene's) for a budget of `budget`
-/// seconds. Where the ladder over the same radii is reliable, its bias^2 replaces each
-/// pilot's own nested estimate (it spans all the radii, each with its own weights).
-pub fn decide(mut points: Vec<RadiusPoint>, budget: f64, ladder: Option<Ladder>) -> RadiusDecision {
+/// The points' biases as the decision takes them (idempotent): sorted by radius; the
+/// ladder's bias^2 where it is reliable; the scene radius's bias^2 bounded below by each
+/// step down the ladder; a smaller radius's bounded above by the scene radius's. Both
+/// `decide` and `budget_for_target` take them so.
+pub fn prepare(points: &mut [RadiusPoint], ladder: Option<&Ladder>) {
     points.sort_by(|a, b| a.factor.total_cmp(&b.factor));
-    if let Some(l) = ladder.as_ref().filter(|l| l.reliable) {
-        for p in &mut points {
+    if let Some(l) = ladder.filter(|l| l.reliable) {
+        for p in points.iter_mut() {
             let Some(k) = l.factors.iter().position(|&f| f == p.factor) else {
                 continue;
             };
@@ -282,7 +304,7 @@ pub fn decide(mut points: Vec<RadiusPoint>, budget: f64, ladder: Option<Ladder>)
         .expect("the scene's radius is among the points");
     // The scene radius's bias^2 is at least each step down to a smaller radius f allows:
     // C (1 - f^p)^2 <= C (1 - f^P_MAX)^2 (bias/ladder.rs).
-    if let Some(l) = &ladder {
+    if let Some(l) = ladder {
         for (f, q) in &l.below {
             if let (Some(v), Some(se)) = (q.value, q.se) {
                 let lo = (v - 2.0 * se).max(0.0) / (1.0 - f.powf(P_MAX)).powi(2);
@@ -307,6 +329,16 @@ pub fn decide(mut points: Vec<RadiusPoint>, budget: f64, ladder: Option<Ladder>)
             p.bias2_range[0] = p.bias2_range[0].min(p.bias2_range[1]);
         }
     }
+}
+
+/// Choose among `points` (each radius's, the scene's among them) for a budget of `budget`
+/// seconds, their biases prepared (`prepare`).
+pub fn decide(mut points: Vec<RadiusPoint>, budget: f64, ladder: Option<Ladder>) -> RadiusDecision {
+    prepare(&mut points, ladder.as_ref());
+    let base = points
+        .iter()
+        .position(|p| p.factor == 1.0)
+        .expect("the scene's radius is among the points");
     for p in &mut points {
         p.variance_at_budget = p.seconds_per_iteration * p.variance_per_iteration() / budget;
         p.error_at_budget = p.variance_at_budget + p.bias2.value.unwrap_or(0.0).max(0.0);
@@ -373,6 +405,7 @@ pub fn decide(mut points: Vec<RadiusPoint>, budget: f64, ladder: Option<Ladder>)
         exponents,
         points,
         ladder,
+        skipped: Vec::new(),
     }
 }
 
@@ -470,8 +503,8 @@ fn words(
                 );
                 // The factor on that term's estimate at which the predicted gain falls to 1.
                 let (cu, nu) = (
-                    a.seconds_per_iteration * a.parts[k] / budget,
-                    b.seconds_per_iteration * b.parts[k] / budget,
+                    a.seconds_per_iteration * a.parts[k].max(0.0) / budget,
+                    b.seconds_per_iteration * b.parts[k].max(0.0) / budget,
                 );
                 let (n0, d0) = (a.error_at_budget - cu, b.error_at_budget - nu);
                 if nu > cu && n0 > d0 {

@@ -283,6 +283,25 @@ fn weights(r: &Reference, idx: &[usize], eps: f64, clean: bool) -> Vec<f64> {
     }
 }
 
+/// The relative MSE of an image given as luminance per pixel (`y`, the whole image) over the
+/// pixels `idx` against `r`, weighted as `reference_error` weighs (its `rel_mse`, the
+/// reference's own noise included): for an image that is not a run's plain mean, such as the
+/// pilot kept (`analysis::mixture`), whose variance the split cannot measure.
+pub fn image_rel_mse(y: &[f64], idx: &[usize], r: &Reference) -> Option<f64> {
+    let mean_ref = idx.iter().map(|&p| r.y[p]).sum::<f64>() / idx.len().max(1) as f64;
+    if idx.is_empty() || mean_ref <= 0.0 || y.len() != r.y.len() {
+        return None;
+    }
+    let eps = (0.01 * mean_ref).powi(2).max(f64::MIN_POSITIVE);
+    let wts = weights(r, idx, eps, r.var.is_none());
+    let sum: f64 = idx
+        .iter()
+        .zip(&wts)
+        .map(|(&p, w)| w * (y[p] - r.y[p]).powi(2))
+        .sum();
+    Some(sum / idx.len() as f64)
+}
+
 /// 1 / (m_p^2 + eps) with m_p the mean of image `y`'s 3x3 neighbours of pixel p without p
 /// itself (p's own value where it has none): a weight its own noise does not enter.
 pub fn neighbour_weights(y: &[f64], width: u32, height: u32, idx: &[usize], eps: f64) -> Vec<f64> {

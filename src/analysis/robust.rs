@@ -179,7 +179,19 @@ pub fn ratio_range(parts: &[Part]) -> [f64; 2] {
         let (mut num, mut den) = (0.0, 0.0);
         let (mut inf_lo, mut inf_hi): (Option<f64>, Option<f64>) = (None, None);
         for (k, p) in parts.iter().enumerate() {
-            let s = if corner >> k & 1 == 1 { p.hi } else { p.lo }.max(0.0);
+            // A bound that is not a number is no bound: open above, 0 below.
+            let s = if corner >> k & 1 == 1 {
+                if p.hi.is_nan() {
+                    f64::INFINITY
+                } else {
+                    p.hi
+                }
+            } else if p.lo.is_nan() {
+                0.0
+            } else {
+                p.lo
+            }
+            .max(0.0);
             let (c, n) = (p.cur.max(0.0), p.new.max(0.0));
             if s.is_infinite() {
                 if c > 0.0 || n > 0.0 {
@@ -200,6 +212,10 @@ pub fn ratio_range(parts: &[Part]) -> [f64; 2] {
         };
         lo = lo.min(a);
         hi = hi.max(b);
+    }
+    // No corner with anything on either side: no ratio (NaN decides nothing).
+    if lo > hi {
+        return [f64::NAN, f64::NAN];
     }
     [lo, hi]
 }
@@ -366,6 +382,37 @@ mod tests {
                 assert!(hi <= smax * 1.02 + 1e-4, "case {case}: {hi} vs {smax}");
             }
         }
+    }
+
+    /// Nothing on either side decides nothing (NaN, which clears no margin), and a bound that
+    /// is not a number is taken as no bound (open above).
+    #[test]
+    fn ratio_range_of_nothing_is_nan() {
+        let zero = Part {
+            cur: 0.0,
+            new: 0.0,
+            lo: 1.0,
+            hi: 1.0,
+        };
+        assert!(ratio_range(&[zero, zero]).iter().all(|x| x.is_nan()));
+        let open = Part {
+            cur: 1.0,
+            new: 0.5,
+            lo: 1.0,
+            hi: f64::NAN,
+        };
+        let other = Part {
+            cur: 0.0,
+            new: 1.0,
+            lo: 1.0,
+            hi: 1.0,
+        };
+        // cur/new of the open part is 2: the ratio runs from 1/1.5 up to 2 as it grows.
+        let [lo, hi] = ratio_range(&[open, other]);
+        assert!(
+            (lo - 1.0 / 1.5).abs() < 1e-12 && (hi - 2.0).abs() < 1e-12,
+            "{lo} {hi}"
+        );
     }
 
     /// A change that favours every term is guaranteed its smallest ratio at worst, whatever

@@ -6,6 +6,7 @@
 //! path tracer.
 
 use super::{check_args, interrupted, prepare_text, settings_for, RenderArgs};
+use crate::analysis::mixture::Segment;
 use crate::analysis::plan::{plan, PlanOptions};
 use crate::analysis::reference::{load_reference, Reference};
 use crate::analysis::report::{Report, ReportOptions};
@@ -27,7 +28,8 @@ pub struct ConvergeArgs {
     /// Also draw them, log-log, one colour per method (PNG).
     #[arg(long)]
     pub plot: Option<PathBuf>,
-    /// Pilot iterations of the suggested methods (their time is counted in their curves).
+    /// Pilot iterations of the suggested methods (their curves continue the pilot: its time
+    /// and its iterations count in them).
     #[arg(long, default_value_t = 12)]
     pub pilot_iters: u64,
 }
@@ -82,6 +84,12 @@ fn methods_of(rows: &[Row]) -> Vec<(String, [u8; 3])> {
 const FIRST_SAMPLE: f64 = 0.02;
 const SAMPLE_RATIO: f64 = 1.5;
 
+/// The pilot a curve continues: its part of the image and the region's sums that weigh it
+/// (`analysis::mixture`).
+type Kept<'a> = Option<(&'a Segment, &'a crate::analysis::optimise::Sums)>;
+
+// Long: one loop samples the curve, of a plain run or of the pilot kept.
+#[allow(clippy::too_many_arguments)]
 fn curve(
     method: &str,
     mut r: Renderer,
@@ -89,6 +97,7 @@ fn curve(
     budget: f64,
     roi: [u32; 4],
     reference: &Reference,
+    kept: Kept<'_>,
     rows: &mut Vec<Row>,
 ) {
     let mut t = offset;
@@ -98,6 +107,30 @@ fn curve(
         r.iterate();
         t += start.elapsed().as_secs_f64();
         if t >= next || t >= budget {
+            if let Some((segment, sums)) = kept {
+                // The image the pilot kept makes: its rel MSE (its variance is not measured,
+                // the pilot's counts having changed every iteration).
+                let m = crate::analysis::mixture::combine(&r, segment, sums);
+                let y: Vec<f64> = m
+                    .image
+                    .iter()
+                    .map(|c| 0.2126 * c[0] as f64 + 0.7152 * c[1] as f64 + 0.0722 * c[2] as f64)
+                    .collect();
+                let idx: Vec<usize> = r.roi_pixels(roi).collect();
+                let Some(e) = crate::analysis::reference::image_rel_mse(&y, &idx, reference) else {
+                    break;
+                };
+                rows.push(Row {
+                    method: method.to_string(),
+                    seconds: t,
+                    iterations: r.iteration,
+                    rel_mse: e,
+                    variance: f64::NAN,
+                    bias2: f64::NAN,
+                });
+                next = t * SAMPLE_RATIO;
+                continue;
+            }
             // The reference was checked to be non-zero over the region.
             let options = ReportOptions {
                 roi,
@@ -190,10 +223,22 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
     let mut rows = Vec::new();
     pool.install(|| -> Result<()> {
         let quiet = r.quiet;
-        let mut run = |method: &str, s: Settings, offset: f64| -> Result<()> {
-            let r = Renderer::new(scene.clone(), s)?;
+        // A method's curve: a fresh renderer at `s`, or (`kept`) the pilot's renderer `from`
+        // continued at `s`, its iterations kept in the image.
+        let mut run = |method: &str,
+                       s: Settings,
+                       offset: f64,
+                       from: Option<(Renderer, &Segment, &crate::analysis::optimise::Sums)>|
+         -> Result<()> {
+            let (r, kept) = match from {
+                Some((mut r, seg, sums)) => {
+                    r.update(s)?;
+                    (r, Some((seg, sums)))
+                }
+                None => (Renderer::new(scene.clone(), s)?, None),
+            };
             let before = rows.len();
-            curve(method, r, offset, seconds, roi, &reference, &mut rows);
+            curve(method, r, offset, seconds, roi, &reference, kept, &mut rows);
             // A method with no point is said, not dropped in silence.
             if rows.len() == before && !quiet && interrupted().is_none() {
                 eprintln!(
@@ -205,10 +250,10 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
         // One method per radius where a list is given; the suggestions are made at the first.
         if radii.len() > 1 {
             for (&f, rs) in radii.iter().zip(&radius_settings) {
-                run(&format!("bdpm-r{}", super::num(f)), rs.clone(), 0.0)?;
+                run(&format!("bdpm-r{}", super::num(f)), rs.clone(), 0.0, None)?;
             }
         } else {
-            run("bdpm", base.clone(), 0.0)?;
+            run("bdpm", base.clone(), 0.0, None)?;
         }
         // The suggestion from a pilot at the scene's counts; its time starts both curves.
         let start = Instant::now();
@@ -221,21 +266,36 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
         };
         let p = plan(&pilot, &model, &opts, &pilot.region(roi))?;
         let pilot_secs = start.elapsed().as_secs_f64();
-        drop(pilot);
+        // Both suggested methods continue the pilot, its iterations kept in their images
+        // (the pilot is run again for the second: the same seed gives the same iterations;
+        // its time is counted once, in each curve's start).
+        let segment = Segment::of(&pilot);
+        let sums = crate::analysis::optimise::sums(&p.comps);
         let mut s = base.clone();
         s.nf = p.suggestion.nf;
         s.nb = p.suggestion.nb;
-        run("bdpm-suggested", s, pilot_secs)?;
+        run(
+            "bdpm-suggested",
+            s,
+            pilot_secs,
+            Some((pilot, &segment, &sums)),
+        )?;
         if let Some(pp) = p.map {
             let mut s = base.clone();
             s.nf = pp.nf;
             s.nb_map = Some(Arc::new(pp.nb));
-            run("bdpm-per-pixel", s, pilot_secs)?;
+            let (again, _) = super::suggest::pilot(&scene, &base, a.pilot_iters)?;
+            run(
+                "bdpm-per-pixel",
+                s,
+                pilot_secs,
+                Some((again, &segment, &sums)),
+            )?;
         }
         let mut s = base.clone();
         s.integrator = Integrator::Path;
         s.stats = false;
-        run("path", s, 0.0)?;
+        run("path", s, 0.0, None)?;
         Ok(())
     })?;
     let mut pending = vec![prepare_text(&a.csv, &csv(&rows))?];

@@ -265,9 +265,12 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     if a.radii.is_empty() || a.radii.len() > 8 {
         bail!("--radii takes 1 to 8 factors (got {})", a.radii.len());
     }
-    for &f in &a.radii {
+    for (k, &f) in a.radii.iter().enumerate() {
         if !(f.is_finite() && (1.0 / 16.0..=16.0).contains(&f)) || f == 1.0 {
             bail!("--radii: each factor of the scene's radius must lie in [1/16, 16] and not be 1 (got {f})");
+        }
+        if a.radii[..k].contains(&f) {
+            bail!("--radii: {f} is given twice");
         }
     }
     if a.rounds < 1 {
@@ -372,7 +375,8 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                     Some(b) => {
                         let px = (w * h) as f64;
                         let t = model.seconds(common.0 as f64, common.1 as f64 * px);
-                        ((0.05 * b / t.max(1e-9)).ceil() as u64).clamp(a.pilot_iters, 4096)
+                        ((0.05 * b / t.max(1e-9)).ceil() as u64)
+                            .clamp(a.pilot_iters, a.pilot_iters.max(4096))
                     }
                     None => a.pilot_iters,
                 };
@@ -407,30 +411,59 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                     Some((r, m, pl)) => (r, m, pl),
                     None => (&last_pilot, &model, &plan),
                 };
-                let mut points = vec![RadiusPoint::of(r0, pl0, m0, 1.0, common, Some(common))];
-                let (idx0, wts0) = (pl0.idx.clone(), points[0].weights.clone());
+                // Every radius is weighed over the scene radius's pixels with its weights, so
+                // that each variance and each bias (the ladder's too) add in one measure.
+                let first_point = RadiusPoint::of(r0, pl0, m0, 1.0, common, None, None);
+                let (idx0, wts0) = (pl0.idx.clone(), first_point.weights.clone());
+                let mut points = vec![first_point];
                 let mut rungs = vec![Rung::of(&r0.accum, &idx0, 1.0)];
-                drop(fresh);
+                // The fresh pilot is the one a render after a kept radius continues.
+                let fresh = fresh
+                    .filter(|_| a.then_render.is_some())
+                    .map(|(r, m, _)| (r, m));
                 // Per radius tried: its model and plan, and its renderer where a render follows.
                 let mut kept: Vec<Option<(Option<Renderer>, TimingModel, Plan)>> = vec![None];
+                let mut skipped = Vec::new();
                 for &f in &a.radii {
                     if interrupted().is_some() {
                         break;
                     }
-                    let (r, m, pl) = pilot_at(f)?;
+                    // A radius whose pilot fails is left out and said; one a signal cut short
+                    // is dropped (its blocks would not match the others').
+                    let (r, m, pl) = match pilot_at(f) {
+                        Ok(x) => x,
+                        Err(e) => {
+                            skipped.push(format!("x{f}: {e:#}"));
+                            continue;
+                        }
+                    };
+                    if interrupted().is_some() {
+                        break;
+                    }
                     rungs.push(Rung::of(&r.accum, &idx0, f));
-                    points.push(RadiusPoint::of(&r, &pl, &m, f, common, None));
+                    points.push(RadiusPoint::of(
+                        &r,
+                        &pl,
+                        &m,
+                        f,
+                        common,
+                        None,
+                        Some((&idx0, &wts0)),
+                    ));
                     // Kept for the render after the pilot, where one follows.
                     kept.push(Some((a.then_render.map(|_| r), m, pl)));
                 }
                 let ladder = crate::analysis::bias::ladder::ladder(&rungs, &wts0);
+                // (in the order `kept` holds them: `prepare` sorts the points)
+                let factors: Vec<f64> = points.iter().map(|p| p.factor).collect();
+                crate::analysis::radius::prepare(&mut points, ladder.as_ref());
                 let budget = match (budget, target) {
                     (Some(b), _) => b,
                     (None, Some(x)) => crate::analysis::radius::budget_for_target(&points, x)?,
                     (None, None) => unreachable!(),
                 };
-                let factors: Vec<f64> = points.iter().map(|p| p.factor).collect();
-                let d = crate::analysis::radius::decide(points, budget, ladder);
+                let mut d = crate::analysis::radius::decide(points, budget, ladder);
+                d.skipped = skipped;
                 if d.recommended {
                     let k = factors
                         .iter()
@@ -444,6 +477,9 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                             last_pilot = r;
                         }
                     }
+                } else if let Some((r, m)) = fresh {
+                    // The radius kept: the render continues its longer pilot.
+                    (last_pilot, model) = (r, m);
                 }
                 Some(d)
             }

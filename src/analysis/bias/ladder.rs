@@ -3,7 +3,7 @@
 //! The pilots at the radii tried trace the same paths: the random streams depend on the
 //! seed, the iteration and the path, not on the radius, and every pilot runs the same design
 //! of counts. So the difference of two pilots' pixel means estimates the difference of their
-//! estimators' biases (the MIS weights of each radius included) with little noise: the same
+//! estimators' biases with little noise: the same
 //! photons and camera paths, merged within two radii. Where the bias goes as c r^p, the step
 //! between neighbouring radii f_k < f_{k+1} has
 //!     E[Y_{k+1} - Y_k] = c (f_{k+1}^p - f_k^p),
@@ -14,8 +14,8 @@
 //! of slope 2p in log f), and bias^2(f) = C f^(2p) at every radius. A constant part of the
 //! bias, one that does not change with the radius, cancels in every step: what is estimated is
 //! the radius's part. The whole chain is recomputed without each iteration block and
-//! jackknifed. Compared with the nested radii of one pilot (which span a factor 2 and carry
-//! the weights of one radius), the ladder spans the radii tried, each with its own weights.
+//! jackknifed. Compared with the nested radii of one pilot (which span a factor 2), the
+//! ladder spans the radii tried.
 
 use super::{Spread, P_MAX, P_MIN, P_RELIABLE};
 use crate::analysis::reference::ValueSe;
@@ -76,9 +76,11 @@ type Fit = (f64, f64, f64);
 /// The exponent over [0.05, 6] and C that fit `q` in logs (the steps with Q_k > 0, each with
 /// weight `wk[k]`), and C at the exponent clamped to [P_MIN, P_MAX]: (p as fitted, p as used,
 /// C at it). None with fewer than two positive steps.
-fn fit(q: &[f64], f: &[f64], wk: &[f64]) -> Option<Fit> {
-    let used: Vec<usize> = (0..q.len()).filter(|&k| q[k] > 0.0).collect();
-    if used.len() < 2 {
+fn fit(q: &[f64], f: &[f64], wk: &[f64], use_k: &[bool]) -> Option<Fit> {
+    let used: Vec<usize> = (0..q.len()).filter(|&k| use_k[k]).collect();
+    // The steps the whole run fits, in every replicate (a replicate without one of them
+    // has no fit: its spread then makes the se unknown, not small).
+    if used.len() < 2 || used.iter().any(|&k| q[k] <= 0.0) {
         return None;
     }
     // log C and the residual at exponent p.
@@ -208,14 +210,15 @@ pub fn ladder(rungs: &[Rung], wts: &[f64]) -> Option<Ladder> {
     let wk: Vec<f64> = steps
         .iter()
         .map(|s| match (s.value, s.se) {
-            (Some(v), Some(e)) if e > 0.0 => (v / e).powi(2),
+            (Some(v), Some(e)) if v > 0.0 => (v / e.max(1e-6 * v)).powi(2),
             _ => 1.0,
         })
         .collect();
-    let (p_raw, p, c) = fit(&q[0][..m - 1], &f, &wk)?;
+    let use_k: Vec<bool> = q[0][..m - 1].iter().map(|&x| x > 0.0).collect();
+    let (p_raw, p, c) = fit(&q[0][..m - 1], &f, &wk, &use_k)?;
     let reps: Vec<(f64, Option<Fit>)> = blocks
         .iter()
-        .map(|&g| (sizes[g], fit(&q[g + 1][..m - 1], &f, &wk)))
+        .map(|&g| (sizes[g], fit(&q[g + 1][..m - 1], &f, &wk, &use_k)))
         .collect();
     let jack = |value: f64, pick: &dyn Fn(&Fit, usize) -> f64, k: usize| {
         let minus: Option<Vec<(f64, f64)>> = reps
@@ -243,7 +246,9 @@ pub fn ladder(rungs: &[Rung], wts: &[f64]) -> Option<Ladder> {
         .iter()
         .filter(|s| matches!((s.value, s.se), (Some(v), Some(e)) if v > 2.0 * e))
         .count();
-    let reliable = resolved >= 2 && matches!(p_se, Some(s) if p_raw - 2.0 * s >= P_RELIABLE);
+    // (and the exponent inside the model's range: the bounds drawn from the steps assume it)
+    let reliable =
+        resolved >= 2 && p_raw <= P_MAX && matches!(p_se, Some(s) if p_raw - 2.0 * s >= P_RELIABLE);
     Some(Ladder {
         factors: f,
         p: ValueSe {
