@@ -128,6 +128,25 @@ pub fn combine(r: &Renderer, pilot: &Segment, s: &Sums) -> Mixture {
     }
 }
 
+/// The relative MSE against `reference` over the region `roi` of the image `combine` makes
+/// (`reference::image_rel_mse`, weighted as the error split weighs).
+pub fn rel_mse(
+    r: &Renderer,
+    pilot: &Segment,
+    s: &Sums,
+    roi: [u32; 4],
+    reference: &crate::analysis::reference::Reference,
+) -> Option<f64> {
+    let m = combine(r, pilot, s);
+    let y: Vec<f64> = m
+        .image
+        .iter()
+        .map(|c| 0.2126 * c[0] as f64 + 0.7152 * c[1] as f64 + 0.0722 * c[2] as f64)
+        .collect();
+    let idx: Vec<usize> = r.roi_pixels(roi).collect();
+    crate::analysis::reference::image_rel_mse(&y, &idx, reference)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

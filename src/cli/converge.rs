@@ -18,6 +18,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
+mod font;
+use font::FONT;
+
 #[derive(Args, Clone, Debug)]
 pub struct ConvergeArgs {
     #[command(flatten)]
@@ -110,14 +113,8 @@ fn curve(
             if let Some((segment, sums)) = kept {
                 // The image the pilot kept makes: its rel MSE (its variance is not measured,
                 // the pilot's counts having changed every iteration).
-                let m = crate::analysis::mixture::combine(&r, segment, sums);
-                let y: Vec<f64> = m
-                    .image
-                    .iter()
-                    .map(|c| 0.2126 * c[0] as f64 + 0.7152 * c[1] as f64 + 0.0722 * c[2] as f64)
-                    .collect();
-                let idx: Vec<usize> = r.roi_pixels(roi).collect();
-                let Some(e) = crate::analysis::reference::image_rel_mse(&y, &idx, reference) else {
+                let Some(e) = crate::analysis::mixture::rel_mse(&r, segment, sums, roi, reference)
+                else {
                     break;
                 };
                 rows.push(Row {
@@ -334,209 +331,6 @@ pub fn report(rows: &[Row]) -> String {
     s
 }
 
-/// A 5x7 bitmap font for the chart's labels: each glyph is seven rows, the high bit of the
-/// five the leftmost pixel. Characters outside it draw as blanks.
-const FONT: [(char, [u8; 7]); 33] = [
-    (
-        '0',
-        [
-            0b01110, 0b10001, 0b10011, 0b10101, 0b11001, 0b10001, 0b01110,
-        ],
-    ),
-    (
-        '1',
-        [
-            0b00100, 0b01100, 0b00100, 0b00100, 0b00100, 0b00100, 0b01110,
-        ],
-    ),
-    (
-        '2',
-        [
-            0b01110, 0b10001, 0b00001, 0b00010, 0b00100, 0b01000, 0b11111,
-        ],
-    ),
-    (
-        '3',
-        [
-            0b11111, 0b00010, 0b00100, 0b00010, 0b00001, 0b10001, 0b01110,
-        ],
-    ),
-    (
-        '4',
-        [
-            0b00010, 0b00110, 0b01010, 0b10010, 0b11111, 0b00010, 0b00010,
-        ],
-    ),
-    (
-        '5',
-        [
-            0b11111, 0b10000, 0b11110, 0b00001, 0b00001, 0b10001, 0b01110,
-        ],
-    ),
-    (
-        '6',
-        [
-            0b00110, 0b01000, 0b10000, 0b11110, 0b10001, 0b10001, 0b01110,
-        ],
-    ),
-    (
-        '7',
-        [
-            0b11111, 0b00001, 0b00010, 0b00100, 0b01000, 0b01000, 0b01000,
-        ],
-    ),
-    (
-        '8',
-        [
-            0b01110, 0b10001, 0b10001, 0b01110, 0b10001, 0b10001, 0b01110,
-        ],
-    ),
-    (
-        '9',
-        [
-            0b01110, 0b10001, 0b10001, 0b01111, 0b00001, 0b00010, 0b01100,
-        ],
-    ),
-    (
-        '-',
-        [
-            0b00000, 0b00000, 0b00000, 0b11111, 0b00000, 0b00000, 0b00000,
-        ],
-    ),
-    (
-        '.',
-        [
-            0b00000, 0b00000, 0b00000, 0b00000, 0b00000, 0b01100, 0b01100,
-        ],
-    ),
-    (
-        'a',
-        [
-            0b00000, 0b00000, 0b01110, 0b00001, 0b01111, 0b10001, 0b01111,
-        ],
-    ),
-    (
-        'b',
-        [
-            0b10000, 0b10000, 0b10110, 0b11001, 0b10001, 0b10001, 0b11110,
-        ],
-    ),
-    (
-        'c',
-        [
-            0b00000, 0b00000, 0b01110, 0b10000, 0b10000, 0b10001, 0b01110,
-        ],
-    ),
-    (
-        'd',
-        [
-            0b00001, 0b00001, 0b01101, 0b10011, 0b10001, 0b10001, 0b01111,
-        ],
-    ),
-    (
-        'e',
-        [
-            0b00000, 0b00000, 0b01110, 0b10001, 0b11111, 0b10000, 0b01110,
-        ],
-    ),
-    (
-        'g',
-        [
-            0b00000, 0b01111, 0b10001, 0b10001, 0b01111, 0b00001, 0b01110,
-        ],
-    ),
-    (
-        'h',
-        [
-            0b10000, 0b10000, 0b10110, 0b11001, 0b10001, 0b10001, 0b10001,
-        ],
-    ),
-    (
-        'i',
-        [
-            0b00100, 0b00000, 0b01100, 0b00100, 0b00100, 0b00100, 0b01110,
-        ],
-    ),
-    (
-        'l',
-        [
-            0b01100, 0b00100, 0b00100, 0b00100, 0b00100, 0b00100, 0b01110,
-        ],
-    ),
-    (
-        'm',
-        [
-            0b00000, 0b00000, 0b11010, 0b10101, 0b10101, 0b10001, 0b10001,
-        ],
-    ),
-    (
-        'n',
-        [
-            0b00000, 0b00000, 0b10110, 0b11001, 0b10001, 0b10001, 0b10001,
-        ],
-    ),
-    (
-        'o',
-        [
-            0b00000, 0b00000, 0b01110, 0b10001, 0b10001, 0b10001, 0b01110,
-        ],
-    ),
-    (
-        'p',
-        [
-            0b00000, 0b00000, 0b11110, 0b10001, 0b11110, 0b10000, 0b10000,
-        ],
-    ),
-    (
-        'r',
-        [
-            0b00000, 0b00000, 0b10110, 0b11001, 0b10000, 0b10000, 0b10000,
-        ],
-    ),
-    (
-        's',
-        [
-            0b00000, 0b00000, 0b01110, 0b10000, 0b01110, 0b00001, 0b11110,
-        ],
-    ),
-    (
-        't',
-        [
-            0b01000, 0b01000, 0b11100, 0b01000, 0b01000, 0b01001, 0b00110,
-        ],
-    ),
-    (
-        'u',
-        [
-            0b00000, 0b00000, 0b10001, 0b10001, 0b10001, 0b10011, 0b01101,
-        ],
-    ),
-    (
-        'x',
-        [
-            0b00000, 0b00000, 0b10001, 0b01010, 0b00100, 0b01010, 0b10001,
-        ],
-    ),
-    (
-        'E',
-        [
-            0b11111, 0b10000, 0b10000, 0b11110, 0b10000, 0b10000, 0b11111,
-        ],
-    ),
-    (
-        'M',
-        [
-            0b10001, 0b11011, 0b10101, 0b10101, 0b10001, 0b10001, 0b10001,
-        ],
-    ),
-    (
-        'S',
-        [
-            0b01111, 0b10000, 0b10000, 0b01110, 0b00001, 0b00001, 0b11110,
-        ],
-    ),
-];
-
 /// Width in pixels of `text` drawn by `text_at` at `scale`.
 fn text_width(text: &str, scale: i64) -> i64 {
     text.chars().count() as i64 * 6 * scale
@@ -707,32 +501,4 @@ pub fn plot(rows: &[Row], width: u32, height: u32) -> (u32, u32, Vec<u8>) {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn every_label_of_the_chart_has_its_glyphs() {
-        let labels = [
-            "seconds",
-            "rel MSE",
-            "1e-3",
-            "1e0",
-            "1e12",
-            "-.",
-            "dashed bias2",
-            "bdpm-r0.5",
-        ];
-        for text in METHODS.iter().map(|m| m.0).chain(labels) {
-            for ch in text.chars().filter(|c| *c != ' ') {
-                assert!(FONT.iter().any(|(f, _)| *f == ch), "{ch:?} of {text:?}");
-            }
-        }
-        // A glyph draws inside its 6 x 7 cell and at least one pixel.
-        let mut lit = Vec::new();
-        text_at(&mut |x, y, _| lit.push((x, y)), "1e-2", 10, 20, 1, [0; 3]);
-        assert!(!lit.is_empty());
-        assert!(lit
-            .iter()
-            .all(|&(x, y)| (10..10 + 24).contains(&x) && (20..27).contains(&y)));
-    }
-}
+mod tests;

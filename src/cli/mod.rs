@@ -514,7 +514,7 @@ pub fn main() -> i32 {
                 Ok(s) => {
                     if !a.render.quiet {
                         let outs = [a.render.summary.as_deref(), a.nb_map_out.as_deref()];
-                        report_text(&suggest::report(&s), &outs);
+                        report_text(&suggest::text::report(&s), &outs);
                     }
                     exit_code_after(&format!("{} (finished iterations only)", s.scene))
                 }
