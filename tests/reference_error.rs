@@ -192,3 +192,47 @@ fn one_report_holds_the_table_and_the_error() {
     assert!(rep.reference_problem.unwrap().contains("zero"));
     assert_eq!(rep.stats, r.region(roi));
 }
+
+/// The error of an image that is not a run's plain mean (the pilot kept, converge's suggested
+/// curves) is the split's rel MSE: for the plain mean image of a run the two agree, against an
+/// independent noisy reference and against a clean one.
+#[test]
+fn the_error_of_an_image_is_the_splits_rel_mse() {
+    use bdpm::analysis::reference::image_rel_mse;
+    const N: u32 = 32;
+    let scene = Arc::new(
+        bdpm::scene::open_scene(
+            concat!(env!("CARGO_MANIFEST_DIR"), "/assets/cornell_color.toml"),
+            Some(N),
+            Some(N),
+        )
+        .unwrap(),
+    );
+    let run = |seed: u64, iters: usize| {
+        let mut s = settings(10_000, 4, 0.004, Integrator::Bdpm);
+        s.seed = seed;
+        let mut r = Renderer::new(scene.clone(), s).unwrap();
+        for _ in 0..iters {
+            r.iterate();
+        }
+        r
+    };
+    let a = run(7, 16);
+    let noisy = Reference::from_run(&a.accum, N, N);
+    let mut clean = Reference::from_run(&a.accum, N, N);
+    clean.var = None;
+    clean.iters = None;
+    let b = run(8, 6);
+    let idx: Vec<usize> = (0..(N * N) as usize).collect();
+    let y: Vec<f64> = b.accum.iter().map(|a| a.totals().l()).collect();
+    for rf in [&noisy, &clean] {
+        let e = reference_error(&b.accum, idx.iter().copied(), rf, false).unwrap();
+        let m = e.rel_mse.value.unwrap();
+        let i = image_rel_mse(&y, &idx, rf).unwrap();
+        assert!((i - m).abs() <= 1e-12 * m, "image {i} split {m}");
+    }
+    // A reference of zeros over the region has no relative error.
+    let mut dark = Reference::from_run(&a.accum, N, N);
+    dark.y = vec![0.0; dark.y.len()];
+    assert!(image_rel_mse(&y, &idx, &dark).is_none());
+}
