@@ -512,6 +512,8 @@ fn words(
                         " (the gain falls to 1 only if it is {:.1}x its estimate)",
                         (n0 - d0) / (nu - cu)
                     );
+                } else if c >= 1.0 {
+                    w += " (however large it is, the change does not lose)";
                 }
             }
         }
