@@ -90,6 +90,10 @@ fn the_corpus_is_answered_as_it_says() {
             .replace("width = 16", "width = \"16\""),
     )
     .unwrap();
+    // The reference cut short, and a file that is no EXR at all.
+    let whole = std::fs::read(d.join("ref.exr")).unwrap();
+    std::fs::write(d.join("cut.exr"), &whole[..whole.len() / 2]).unwrap();
+    std::fs::write(d.join("text.exr"), "not an image\n").unwrap();
     // An OBJ whose face points past its vertices.
     std::fs::write(
         d.join("badface.obj"),

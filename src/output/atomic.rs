@@ -287,11 +287,21 @@ pub fn check_writable(path: &Path) -> Result<()> {
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
     if !dir.is_dir() {
-        bail!(
-            "{}: cannot write here: the folder {} does not exist",
-            path.display(),
-            dir.display()
-        );
+        // A path through a file names it: "does not exist" would send the user looking for
+        // a folder that is there, as a file.
+        let through = dir.ancestors().find(|a| a.is_file());
+        match through {
+            Some(f) => bail!(
+                "{}: cannot write here: {} is a file, not a folder",
+                path.display(),
+                f.display()
+            ),
+            None => bail!(
+                "{}: cannot write here: the folder {} does not exist",
+                path.display(),
+                dir.display()
+            ),
+        }
     }
     if path.is_dir() {
         bail!("{}: is a folder, not a file", path.display());

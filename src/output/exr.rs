@@ -313,14 +313,31 @@ impl ExrContents {
     }
 }
 
+/// The exr crate's error for `path`, said as what it means to a user: its "reference to
+/// missing bytes" (a chunk table pointing past the end) and a read past the end are a file cut
+/// short or damaged.
+fn exr_error(path: &Path, e: exr::error::Error) -> anyhow::Error {
+    let text = e.to_string();
+    if text.contains("missing bytes")
+        || text.contains("end of file")
+        || text.contains("UnexpectedEof")
+    {
+        anyhow::anyhow!(
+            "{}: the EXR is truncated or damaged ({text}): render it again or copy it whole",
+            path.display()
+        )
+    } else {
+        anyhow::anyhow!("{}: not a readable EXR: {text}", path.display())
+    }
+}
+
 /// An EXR's size from its header alone (nothing decoded); refuses what is not a regular file.
 pub fn exr_size(path: &Path) -> Result<(usize, usize)> {
     let m = std::fs::metadata(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     if !m.is_file() {
         anyhow::bail!("{}: not a regular file", path.display());
     }
-    let meta = exr::meta::MetaData::read_from_file(path, false)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let meta = exr::meta::MetaData::read_from_file(path, false).map_err(|e| exr_error(path, e))?;
     let h = meta
         .headers
         .first()
@@ -336,7 +353,7 @@ pub fn read_exr(path: &Path) -> Result<ExrContents> {
         .first_valid_layer()
         .all_attributes()
         .from_file(path)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        .map_err(|e| exr_error(path, e))?;
     let layer = image.layer_data;
     let size = layer.size;
     let chans = layer
