@@ -24,7 +24,7 @@ pub struct SuggestArgs {
     /// Pilot iterations (cycled over NF and NB each at 1/2, 1 and 2x, to fit the timing model).
     /// 48: on the paper's scene a heavy-tailed camera term read from 24 iterations is so low
     /// that the decision near the optimum flips from seed to seed (benches/advice.sh).
-    #[arg(long, default_value_t = 48)]
+    #[arg(long, default_value_t = 48, allow_negative_numbers = true)]
     pub pilot_iters: u64,
     /// Target relative rms of the region for the time-to-target estimate.
     #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
@@ -40,7 +40,7 @@ pub struct SuggestArgs {
     pub absolute: bool,
     /// Rounds at most: while the suggestion is recommended and lies on the edge of the box the
     /// timing model is trusted in, pilot again at the suggested counts and suggest from there.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, allow_negative_numbers = true)]
     pub rounds: u32,
     /// Render this many seconds at the current and at the suggested counts and measure.
     #[arg(long, allow_negative_numbers = true)]
