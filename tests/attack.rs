@@ -90,6 +90,24 @@ fn the_corpus_is_answered_as_it_says() {
             .replace("width = 16", "width = \"16\""),
     )
     .unwrap();
+    // An NB map of the right size made for another scene.
+    bdpm::output::exr::write_channels(
+        &d.join("othermap.exr"),
+        16,
+        16,
+        vec![("nb".into(), vec![4.0f32; 16 * 16])],
+        &[bdpm::output::exr::scene_attribute("/elsewhere/other.toml")],
+    )
+    .unwrap();
+    // An NB map of the scene's size without a scene tag (made elsewhere: taken on its size).
+    bdpm::output::exr::write_channels(
+        &d.join("map.exr"),
+        16,
+        16,
+        vec![("nb".into(), vec![3.0f32; 16 * 16])],
+        &[],
+    )
+    .unwrap();
     // The reference cut short, and a file that is no EXR at all.
     let whole = std::fs::read(d.join("ref.exr")).unwrap();
     std::fs::write(d.join("cut.exr"), &whole[..whole.len() / 2]).unwrap();

@@ -306,6 +306,8 @@ pub struct Summary {
     pub height: u32,
     pub nf: u64,
     pub nb: u32,
+    /// With `--nb-map`: the map's mean camera paths per pixel (`nb` is then not used).
+    pub nb_map_mean: Option<f64>,
     pub radius: f32,
     pub diffuse_depth: u32,
     pub max_length: u32,

@@ -59,8 +59,21 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         Some(p) => Some(crate::analysis::reference::load_reference(p, w, h)?),
         None => None,
     };
+    if let (Some(p), Some(nb)) = (&a.nb_map, a.nb) {
+        if !a.quiet {
+            eprintln!(
+                "note: --nb {nb} is not used: the NB map {} sets each pixel's camera paths",
+                p.display()
+            );
+        }
+    }
     if let Some(p) = &a.nb_map {
-        settings.nb_map = Some(Arc::new(crate::output::exr::read_nb_map(p, w, h)?));
+        settings.nb_map = Some(Arc::new(crate::output::exr::read_nb_map(
+            p,
+            w,
+            h,
+            &scene.name,
+        )?));
     }
     let roi = region_of(a.roi, w, h)?;
     if let (Some(rf), Some(p)) = (&reference, &a.reference) {
@@ -168,6 +181,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         height: h,
         nf: s.nf,
         nb: s.nb,
+        nb_map_mean: s.nb_map.as_deref().map(|m| crate::render::map_mean(m)),
         radius: s.radius,
         diffuse_depth: s.diffuse_depth,
         max_length: s.max_length,
@@ -286,7 +300,9 @@ pub fn region_table(s: &Summary) -> String {
     );
     t += &format!(
         "relative noise of one iteration (NF = {}, NB = {}):\n",
-        s.nf, s.nb
+        s.nf,
+        s.nb_map_mean
+            .map_or(s.nb.to_string(), |m| format!("the map's, mean {m:.1}"))
     );
     for (k, (name, e)) in [
         ("interaction  sqrt((Cm-L^2)/(NF NB))", &r.term_interaction),

@@ -497,12 +497,13 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                 ("nb".to_string(), pp.nb.iter().map(|&x| x as f32).collect()),
                 ("starvation".to_string(), pp.starvation.clone()),
             ];
+            // Tagged with its scene, so that a render of another scene refuses it.
             pending.push(crate::output::exr::prepare_channels(
                 path,
                 w,
                 h,
                 chans,
-                &[],
+                &[crate::output::exr::scene_attribute(&scene.name)],
             )?);
         }
         // Validation compares the counts the run started at with the counts it ends at.

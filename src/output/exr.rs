@@ -185,6 +185,14 @@ pub fn scene_identity(name: &str) -> String {
     std::fs::canonicalize(name).map_or_else(|_| name.to_string(), |p| p.display().to_string())
 }
 
+/// The `scene` attribute of a file made for the scene `name` (`scene_identity`).
+pub fn scene_attribute(name: &str) -> (String, AttributeValue) {
+    (
+        "scene".into(),
+        AttributeValue::Text(Text::from(scene_identity(name).as_str())),
+    )
+}
+
 fn attributes(r: &Renderer, seconds: f64) -> Vec<(String, AttributeValue)> {
     let s = &r.settings;
     let est = s.estimator.name();
@@ -386,7 +394,9 @@ pub fn read_exr(path: &Path) -> Result<ExrContents> {
 }
 
 /// Read a per-pixel NB map written by `suggest --nb-map-out` (EXR channel `nb`).
-pub fn read_nb_map(path: &Path, width: u32, height: u32) -> Result<Vec<u32>> {
+/// `scene`: the scene the render is of; a map tagged with another (`suggest --nb-map-out`
+/// tags its maps) is refused. A map without the tag (made elsewhere) is taken on its size.
+pub fn read_nb_map(path: &Path, width: u32, height: u32, scene: &str) -> Result<Vec<u32>> {
     // The size from the header first: a map of the wrong size is refused before it is decoded.
     let (w, h) = exr_size(path)?;
     if (w as u32, h as u32) != (width, height) {
@@ -399,13 +409,22 @@ pub fn read_nb_map(path: &Path, width: u32, height: u32) -> Result<Vec<u32>> {
         width: w,
         height: h,
         channels: chans,
-        ..
+        attributes,
     } = read_exr(path)?;
     if (w as u32, h as u32) != (width, height) {
         bail!(
             "{}: the NB map is {w}x{h} but the image is {width}x{height}",
             path.display()
         );
+    }
+    let ours = scene_identity(scene);
+    if let Some((_, made_for)) = attributes.iter().find(|a| a.0 == "scene") {
+        if *made_for != ours {
+            bail!(
+                "{}: the NB map was made for the scene {made_for}, not {ours}",
+                path.display()
+            );
+        }
     }
     let nb = chans
         .iter()
