@@ -108,6 +108,17 @@ fn the_corpus_is_answered_as_it_says() {
         &[],
     )
     .unwrap();
+    // A light whose emission is not a number (read as 0 it would render dark in silence).
+    std::fs::write(
+        d.join("kenan.obj"),
+        "mtllib kenan.mtl\nusemtl e\nv 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\n",
+    )
+    .unwrap();
+    std::fs::write(
+        d.join("kenan.mtl"),
+        "newmtl e\nKd 0.5 0.5 0.5\nKe nan 1 1\n",
+    )
+    .unwrap();
     // The reference cut short, and a file that is no EXR at all.
     let whole = std::fs::read(d.join("ref.exr")).unwrap();
     std::fs::write(d.join("cut.exr"), &whole[..whole.len() / 2]).unwrap();

@@ -108,7 +108,12 @@ fn parse_material(m: &tobj::Material, shown: &str, warnings: &mut Vec<String>) -
     };
     let unit = |c: Vec3| c.clamp(Vec3::ZERO, Vec3::ONE);
     let in_unit = |c: Vec3| c.cmpge(Vec3::ZERO).all() && c.cmple(Vec3::ONE).all();
-    let ke = ke_raw.max(Vec3::ZERO);
+    // (a NaN is kept, for the caller to refuse: `max` would read it as 0, a light gone dark)
+    let ke = if ke_raw.is_nan() {
+        ke_raw
+    } else {
+        ke_raw.max(Vec3::ZERO)
+    };
     if ke_raw.cmplt(Vec3::ZERO).any() {
         warn("Ke", format!("{ke_raw}"), format!("{ke}"));
     }
@@ -288,15 +293,23 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
     if let Some((m, (_, e))) = mats
         .iter()
         .zip(&parsed)
-        .find(|(_, (_, e))| e.max_element().is_nan() || e.max_element() > super::MAX_EMISSION)
+        .find(|(_, (_, e))| e.is_nan() || e.max_element() > super::MAX_EMISSION)
     {
         return Err(err(
             &shown,
-            format!(
-                "material \"{}\": emission Ke {e} is too large (at most {:e}: the EXR stores the moments, squares of the radiance, as 32-bit floats)",
-                m.name,
-                super::MAX_EMISSION
-            ),
+            if e.is_nan() {
+                format!(
+                    "material \"{}\": emission Ke {e} is not a number (give three numbers from 0 to {:e})",
+                    m.name,
+                    super::MAX_EMISSION
+                )
+            } else {
+                format!(
+                    "material \"{}\": emission Ke {e} is too large (at most {:e}: the EXR stores the moments, squares of the radiance, as 32-bit floats)",
+                    m.name,
+                    super::MAX_EMISSION
+                )
+            },
         ));
     }
     let mut out = MeshData {
