@@ -108,6 +108,19 @@ fn the_corpus_is_answered_as_it_says() {
         &[],
     )
     .unwrap();
+    // One face of more corners than bdpm triangulates (it took minutes, then overflowed the
+    // stack).
+    let n = bdpm::scene::MAX_FACE_CORNERS + 1;
+    let mut big = String::new();
+    for i in 0..n {
+        let a = std::f64::consts::TAU * i as f64 / n as f64;
+        big += &format!("v {} {} 0\n", a.cos(), a.sin());
+    }
+    big += &format!(
+        "f {}\n",
+        (1..=n).map(|i| i.to_string()).collect::<Vec<_>>().join(" ")
+    );
+    std::fs::write(d.join("bigface.obj"), big).unwrap();
     // A light whose emission is not a number (read as 0 it would render dark in silence).
     std::fs::write(
         d.join("kenan.obj"),

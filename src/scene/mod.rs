@@ -18,7 +18,9 @@ pub use file::{
     EMBEDDED,
 };
 pub use material::{Material, DEFAULT_MATERIAL};
-pub use obj::{load_obj, normalise_mtl_obj, read_text_lossy, MAX_COORDINATE, MAX_MESH_FILE};
+pub use obj::{
+    load_obj, normalise_mtl_obj, read_text_lossy, MAX_COORDINATE, MAX_FACE_CORNERS, MAX_MESH_FILE,
+};
 
 use geometry::Geometry;
 use glam::Vec3;

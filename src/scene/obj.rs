@@ -80,6 +80,22 @@ pub fn normalise_mtl_obj(text: &str) -> String {
 /// that overflows).
 pub const MAX_COORDINATE: f32 = 1e15;
 
+/// The most corners one face may have. tobj triangulates a polygon in time that grows with
+/// the square of its corners, and recursion as deep: 16384 corners take 0.6 s, 200000 took
+/// 91 s and then overflowed the loader's stack.
+pub const MAX_FACE_CORNERS: usize = 16384;
+
+/// The first face line with more than MAX_FACE_CORNERS corners: (line number, corners).
+fn oversized_face(text: &str) -> Option<(usize, usize)> {
+    text.lines().enumerate().find_map(|(k, line)| {
+        let mut w = line.split_whitespace();
+        (w.next() == Some("f"))
+            .then(|| w.count())
+            .filter(|&n| n > MAX_FACE_CORNERS)
+            .map(|n| (k + 1, n))
+    })
+}
+
 /// The material of an MTL entry and its emission. Values outside what the material can be
 /// (an albedo or reflectance outside [0, 1], an index of refraction below 1 or not a number,
 /// a negative emission) are clamped, each with a warning naming the material and the value.
@@ -225,6 +241,16 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
         .unwrap_or_default();
     let mut warnings = Vec::new();
     let text = normalise_mtl_obj(&text);
+    if let Some((line, n)) = oversized_face(&text) {
+        return Err(err(
+            &shown,
+            format!(
+                "at line {line}: a face of {n} corners; at most {MAX_FACE_CORNERS} are taken \
+                 (a polygon is triangulated in time that grows with the square of its corners: \
+                 split it)"
+            ),
+        ));
+    }
     let mut reader = BufReader::new(Cursor::new(text.as_bytes()));
     // Why a material library failed, for the warning (tobj only says "open file failed").
     let mtl_problem = std::cell::RefCell::new(None::<String>);
