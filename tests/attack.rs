@@ -121,6 +121,12 @@ fn the_corpus_is_answered_as_it_says() {
         (1..=n).map(|i| i.to_string()).collect::<Vec<_>>().join(" ")
     );
     std::fs::write(d.join("bigface.obj"), big).unwrap();
+    // Faces all of zero area: nothing is left once they are dropped.
+    std::fs::write(
+        d.join("flat.obj"),
+        "v 0 0 0\nv 1 1 1\nv 2 2 2\nf 1 2 3\nf 3 2 1\n",
+    )
+    .unwrap();
     // A light whose emission is not a number (read as 0 it would render dark in silence).
     std::fs::write(
         d.join("kenan.obj"),

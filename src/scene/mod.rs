@@ -261,6 +261,15 @@ impl Scene {
         }
         // Freed before the BVH is built: the build's peak is the load's.
         drop(seen);
+        if total > 0 && tri_vertices.is_empty() {
+            return Err(err(
+                name,
+                format!(
+                    "all {total} faces are of zero area ({degenerate}) or duplicates ({duplicate}): \
+                     there is nothing to render"
+                ),
+            ));
+        }
         if degenerate + duplicate > 0 {
             eprintln!(
                 "warning: {name}: left out {degenerate} face(s) of zero area and {duplicate} duplicate face(s)"
