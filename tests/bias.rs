@@ -85,7 +85,6 @@ fn the_plane_under_a_point_light_has_a_bias_of_order_r_squared() {
 fn the_radius_decision_follows_the_bias_and_the_noise() {
     use bdpm::analysis::plan::PlanOptions;
     use bdpm::analysis::radius::{decide, RadiusPoint};
-    use bdpm::analysis::report::{Report, ReportOptions};
     let (h, res) = (1.0f32, 24);
     let scene = plane_scene(h, res);
     let roi = [4, 4, 20, 20];
@@ -101,17 +100,8 @@ fn the_radius_decision_follows_the_bias_and_the_noise() {
         .map(|&f| {
             let mut s = base.clone();
             s.radius = (0.3 * f) as f32;
-            let (r, m) = bdpm::cli::suggest::pilot(&scene, &s, 160).unwrap();
-            let rep = Report::of(
-                &r,
-                &ReportOptions {
-                    roi,
-                    stats: true,
-                    plan: Some((&m, opts)),
-                    reference: None,
-                },
-            );
-            RadiusPoint::of(&r, &rep.plan.unwrap(), &m, f, (100_000, 4), None, None)
+            let (r, m, plan) = bdpm::cli::suggest::pilot_plan(&scene, &s, 160, &opts).unwrap();
+            RadiusPoint::of(&r, &plan, &m, f, (100_000, 4), None, None)
         })
         .collect();
     let long = decide(points.clone(), 1e9, None);

@@ -46,6 +46,18 @@ fn error_at(radius: f32, iters: usize, seed: u64) -> ReferenceError {
     reference_error(&r.accum, r.roi_pixels([0, 0, RES, RES]), &reference, false).unwrap()
 }
 
+/// assets/cornell_color.toml at n x n.
+fn cornell_color(n: u32) -> Arc<bdpm::scene::Scene> {
+    Arc::new(
+        bdpm::scene::open_scene(
+            concat!(env!("CARGO_MANIFEST_DIR"), "/assets/cornell_color.toml"),
+            Some(n),
+            Some(n),
+        )
+        .unwrap(),
+    )
+}
+
 fn v(x: &bdpm::analysis::reference::ValueSe) -> (f64, f64) {
     (x.value.unwrap(), x.se.unwrap())
 }
@@ -98,14 +110,7 @@ fn at_a_large_radius_the_bias_dominates_and_falls_as_r_to_the_fourth() {
 #[test]
 fn against_the_same_method_bias_is_zero_within_its_error() {
     const N: u32 = 48;
-    let scene = Arc::new(
-        bdpm::scene::open_scene(
-            concat!(env!("CARGO_MANIFEST_DIR"), "/assets/cornell_color.toml"),
-            Some(N),
-            Some(N),
-        )
-        .unwrap(),
-    );
+    let scene = cornell_color(N);
     let roi = [0, 0, N, N];
     let run = |seed: u64| {
         let mut s = settings(20_000, 4, 0.004, Integrator::Bdpm);
@@ -200,14 +205,7 @@ fn one_report_holds_the_table_and_the_error() {
 fn the_error_of_an_image_is_the_splits_rel_mse() {
     use bdpm::analysis::reference::image_rel_mse;
     const N: u32 = 32;
-    let scene = Arc::new(
-        bdpm::scene::open_scene(
-            concat!(env!("CARGO_MANIFEST_DIR"), "/assets/cornell_color.toml"),
-            Some(N),
-            Some(N),
-        )
-        .unwrap(),
-    );
+    let scene = cornell_color(N);
     let run = |seed: u64, iters: usize| {
         let mut s = settings(10_000, 4, 0.004, Integrator::Bdpm);
         s.seed = seed;

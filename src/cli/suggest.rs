@@ -219,6 +219,29 @@ pub fn pilot(
     Ok((r, model))
 }
 
+/// A pilot (`pilot`) and the plan made from it over `opts.roi`, with the region's statistics.
+pub fn pilot_plan(
+    scene: &Arc<crate::scene::Scene>,
+    base: &crate::render::Settings,
+    iters: u64,
+    opts: &PlanOptions,
+) -> Result<(Renderer, TimingModel, Plan)> {
+    let (r, m) = pilot(scene, base, iters)?;
+    let report = Report::of(
+        &r,
+        &ReportOptions {
+            roi: opts.roi,
+            stats: true,
+            plan: Some((&m, *opts)),
+            reference: None,
+        },
+    );
+    match report.plan {
+        Some(pl) => Ok((r, m, pl)),
+        None => bail!("{}", report.plan_error.unwrap_or_default()),
+    }
+}
+
 pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
     // Long: the command's steps in order (checks, scene, the rounds of pilot and plan, the map,
     // validation, outputs committed together).
@@ -363,7 +386,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         };
         let (mut model, mut plan) = (model, plan);
         let radius_decision = match (a.budget, a.target_error) {
-            (None, None) if interrupted().is_none() => None,
+            (None, None) => None,
             _ if interrupted().is_some() => None,
             (budget, target) => {
                 let common = (final_nf, final_nb);
@@ -386,20 +409,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                     let mut s = first.clone();
                     (s.nf, s.nb) = common;
                     s.radius = (first.radius as f64 * f) as f32;
-                    let (r, m) = pilot(&scene, &s, iters)?;
-                    let report = Report::of(
-                        &r,
-                        &ReportOptions {
-                            roi,
-                            stats: true,
-                            plan: Some((&m, opts)),
-                            reference: None,
-                        },
-                    );
-                    match report.plan {
-                        Some(pl) => Ok((r, m, pl)),
-                        None => bail!("at radius x{f}: {}", report.plan_error.unwrap_or_default()),
-                    }
+                    pilot_plan(&scene, &s, iters, &opts).with_context(|| format!("at radius x{f}"))
                 };
                 // The scene radius's: the last round's pilot where it ran at those counts.
                 let fresh = if (last_pilot.settings.nf, last_pilot.settings.nb) == common

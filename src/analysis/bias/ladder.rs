@@ -161,13 +161,10 @@ pub fn ladder(rungs: &[Rung], wts: &[f64]) -> Option<Ladder> {
                 if blocks.iter().any(|&g| a.n[q][g] != b.n[q][g]) {
                     continue;
                 }
-                let mut d = [0.0; BLOCKS];
-                for &g in &blocks {
-                    d[g] = b.s[q][g] - a.s[q][g];
-                }
-                let mut n = [0.0; BLOCKS];
+                let (mut n, mut d) = ([0.0; BLOCKS], [0.0; BLOCKS]);
                 for &g in &blocks {
                     n[g] = a.n[q][g];
+                    d[g] = b.s[q][g] - a.s[q][g];
                 }
                 let sp = Spread::of(&n, &d);
                 acc[0][k] += wts[q] * sp.mean_square().unwrap_or(0.0);
@@ -220,10 +217,10 @@ pub fn ladder(rungs: &[Rung], wts: &[f64]) -> Option<Ladder> {
         .iter()
         .map(|&g| (sizes[g], fit(&q[g + 1][..m - 1], &f, &wk, &use_k)))
         .collect();
-    let jack = |value: f64, pick: &dyn Fn(&Fit, usize) -> f64, k: usize| {
+    let jack = |value: f64, pick: &dyn Fn(&Fit) -> f64| {
         let minus: Option<Vec<(f64, f64)>> = reps
             .iter()
-            .map(|(s, x)| x.as_ref().map(|x| (*s, pick(x, k))))
+            .map(|(s, x)| x.as_ref().map(|x| (*s, pick(x))))
             .collect();
         ValueSe {
             value: Some(value),
@@ -232,15 +229,9 @@ pub fn ladder(rungs: &[Rung], wts: &[f64]) -> Option<Ladder> {
                 .map(|j| j.se),
         }
     };
-    let p_se = jack(p_raw, &|x, _| x.0, 0).se;
+    let p_se = jack(p_raw, &|x| x.0).se;
     let bias2: Vec<ValueSe> = (0..m)
-        .map(|i| {
-            jack(
-                c * f[i].powf(2.0 * p),
-                &|x, i| x.2 * f[i].powf(2.0 * x.1),
-                i,
-            )
-        })
+        .map(|i| jack(c * f[i].powf(2.0 * p), &|x| x.2 * f[i].powf(2.0 * x.1)))
         .collect();
     let resolved = steps
         .iter()
