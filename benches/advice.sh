@@ -12,7 +12,9 @@
 #   timing   the timing model against measurement: over 10 pilots (the paper's box, 128x128,
 #            NF 20000, NB 4), the predicted ratio of seconds per iteration at counts 2x and 4x
 #            away (NF up, or NF down and NB up) over the current counts' against the measured
-#            one (medians over 16 iterations, each rendered right after the current counts).
+#            one (medians over 48 iterations, each rendered right after the current counts:
+#            the first 16 iterations of a process fault in a fresh block plane each, and are
+#            not the render's steady state).
 #            UNDESIGNED=1: the model a render at fixed counts fits from its phases instead.
 #   converge the paper's box and the tame box (light 9 cm lower): apply the recommendation
 #            until bdpm keeps the counts, then count over seeds how often it recommends a
@@ -140,7 +142,7 @@ if [[ " $parts " == *" timing "* ]]; then
       f="$1"; nf="$2"; nb="$3"
       for k in base new; do
         if [[ $k == base ]]; then a=20000; b=4; else a=$nf; b=$nb; fi
-        "$BIN" render $PAPER "${T128[@]}" --nf "$a" --nb "$b" --iters 16 --seed "$seed" \
+        "$BIN" render $PAPER "${T128[@]}" --nf "$a" --nb "$b" --iters 48 --seed "$seed" \
           --components every --quiet --summary "$tmp/m-$k.json" >/dev/null
       done
       r="$(jq -n --slurpfile m "$sj" --slurpfile b "$tmp/m-base.json" --slurpfile n "$tmp/m-new.json" \

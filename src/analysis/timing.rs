@@ -4,7 +4,8 @@
 //!
 //! The fit is phase by phase, each phase on the counts that drive it (see `fit`): light
 //! tracing and the photon-map build on NF, camera tracing on camera paths, merging on merge
-//! queries and photons found (found per query grows with NF: that is what makes tM). Rows are
+//! queries and photons found (found per query grows with NF: that is what makes tM), each
+//! with a constant for its work per pixel where the counts varied enough to see it. Rows are
 //! the medians of each distinct count setting, so a stalled iteration cannot pull the fit, and
 //! each regression is non-negative least squares that keeps no term the data does not support.
 //! Where NF never varied, merging cannot be split into its per-query and per-photon parts and
@@ -53,60 +54,99 @@ pub fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-/// Non-negative least squares of y on two regressors (x1, x2), relative residuals: the
-/// feasible fit among {both, x2 only, x1 only} with the smallest residual.
-fn nnls2(rows: &[(f64, f64, f64)]) -> (f64, f64) {
-    let mut best = (f64::INFINITY, 0.0, 0.0);
-    let mut consider = |a: f64, b: f64| {
-        if a < 0.0 || b < 0.0 || !a.is_finite() || !b.is_finite() {
-            return;
+/// Non-negative least squares of y on up to three regressors, relative residuals (weights
+/// 1/y^2): the feasible fit with the smallest residual among the `candidates` (subsets of the
+/// regressors, by index), each solved by its normal equations. A subset whose regressors are
+/// close to collinear is not tried (the data cannot tell them apart); ties go to the earlier
+/// candidate. The coefficients of regressors a candidate leaves out are 0.
+fn nnls<const K: usize>(rows: &[([f64; K], f64)], candidates: &[&[usize]]) -> [f64; K] {
+    let mut best = (f64::INFINITY, [0.0; K]);
+    let w = |y: f64| 1.0 / (y * y).max(1e-24);
+    for &set in candidates {
+        let m = set.len();
+        // The normal equations of the subset, with their right-hand side in column m.
+        let mut a = [[0.0f64; 4]; 3];
+        for (x, y) in rows {
+            for (i, &ri) in set.iter().enumerate() {
+                for (j, &rj) in set.iter().enumerate() {
+                    a[i][j] += w(*y) * x[ri] * x[rj];
+                }
+                a[i][m] += w(*y) * x[ri] * y;
+            }
+        }
+        let diag: Vec<f64> = (0..m).map(|i| a[i][i]).collect();
+        if diag.iter().any(|&d| d <= 0.0) {
+            continue;
+        }
+        let Some((c, det)) = solve(&mut a, m) else {
+            continue;
+        };
+        // Only trust a fit of several terms when they are far from collinear: the Gram
+        // determinant over the product of its diagonal (1 for orthogonal regressors).
+        if m > 1 && det <= 1e-3 * diag.iter().product::<f64>() {
+            continue;
+        }
+        if c[..m].iter().any(|&v| v < 0.0 || !v.is_finite()) {
+            continue;
+        }
+        let mut coef = [0.0; K];
+        for (i, &ri) in set.iter().enumerate() {
+            coef[ri] = c[i];
         }
         let r: f64 = rows
             .iter()
-            .map(|&(x1, x2, y)| ((a * x1 + b * x2 - y) / y.max(1e-12)).powi(2))
+            .map(|(x, y)| {
+                let f: f64 = (0..K).map(|k| coef[k] * x[k]).sum();
+                ((f - y) / y.max(1e-12)).powi(2)
+            })
             .sum();
         if r < best.0 * (1.0 - 1e-9) {
-            best = (r, a, b);
+            best = (r, coef);
         }
-    };
-    // weights 1/y^2 (relative errors)
-    let (mut s11, mut s12, mut s22, mut s1y, mut s2y) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for &(x1, x2, y) in rows {
-        let w = 1.0 / (y * y).max(1e-24);
-        s11 += w * x1 * x1;
-        s12 += w * x1 * x2;
-        s22 += w * x2 * x2;
-        s1y += w * x1 * y;
-        s2y += w * x2 * y;
     }
-    let det = s11 * s22 - s12 * s12;
-    // Only trust the two-term fit when the regressors are far from collinear.
-    if det > 1e-3 * s11 * s22 {
-        consider((s22 * s1y - s12 * s2y) / det, (s11 * s2y - s12 * s1y) / det);
+    best.1
+}
+
+/// Solve the m x m system `a` (right-hand side in column m) by Gaussian elimination with
+/// partial pivoting: the solution and the matrix's determinant (None where it is singular).
+fn solve(a: &mut [[f64; 4]; 3], m: usize) -> Option<([f64; 3], f64)> {
+    let mut det = 1.0;
+    for col in 0..m {
+        let piv = (col..m).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
+        if a[piv][col] == 0.0 {
+            return None;
+        }
+        if piv != col {
+            a.swap(piv, col);
+            det = -det;
+        }
+        det *= a[col][col];
+        for r in col + 1..m {
+            let f = a[r][col] / a[col][col];
+            for c in col..=m {
+                a[r][c] -= f * a[col][c];
+            }
+        }
     }
-    // Ties (collinear regressors: the counts never varied) go to the second regressor, the
-    // one that grows with NF.
-    if s22 > 0.0 {
-        consider(0.0, s2y / s22);
+    let mut x = [0.0; 3];
+    for r in (0..m).rev() {
+        let s: f64 = (r + 1..m).map(|c| a[r][c] * x[c]).sum();
+        x[r] = (a[r][m] - s) / a[r][r];
     }
-    if s11 > 0.0 {
-        consider(s1y / s11, 0.0);
-    }
-    if best.0.is_finite() {
-        (best.1, best.2)
-    } else {
-        (0.0, 0.0)
-    }
+    Some((x, det))
 }
 
 /// Fit the model to the iterations seen, phase by phase (see the module note):
 /// - light tracing + photon-map build = a0 + tL NF,
-/// - camera tracing = c P (P camera paths),
-/// - merging = m_q Q + m_f Found (Q merge queries, Found photons found; found per query
-///   grows with NF, so m_f is what makes merging cost grow with NF),
+/// - camera tracing = c0 + c P (P camera paths),
+/// - merging = m0 + m_q Q + m_f Found (Q merge queries, Found photons found; found per
+///   query grows with NF, so m_f is what makes merging cost grow with NF),
 ///
 /// then tC = c + m_q Q/P and tM = m_f Found/(P NF) at the counts' average ratios, and t0 is
-/// a0 plus the median time outside the phases. Each regression is non-negative least squares;
+/// a0 + c0 + m0 plus the median time outside the phases. The constants c0 and m0 are the
+/// work done once per pixel and iteration (the estimates of each pixel, its accumulators):
+/// without them, a pilot that varies NB put that work into the per-path cost and
+/// overstated the time wherever NB grows. Each regression is non-negative least squares;
 /// where the counts never varied, a regression keeps one term (the data supports no more)
 /// and `from_design` is false.
 pub fn fit(history: &[IterationStats]) -> Option<TimingModel> {
@@ -124,6 +164,14 @@ pub fn fit(history: &[IterationStats]) -> Option<TimingModel> {
             None => groups.push((key, vec![h])),
         }
     }
+    // An iteration that faulted in a fresh block plane paid a one-off cost: left out of its
+    // group where the group has iterations that did not (the model is of the render's
+    // steady state; a fresh pilot's first BLOCKS iterations all touch a new plane).
+    for (_, g) in groups.iter_mut() {
+        if g.iter().any(|h| !h.first_touch) {
+            g.retain(|h| !h.first_touch);
+        }
+    }
     let med = |g: &[&IterationStats], f: &dyn Fn(&IterationStats) -> f64| {
         median(g.iter().map(|h| f(h)).collect())
     };
@@ -132,6 +180,7 @@ pub fn fit(history: &[IterationStats]) -> Option<TimingModel> {
         .map(|(_, g)| IterationStats {
             iteration: 0,
             partial: false,
+            first_touch: false,
             nf: g[0].nf,
             seconds: crate::render::PhaseSeconds {
                 total: med(g, &|h| h.seconds.total),
@@ -150,28 +199,41 @@ pub fn fit(history: &[IterationStats]) -> Option<TimingModel> {
         })
         .collect();
     let history = &rows[..];
-    let light: Vec<(f64, f64, f64)> = history
+    // Each phase on the counts that drive it, with a constant where the rows can tell one
+    // apart (a per-iteration cost of the phase: for the camera pass and merging, the
+    // per-pixel work of writing the estimates, which does not grow with the paths). The
+    // candidates without the constant come first, so a run at one setting of the counts
+    // fits as before: everything in the part that grows.
+    const WITH_CONSTANT: [&[usize]; 3] = [&[0, 1], &[1], &[0]];
+    let light: Vec<([f64; 2], f64)> = history
         .iter()
-        .map(|h| (1.0, h.nf as f64, h.seconds.light + h.seconds.build))
+        .map(|h| ([1.0, h.nf as f64], h.seconds.light + h.seconds.build))
         .collect();
-    let (a0, tl) = nnls2(&light);
-    let cam = median(
-        history
-            .iter()
-            .map(|h| h.seconds.camera / h.counts.camera_paths.max(1) as f64)
-            .collect(),
-    );
-    let merge: Vec<(f64, f64, f64)> = history
+    let [a0, tl] = nnls(&light, &WITH_CONSTANT);
+    let camera: Vec<([f64; 2], f64)> = history
+        .iter()
+        .map(|h| ([1.0, h.counts.camera_paths as f64], h.seconds.camera))
+        .collect();
+    let [c0, cam] = nnls(&camera, &[&[1], &[0, 1], &[0]]);
+    let merge: Vec<([f64; 3], f64)> = history
         .iter()
         .map(|h| {
             (
-                h.counts.merge_queries as f64,
-                h.counts.photons_found as f64,
+                [
+                    1.0,
+                    h.counts.merge_queries as f64,
+                    h.counts.photons_found as f64,
+                ],
                 h.seconds.merge,
             )
         })
         .collect();
-    let (mq, mf) = nnls2(&merge);
+    // Ties (collinear regressors: the counts never varied) go to the photons found, the
+    // regressor that grows with NF.
+    let [m0, mq, mf] = nnls(
+        &merge,
+        &[&[1, 2], &[2], &[1], &[0, 1, 2], &[0, 1], &[0, 2], &[0]],
+    );
     let paths: f64 = history.iter().map(|h| h.counts.camera_paths as f64).sum();
     let queries: f64 = history.iter().map(|h| h.counts.merge_queries as f64).sum();
     let found_per_light: f64 = history
@@ -199,7 +261,7 @@ pub fn fit(history: &[IterationStats]) -> Option<TimingModel> {
     let varied = distinct(|h| h.nf) >= 2;
     Some(
         TimingModel {
-            t0: a0 + rest,
+            t0: a0 + c0 + m0 + rest,
             t_light: tl,
             t_camera: cam + mq * queries / paths.max(1.0),
             t_merge: mf * found_per_light / paths.max(1.0),
@@ -212,6 +274,7 @@ pub fn fit(history: &[IterationStats]) -> Option<TimingModel> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::noise::BLOCKS;
     use crate::render::{Counts, PhaseSeconds};
     use crate::rng::{Purpose, Rng};
 
@@ -236,6 +299,7 @@ mod tests {
                 ..Default::default()
             },
             partial: false,
+            first_touch: false,
         }
     }
 
@@ -270,6 +334,72 @@ mod tests {
                 truth.seconds(nf as f64, p as f64),
             );
             assert!((a / b - 1.0).abs() < 0.03, "at ({nf}, {p}): {a} vs {b}");
+        }
+    }
+
+    /// A pilot's 3x3 design over a render whose camera pass and merging each cost a constant
+    /// per iteration besides their per-path and per-photon parts (the per-pixel work), and
+    /// whose first BLOCKS iterations fault in fresh memory: the fit finds the constants,
+    /// leaves the first touches out, and predicts 4x away (NB up, NF down: where a fit
+    /// without the constants overstated the time) within 1%.
+    #[test]
+    fn per_iteration_constants_and_first_touches_are_fitted_apart() {
+        let (c0, c, m0, mq, mf, tl) = (0.5e-3, 8.5e-8, 1.9e-3, 2.8e-8, 1.5e-8, 1.2e-7);
+        let truth = |nf: f64, p: f64| {
+            let (q, found) = (1.6 * p, 1.6 * p * nf * 5.4e-5);
+            (tl * nf, c0 + c * p, m0 + mq * q + mf * found, q, found)
+        };
+        // 27 iterations: three of each design point, two of them first touches for seven of
+        // the nine (their medians would be first touches); 48: the default pilot.
+        for n in [27u64, 48] {
+            let mut rng = Rng::new(3, 0, Purpose::LightPath, 0);
+            let h: Vec<IterationStats> = (0..n)
+                .map(|k| {
+                    let nf = 20_000.0 * [1.0, 0.5, 2.0][(k % 3) as usize];
+                    let p = 65_536.0 * [1.0, 0.5, 2.0][((k / 3) % 3) as usize];
+                    let (l, cam, merge, q, found) = truth(nf, p);
+                    let jitter = 1.0 + 0.01 * (rng.uniform() as f64 - 0.5);
+                    let touch = if k < BLOCKS as u64 { 3e-3 } else { 0.0 };
+                    IterationStats {
+                        iteration: k,
+                        nf: nf as u64,
+                        seconds: PhaseSeconds {
+                            total: (l + cam + merge + touch) * jitter,
+                            light: l * jitter,
+                            build: 0.0,
+                            camera: cam * jitter,
+                            merge: (merge + touch) * jitter,
+                        },
+                        counts: Counts {
+                            light_paths: nf as u64,
+                            camera_paths: p as u64,
+                            merge_queries: q as u64,
+                            photons_found: found as u64,
+                            ..Default::default()
+                        },
+                        partial: false,
+                        first_touch: k < BLOCKS as u64,
+                    }
+                })
+                .collect();
+            let m = fit(&h).unwrap();
+            assert!(m.from_design);
+            let ratio = |nf: f64, p: f64| {
+                let t = truth(nf, p);
+                m.seconds(nf, p) / (t.0 + t.1 + t.2)
+            };
+            let base = ratio(20_000.0, 65_536.0);
+            for (nf, p) in [
+                (5_000.0, 262_144.0),
+                (80_000.0, 65_536.0),
+                (10_000.0, 131_072.0),
+            ] {
+                let r = ratio(nf, p) / base;
+                assert!(
+                    (r - 1.0).abs() < 0.01,
+                    "{n} iterations, at ({nf}, {p}): {r}"
+                );
+            }
         }
     }
 

@@ -124,6 +124,10 @@ pub struct IterationStats {
     /// A signal stopped the camera pass inside this iteration: only some pixels hold it
     /// (each pixel's statistics count its own iterations).
     pub partial: bool,
+    /// The iteration wrote a block plane of the accumulators for the first time: its pages
+    /// were faulted in and zeroed then (`Accum::new`), a cost the later iterations do not
+    /// pay. The timing model leaves such iterations out where it has others.
+    pub first_touch: bool,
 }
 
 mod memory;
@@ -310,6 +314,7 @@ impl Renderer {
         let mut st = IterationStats {
             iteration: self.iteration,
             nf: s.nf,
+            first_touch: !self.accum.written(crate::noise::block_of(it)),
             ..Default::default()
         };
         match s.integrator {
