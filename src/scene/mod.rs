@@ -219,8 +219,9 @@ impl Scene {
         // Keyed by the corners' bits with rustc-hash's hasher: the standard library's SipHash
         // made this check about a quarter of a large mesh's start-up.
         let total: usize = meshes.iter().map(|m| m.tris.len()).sum();
+        // Until the scene is built; then the phase of whoever called (none: idle).
+        let _stage = progress::enter(progress::Phase::Faces);
         progress::set_triangles(total);
-        progress::set(progress::Phase::Faces);
         let mut seen: rustc_hash::FxHashSet<[[u32; 3]; 3]> =
             rustc_hash::FxHashSet::with_capacity_and_hasher(total, Default::default());
         tri_vertices.reserve_exact(total);

@@ -256,8 +256,8 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
     let mtl_problem = std::cell::RefCell::new(None::<String>);
     // The material libraries read, to name them in warnings.
     let mtl_read = std::cell::RefCell::new(Vec::<String>::new());
+    let _stage = super::progress::enter(super::progress::Phase::Parsing);
     let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        super::progress::set(super::progress::Phase::Parsing);
         tobj::load_obj_buf(&mut reader, &opts, |mtl: &Path| {
             let rel = obj_dir.join(mtl);
             let rel_s = rel.to_string_lossy().replace('\\', "/");

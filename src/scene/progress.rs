@@ -45,6 +45,32 @@ pub fn current() -> Option<String> {
     }
 }
 
+/// A phase entered for as long as the guard lives: dropped, it puts back the phase (and the
+/// triangle count) it found. `Scene::from_parts` runs inside a file's load and alone (a scene
+/// built in code, the viewer's default); alone, a phase merely set stayed set, and the
+/// viewer's status bar said "loading" for good and redrew five times a second.
+pub struct Stage {
+    phase: u8,
+    triangles: u64,
+}
+
+/// Enter `p` until the returned guard is dropped.
+pub fn enter(p: Phase) -> Stage {
+    let stage = Stage {
+        phase: PHASE.load(Ordering::Relaxed),
+        triangles: TRIANGLES.load(Ordering::Relaxed),
+    };
+    set(p);
+    stage
+}
+
+impl Drop for Stage {
+    fn drop(&mut self) {
+        PHASE.store(self.phase, Ordering::Relaxed);
+        TRIANGLES.store(self.triangles, Ordering::Relaxed);
+    }
+}
+
 /// Sets `Idle` when dropped: loading ends however it ends.
 pub struct Loading;
 
