@@ -480,3 +480,22 @@ fn escape_cancels_the_scene_field_edit() {
     assert_eq!(h.state().scene_path, before);
     assert!(h.state().error.is_none(), "nothing was loaded");
 }
+
+/// An idle window draws less and less often, within its bounds, and any input brings the
+/// quick frames back (the render beside an idle window: benches/ui_throughput.py).
+#[test]
+fn an_idle_window_slows_its_frames_within_bounds() {
+    use bdpm::viewer::app::{frame_wait, IDLE_AFTER, IDLE_FRAME, IDLE_FRAME_MAX, SNAPSHOT_FRAME};
+    let s = Duration::from_secs_f64;
+    assert_eq!(frame_wait(s(0.0)), SNAPSHOT_FRAME);
+    assert_eq!(frame_wait(IDLE_AFTER), SNAPSHOT_FRAME);
+    assert_eq!(frame_wait(s(3.0)), IDLE_FRAME);
+    assert_eq!(frame_wait(s(16.0)), s(2.0));
+    assert_eq!(frame_wait(s(3600.0)), IDLE_FRAME_MAX);
+    let mut last = Duration::ZERO;
+    for k in 0..600 {
+        let w = frame_wait(s(k as f64 * 0.1));
+        assert!(w >= last && w <= IDLE_FRAME_MAX, "at {k}: {w:?}");
+        last = w;
+    }
+}

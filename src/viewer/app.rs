@@ -95,11 +95,26 @@ pub struct Prefs {
 /// The longest a new snapshot waits for its frame.
 pub const SNAPSHOT_FRAME: std::time::Duration = std::time::Duration::from_millis(250);
 
-/// After this long without input the window is idle: a new snapshot then waits up to
-/// IDLE_FRAME for its frame. Where the processor draws the window (no GPU), four frames a
-/// second took the render 30% of its speed beside an idle window (benches/ui_throughput.py).
+/// After this long without input the window is idle: a new snapshot then waits longer for
+/// its frame (`frame_wait`), from IDLE_FRAME up to IDLE_FRAME_MAX. Where the processor draws
+/// the window (no GPU), a frame of the default window costs about 0.15 s of processor time
+/// (Mesa's llvmpipe, 1500x950, in proportion to the area): four frames a second took the
+/// render 30% of its speed beside an idle window, one a second 13% (benches/ui_throughput.py).
 pub const IDLE_AFTER: std::time::Duration = std::time::Duration::from_secs(2);
 pub const IDLE_FRAME: std::time::Duration = std::time::Duration::from_secs(1);
+pub const IDLE_FRAME_MAX: std::time::Duration = std::time::Duration::from_secs(4);
+
+/// How long a new snapshot may wait for its frame after `quiet` without input: SNAPSHOT_FRAME
+/// in use; idle, an eighth of the time since the last input, within [IDLE_FRAME,
+/// IDLE_FRAME_MAX] (one frame a second for the first 8 s, every 4 s after 32 s). Any input
+/// draws at once and brings the quick frames back.
+pub fn frame_wait(quiet: std::time::Duration) -> std::time::Duration {
+    if quiet <= IDLE_AFTER {
+        SNAPSHOT_FRAME
+    } else {
+        (quiet / 8).clamp(IDLE_FRAME, IDLE_FRAME_MAX)
+    }
+}
 
 /// Milliseconds since the first call: the clock of the last input.
 fn now_ms() -> u64 {
@@ -178,18 +193,18 @@ impl App {
         // processor (Mesa's llvmpipe took 1.4 cores at 10 frames a second beside the render).
         let last_input = Arc::new(std::sync::atomic::AtomicU64::new(now_ms()));
         let seen = last_input.clone();
-        let worker = worker::spawn(sc.map(Arc::new), None, move || {
+        let wait = move || {
             let quiet = now_ms().saturating_sub(seen.load(std::sync::atomic::Ordering::Relaxed));
-            let idle = quiet > IDLE_AFTER.as_millis() as u64;
-            let wait = if idle { IDLE_FRAME } else { SNAPSHOT_FRAME };
-            repaint_ctx.request_repaint_after(wait);
+            frame_wait(std::time::Duration::from_millis(quiet))
+        };
+        let pace = wait.clone();
+        let worker = worker::spawn(
+            sc.map(Arc::new),
+            None,
+            move || repaint_ctx.request_repaint_after(wait()),
             // An idle window is sent snapshots no faster than it draws them.
-            if idle {
-                IDLE_FRAME
-            } else {
-                worker::PUBLISH_EVERY
-            }
-        });
+            move || pace().max(worker::PUBLISH_EVERY),
+        );
         if let Some(e) = &err {
             if let Ok(mut s) = worker.shared.lock() {
                 s.error = Some(e.clone());
@@ -481,11 +496,13 @@ impl eframe::App for App {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
         // SIGTERM, SIGINT or SIGHUP close the window as its close button does (preferences
-        // saved); the check runs at least once a second.
+        // saved); a watcher thread (`run`) asks for the frame that sees the signal.
         if crate::signal::interrupted().is_some() {
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
         }
-        ctx.request_repaint_after(std::time::Duration::from_secs(1));
+        let quiet =
+            now_ms().saturating_sub(self.last_input.load(std::sync::atomic::Ordering::Relaxed));
+        ctx.request_repaint_after(frame_wait(std::time::Duration::from_millis(quiet)));
         if ctx.input(|i| !i.events.is_empty()) {
             self.last_input
                 .store(now_ms(), std::sync::atomic::Ordering::Relaxed);
@@ -548,6 +565,16 @@ pub fn run(scene: Option<String>, reference: Option<PathBuf>) -> anyhow::Result<
         "bdpm",
         options,
         Box::new(move |cc| {
+            // A signal wakes the window within a fifth of a second, however idle it is.
+            let ctx = cc.egui_ctx.clone();
+            let _ = std::thread::Builder::new()
+                .name("bdpm-signal".into())
+                .spawn(move || loop {
+                    std::thread::sleep(std::time::Duration::from_millis(200));
+                    if crate::signal::interrupted().is_some() {
+                        ctx.request_repaint();
+                    }
+                });
             let prefs = cc
                 .storage
                 .and_then(|s| s.get_string(Prefs::KEY))

@@ -76,12 +76,15 @@ impl Drop for WorkerHandle {
     }
 }
 
-/// Start the worker on `scene`; `repaint` is called after each publication and returns how
-/// long the next one may wait (PUBLISH_EVERY while the window is in use, longer while idle).
+/// Start the worker on `scene`; `repaint` is called after each publication (it asks the
+/// window for a frame), and `pace` says, whenever the worker may publish, the least time
+/// between two publications (PUBLISH_EVERY while the window is in use, longer while it is
+/// idle: asked afresh each time, so input brings quick snapshots back at once).
 pub fn spawn(
     scene: Option<Arc<Scene>>,
     settings: Option<Settings>,
-    repaint: impl Fn() -> Duration + Send + 'static,
+    repaint: impl Fn() + Send + 'static,
+    pace: impl Fn() -> Duration + Send + 'static,
 ) -> WorkerHandle {
     let (tx, rx) = channel();
     let shared = Arc::new(Mutex::new(Shared::default()));
@@ -93,9 +96,9 @@ pub fn spawn(
             // core rendering, input and drawing still get a core at once; alone, the render
             // runs at full speed.
             match crate::render::thread_pool(None, |_| lower_priority()) {
-                Ok(pool) => {
-                    pool.install(|| Worker::new(sh, scene, settings, Box::new(repaint)).run(rx))
-                }
+                Ok(pool) => pool.install(|| {
+                    Worker::new(sh, scene, settings, Box::new(repaint), Box::new(pace)).run(rx)
+                }),
                 // The UI stays up and says why nothing renders.
                 Err(e) => {
                     if let Ok(mut s) = sh.lock() {
@@ -118,9 +121,9 @@ struct Worker {
     paused: bool,
     region: Option<[u32; 4]>,
     target: f64,
-    repaint: Box<dyn Fn() -> Duration + Send>,
-    /// The least time between two publications, as the window last asked.
-    publish_every: Duration,
+    repaint: Box<dyn Fn() + Send>,
+    /// The least time between two publications, as the window asks now.
+    pace: Box<dyn Fn() -> Duration + Send>,
     seq: u64,
     started: Instant,
     last_publish: Instant,
@@ -178,7 +181,8 @@ impl Worker {
         shared: Arc<Mutex<Shared>>,
         scene: Option<Arc<Scene>>,
         settings: Option<Settings>,
-        repaint: Box<dyn Fn() -> Duration + Send>,
+        repaint: Box<dyn Fn() + Send>,
+        pace: Box<dyn Fn() -> Duration + Send>,
     ) -> Self {
         let now = Instant::now();
         let mut w = Worker {
@@ -188,7 +192,7 @@ impl Worker {
             region: None,
             target: 0.01,
             repaint,
-            publish_every: PUBLISH_EVERY,
+            pace,
             seq: 0,
             started: now,
             last_publish: now - Duration::from_secs(1),
@@ -481,10 +485,7 @@ impl Worker {
                     (Goal::Seconds(t), _) => self.goal_start.1.elapsed().as_secs_f64() >= t,
                     _ => false,
                 };
-            if (iterated && self.last_publish.elapsed() >= self.publish_every)
-                || changed
-                || goal_due
-            {
+            if (iterated && self.last_publish.elapsed() >= (self.pace)()) || changed || goal_due {
                 self.publish(if changed {
                     Publish::AfterCommand
                 } else {

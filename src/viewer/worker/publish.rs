@@ -265,7 +265,7 @@ impl Worker {
             s.latest = Some(Arc::new(snap));
         }
         self.last_publish = Instant::now();
-        self.publish_every = (self.repaint)();
+        (self.repaint)();
     }
 
     /// After Apply: once a plan has been made from `STEP_ITERATIONS` iterations at the
