@@ -1,6 +1,6 @@
-//! What loading reports while it runs, and that it reports nothing once done: a scene built
-//! without a file's load around it (the embedded scenes, the viewer's default) once left its
-//! last phase set, and the viewer's status bar said "loading" for good. One test in its own
+//! What loading reports while it runs, and that it reports nothing once done, also for a
+//! scene built without a file's load around it (the embedded scenes, the viewer's default):
+//! a phase left set would keep the viewer's status bar saying "loading". One test in its own
 //! process: the phase is global.
 
 use bdpm::scene::progress;

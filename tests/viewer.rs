@@ -499,3 +499,69 @@ fn an_idle_window_slows_its_frames_within_bounds() {
         last = w;
     }
 }
+
+/// After a change of counts the image keeps the iterations before it, combined with those
+/// after it by the law's weights (as `suggest --then-render` does): shown in the status
+/// bar, consistent from one snapshot to the next (the earlier part's sums stay fixed), and
+/// gone when the render restarts.
+#[test]
+fn a_change_of_counts_keeps_the_earlier_iterations_in_the_image() {
+    let mut h = harness();
+    wait(&mut h, "iterations and a suggestion", |a| {
+        iteration(a) >= 4 && a.snapshot.as_ref().is_some_and(|s| s.suggestion.is_some())
+    });
+    let before = iteration(h.state());
+    let mut s = h.state().snapshot.as_ref().unwrap().settings.clone();
+    s.nb *= 2;
+    h.state_mut().push(Command::Settings(s.clone()));
+    wait(&mut h, "the earlier iterations kept", |a| {
+        a.snapshot
+            .as_ref()
+            .is_some_and(|s| s.kept.is_some_and(|(n, _)| s.iteration >= n + 2))
+    });
+    let lum = |c: [f32; 3]| 0.2126 * c[0] as f64 + 0.7152 * c[1] as f64 + 0.0722 * c[2] as f64;
+    // Per pixel: image = w P/np + (1 - w)(T - P)/nf, T = N L the plain sum, P the sum of
+    // the kept part. One snapshot gives P; the next must agree with it.
+    let take = |a: &App| {
+        let s = a.snapshot.as_ref().unwrap();
+        let (np, w) = s.kept.unwrap();
+        let n = s.iteration as f64;
+        let nf = n - np as f64;
+        let px: Vec<(f64, f64)> = (0..s.image.len())
+            .map(|p| (lum(s.image[p]), s.noise[p].l * n))
+            .collect();
+        (np as f64, w, nf, px, s.iteration)
+    };
+    let (np, w1, nf1, px1, it1) = take(h.state());
+    assert!(np >= before as f64, "{np} kept, {before} before the change");
+    assert!(w1 > 0.0 && w1 < 1.0, "weight {w1}");
+    wait(&mut h, "a later snapshot", |a| iteration(a) >= it1 + 3);
+    let (np2, w2, nf2, px2, _) = take(h.state());
+    assert_eq!(np, np2);
+    let mut checked = 0;
+    // (the image is f32: P carries its rounding, amplified by c2 / c1)
+    let (c1, c2) = (w1 / np - (1.0 - w1) / nf1, w2 / np - (1.0 - w2) / nf2);
+    assert!(
+        c1.abs() > 1e-3 / np,
+        "the weights are the plain mean's: {w1}"
+    );
+    for ((i1, t1), (i2, t2)) in px1.iter().zip(&px2) {
+        if *t1 <= 0.0 {
+            continue;
+        }
+        let p = (i1 - (1.0 - w1) * t1 / nf1) / c1;
+        let want = w2 * p / np + (1.0 - w2) * (t2 - p) / nf2;
+        let tol = 1e-5 * (i2.abs() + i1.abs() * (c2 / c1).abs()) + 1e-9;
+        assert!((i2 - want).abs() <= tol, "{i2} vs {want} (tolerance {tol})");
+        checked += 1;
+    }
+    assert!(checked > 100, "{checked} pixels checked");
+    // A restart (another seed) drops the kept part.
+    s.seed += 1;
+    h.state_mut().push(Command::Settings(s));
+    wait(&mut h, "a restarted image", |a| {
+        a.snapshot
+            .as_ref()
+            .is_some_and(|s| s.kept.is_none() && s.iteration >= 1 && s.iteration < it1)
+    });
+}

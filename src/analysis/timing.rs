@@ -100,7 +100,9 @@ fn nnls<const K: usize>(rows: &[([f64; K], f64)], candidates: &[&[usize]]) -> [f
                 ((f - y) / y.max(1e-12)).powi(2)
             })
             .sum();
-        if r < best.0 * (1.0 - 1e-9) {
+        // Better by more than rounding: exact fits (one row, each candidate fits it) leave
+        // residuals of 0 or about 1e-32, a tie that goes to the earlier candidate.
+        if r < best.0 * (1.0 - 1e-9) - 1e-24 * rows.len() as f64 {
             best = (r, coef);
         }
     }
@@ -145,8 +147,8 @@ fn solve(a: &mut [[f64; 4]; 3], m: usize) -> Option<([f64; 3], f64)> {
 /// then tC = c + m_q Q/P and tM = m_f Found/(P NF) at the counts' average ratios, and t0 is
 /// a0 + c0 + m0 plus the median time outside the phases. The constants c0 and m0 are the
 /// work done once per pixel and iteration (the estimates of each pixel, its accumulators):
-/// without them, a pilot that varies NB put that work into the per-path cost and
-/// overstated the time wherever NB grows. Each regression is non-negative least squares;
+/// without them, a pilot that varies NB reads that work as a per-path cost and overstates
+/// the time wherever NB grows. Each regression is non-negative least squares;
 /// where the counts never varied, a regression keeps one term (the data supports no more)
 /// and `from_design` is false.
 pub fn fit(history: &[IterationStats]) -> Option<TimingModel> {
@@ -164,11 +166,13 @@ pub fn fit(history: &[IterationStats]) -> Option<TimingModel> {
             None => groups.push((key, vec![h])),
         }
     }
-    // An iteration that faulted in a fresh block plane paid a one-off cost: left out of its
-    // group where the group has iterations that did not (the model is of the render's
-    // steady state; a fresh pilot's first BLOCKS iterations all touch a new plane).
-    for (_, g) in groups.iter_mut() {
-        if g.iter().any(|h| !h.first_touch) {
+    // An iteration that faulted in a fresh block plane paid a one-off cost: left out where
+    // every group has iterations that did not (the model is of the render's steady state; a
+    // fresh pilot's first BLOCKS iterations all touch a new plane). Where some group has
+    // none, all are kept: some groups without their first touches and others with them
+    // would skew the design more than first touches in all.
+    if groups.iter().all(|(_, g)| g.iter().any(|h| !h.first_touch)) {
+        for (_, g) in groups.iter_mut() {
             g.retain(|h| !h.first_touch);
         }
     }
@@ -201,9 +205,9 @@ pub fn fit(history: &[IterationStats]) -> Option<TimingModel> {
     let history = &rows[..];
     // Each phase on the counts that drive it, with a constant where the rows can tell one
     // apart (a per-iteration cost of the phase: for the camera pass and merging, the
-    // per-pixel work of writing the estimates, which does not grow with the paths). The
-    // candidates without the constant come first, so a run at one setting of the counts
-    // fits as before: everything in the part that grows.
+    // per-pixel work of writing the estimates, which does not grow with the paths). At one
+    // setting of the counts the two-term fits are collinear and skipped, and the part that
+    // grows comes before the constant alone: everything goes to the part that grows.
     const WITH_CONSTANT: [&[usize]; 3] = [&[0, 1], &[1], &[0]];
     let light: Vec<([f64; 2], f64)> = history
         .iter()
@@ -400,6 +404,50 @@ mod tests {
                     "{n} iterations, at ({nf}, {p}): {r}"
                 );
             }
+        }
+    }
+
+    /// One setting of the counts, whatever its times: each phase goes to its part that
+    /// grows, never to the constant (an exact fit of each candidate leaves only rounding).
+    #[test]
+    fn one_setting_of_the_counts_never_fits_a_constant() {
+        let mut rng = Rng::new(5, 0, Purpose::LightPath, 0);
+        for _ in 0..2000 {
+            let mut u = || rng.uniform() as f64;
+            let (nf, paths) = ((1.0 + 1e5 * u()) as u64, (1.0 + 1e6 * u()) as u64);
+            let (tl, tc, tm) = (1e-3 * u() + 1e-9, 1e-2 * u() + 1e-9, 1e-2 * u() + 1e-9);
+            let h = IterationStats {
+                iteration: 0,
+                nf,
+                seconds: PhaseSeconds {
+                    total: tl + tc + tm,
+                    light: tl,
+                    build: 0.0,
+                    camera: tc,
+                    merge: tm,
+                },
+                counts: Counts {
+                    light_paths: nf,
+                    camera_paths: paths,
+                    merge_queries: 2 * paths,
+                    photons_found: 3 * paths,
+                    ..Default::default()
+                },
+                partial: false,
+                first_touch: false,
+            };
+            let m = fit(&[h]).unwrap();
+            // (t0 holds the time outside the phases: here rounding only)
+            assert!(
+                m.t0 <= 1e-12 * (tl + tc + tm),
+                "a constant at ({nf}, {paths}): {m:?}"
+            );
+            let t = m.seconds(nf as f64, paths as f64);
+            assert!(
+                (t / (tl + tc + tm) - 1.0).abs() < 1e-9,
+                "{t} vs {}",
+                tl + tc + tm
+            );
         }
     }
 

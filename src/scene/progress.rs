@@ -47,11 +47,13 @@ pub fn current() -> Option<String> {
 
 /// A phase entered for as long as the guard lives: dropped, it puts back the phase (and the
 /// triangle count) it found. `Scene::from_parts` runs inside a file's load and alone (a scene
-/// built in code, the viewer's default); alone, a phase merely set stayed set, and the
-/// viewer's status bar said "loading" for good and redrew five times a second.
+/// built in code, the viewer's default); alone, a phase merely set would stay set, and the
+/// viewer's status bar would say "loading" for good. A guard restores only while the phase
+/// is still the one it set (another load on another thread may have moved it since).
 pub struct Stage {
     phase: u8,
     triangles: u64,
+    set: u8,
 }
 
 /// Enter `p` until the returned guard is dropped.
@@ -59,6 +61,7 @@ pub fn enter(p: Phase) -> Stage {
     let stage = Stage {
         phase: PHASE.load(Ordering::Relaxed),
         triangles: TRIANGLES.load(Ordering::Relaxed),
+        set: p as u8,
     };
     set(p);
     stage
@@ -66,8 +69,13 @@ pub fn enter(p: Phase) -> Stage {
 
 impl Drop for Stage {
     fn drop(&mut self) {
-        PHASE.store(self.phase, Ordering::Relaxed);
-        TRIANGLES.store(self.triangles, Ordering::Relaxed);
+        // From the phase this guard entered, or one entered after it and left (`set` may
+        // have moved it on: from_parts goes from the faces to the tree).
+        let now = PHASE.load(Ordering::Relaxed);
+        if now >= self.set {
+            PHASE.store(self.phase, Ordering::Relaxed);
+            TRIANGLES.store(self.triangles, Ordering::Relaxed);
+        }
     }
 }
 

@@ -201,7 +201,14 @@ impl App {
         let worker = worker::spawn(
             sc.map(Arc::new),
             None,
-            move || repaint_ctx.request_repaint_after(wait()),
+            // An error, a message or a reached goal is drawn at once; a snapshot when due.
+            move |urgent| {
+                if urgent {
+                    repaint_ctx.request_repaint();
+                } else {
+                    repaint_ctx.request_repaint_after(wait());
+                }
+            },
             // An idle window is sent snapshots no faster than it draws them.
             move || pace().max(worker::PUBLISH_EVERY),
         );
@@ -500,13 +507,13 @@ impl eframe::App for App {
         if crate::signal::interrupted().is_some() {
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
         }
-        let quiet =
-            now_ms().saturating_sub(self.last_input.load(std::sync::atomic::Ordering::Relaxed));
-        ctx.request_repaint_after(frame_wait(std::time::Duration::from_millis(quiet)));
         if ctx.input(|i| !i.events.is_empty()) {
             self.last_input
                 .store(now_ms(), std::sync::atomic::Ordering::Relaxed);
         }
+        let quiet =
+            now_ms().saturating_sub(self.last_input.load(std::sync::atomic::Ordering::Relaxed));
+        ctx.request_repaint_after(frame_wait(std::time::Duration::from_millis(quiet)));
         self.poll();
         self.shortcuts(&ctx);
         // The worker keeps the tail map current only while it is on screen.
@@ -573,6 +580,7 @@ pub fn run(scene: Option<String>, reference: Option<PathBuf>) -> anyhow::Result<
                     std::thread::sleep(std::time::Duration::from_millis(200));
                     if crate::signal::interrupted().is_some() {
                         ctx.request_repaint();
+                        break;
                     }
                 });
             let prefs = cc

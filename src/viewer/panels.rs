@@ -520,6 +520,13 @@ impl App {
                     s.memory_bytes as f64 / 1e6,
                     if s.paused { " | paused" } else { "" }
                 ));
+                if let Some((n, w)) = s.kept {
+                    ui.separator();
+                    ui.label(format!("image: the {n} iterations before the last count change kept, weight {w:.2}"))
+                        .on_hover_text("Every iteration at this radius is an unbiased sample of the same image; \
+                                        those at the earlier counts are combined with the later ones by the \
+                                        weights the noise law gives them, as `suggest --then-render` does.");
+                }
                 let g = &s.goal;
                 if let Some(what) = &g.reached {
                     ui.separator();

@@ -119,6 +119,9 @@ pub struct Snapshot {
     pub elapsed: f64,
     pub settings: Settings,
     pub image: Vec<[f32; 3]>,
+    /// Where `image` combines the iterations before the last change of counts with those
+    /// after it (`analysis::mixture`): how many came before, and their weight.
+    pub kept: Option<(u64, f64)>,
     pub noise: Vec<PixelNoise>,
     pub moments: Vec<RawMoments>,
     pub nb: Vec<u32>,

@@ -77,13 +77,13 @@ impl Drop for WorkerHandle {
 }
 
 /// Start the worker on `scene`; `repaint` is called after each publication (it asks the
-/// window for a frame), and `pace` says, whenever the worker may publish, the least time
+/// window for a frame; `true`: at once, for an error, a message or a reached goal), and `pace` says, whenever the worker may publish, the least time
 /// between two publications (PUBLISH_EVERY while the window is in use, longer while it is
 /// idle: asked afresh each time, so input brings quick snapshots back at once).
 pub fn spawn(
     scene: Option<Arc<Scene>>,
     settings: Option<Settings>,
-    repaint: impl Fn() + Send + 'static,
+    repaint: impl Fn(bool) + Send + 'static,
     pace: impl Fn() -> Duration + Send + 'static,
 ) -> WorkerHandle {
     let (tx, rx) = channel();
@@ -121,7 +121,7 @@ struct Worker {
     paused: bool,
     region: Option<[u32; 4]>,
     target: f64,
-    repaint: Box<dyn Fn() + Send>,
+    repaint: Box<dyn Fn(bool) + Send>,
     /// The least time between two publications, as the window asks now.
     pace: Box<dyn Fn() -> Duration + Send>,
     seq: u64,
@@ -156,6 +156,11 @@ struct Worker {
     error_estimate: Option<crate::analysis::bias::ErrorEstimate>,
     bias_map: Option<Arc<Vec<f32>>>,
     error_track: Vec<ErrorPoint>,
+    /// The iterations before the last change of counts that kept the moments, and the
+    /// region's sums that weigh them against those after it: the image shown and saved is
+    /// their combination by the law (`analysis::mixture`), as `suggest --then-render` makes.
+    segment: Option<crate::analysis::mixture::Segment>,
+    mix_sums: Option<crate::analysis::optimise::Sums>,
 }
 
 /// Lower the calling thread's scheduling priority a little (Linux: threads have their own nice
@@ -181,7 +186,7 @@ impl Worker {
         shared: Arc<Mutex<Shared>>,
         scene: Option<Arc<Scene>>,
         settings: Option<Settings>,
-        repaint: Box<dyn Fn() + Send>,
+        repaint: Box<dyn Fn(bool) + Send>,
         pace: Box<dyn Fn() -> Duration + Send>,
     ) -> Self {
         let now = Instant::now();
@@ -215,6 +220,8 @@ impl Worker {
             error_estimate: None,
             bias_map: None,
             error_track: Vec::new(),
+            segment: None,
+            mix_sums: None,
         };
         if let Some(scene) = scene {
             let s = settings.unwrap_or_else(|| Settings::from_scene(&scene));
@@ -230,23 +237,51 @@ impl Worker {
         if let Ok(mut s) = self.shared.lock() {
             s.error = Some(e);
         }
-        (self.repaint)();
+        (self.repaint)(true);
     }
 
     fn message(&self, m: String) {
         if let Ok(mut s) = self.shared.lock() {
             s.message = Some(m);
         }
-        (self.repaint)();
+        (self.repaint)(true);
     }
 
     fn restart_tracks(&mut self) {
+        self.segment = None;
+        self.mix_sums = None;
         self.rms_track.clear();
         self.sigma_track.clear();
         self.error_track.clear();
         self.started = Instant::now();
         self.plan = None;
         self.last_plan = Instant::now() - Duration::from_secs(10);
+    }
+
+    /// Change the renderer's settings. A change of counts that keeps the moments first
+    /// keeps the iterations so far as the image's earlier part (`segment`); one that
+    /// restarts the render drops it.
+    fn update_settings(&mut self, s: Settings) -> anyhow::Result<()> {
+        let Some(r) = &mut self.renderer else {
+            return Ok(());
+        };
+        let old = &r.settings;
+        let restarts = s.radius != old.radius
+            || s.diffuse_depth != old.diffuse_depth
+            || s.max_length != old.max_length
+            || s.integrator != old.integrator
+            || s.seed != old.seed;
+        let counts = s.nf != old.nf || s.nb != old.nb || s.nb_map != old.nb_map;
+        let kept =
+            (counts && !restarts && r.iteration > 0 && r.history.len() as u64 == r.iteration)
+                .then(|| crate::analysis::mixture::Segment::of(r));
+        r.update(s)?;
+        if restarts {
+            self.segment = None;
+        } else if kept.is_some() {
+            self.segment = kept;
+        }
+        Ok(())
     }
 
     /// Apply one command; returns false on shutdown.
@@ -289,13 +324,13 @@ impl Worker {
                 self.last_plan = Instant::now() - Duration::from_secs(10);
             }
             Command::Settings(s) => {
-                if let Some(r) = &mut self.renderer {
+                if let Some(r) = &self.renderer {
                     let resets = s.radius != r.settings.radius
                         || s.diffuse_depth != r.settings.diffuse_depth
                         || s.seed != r.settings.seed
                         || s.max_length != r.settings.max_length
                         || s.integrator != r.settings.integrator;
-                    match r.update(s) {
+                    match self.update_settings(s) {
                         Ok(()) => {
                             if resets {
                                 self.restart_tracks();
@@ -311,7 +346,7 @@ impl Worker {
                     (Some(r), false) => Some((APPLY_STEPS, r.iteration)),
                     _ => None,
                 };
-                if let (Some(r), Some((sug, map))) = (&mut self.renderer, &self.plan) {
+                if let (Some(r), Some((sug, map))) = (&self.renderer, &self.plan) {
                     let mut s = r.settings.clone();
                     match (per_pixel, map) {
                         (true, Some(pp)) => {
@@ -324,7 +359,7 @@ impl Worker {
                             s.nb_map = None;
                         }
                     }
-                    if let Err(e) = r.update(s) {
+                    if let Err(e) = self.update_settings(s) {
                         self.error(format!("{e:#}"));
                     }
                 }
@@ -410,11 +445,23 @@ impl Worker {
             Command::SaveExr(dir) => match &self.renderer {
                 Some(r) => {
                     let path = dir.join(format!("bdpm-snapshot-{:05}.exr", r.iterations_run()));
-                    match crate::output::exr::write_exr(
-                        r,
-                        &path,
-                        self.started.elapsed().as_secs_f64(),
-                    ) {
+                    let seconds = self.started.elapsed().as_secs_f64();
+                    // The image as shown: with the iterations before a change of counts kept.
+                    let written = match (&self.segment, &self.mix_sums) {
+                        (Some(seg), Some(sums)) if r.iteration > seg.counts.len() as u64 => {
+                            let m = crate::analysis::mixture::combine(r, seg, sums);
+                            crate::output::exr::prepare_mixture(
+                                r,
+                                &path,
+                                seconds,
+                                (&m.image, (m.pilot_iterations, m.pilot_weight)),
+                                Default::default(),
+                            )
+                            .and_then(|p| p.commit())
+                        }
+                        _ => crate::output::exr::write_exr(r, &path, seconds),
+                    };
+                    match written {
                         Ok(()) => self.message(format!("saved {}", path.display())),
                         Err(e) => self.error(format!("{e:#}")),
                     }

@@ -75,6 +75,9 @@ impl Worker {
             self.restart_schedule |= flagged && !self.flagged;
             self.flagged = flagged;
             if planned {
+                if let Some(p) = &report.plan {
+                    self.mix_sums = Some(crate::analysis::optimise::sums(&p.comps));
+                }
                 self.plan = report.plan.map(|p| (p.suggestion, p.map));
                 self.plan_at = r.iteration;
             }
@@ -220,6 +223,15 @@ impl Worker {
             r.held(),
             u64::MAX,
         ) + (w as u64 * h as u64) * crate::render::snapshot_pixel_bytes();
+        // The image: the iterations before the last change of counts combined with those
+        // after it by the law's weights, once the region's sums are known; else the mean.
+        let (image, kept) = match (&self.segment, &self.mix_sums) {
+            (Some(seg), Some(sums)) if r.iteration > seg.counts.len() as u64 => {
+                let m = crate::analysis::mixture::combine(r, seg, sums);
+                (m.image, Some((m.pilot_iterations, m.pilot_weight)))
+            }
+            _ => (r.mean_image(), None),
+        };
         self.seq += 1;
         let snap = Snapshot {
             seq: self.seq,
@@ -229,7 +241,8 @@ impl Worker {
             iteration: r.iteration,
             elapsed,
             settings: r.settings.clone(),
-            image: r.mean_image(),
+            image,
+            kept,
             noise,
             moments,
             nb,
@@ -265,7 +278,8 @@ impl Worker {
             s.latest = Some(Arc::new(snap));
         }
         self.last_publish = Instant::now();
-        (self.repaint)();
+        // A command's result and a reached goal at once; the render's progress when due.
+        (self.repaint)(changed || self.goal.reached.is_some() && self.paused);
     }
 
     /// After Apply: once a plan has been made from `STEP_ITERATIONS` iterations at the
@@ -276,7 +290,7 @@ impl Worker {
         let Some((left, at)) = self.stepping else {
             return;
         };
-        let Some(r) = &mut self.renderer else {
+        let Some(r) = &self.renderer else {
             self.stepping = None;
             return;
         };
@@ -299,9 +313,10 @@ impl Worker {
                 sug.nb,
                 sug.decided_by
             );
-            match r.update(s) {
+            match self.update_settings(s) {
                 Ok(()) => {
-                    self.stepping = Some((left - 1, r.iteration));
+                    self.stepping =
+                        Some((left - 1, self.renderer.as_ref().map_or(0, |r| r.iteration)));
                     self.message(msg);
                 }
                 Err(e) => {
