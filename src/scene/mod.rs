@@ -155,6 +155,64 @@ pub struct MeshData {
     pub emission: Vec<Vec3>,
 }
 
+/// `face_status`: a face kept, one of zero area, a copy of an earlier face.
+const FACE_KEPT: u8 = 0;
+const FACE_DEGENERATE: u8 = 1;
+const FACE_DUPLICATE: u8 = 2;
+
+/// The status of every face of `meshes`, in order (mesh by mesh): of zero area, a copy of an
+/// earlier face (the same three corners in any order, to the bit), or kept. Copies are found
+/// by sorting (hash of the sorted corners, index) pairs, in parallel, and comparing the
+/// corners within runs of equal hashes: 16 bytes a face, where a hash set of the corners
+/// took about 75, and a fifth of the time on a mesh of millions of faces. The result does
+/// not depend on the thread count (the pairs are unique, so their order is).
+fn face_status(meshes: &[MeshData]) -> Vec<u8> {
+    use rayon::prelude::*;
+    use std::hash::{BuildHasher, BuildHasherDefault};
+    let faces: Vec<&[Vec3; 3]> = meshes.iter().flat_map(|m| m.tris.iter()).collect();
+    let key = |t: &[Vec3; 3]| {
+        let mut k = t.map(|v| v.to_array().map(f32::to_bits));
+        k.sort_unstable();
+        k
+    };
+    let hasher = BuildHasherDefault::<rustc_hash::FxHasher>::default();
+    let mut status: Vec<u8> = faces
+        .par_iter()
+        .map(|t| {
+            if (t[1] - t[0]).cross(t[2] - t[0]).length_squared() == 0.0 {
+                FACE_DEGENERATE
+            } else {
+                FACE_KEPT
+            }
+        })
+        .collect();
+    let mut order: Vec<(u64, u32)> = faces
+        .par_iter()
+        .enumerate()
+        .filter(|(i, _)| status[*i] == FACE_KEPT)
+        .map(|(i, t)| (hasher.hash_one(key(t)), i as u32))
+        .collect();
+    order.par_sort_unstable();
+    // Within a run of equal hashes (in index order), a face whose corners match an earlier
+    // one's is a copy. Runs are one face long but for copies and hash collisions.
+    let mut start = 0;
+    while start < order.len() {
+        let h = order[start].0;
+        let end = start + order[start..].iter().take_while(|o| o.0 == h).count();
+        for j in start + 1..end {
+            let kj = key(faces[order[j].1 as usize]);
+            if order[start..j]
+                .iter()
+                .any(|o| status[o.1 as usize] == FACE_KEPT && key(faces[o.1 as usize]) == kj)
+            {
+                status[order[j].1 as usize] = FACE_DUPLICATE;
+            }
+        }
+        start = end;
+    }
+    status
+}
+
 #[inline]
 pub fn luminance(c: Vec3) -> f32 {
     0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
@@ -216,29 +274,25 @@ impl Scene {
         // Faces of zero area and exact copies of a face (the same three corners, in any
         // order) are dropped before the BVH build: obvhs's builder is quadratic on
         // coincident triangles (10k copies of one face took 3 s, 100k over two minutes).
-        // Keyed by the corners' bits with rustc-hash's hasher: the standard library's SipHash
-        // made this check about a quarter of a large mesh's start-up.
+        // The first face of each set of copies is kept (`face_status`).
         let total: usize = meshes.iter().map(|m| m.tris.len()).sum();
         // Until the scene is built; then the phase of whoever called (none: idle).
         let _stage = progress::enter(progress::Phase::Faces);
         progress::set_triangles(total);
-        let mut seen: rustc_hash::FxHashSet<[[u32; 3]; 3]> =
-            rustc_hash::FxHashSet::with_capacity_and_hasher(total, Default::default());
+        let status = face_status(&meshes);
         tri_vertices.reserve_exact(total);
         tri_normals.reserve_exact(total);
         tri_material.reserve_exact(total);
         tri_emission.reserve_exact(total);
-        let (mut degenerate, mut duplicate) = (0usize, 0usize);
+        let (degenerate, duplicate) = (
+            status.iter().filter(|&&s| s == FACE_DEGENERATE).count(),
+            status.iter().filter(|&&s| s == FACE_DUPLICATE).count(),
+        );
+        let mut g = 0;
         for m in meshes {
             for (k, t) in m.tris.iter().enumerate() {
-                if (t[1] - t[0]).cross(t[2] - t[0]).length_squared() == 0.0 {
-                    degenerate += 1;
-                    continue;
-                }
-                let mut key = t.map(|v| v.to_array().map(f32::to_bits));
-                key.sort_unstable();
-                if !seen.insert(key) {
-                    duplicate += 1;
+                g += 1;
+                if status[g - 1] != FACE_KEPT {
                     continue;
                 }
                 let mat = m.material[k];
@@ -260,8 +314,7 @@ impl Scene {
                 tri_emission.push(m.emission[k]);
             }
         }
-        // Freed before the BVH is built: the build's peak is the load's.
-        drop(seen);
+        drop(status);
         if total > 0 && tri_vertices.is_empty() {
             return Err(err(
                 name,

@@ -42,10 +42,24 @@ pub fn normalise_mtl_obj(text: &str) -> String {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut out = String::with_capacity(text.len() + 64);
     for line in text.lines() {
+        // Most lines are already in that form (vertices and faces): copied as they are.
+        if is_plain(line) {
+            out.push_str(line);
+            out.push('\n');
+        } else {
+            rewrite_line(line, &mut out);
+        }
+    }
+    out
+}
+
+/// One line of `normalise_mtl_obj`, rewritten into `out` with its newline.
+fn rewrite_line(line: &str, out: &mut String) {
+    {
         let mut words = line.split_whitespace();
         let Some(key) = words.next() else {
             out.push('\n');
-            continue;
+            return;
         };
         let rest: Vec<&str> = words.collect();
         match key {
@@ -72,7 +86,19 @@ pub fn normalise_mtl_obj(text: &str) -> String {
         }
         out.push('\n');
     }
-    out
+}
+
+/// Whether `normalise_mtl_obj` leaves `line` as it is: words of printable ASCII separated by
+/// single spaces, not starting with a key it rewrites.
+fn is_plain(line: &str) -> bool {
+    let b = line.as_bytes();
+    let words_ok = !b.is_empty()
+        && b[0] != b' '
+        && b[b.len() - 1] != b' '
+        && b.iter().all(|&c| c > b' ' && c < 0x7f || c == b' ')
+        && !b.windows(2).any(|w| w == b"  ");
+    let key = line.split(' ').next().unwrap_or("");
+    words_ok && !matches!(key, "Ka" | "Kd" | "Ks" | "Ke" | "Tf" | "newmtl" | "usemtl")
 }
 
 /// Largest vertex coordinate accepted: far beyond any scene, small enough that extents,
@@ -430,6 +456,78 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
 #[cfg(test)]
 mod tests {
     use super::locate_problem;
+
+    /// The lines `normalise_mtl_obj` copies as they are are those it would rewrite into
+    /// themselves.
+    #[test]
+    fn plain_lines_are_their_own_rewriting() {
+        let mut lines: Vec<String> = [
+            "v 0.5 1 -2",
+            "f 1/2/3 4/5/6 7/8/9",
+            "f 1 2 3 4",
+            "vn 0 0 1",
+            "o box",
+            "usemtl white",
+            "Kd 0.5",
+            "Kd 1 2 3",
+            "newmtl",
+            "v  1 2 3",
+            " v 1 2 3",
+            "v 1 2 3 ",
+            "v\t1 2 3",
+            "# comment é",
+            "",
+            "f 1 2 3\r",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        // Random lines: words joined mostly by one space, at times by two, a tab or with a
+        // space before or after.
+        let words = [
+            "v", "f", "1", "2/3/4", "-0.5", "1e-3", "Kd", "usemtl", "o", "#", "é",
+        ];
+        let seps = [" ", " ", " ", " ", " ", " ", "  ", "\t"];
+        let mut x: u64 = 7;
+        let mut next = |n: usize| {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 33) as usize % n
+        };
+        for _ in 0..5000 {
+            let mut l = String::new();
+            if next(20) == 0 {
+                l.push(' ');
+            }
+            for k in 0..1 + next(6) {
+                if k > 0 {
+                    l.push_str(seps[next(seps.len())]);
+                }
+                l.push_str(words[next(words.len())]);
+            }
+            if next(20) == 0 {
+                l.push(' ');
+            }
+            lines.push(l);
+        }
+        let mut plain = 0;
+        for l in &lines {
+            if super::is_plain(l) {
+                let mut out = String::new();
+                super::rewrite_line(l, &mut out);
+                assert_eq!(out, format!("{l}\n"), "{l:?}");
+                plain += 1;
+            }
+            // The whole text's normalisation is the lines' rewritings, whichever path.
+            let mut want = String::new();
+            super::rewrite_line(l, &mut want);
+            if !l.is_empty() && !l.contains('\r') {
+                assert_eq!(super::normalise_mtl_obj(l), want, "{l:?}");
+            }
+        }
+        assert!(plain > 500, "{plain} plain lines");
+    }
 
     #[test]
     fn a_refused_obj_names_its_line() {
