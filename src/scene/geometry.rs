@@ -385,6 +385,34 @@ pub(crate) mod tests {
     use super::*;
     use crate::rng::{uniform_sphere, Purpose, Rng};
 
+    /// obvhs builds the tree in parallel (its `parallel` feature, on the loading thread's
+    /// rayon pool): the tree must be the same for any number of threads, as the images and
+    /// the shards of a render on machines of different sizes depend on it.
+    #[test]
+    fn the_tree_is_the_same_for_any_thread_count() {
+        let mut tris = closed_box(40);
+        let mut rng = Rng::new(9, 0, Purpose::LightPath, 0);
+        for _ in 0..20_000 {
+            let c = Vec3::splat(0.5) + 0.3 * uniform_sphere((rng.uniform(), rng.uniform()));
+            let d = 0.01 * uniform_sphere((rng.uniform(), rng.uniform()));
+            let e = 0.01 * uniform_sphere((rng.uniform(), rng.uniform()));
+            tris.push([c, c + d, c + e]);
+        }
+        let build = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| Geometry::build(&tris))
+        };
+        let one = build(1);
+        for threads in [2, 3, 4] {
+            let g = build(threads);
+            assert!(g.bvh == one.bvh, "another tree with {threads} threads");
+            assert_eq!(g.original, one.original);
+        }
+    }
+
     /// A closed axis-aligned box [0,1]^3 made of 12 triangles, each wall split
     /// into a grid of quads so the tree has something to organise.
     pub fn closed_box(divisions: usize) -> Vec<[Vec3; 3]> {
