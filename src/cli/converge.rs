@@ -194,7 +194,7 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
         crate::output::atomic::check_writable(p)?;
     }
     let scene: Arc<Scene> = Arc::new(super::open_scene_shown(
-        &r.scene, r.width, r.height, r.quiet,
+        &r.scene, r.width, r.height, r.quiet, r.threads,
     )?);
     super::check_not_inputs(&outputs, &super::inputs_of(&scene, r))?;
     super::note_assumptions(&scene, r.quiet);

@@ -185,14 +185,18 @@ pub fn open_scene_shown(
     width: Option<u32>,
     height: Option<u32>,
     quiet: bool,
+    threads: Option<usize>,
 ) -> Result<Scene> {
     let (tx, rx) = std::sync::mpsc::channel();
     {
         let name = name.to_string();
+        // The tree's build and the face checks run in parallel, on as many threads as the
+        // render (`--threads`).
+        let pool = crate::render::thread_pool(threads, |_| {})?;
         std::thread::Builder::new()
             .name("bdpm-load".into())
             .spawn(move || {
-                let _ = tx.send(open_scene(&name, width, height));
+                let _ = tx.send(pool.install(|| open_scene(&name, width, height)));
             })?;
     }
     let start = std::time::Instant::now();

@@ -50,7 +50,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
             }
         }
     }
-    let scene = super::open_scene_shown(&a.scene, a.width, a.height, a.quiet)?;
+    let scene = super::open_scene_shown(&a.scene, a.width, a.height, a.quiet, a.threads)?;
     note_assumptions(&scene, a.quiet);
     check_not_inputs(&outputs, &inputs_of(&scene, a))?;
     let mut settings = settings_for(&scene, a)?;

@@ -315,6 +315,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         a.render.width,
         a.render.height,
         a.render.quiet,
+        a.render.threads,
     )?);
     super::check_not_inputs(&outputs, &super::inputs_of(&scene, &a.render))?;
     super::note_assumptions(&scene, a.render.quiet);
