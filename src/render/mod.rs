@@ -68,6 +68,21 @@ pub fn map_mean(m: &[u32]) -> f64 {
 }
 
 impl Settings {
+    /// Whether going from these settings to `new` restarts the render (the radius, the
+    /// depths, the integrator or the seed change what every iteration estimates).
+    pub fn restarts_at(&self, new: &Settings) -> bool {
+        new.radius != self.radius
+            || new.diffuse_depth != self.diffuse_depth
+            || new.max_length != self.max_length
+            || new.integrator != self.integrator
+            || new.seed != self.seed
+    }
+
+    /// Whether `new` has other ray counts (NF, NB or the NB map): the moments are kept.
+    pub fn counts_differ(&self, new: &Settings) -> bool {
+        new.nf != self.nf || new.nb != self.nb || new.nb_map != self.nb_map
+    }
+
     /// Camera paths per pixel per iteration, averaged over the image (the NB map's mean).
     pub fn mean_nb(&self) -> f64 {
         self.nb_map
@@ -256,12 +271,8 @@ impl Renderer {
     pub fn update(&mut self, s: Settings) -> Result<()> {
         validate(&self.scene, &s, self.width, self.height)?;
         let old = &self.settings;
-        let reset = s.radius != old.radius
-            || s.diffuse_depth != old.diffuse_depth
-            || s.max_length != old.max_length
-            || s.integrator != old.integrator
-            || s.seed != old.seed;
-        let counts_changed = s.nf != old.nf || s.nb != old.nb || s.nb_map != old.nb_map;
+        let reset = old.restarts_at(&s);
+        let counts_changed = old.counts_differ(&s);
         if reset {
             self.reset();
         } else if counts_changed || s.schedule != old.schedule {

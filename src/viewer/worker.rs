@@ -265,13 +265,7 @@ impl Worker {
         let Some(r) = &mut self.renderer else {
             return Ok(());
         };
-        let old = &r.settings;
-        let restarts = s.radius != old.radius
-            || s.diffuse_depth != old.diffuse_depth
-            || s.max_length != old.max_length
-            || s.integrator != old.integrator
-            || s.seed != old.seed;
-        let counts = s.nf != old.nf || s.nb != old.nb || s.nb_map != old.nb_map;
+        let (restarts, counts) = (r.settings.restarts_at(&s), r.settings.counts_differ(&s));
         let kept =
             (counts && !restarts && r.iteration > 0 && r.history.len() as u64 == r.iteration)
                 .then(|| crate::analysis::mixture::Segment::of(r));
@@ -325,11 +319,7 @@ impl Worker {
             }
             Command::Settings(s) => {
                 if let Some(r) = &self.renderer {
-                    let resets = s.radius != r.settings.radius
-                        || s.diffuse_depth != r.settings.diffuse_depth
-                        || s.seed != r.settings.seed
-                        || s.max_length != r.settings.max_length
-                        || s.integrator != r.settings.integrator;
+                    let resets = r.settings.restarts_at(&s);
                     match self.update_settings(s) {
                         Ok(()) => {
                             if resets {
