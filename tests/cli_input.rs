@@ -74,7 +74,7 @@ fn bad_input_is_reported_clearly() {
         &d,
         &good,
         &["--width", "0"],
-        "width and height must be at least 1",
+        "--width 0: an image side must be 1 to 16384 pixels",
     );
     expect_error(&d, &good, &["--radius=-1"], "radius must be positive");
     expect_error(&d, &good, &["--nf", "4000000000"], "GiB");

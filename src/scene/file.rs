@@ -416,11 +416,15 @@ pub fn open_scene(name: &str, width: Option<u32>, height: Option<u32>) -> anyhow
         width.unwrap_or(scene.camera.width),
         height.unwrap_or(scene.camera.height),
     );
-    if w == 0 || h == 0 {
-        anyhow::bail!("width and height must be at least 1");
-    }
-    if w > 16384 || h > 16384 {
-        anyhow::bail!("width and height must be at most 16384");
+    // Each side named by where it came from: the flag, or the scene's camera.
+    for (side, given, v) in [("width", width, w), ("height", height, h)] {
+        if !(1..=16384).contains(&v) {
+            let from = match given {
+                Some(_) => format!("--{side} {v}"),
+                None => format!("{}: the camera's {side} {v}", scene.name),
+            };
+            anyhow::bail!("{from}: an image side must be 1 to 16384 pixels");
+        }
     }
     scene.camera = scene.camera.with_resolution(w, h);
     Ok(scene)
