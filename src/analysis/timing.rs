@@ -74,7 +74,7 @@ fn nnls<const K: usize>(rows: &[([f64; K], f64)], candidates: &[&[usize]]) -> [f
                 a[i][m] += w(*y) * x[ri] * y;
             }
         }
-        let diag: Vec<f64> = (0..m).map(|i| a[i][i]).collect();
+        let diag: [f64; 3] = std::array::from_fn(|i| if i < m { a[i][i] } else { 1.0 });
         if diag.iter().any(|&d| d <= 0.0) {
             continue;
         }

@@ -288,11 +288,10 @@ impl Scene {
             status.iter().filter(|&&s| s == FACE_DEGENERATE).count(),
             status.iter().filter(|&&s| s == FACE_DUPLICATE).count(),
         );
-        let mut g = 0;
+        let mut statuses = status.iter();
         for m in meshes {
             for (k, t) in m.tris.iter().enumerate() {
-                g += 1;
-                if status[g - 1] != FACE_KEPT {
+                if statuses.next() != Some(&FACE_KEPT) {
                     continue;
                 }
                 let mat = m.material[k];

@@ -55,37 +55,35 @@ pub fn normalise_mtl_obj(text: &str) -> String {
 
 /// One line of `normalise_mtl_obj`, rewritten into `out` with its newline.
 fn rewrite_line(line: &str, out: &mut String) {
-    {
-        let mut words = line.split_whitespace();
-        let Some(key) = words.next() else {
-            out.push('\n');
-            return;
-        };
-        let rest: Vec<&str> = words.collect();
-        match key {
-            "Ka" | "Kd" | "Ks" | "Ke" | "Tf"
-                if rest.first().is_none_or(|w| w.parse::<f32>().is_ok()) =>
-            {
-                match rest.len() {
-                    0 => {}
-                    1 => out.push_str(&format!("{key} {0} {0} {0}", rest[0])),
-                    2 => out.push_str(&format!("{key} {} {} {}", rest[0], rest[1], rest[0])),
-                    _ => out.push_str(&format!("{key} {}", rest.join(" "))),
-                }
-            }
-            "newmtl" | "usemtl" if rest.is_empty() => {
-                out.push_str(&format!("{key} (unnamed)"));
-            }
-            _ => {
-                out.push_str(key);
-                for w in &rest {
-                    out.push(' ');
-                    out.push_str(w);
-                }
+    let mut words = line.split_whitespace();
+    let Some(key) = words.next() else {
+        out.push('\n');
+        return;
+    };
+    let rest: Vec<&str> = words.collect();
+    match key {
+        "Ka" | "Kd" | "Ks" | "Ke" | "Tf"
+            if rest.first().is_none_or(|w| w.parse::<f32>().is_ok()) =>
+        {
+            match rest.len() {
+                0 => {}
+                1 => out.push_str(&format!("{key} {0} {0} {0}", rest[0])),
+                2 => out.push_str(&format!("{key} {} {} {}", rest[0], rest[1], rest[0])),
+                _ => out.push_str(&format!("{key} {}", rest.join(" "))),
             }
         }
-        out.push('\n');
+        "newmtl" | "usemtl" if rest.is_empty() => {
+            out.push_str(&format!("{key} (unnamed)"));
+        }
+        _ => {
+            out.push_str(key);
+            for w in &rest {
+                out.push(' ');
+                out.push_str(w);
+            }
+        }
     }
+    out.push('\n');
 }
 
 /// Whether `normalise_mtl_obj` leaves `line` as it is: words of printable ASCII separated by

@@ -116,6 +116,12 @@ pub fn frame_wait(quiet: std::time::Duration) -> std::time::Duration {
     }
 }
 
+/// `frame_wait` for the time since the last input, `last_input` (`now_ms`).
+fn wait_after(last_input: &std::sync::atomic::AtomicU64) -> std::time::Duration {
+    let quiet = now_ms().saturating_sub(last_input.load(std::sync::atomic::Ordering::Relaxed));
+    frame_wait(std::time::Duration::from_millis(quiet))
+}
+
 /// Milliseconds since the first call: the clock of the last input.
 fn now_ms() -> u64 {
     static EPOCH: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
@@ -193,10 +199,7 @@ impl App {
         // processor (Mesa's llvmpipe took 1.4 cores at 10 frames a second beside the render).
         let last_input = Arc::new(std::sync::atomic::AtomicU64::new(now_ms()));
         let seen = last_input.clone();
-        let wait = move || {
-            let quiet = now_ms().saturating_sub(seen.load(std::sync::atomic::Ordering::Relaxed));
-            frame_wait(std::time::Duration::from_millis(quiet))
-        };
+        let wait = move || wait_after(&seen);
         let pace = wait.clone();
         let worker = worker::spawn(
             sc.map(Arc::new),
@@ -511,9 +514,7 @@ impl eframe::App for App {
             self.last_input
                 .store(now_ms(), std::sync::atomic::Ordering::Relaxed);
         }
-        let quiet =
-            now_ms().saturating_sub(self.last_input.load(std::sync::atomic::Ordering::Relaxed));
-        ctx.request_repaint_after(frame_wait(std::time::Duration::from_millis(quiet)));
+        ctx.request_repaint_after(wait_after(&self.last_input));
         self.poll();
         self.shortcuts(&ctx);
         // The worker keeps the tail map current only while it is on screen.

@@ -77,9 +77,10 @@ impl Drop for WorkerHandle {
 }
 
 /// Start the worker on `scene`; `repaint` is called after each publication (it asks the
-/// window for a frame; `true`: at once, for an error, a message or a reached goal), and `pace` says, whenever the worker may publish, the least time
-/// between two publications (PUBLISH_EVERY while the window is in use, longer while it is
-/// idle: asked afresh each time, so input brings quick snapshots back at once).
+/// window for a frame; `true`: at once, for an error, a message or a reached goal), and
+/// `pace` says, whenever the worker may publish, the least time between two publications
+/// (PUBLISH_EVERY while the window is in use, longer while it is idle: asked afresh each
+/// time, so input brings quick snapshots back at once).
 pub fn spawn(
     scene: Option<Arc<Scene>>,
     settings: Option<Settings>,
@@ -260,7 +261,7 @@ impl Worker {
 
     /// Change the renderer's settings. A change of counts that keeps the moments first
     /// keeps the iterations so far as the image's earlier part (`segment`); one that
-    /// restarts the render drops it.
+    /// restarts the render restarts the tracks too (and drops that part).
     fn update_settings(&mut self, s: Settings) -> anyhow::Result<()> {
         let Some(r) = &mut self.renderer else {
             return Ok(());
@@ -271,11 +272,24 @@ impl Worker {
                 .then(|| crate::analysis::mixture::Segment::of(r));
         r.update(s)?;
         if restarts {
-            self.segment = None;
+            self.restart_tracks();
         } else if kept.is_some() {
             self.segment = kept;
         }
         Ok(())
+    }
+
+    /// The image with the iterations before the last change of counts kept, combined with
+    /// those after it by the law's weights, once the region's sums are known and iterations
+    /// followed the change; None: the image is the plain mean.
+    fn kept_image(&self) -> Option<crate::analysis::mixture::Mixture> {
+        let r = self.renderer.as_ref()?;
+        match (&self.segment, &self.mix_sums) {
+            (Some(seg), Some(sums)) if r.iteration > seg.counts.len() as u64 => {
+                Some(crate::analysis::mixture::combine(r, seg, sums))
+            }
+            _ => None,
+        }
     }
 
     /// Apply one command; returns false on shutdown.
@@ -318,16 +332,8 @@ impl Worker {
                 self.last_plan = Instant::now() - Duration::from_secs(10);
             }
             Command::Settings(s) => {
-                if let Some(r) = &self.renderer {
-                    let resets = r.settings.restarts_at(&s);
-                    match self.update_settings(s) {
-                        Ok(()) => {
-                            if resets {
-                                self.restart_tracks();
-                            }
-                        }
-                        Err(e) => self.error(format!("{e:#}")),
-                    }
+                if let Err(e) = self.update_settings(s) {
+                    self.error(format!("{e:#}"));
                 }
             }
             Command::ApplySuggestion { per_pixel } => {
@@ -437,19 +443,16 @@ impl Worker {
                     let path = dir.join(format!("bdpm-snapshot-{:05}.exr", r.iterations_run()));
                     let seconds = self.started.elapsed().as_secs_f64();
                     // The image as shown: with the iterations before a change of counts kept.
-                    let written = match (&self.segment, &self.mix_sums) {
-                        (Some(seg), Some(sums)) if r.iteration > seg.counts.len() as u64 => {
-                            let m = crate::analysis::mixture::combine(r, seg, sums);
-                            crate::output::exr::prepare_mixture(
-                                r,
-                                &path,
-                                seconds,
-                                (&m.image, (m.pilot_iterations, m.pilot_weight)),
-                                Default::default(),
-                            )
-                            .and_then(|p| p.commit())
-                        }
-                        _ => crate::output::exr::write_exr(r, &path, seconds),
+                    let written = match self.kept_image() {
+                        Some(m) => crate::output::exr::prepare_mixture(
+                            r,
+                            &path,
+                            seconds,
+                            (&m.image, (m.pilot_iterations, m.pilot_weight)),
+                            Default::default(),
+                        )
+                        .and_then(|p| p.commit()),
+                        None => crate::output::exr::write_exr(r, &path, seconds),
                     };
                     match written {
                         Ok(()) => self.message(format!("saved {}", path.display())),

@@ -223,14 +223,10 @@ impl Worker {
             r.held(),
             u64::MAX,
         ) + (w as u64 * h as u64) * crate::render::snapshot_pixel_bytes();
-        // The image: the iterations before the last change of counts combined with those
-        // after it by the law's weights, once the region's sums are known; else the mean.
-        let (image, kept) = match (&self.segment, &self.mix_sums) {
-            (Some(seg), Some(sums)) if r.iteration > seg.counts.len() as u64 => {
-                let m = crate::analysis::mixture::combine(r, seg, sums);
-                (m.image, Some((m.pilot_iterations, m.pilot_weight)))
-            }
-            _ => (r.mean_image(), None),
+        // The image: with the iterations before the last change of counts kept, or the mean.
+        let (image, kept) = match self.kept_image() {
+            Some(m) => (m.image, Some((m.pilot_iterations, m.pilot_weight))),
+            None => (r.mean_image(), None),
         };
         self.seq += 1;
         let snap = Snapshot {
