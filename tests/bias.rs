@@ -100,7 +100,7 @@ fn the_radius_decision_follows_the_bias_and_the_noise() {
         .map(|&f| {
             let mut s = base.clone();
             s.radius = (0.3 * f) as f32;
-            let (r, m, plan) = bdpm::cli::suggest::pilot_plan(&scene, &s, 160, &opts).unwrap();
+            let (r, m, plan) = bdpm::analysis::pilot::pilot_plan(&scene, &s, 160, &opts).unwrap();
             RadiusPoint::of(&r, &plan, &m, f, (100_000, 4), None, None)
         })
         .collect();

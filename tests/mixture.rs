@@ -60,7 +60,7 @@ fn the_mixture_has_the_laws_variance_and_an_unbiased_mean() {
     let (mut ratio, mut diff) = (Vec::new(), Vec::new());
     for seed in 0..seeds {
         let (mut r, _) =
-            bdpm::cli::suggest::pilot(&scene, &settings_at(2000, 2, seed), 18).unwrap();
+            bdpm::analysis::pilot::pilot(&scene, &settings_at(2000, 2, seed), 18).unwrap();
         let pilot = mixture::Segment::of(&r);
         r.update(settings_at(4000, 4, seed)).unwrap();
         for _ in 0..18 {

@@ -5,6 +5,7 @@
 pub mod bias;
 pub mod mixture;
 pub mod optimise;
+pub mod pilot;
 pub mod plan;
 pub mod radius;
 pub mod reference;

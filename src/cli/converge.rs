@@ -254,7 +254,7 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
         }
         // The suggestion from a pilot at the scene's counts; its time starts both curves.
         let start = Instant::now();
-        let (pilot, model) = super::suggest::pilot(&scene, &base, a.pilot_iters)?;
+        let (pilot, model) = crate::analysis::pilot::pilot(&scene, &base, a.pilot_iters)?;
         let opts = PlanOptions {
             roi,
             absolute: false,
@@ -281,7 +281,7 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
             let mut s = base.clone();
             s.nf = pp.nf;
             s.nb_map = Some(Arc::new(pp.nb));
-            let (again, _) = super::suggest::pilot(&scene, &base, a.pilot_iters)?;
+            let (again, _) = crate::analysis::pilot::pilot(&scene, &base, a.pilot_iters)?;
             run(
                 "bdpm-per-pixel",
                 s,

@@ -3,10 +3,11 @@
 
 use super::{interrupted, settings_for, RenderArgs};
 use crate::analysis::bias::ladder::Rung;
+use crate::analysis::pilot::{pilot, pilot_plan};
 use crate::analysis::plan::{Plan, PlanOptions, Suggestion};
 use crate::analysis::radius::RadiusPoint;
 use crate::analysis::report::{Report, ReportOptions};
-use crate::analysis::timing::{self, TimingModel};
+use crate::analysis::timing::TimingModel;
 use crate::render::{Renderer, Settings};
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -181,65 +182,6 @@ fn measure(
         final_variance: sum / k,
         final_variance_se: var.sqrt() / k,
     }))
-}
-
-/// The pilot: `iters` iterations spanning the box a suggestion may move in (NF and NB each at
-/// 1/2, 1 and 2 times the current counts, a 3x3 design), then the timing model fitted to
-/// them. NB at 2x too: fitted from NB at 1/2 and 1x only, the model overstated the time at
-/// twice the camera paths by up to 21% (benches/advice.sh, part timing).
-/// The renderer returned is back at the base counts, its components kept.
-pub fn pilot(
-    scene: &Arc<crate::scene::Scene>,
-    base: &crate::render::Settings,
-    iters: u64,
-) -> Result<(Renderer, timing::TimingModel)> {
-    let mut r = Renderer::new(scene.clone(), base.clone())?;
-    for k in 0..iters {
-        let mut s = base.clone();
-        s.nf = ((base.nf as f64 * [1.0, 0.5, 2.0][(k % 3) as usize]).round() as u64).max(2);
-        s.nb = match (k / 3) % 3 {
-            0 => base.nb,
-            1 => (base.nb / 2).max(1),
-            _ => base.nb.saturating_mul(2).min(1 << 24),
-        };
-        r.update(s)?;
-        r.iterate();
-        if interrupted().is_some() {
-            break;
-        }
-    }
-    if r.iteration < 9 {
-        bail!(
-            "interrupted after {} pilot iterations: too few to fit the timing model",
-            r.iteration
-        );
-    }
-    r.update(base.clone())?;
-    let model = timing::fit(&r.history).context("no iterations")?;
-    Ok((r, model))
-}
-
-/// A pilot (`pilot`) and the plan made from it over `opts.roi`, with the region's statistics.
-pub fn pilot_plan(
-    scene: &Arc<crate::scene::Scene>,
-    base: &crate::render::Settings,
-    iters: u64,
-    opts: &PlanOptions,
-) -> Result<(Renderer, TimingModel, Plan)> {
-    let (r, m) = pilot(scene, base, iters)?;
-    let report = Report::of(
-        &r,
-        &ReportOptions {
-            roi: opts.roi,
-            stats: true,
-            plan: Some((&m, *opts)),
-            reference: None,
-        },
-    );
-    match report.plan {
-        Some(pl) => Ok((r, m, pl)),
-        None => bail!("{}", report.plan_error.unwrap_or_default()),
-    }
 }
 
 pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
