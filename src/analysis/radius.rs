@@ -521,5 +521,7 @@ fn words(
     w
 }
 
+pub mod stage;
+
 #[cfg(test)]
 mod tests;

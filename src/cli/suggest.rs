@@ -2,14 +2,12 @@
 //! `--validate`) the proof: equal-time renders at the current and the suggested counts.
 
 use super::{interrupted, settings_for, RenderArgs};
-use crate::analysis::bias::ladder::Rung;
-use crate::analysis::pilot::{pilot, pilot_plan};
-use crate::analysis::plan::{Plan, PlanOptions, Suggestion};
-use crate::analysis::radius::RadiusPoint;
+use crate::analysis::pilot::pilot;
+use crate::analysis::plan::{PlanOptions, Suggestion};
 use crate::analysis::report::{Report, ReportOptions};
 use crate::analysis::timing::TimingModel;
 use crate::render::{Renderer, Settings};
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::Args;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -332,107 +330,35 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
             (None, None) => None,
             _ if interrupted().is_some() => None,
             (budget, target) => {
-                let common = (final_nf, final_nb);
-                // A pilot at each radius, all centred on the same counts with the same seed:
-                // they trace the same paths, and the steps between them measure the bias
-                // (bias/ladder.rs).
-                // Each pilot runs --pilot-iters iterations, or with --budget as many as 5% of
-                // the budget buys at the counts, if more: the bias needs them, and the chosen
-                // radius's pilot is kept by --then-render.
-                let iters = match budget {
-                    Some(b) => {
-                        let px = (w * h) as f64;
-                        let t = model.seconds(common.0 as f64, common.1 as f64 * px);
-                        ((0.05 * b / t.max(1e-9)).ceil() as u64)
-                            .clamp(a.pilot_iters, a.pilot_iters.max(4096))
-                    }
-                    None => a.pilot_iters,
-                };
-                let pilot_at = |f: f64| -> Result<(Renderer, TimingModel, Plan)> {
-                    let mut s = first.clone();
-                    (s.nf, s.nb) = common;
-                    s.radius = (first.radius as f64 * f) as f32;
-                    pilot_plan(&scene, &s, iters, &opts).with_context(|| format!("at radius x{f}"))
-                };
-                // The scene radius's: the last round's pilot where it ran at those counts.
-                let fresh = if (last_pilot.settings.nf, last_pilot.settings.nb) == common
-                    && iters == a.pilot_iters
-                {
-                    None
-                } else {
-                    Some(pilot_at(1.0)?)
-                };
-                let (r0, m0, pl0) = match &fresh {
-                    Some((r, m, pl)) => (r, m, pl),
-                    None => (&last_pilot, &model, &plan),
-                };
-                // Every radius is weighed over the scene radius's pixels with its weights, so
-                // that each variance and each bias (the ladder's too) add in one measure.
-                let first_point = RadiusPoint::of(r0, pl0, m0, 1.0, common, None, None);
-                let (idx0, wts0) = (pl0.idx.clone(), first_point.weights.clone());
-                let mut points = vec![first_point];
-                let mut rungs = vec![Rung::of(&r0.accum, &idx0, 1.0)];
-                // The fresh pilot is the one a render after a kept radius continues.
-                let fresh = fresh
-                    .filter(|_| a.then_render.is_some())
-                    .map(|(r, m, _)| (r, m));
-                // Per radius tried: its model and plan, and its renderer where a render follows.
-                let mut kept: Vec<Option<(Option<Renderer>, TimingModel, Plan)>> = vec![None];
-                let mut skipped = Vec::new();
-                for &f in &a.radii {
-                    if interrupted().is_some() {
-                        break;
-                    }
-                    // A radius whose pilot fails is left out and said; one a signal cut short
-                    // is dropped (its blocks would not match the others').
-                    let (r, m, pl) = match pilot_at(f) {
-                        Ok(x) => x,
-                        Err(e) => {
-                            skipped.push(format!("x{f}: {e:#}"));
-                            continue;
-                        }
-                    };
-                    if interrupted().is_some() {
-                        break;
-                    }
-                    rungs.push(Rung::of(&r.accum, &idx0, f));
-                    points.push(RadiusPoint::of(
-                        &r,
-                        &pl,
-                        &m,
-                        f,
-                        common,
-                        None,
-                        Some((&idx0, &wts0)),
-                    ));
-                    // Kept for the render after the pilot, where one follows.
-                    kept.push(Some((a.then_render.map(|_| r), m, pl)));
-                }
-                let ladder = crate::analysis::bias::ladder::ladder(&rungs, &wts0);
-                // (in the order `kept` holds them: `prepare` sorts the points)
-                let factors: Vec<f64> = points.iter().map(|p| p.factor).collect();
-                crate::analysis::radius::prepare(&mut points, ladder.as_ref());
-                let budget = match (budget, target) {
-                    (Some(b), _) => b,
-                    (None, Some(x)) => crate::analysis::radius::budget_for_target(&points, x)?,
+                use crate::analysis::radius::stage::{self, Aim, Stage};
+                let aim = match (budget, target) {
+                    (Some(b), _) => Aim::Budget(b),
+                    (None, Some(x)) => Aim::TargetError(x),
                     (None, None) => unreachable!(),
                 };
-                let mut d = crate::analysis::radius::decide(points, budget, ladder);
-                d.skipped = skipped;
+                let st = Stage {
+                    scene: &scene,
+                    first: &first,
+                    common: (final_nf, final_nb),
+                    pilot_iters: a.pilot_iters,
+                    radii: &a.radii,
+                    opts,
+                    reuse: Some((&last_pilot, &model, &plan)),
+                    model: &model,
+                    keep_renderers: a.then_render.is_some(),
+                };
+                let c = stage::run(&st, aim, &mut |_, _, _| {}, &|| false)?;
+                let d = c.decision;
                 if d.recommended {
-                    let k = factors
-                        .iter()
-                        .position(|&f| f == d.factor)
-                        .expect("the chosen radius was tried");
                     let p = &d.points[d.chosen];
                     (final_nf, final_nb) = (p.nf, p.nb);
-                    if let Some((r, m, pl)) = kept[k].take() {
+                    if let Some((r, m, pl)) = c.chosen {
                         (model, plan) = (m, pl);
                         if let Some(r) = r {
                             last_pilot = r;
                         }
                     }
-                } else if let Some((r, m)) = fresh {
+                } else if let Some((r, m)) = c.kept {
                     // The radius kept: the render continues its longer pilot.
                     (last_pilot, model) = (r, m);
                 }
