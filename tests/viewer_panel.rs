@@ -473,3 +473,58 @@ fn a_double_click_on_the_exposure_slider_resets_it() {
     h.run_steps(2);
     assert_eq!(h.state().exposure, 0.0, "after {single}");
 }
+
+/// "Choose the radius" runs a pilot at each radius for the budget, as `suggest --budget`
+/// does. At six times the scene's radius the bias stands far above the noise after 20 s
+/// (`suggest tests/data/tiny.toml --radius-rel 0.05 --budget 30` chooses x0.71, at least
+/// 1.8x lower error): a smaller radius is chosen, and Apply renders at it and its counts.
+#[test]
+fn the_radius_chosen_for_a_budget_is_applied_with_its_counts() {
+    let mut h = harness();
+    wait(&mut h, "the first snapshot", |a| iteration(a) >= 1);
+    let mut s = h.state().snapshot.as_ref().unwrap().settings.clone();
+    s.radius *= 6.0;
+    let big = s.radius;
+    h.state_mut().push(Command::Settings(s));
+    h.step();
+    wait(&mut h, "iterations at the large radius", |a| {
+        a.snapshot
+            .as_ref()
+            .is_some_and(|s| s.settings.radius == big && s.iteration >= 4)
+    });
+    h.state_mut().radius_budget = 20.0;
+    h.get_by_label("Choose the radius").click_accesskit();
+    h.step();
+    wait(&mut h, "the radius choice", |a| {
+        a.snapshot
+            .as_ref()
+            .is_some_and(|s| s.radius_choice.is_some())
+    });
+    h.run_steps(2);
+    let d = h
+        .state()
+        .snapshot
+        .as_ref()
+        .unwrap()
+        .radius_choice
+        .clone()
+        .unwrap();
+    let factors: Vec<f64> = d.points.iter().map(|p| p.factor).collect();
+    assert_eq!(factors, [0.5, 0.71, 1.0, 1.41, 2.0]);
+    assert!(d.recommended && d.factor < 1.0, "{}", d.decided_by);
+    assert!(
+        h.query_by_label(&bdpm::viewer::worker::choice_line(&d))
+            .is_some(),
+        "the panel does not show the choice"
+    );
+    let p = d.points[d.chosen].clone();
+    h.get_by_label("Apply").click_accesskit();
+    h.step();
+    wait(&mut h, "the chosen radius and its counts", |a| {
+        a.snapshot.as_ref().is_some_and(|s| {
+            (s.settings.radius as f64 - p.radius).abs() <= 1e-6 * p.radius
+                && (s.settings.nf, s.settings.nb) == (p.nf, p.nb)
+                && s.radius_choice.is_none()
+        })
+    });
+}

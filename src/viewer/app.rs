@@ -65,6 +65,8 @@ pub struct App {
     /// Why the edited settings were refused (shown in red; nothing applied).
     pub edit_error: Option<String>,
     pub target_rms: f64,
+    /// The seconds "Choose the radius" decides for.
+    pub radius_budget: f64,
     pub show_charts: bool,
     pub show_help: bool,
     /// The goal being edited: kind (never, iterations, seconds, rms) and value.
@@ -252,6 +254,7 @@ impl App {
             edit: None,
             edit_error: None,
             target_rms: 0.01,
+            radius_budget: 60.0,
             show_charts: true,
             show_help: false,
             tails_sent: false,

@@ -6,6 +6,7 @@ mod browser;
 pub mod charts;
 mod image_view;
 mod panels;
+mod radius_panel;
 pub mod snapshot;
 pub mod views;
 pub mod worker;

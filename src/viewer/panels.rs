@@ -299,6 +299,7 @@ impl App {
         self.reference_controls(ui, &snap);
         ui.separator();
         self.suggestions(ui, &snap);
+        self.radius_panel(ui, &snap);
         ui.separator();
         region_table(ui, &snap);
     }
@@ -475,11 +476,13 @@ impl App {
                 .map_or(String::new(), |w| format!(" ({w}: may still rise)"))
         ));
         ui.horizontal(|ui| {
-            if ui
-                .button("Apply")
-                .on_hover_text("Render from now on at the suggested uniform NF and NB")
-                .clicked()
-            {
+            let hover = match snap.radius_choice.as_deref() {
+                Some(d) if d.recommended => {
+                    "Render from now on at the chosen radius and its NF and NB (below)"
+                }
+                _ => "Render from now on at the suggested uniform NF and NB",
+            };
+            if ui.button("Apply").on_hover_text(hover).clicked() {
                 self.push(Command::ApplySuggestion { per_pixel: false });
             }
             if g.per_pixel.is_some()

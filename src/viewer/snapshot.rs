@@ -19,10 +19,15 @@ pub enum Command {
     Resume,
     Reset,
     Region([u32; 4]),
-    /// Apply the current suggestion: uniform counts, or the per-pixel NB map.
+    /// Apply the current suggestion: uniform counts, or the per-pixel NB map. With a radius
+    /// choice that recommends another radius, the uniform Apply sets the radius and its
+    /// counts.
     ApplySuggestion {
         per_pixel: bool,
     },
+    /// Choose the radius for a budget of this many seconds: a pilot at each radius tried, as
+    /// `suggest --budget` runs them (the render waits meanwhile).
+    ChooseRadius(f64),
     /// Target relative rms for the time-to-target estimate.
     Target(f64),
     /// Render until this goal, then pause.
@@ -150,4 +155,6 @@ pub struct Snapshot {
     /// Per pixel, estimated bias^2 over variance, pooled over 5 x 5 (`analysis::bias::bias_map`).
     pub bias_map: Option<Arc<Vec<f32>>>,
     pub error_track: Vec<ErrorPoint>,
+    /// The last radius choice (`Command::ChooseRadius`), until the settings or the region change.
+    pub radius_choice: Option<Arc<crate::analysis::radius::RadiusDecision>>,
 }

@@ -21,6 +21,8 @@ pub const PUBLISH_EVERY: Duration = Duration::from_millis(250);
 pub use super::snapshot::*;
 
 mod publish;
+mod radius;
+pub use radius::choice_line;
 
 /// Steps Apply takes by itself after the first (`suggest --rounds` 4 is the first and three more).
 const APPLY_STEPS: u32 = 3;
@@ -48,6 +50,8 @@ pub struct Shared {
     pub error: Option<String>,
     /// Informational messages (e.g. where an EXR was saved).
     pub message: Option<String>,
+    /// Set as the window closes: a long command (the radius's pilots) ends early.
+    pub shutdown: bool,
 }
 
 pub struct WorkerHandle {
@@ -69,6 +73,9 @@ impl WorkerHandle {
 
 impl Drop for WorkerHandle {
     fn drop(&mut self) {
+        if let Ok(mut s) = self.shared.lock() {
+            s.shutdown = true;
+        }
         let _ = self.tx.send(Command::Shutdown);
         if let Some(t) = self.thread.take() {
             let _ = t.join();
@@ -162,6 +169,8 @@ struct Worker {
     /// their combination by the law (`analysis::mixture`), as `suggest --then-render` makes.
     segment: Option<crate::analysis::mixture::Segment>,
     mix_sums: Option<crate::analysis::optimise::Sums>,
+    /// The last "Choose the radius" (`Command::ChooseRadius`), until the render changes.
+    radius_choice: Option<Arc<crate::analysis::radius::RadiusDecision>>,
 }
 
 /// Lower the calling thread's scheduling priority a little (Linux: threads have their own nice
@@ -223,6 +232,7 @@ impl Worker {
             error_track: Vec::new(),
             segment: None,
             mix_sums: None,
+            radius_choice: None,
         };
         if let Some(scene) = scene {
             let s = settings.unwrap_or_else(|| Settings::from_scene(&scene));
@@ -295,12 +305,14 @@ impl Worker {
     /// Apply one command; returns false on shutdown.
     fn apply(&mut self, c: Command) -> bool {
         // Long: one match arm per command; each arm is short.
-        // A change the user makes ends Apply's steps.
+        // A change the user makes ends Apply's steps, and the radius choice made before it
+        // (its pilots were centred on the settings and the region it changes).
         if matches!(
             c,
-            Command::Settings(_) | Command::Reset | Command::LoadScene(_)
+            Command::Settings(_) | Command::Reset | Command::LoadScene(_) | Command::Region(_)
         ) {
             self.stepping = None;
+            self.radius_choice = None;
         }
         match c {
             Command::Shutdown => return false,
@@ -332,6 +344,17 @@ impl Worker {
                 self.last_plan = Instant::now() - Duration::from_secs(10);
             }
             Command::Settings(s) => {
+                if let Err(e) = self.update_settings(s) {
+                    self.error(format!("{e:#}"));
+                }
+            }
+            Command::ChooseRadius(budget) => self.choose_radius(budget),
+            // With a radius choice that recommends another radius, Apply renders at it and
+            // its counts there (a restart: every iteration estimates another image).
+            Command::ApplySuggestion { per_pixel: false } if self.radius_settings().is_some() => {
+                let s = self.radius_settings().expect("checked");
+                self.stepping = None;
+                self.radius_choice = None;
                 if let Err(e) = self.update_settings(s) {
                     self.error(format!("{e:#}"));
                 }

@@ -269,6 +269,7 @@ impl Worker {
             error_estimate: self.error_estimate,
             bias_map: self.bias_map.clone(),
             error_track: self.error_track.clone(),
+            radius_choice: self.radius_choice.clone(),
         };
         if let Ok(mut s) = self.shared.lock() {
             s.latest = Some(Arc::new(snap));
