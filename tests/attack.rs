@@ -148,6 +148,36 @@ fn the_corpus_is_answered_as_it_says() {
         "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 9\n",
     )
     .unwrap();
+    // The fixtures of tests/attack/files, and those that are not text.
+    let files = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/attack/files"));
+    for e in std::fs::read_dir(files).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), d.join(e.file_name())).unwrap();
+    }
+    let mut latin = std::fs::read(&s).unwrap();
+    latin.extend_from_slice(b"# caf\xe9\n");
+    std::fs::write(d.join("latin1.toml"), latin).unwrap();
+    std::fs::write(d.join("empty.exr"), "").unwrap();
+    // NB maps tagged with a scene's fingerprint: of this scene (a copy of the scene in
+    // another folder is the same scene), and of another (an edited scene at the same path
+    // is not).
+    let tagged = |name: &str, scene: &Path| {
+        let sc = bdpm::scene::load_scene(scene).unwrap();
+        bdpm::output::exr::write_channels(
+            &d.join(name),
+            16,
+            16,
+            vec![("nb".into(), vec![3.0f32; 16 * 16])],
+            &bdpm::output::exr::scene_attributes(&sc),
+        )
+        .unwrap();
+    };
+    tagged("ourmap.exr", &s);
+    tagged("awaymap.exr", &d.join("away.toml"));
+    std::fs::create_dir_all(d.join("copy")).unwrap();
+    for f in ["s.toml", "q.obj"] {
+        std::fs::copy(d.join(f), d.join("copy").join(f)).unwrap();
+    }
     let before = listing(&d);
     let cases = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),

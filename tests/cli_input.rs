@@ -52,7 +52,7 @@ fn bad_input_is_reported_clearly() {
         "nan.toml",
         &format!("{CAMERA}[[mesh]]\nobj = \"nan.obj\"\n{LIGHT}"),
     );
-    expect_error(&d, &s, &[], "NaN or infinite vertex");
+    expect_error(&d, &s, &[], "nan is not a finite number");
     w("inf.obj", "v 0 0 inf\nv 1 0 0\nv 1 0 1\nf 1 2 3\n");
     let s = w(
         "inf.toml",
@@ -301,7 +301,7 @@ fn files_from_real_exporters_load() {
         &d,
         s.to_str().unwrap(),
         &[],
-        "camera eye [1e38, 1e38, 1e38] has a coordinate 1e38",
+        "camera.eye = [1e38, 1e38, 1e38] at line 2 has a coordinate 1e38",
     );
     // Coordinates whose extent overflows f32: a clear error, not a panic in the BVH.
     let s = scene_with(

@@ -17,7 +17,17 @@ pub fn check_args(a: &RenderArgs, outputs: &[(&str, &Path)]) -> Result<()> {
         }
     }
     check_threads(a.threads)?;
+    if a.no_stats && a.figures.is_some() {
+        bail!(
+            "--figures draws the noise components, which --no-stats switches off: drop one of them"
+        );
+    }
     if let Some(m) = a.max_length {
+        if m < 2 {
+            bail!(
+                "--max-length {m}: a path needs at least 2 segments (camera to surface to light)"
+            );
+        }
         if m > MAX_LENGTH {
             bail!("--max-length must be at most {MAX_LENGTH} segments (got {m})");
         }
@@ -26,6 +36,17 @@ pub fn check_args(a: &RenderArgs, outputs: &[(&str, &Path)]) -> Result<()> {
         if d > MAX_LENGTH {
             bail!("--diffuse-depth must be at most {MAX_LENGTH} (got {d})");
         }
+    }
+    // (said, not refused: the output checks that follow, one being an input of the run
+    // above all, still apply to it)
+    if let Some(p) = a.summary.as_deref().filter(|p| {
+        p.extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("exr") || e.eq_ignore_ascii_case("png"))
+    }) {
+        eprintln!(
+            "note: --summary {}: the summary is JSON, whatever its name says",
+            p.display()
+        );
     }
     check_outputs(outputs)
 }
@@ -62,11 +83,11 @@ pub fn check_outputs(outputs: &[(&str, &Path)]) -> Result<()> {
         ) {
             continue;
         }
-        if flag == "--out" || flag == "--nb-map-out" {
-            let ext = p.extension().map(|e| e.to_ascii_lowercase());
-            if ext.as_deref() != Some(std::ffi::OsStr::new("exr")) {
-                bail!("{flag} {}: an EXR is written; name it .exr", p.display());
-            }
+        let ext = p.extension().map(|e| e.to_ascii_lowercase());
+        if (flag == "--out" || flag == "--nb-map-out")
+            && ext.as_deref() != Some(std::ffi::OsStr::new("exr"))
+        {
+            bail!("{flag} {}: an EXR is written; name it .exr", p.display());
         }
         let key = canonical_output(p);
         if let Some((_, other)) = seen.iter().find(|(k, _)| *k == key) {

@@ -23,13 +23,13 @@ pub struct MergeArgs {
     #[arg(long)]
     pub summary: Option<PathBuf>,
     /// Region for the statistics: X0,Y0,X1,Y1 in pixels (X1, Y1 exclusive).
-    #[arg(long, value_parser = parse_roi)]
+    #[arg(long, value_parser = parse_roi, allow_hyphen_values = true)]
     pub roi: Option<[u32; 4]>,
     /// How the EXR is compressed (lossless every way; as `render --compression`).
     #[arg(long, value_enum, default_value = "none")]
     pub compression: crate::output::exr::ExrCompression,
     /// Worker threads for the statistics (default: all cores).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = super::whole::<usize>)]
     pub threads: Option<usize>,
     /// Print nothing but errors.
     #[arg(long, short)]

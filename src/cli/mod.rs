@@ -64,10 +64,10 @@ pub struct RenderArgs {
     /// Scene file (TOML); `embedded:default` for the built-in scene.
     pub scene: String,
     /// Light paths per iteration.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u64>)]
     pub nf: Option<u64>,
     /// Camera paths per pixel per iteration.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     pub nb: Option<u32>,
     /// Merge radius (scene units).
     #[arg(long, conflicts_with = "radius_rel", allow_negative_numbers = true)]
@@ -77,28 +77,28 @@ pub struct RenderArgs {
     #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
     pub radius_rel: Vec<f64>,
     /// Diffuse scatterings a camera path may make (merges at the first D + 1 diffuse vertices).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     pub diffuse_depth: Option<u32>,
     /// Most segments of a full path, light to camera.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     pub max_length: Option<u32>,
     /// Iterations to run (default 16 unless --seconds is given).
-    #[arg(long, conflicts_with = "seconds", allow_negative_numbers = true)]
+    #[arg(long, conflicts_with = "seconds", allow_negative_numbers = true, value_parser = whole::<u64>)]
     pub iters: Option<u64>,
     /// Render for this many seconds (whole iterations).
     #[arg(long, allow_negative_numbers = true)]
     pub seconds: Option<f64>,
     /// Random seed: the same seed gives the same image at any thread count.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u64>)]
     pub seed: Option<u64>,
     /// Worker threads (default: all cores).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<usize>)]
     pub threads: Option<usize>,
     /// Image width (overrides the scene's camera).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     pub width: Option<u32>,
     /// Image height (overrides the scene's camera).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
     pub height: Option<u32>,
     /// The method: bidirectional path tracing with photon maps, or the reference path tracer.
     #[arg(long, value_enum, default_value = "bdpm")]
@@ -107,7 +107,7 @@ pub struct RenderArgs {
     #[arg(long, value_parser = parse_estimator, default_value = "u")]
     pub estimator: Estimator,
     /// Region for the statistics: X0,Y0,X1,Y1 in pixels (X1, Y1 exclusive).
-    #[arg(long, value_parser = parse_roi)]
+    #[arg(long, value_parser = parse_roi, allow_hyphen_values = true)]
     pub roi: Option<[u32; 4]>,
     /// Switch off the noise-component accumulation (to measure its cost).
     #[arg(long)]
@@ -128,7 +128,7 @@ pub struct RenderArgs {
     pub summary: Option<PathBuf>,
     /// Render as a shard of a longer render, starting at this iteration: writes the state
     /// file `OUT.state` beside `--out`, which `bdpm merge` adds exactly to other shards'.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u64>)]
     pub first_iteration: Option<u64>,
     /// Render with a per-pixel NB map (EXR channel `nb`, as `suggest --nb-map-out` writes).
     #[arg(long)]
@@ -152,12 +152,40 @@ fn parse_estimator(s: &str) -> Result<Estimator, String> {
     }
 }
 
+/// A whole-number flag's value, with a message that says what is expected (Rust's own says
+/// "invalid digit found in string", and clap's tip for a negative one would make it the scene).
+pub fn whole<T: TryFrom<u64>>(s: &str) -> Result<T, String> {
+    let t = s.trim();
+    let max = match std::mem::size_of::<T>() {
+        n if n >= 8 => u64::MAX,
+        n => (1u64 << (8 * n)) - 1,
+    };
+    match t.parse::<u64>() {
+        Ok(v) => T::try_from(v)
+            .map_err(|_| format!("a whole number up to {max} is expected ({t} is larger)")),
+        Err(_) => Err(match t.parse::<f64>() {
+            Ok(x) if x < 0.0 => format!("a whole number, 0 or more, is expected ({t} is negative)"),
+            Ok(x) if x.is_finite() && x.fract() == 0.0 && x <= max as f64 => {
+                format!("write {t} as a whole number, without a point or an exponent")
+            }
+            Ok(x) if x.is_finite() && x.fract() == 0.0 => {
+                format!("a whole number up to {max} is expected ({t} is larger)")
+            }
+            _ => format!("a whole number is expected ({t} is not one)"),
+        }),
+    }
+}
+
 fn parse_roi(s: &str) -> Result<[u32; 4], String> {
     let v: Vec<u32> = s
         .split(',')
         .map(|x| x.trim().parse::<u32>())
         .collect::<Result<_, _>>()
-        .map_err(|_| "expected X0,Y0,X1,Y1 (non-negative integers)".to_string())?;
+        .map_err(|_| {
+            format!(
+                "expected X0,Y0,X1,Y1: four pixel coordinates, whole numbers 0 or more (got {s})"
+            )
+        })?;
     if v.len() != 4 {
         return Err("expected four numbers X0,Y0,X1,Y1".into());
     }
@@ -165,6 +193,23 @@ fn parse_roi(s: &str) -> Result<[u32; 4], String> {
         return Err("the region is empty: need X1 > X0 and Y1 > Y0".into());
     }
     Ok([v[0], v[1], v[2], v[3]])
+}
+
+/// A derived value (a scene's size, a ratio) to 4 significant digits.
+fn sig(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    if x.abs() < 1e-3 || x.abs() >= 1e6 {
+        return format!("{x:.3e}");
+    }
+    let decimals = (3 - x.abs().log10().floor() as i32).max(0) as usize;
+    let t = format!("{x:.decimals$}");
+    if t.contains('.') {
+        t.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        t
+    }
 }
 
 /// A number as a person wrote it: plain, or in exponent form when very small or large.
@@ -239,6 +284,9 @@ pub fn open_scene_shown(
 }
 
 /// Settings from the scene's defaults and the command line.
+/// The largest merge radius over the scene's size that a render accepts.
+pub const MAX_RADIUS_REL: f64 = 1.0;
+
 pub fn settings_for(scene: &Scene, a: &RenderArgs) -> Result<Settings> {
     let mut s = Settings::from_scene(scene);
     if a.radius_rel.len() > 1 {
@@ -254,12 +302,23 @@ pub fn settings_for(scene: &Scene, a: &RenderArgs) -> Result<Settings> {
             format!(
                 "--radius-rel {} x the scene's size {}",
                 num(f),
-                num(scene.size() as f64)
+                sig(scene.size() as f64)
             ),
         ),
         (None, None) => (
             s.radius as f64,
-            format!("the scene's render defaults (size {})", scene.size()),
+            match (scene.defaults.radius, scene.defaults.radius_rel) {
+                (Some(r), _) => format!("render.radius = {} in the scene", num(r)),
+                (None, Some(f)) => format!(
+                    "render.radius_rel = {} in the scene x its size {}",
+                    num(f),
+                    sig(scene.size() as f64)
+                ),
+                (None, None) => format!(
+                    "the default radius_rel x the scene's size {}",
+                    sig(scene.size() as f64)
+                ),
+            },
         ),
     };
     if !(radius > 0.0 && radius.is_finite()) {
@@ -279,6 +338,18 @@ pub fn settings_for(scene: &Scene, a: &RenderArgs) -> Result<Settings> {
             "{}: the merge radius {} (from {from}) is below what f32 holds (1.2e-38)",
             scene.name,
             num(radius)
+        );
+    }
+    // A disc wider than the scene blurs every surface into one colour. (A small one is not
+    // refused by the scene's size: a small box on a huge ground plane has a tiny radius over
+    // the scene's extent; an image that stays black says so, naming the radius.)
+    let size = scene.size() as f64;
+    if size > 0.0 && radius / size > MAX_RADIUS_REL {
+        bail!(
+            "{}: the merge radius {} (from {from}) is {} times the scene's size: it must be at most {MAX_RADIUS_REL} times it",
+            scene.name,
+            sig(radius),
+            sig(radius / size),
         );
     }
     s.radius = radius as f32;
@@ -313,6 +384,8 @@ pub struct Summary {
     /// With `--nb-map`: the map's mean camera paths per pixel (`nb` is then not used).
     pub nb_map_mean: Option<f64>,
     pub radius: f32,
+    /// The largest side of the scene's bounding box (what `--radius-rel` multiplies).
+    pub scene_size: f64,
     pub diffuse_depth: u32,
     pub max_length: u32,
     pub seed: u64,
@@ -472,15 +545,29 @@ pub fn region_of(roi: Option<[u32; 4]>, w: u32, h: u32) -> Result<[u32; 4]> {
     Ok(r)
 }
 
-/// 0, or after an interrupt its line on stderr and 128 + the signal.
-fn exit_code_after(what: &str) -> i32 {
+/// 0, or after an interrupt its line on stderr (which outputs hold `what`, or that none was
+/// asked for) and 128 + the signal.
+fn exit_code_after(what: &str, outputs: &[Option<&Path>]) -> i32 {
     match interrupted() {
         None => 0,
         Some(sig) => {
-            eprintln!(
-                "interrupted by {}: the outputs hold {what}",
-                signal_name(sig)
-            );
+            let outs: Vec<String> = outputs
+                .iter()
+                .flatten()
+                .map(|p| p.display().to_string())
+                .collect();
+            if outs.is_empty() {
+                eprintln!(
+                    "interrupted by {}: nothing was written (no output was asked for)",
+                    signal_name(sig)
+                );
+            } else {
+                eprintln!(
+                    "interrupted by {}: {} hold {what}",
+                    signal_name(sig),
+                    outs.join(" and ")
+                );
+            }
             128 + sig
         }
     }
@@ -518,11 +605,15 @@ pub fn main() -> i32 {
         Some(Command::Suggest(a)) => {
             return match suggest::run(&a) {
                 Ok(s) => {
+                    let outs = [
+                        a.render.summary.as_deref(),
+                        a.nb_map_out.as_deref(),
+                        a.render.out.as_deref(),
+                    ];
                     if !a.render.quiet {
-                        let outs = [a.render.summary.as_deref(), a.nb_map_out.as_deref()];
-                        report_text(&suggest::text::report(&s), &outs);
+                        report_text(&suggest::text::report(&s), &outs[..2]);
                     }
-                    exit_code_after(&format!("{} (finished iterations only)", s.scene))
+                    exit_code_after(&format!("{} (finished iterations only)", s.scene), &outs)
                 }
                 Err(e) => failed(&e),
             };
@@ -534,7 +625,10 @@ pub fn main() -> i32 {
                         let t = format!("{}wrote {}\n", converge::report(&rows), a.csv.display());
                         report_text(&t, &[Some(a.csv.as_path()), a.plot.as_deref()]);
                     }
-                    exit_code_after(&format!("{} (finished iterations only)", a.render.scene))
+                    exit_code_after(
+                        &format!("{} (finished iterations only)", a.render.scene),
+                        &[Some(a.csv.as_path()), a.plot.as_deref()],
+                    )
                 }
                 Err(e) => failed(&e),
             };
@@ -588,21 +682,37 @@ pub fn main() -> i32 {
                         "warning: the image is black after {} iterations: no light reaches the camera. \
                          Likely causes: the camera looks away from the geometry or from outside a closed \
                          box, the light is inside a closed object or outside the scene, every material is \
-                         black, or the lights have zero intensity",
-                        s.iterations
+                         black, or the lights have zero intensity{}",
+                        s.iterations,
+                        if (s.radius as f64) < 1e-6 * s.scene_size {
+                            format!(
+                                "; or the merge radius {} is too small for photons to land in it ({} times the scene's size)",
+                                sig(s.radius as f64),
+                                sig(s.radius as f64 / s.scene_size)
+                            )
+                        } else {
+                            String::new()
+                        }
                     );
                 }
             }
-            exit_code_after(&format!(
-                "{} iterations of {}{}",
-                s.iterations,
-                s.scene,
-                if s.partial_last_iteration {
-                    ", the last stopped partway: only some pixels hold it (the EXR's `count.iterations` channel counts each pixel's)"
-                } else {
-                    " (finished iterations only)"
-                }
-            ))
+            exit_code_after(
+                &format!(
+                    "{} iterations of {}{}",
+                    s.iterations,
+                    s.scene,
+                    if s.partial_last_iteration {
+                        ", the last stopped partway: only some pixels hold it (the EXR's `count.iterations` channel counts each pixel's)"
+                    } else {
+                        " (finished iterations only)"
+                    }
+                ),
+                &[
+                    args.out.as_deref(),
+                    args.summary.as_deref(),
+                    args.figures.as_deref(),
+                ],
+            )
         }
         Err(e) => failed(&e),
     }

@@ -54,6 +54,26 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
     note_assumptions(&scene, a.quiet);
     check_not_inputs(&outputs, &inputs_of(&scene, a))?;
     let mut settings = settings_for(&scene, a)?;
+    if a.integrator == crate::render::Integrator::Path && !a.quiet {
+        let unused: Vec<&str> = [
+            ("--nf", a.nf.is_some()),
+            ("--radius", a.radius.is_some()),
+            ("--radius-rel", !a.radius_rel.is_empty()),
+            ("--diffuse-depth", a.diffuse_depth.is_some()),
+            ("--estimator", a.estimator != crate::noise::Estimator::U),
+            ("--components", a.components.is_some()),
+        ]
+        .iter()
+        .filter(|x| x.1)
+        .map(|x| x.0)
+        .collect();
+        if !unused.is_empty() {
+            eprintln!(
+                "note: {} not used by the path tracer (it traces NB camera paths a pixel per iteration and merges nothing)",
+                unused.join(", ")
+            );
+        }
+    }
     let (w, h) = (scene.camera.width, scene.camera.height);
     let reference = match &a.reference {
         Some(p) => Some(crate::analysis::reference::load_reference(p, w, h)?),
@@ -68,12 +88,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         }
     }
     if let Some(p) = &a.nb_map {
-        settings.nb_map = Some(Arc::new(crate::output::exr::read_nb_map(
-            p,
-            w,
-            h,
-            &scene.name,
-        )?));
+        settings.nb_map = Some(Arc::new(crate::output::exr::read_nb_map(p, w, h, &scene)?));
     }
     let roi = region_of(a.roi, w, h)?;
     if let (Some(rf), Some(p)) = (&reference, &a.reference) {
@@ -183,6 +198,7 @@ pub fn render(a: &RenderArgs) -> Result<(Renderer, Summary)> {
         nb: s.nb,
         nb_map_mean: s.nb_map.as_deref().map(|m| crate::render::map_mean(m)),
         radius: s.radius,
+        scene_size: r.scene.size() as f64,
         diffuse_depth: s.diffuse_depth,
         max_length: s.max_length,
         seed: s.seed,

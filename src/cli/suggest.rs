@@ -23,7 +23,7 @@ pub struct SuggestArgs {
     /// Pilot iterations (cycled over NF and NB each at 1/2, 1 and 2x, to fit the timing model).
     /// 48: on the paper's scene a heavy-tailed camera term read from 24 iterations is so low
     /// that the decision near the optimum flips from seed to seed (benches/advice.sh).
-    #[arg(long, default_value_t = 48, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 48, allow_negative_numbers = true, value_parser = super::whole::<u64>)]
     pub pilot_iters: u64,
     /// Target relative rms of the region for the time-to-target estimate.
     #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
@@ -39,7 +39,7 @@ pub struct SuggestArgs {
     pub absolute: bool,
     /// Rounds at most: while the suggestion is recommended and lies on the edge of the box the
     /// timing model is trusted in, pilot again at the suggested counts and suggest from there.
-    #[arg(long, default_value_t = 4, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 4, allow_negative_numbers = true, value_parser = super::whole::<u32>)]
     pub rounds: u32,
     /// Render this many seconds at the current and at the suggested counts and measure.
     #[arg(long, allow_negative_numbers = true)]
@@ -56,13 +56,9 @@ pub struct SuggestArgs {
     /// reach it soonest (as --budget, at the time the counts alone would need).
     #[arg(long, allow_negative_numbers = true)]
     pub target_error: Option<f64>,
-    /// The radii tried with --budget or --target-error, as factors of the scene's.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        default_value = "0.5,0.71,1.41,2",
-        allow_negative_numbers = true
-    )]
+    /// The radii tried with --budget or --target-error, as factors of the scene's
+    /// [default: 0.5,0.71,1.41,2].
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     pub radii: Vec<f64>,
 }
 
@@ -227,7 +223,16 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
             }
         }
     }
-    if a.radii.is_empty() || a.radii.len() > 8 {
+    if r.integrator != crate::render::Integrator::Bdpm {
+        bail!(
+            "suggest plans the counts of BDPM from its noise components; the path tracer has none \
+             (drop --integrator path)"
+        );
+    }
+    if !a.radii.is_empty() && a.budget.is_none() && a.target_error.is_none() {
+        bail!("--radii is used only with --budget or --target-error (the radius is chosen for a budget)");
+    }
+    if a.radii.len() > 8 {
         bail!("--radii takes 1 to 8 factors (got {})", a.radii.len());
     }
     for (k, &f) in a.radii.iter().enumerate() {
@@ -249,6 +254,24 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
             "--target-rms must be a positive finite relative rms (got {})",
             a.target_rms
         );
+    }
+    // Relative targets above 1 ask for noise larger than the image itself.
+    if !a.absolute {
+        for (flag, v) in [
+            ("--target-rms", Some(a.target_rms)),
+            ("--target-error", a.target_error),
+        ] {
+            if let Some(v) = v.filter(|&v| v > 1.0) {
+                bail!(
+                    "{flag} {}: a relative target must be at most 1 (the image's own size); \
+                     give --absolute for a target in the image's units",
+                    super::num(v)
+                );
+            }
+        }
+    }
+    if a.then_render.is_some() && r.out.is_none() && !r.quiet {
+        eprintln!("note: --then-render without --out: the image is rendered and not written (give --out FILE.exr)");
     }
     let scene = Arc::new(super::open_scene_shown(
         &a.render.scene,
@@ -341,7 +364,11 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                     first: &first,
                     common: (final_nf, final_nb),
                     pilot_iters: a.pilot_iters,
-                    radii: &a.radii,
+                    radii: if a.radii.is_empty() {
+                        &crate::analysis::radius::stage::DEFAULT_RADII
+                    } else {
+                        &a.radii
+                    },
                     opts,
                     reuse: Some((&last_pilot, &model, &plan)),
                     model: &model,
@@ -382,7 +409,7 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
                 w,
                 h,
                 chans,
-                &[crate::output::exr::scene_attribute(&scene.name)],
+                &crate::output::exr::scene_attributes(&scene),
             )?);
         }
         // Validation compares the counts the run started at with the counts it ends at.

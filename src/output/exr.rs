@@ -193,6 +193,19 @@ pub fn scene_attribute(name: &str) -> (String, AttributeValue) {
     )
 }
 
+/// The attributes that tie a file to the scene it was made for: its path (`scene`) and the
+/// fingerprint of what it renders (`scene_fingerprint`, as shards carry): a copy of the scene
+/// elsewhere is the same scene, an edited file at the same path is not.
+pub fn scene_attributes(scene: &crate::scene::Scene) -> Vec<(String, AttributeValue)> {
+    vec![
+        scene_attribute(&scene.name),
+        (
+            "scene_fingerprint".into(),
+            AttributeValue::Text(Text::from(format!("{:016x}", scene.fingerprint()).as_str())),
+        ),
+    ]
+}
+
 fn attributes(r: &Renderer, seconds: f64) -> Vec<(String, AttributeValue)> {
     let s = &r.settings;
     let est = s.estimator.name();
@@ -324,8 +337,20 @@ impl ExrContents {
 /// The exr crate's error for `path`, said as what it means to a user: its "reference to
 /// missing bytes" (a chunk table pointing past the end) and a read past the end are a file cut
 /// short or damaged.
-fn exr_error(path: &Path, e: exr::error::Error) -> anyhow::Error {
+pub(crate) fn exr_error(path: &Path, e: exr::error::Error) -> anyhow::Error {
     let text = e.to_string();
+    if std::fs::metadata(path).is_ok_and(|m| m.len() == 0) {
+        return anyhow::anyhow!(
+            "{}: the file is empty (0 bytes), not an EXR",
+            path.display()
+        );
+    }
+    if text.contains("file identifier missing") {
+        return anyhow::anyhow!(
+            "{}: not an EXR (it does not begin as one: another kind of file)",
+            path.display()
+        );
+    }
     if text.contains("missing bytes")
         || text.contains("end of file")
         || text.contains("UnexpectedEof")
@@ -394,9 +419,16 @@ pub fn read_exr(path: &Path) -> Result<ExrContents> {
 }
 
 /// Read a per-pixel NB map written by `suggest --nb-map-out` (EXR channel `nb`).
-/// `scene`: the scene the render is of; a map tagged with another (`suggest --nb-map-out`
-/// tags its maps) is refused. A map without the tag (made elsewhere) is taken on its size.
-pub fn read_nb_map(path: &Path, width: u32, height: u32, scene: &str) -> Result<Vec<u32>> {
+/// `scene`: the scene the render is of; a map made for another (`suggest --nb-map-out` tags
+/// its maps with the scene's fingerprint, `scene_attributes`) is refused, whatever the paths
+/// say. A map tagged only with a path is checked by the path; one without a tag (made
+/// elsewhere) is taken on its size.
+pub fn read_nb_map(
+    path: &Path,
+    width: u32,
+    height: u32,
+    scene: &crate::scene::Scene,
+) -> Result<Vec<u32>> {
     // The size from the header first: a map of the wrong size is refused before it is decoded.
     let (w, h) = exr_size(path)?;
     if (w as u32, h as u32) != (width, height) {
@@ -417,19 +449,34 @@ pub fn read_nb_map(path: &Path, width: u32, height: u32, scene: &str) -> Result<
             path.display()
         );
     }
-    let ours = scene_identity(scene);
-    if let Some((_, made_for)) = attributes.iter().find(|a| a.0 == "scene") {
-        if *made_for != ours {
-            bail!(
-                "{}: the NB map was made for the scene {made_for}, not {ours}",
-                path.display()
-            );
+    let nb =
+        chans.iter().find(|c| c.0 == "nb").with_context(|| {
+            format!(
+            "{}: not an NB map: no channel `nb` (it has {}; `suggest --nb-map-out` writes NB maps)",
+            path.display(),
+            chans.iter().map(|c| c.0.as_str()).collect::<Vec<_>>().join(", ")
+        )
+        })?;
+    let ours = scene_identity(&scene.name);
+    let attr = |k: &str| attributes.iter().find(|a| a.0 == k).map(|a| a.1.clone());
+    let made_for = attr("scene").unwrap_or_else(|| "another scene".into());
+    match attr("scene_fingerprint") {
+        Some(f) => {
+            let mine = format!("{:016x}", scene.fingerprint());
+            if f != mine {
+                bail!(
+                    "{}: the NB map was made for another scene ({made_for}, fingerprint {f}; \
+                     {ours} has {mine}: its geometry, materials or lights differ)",
+                    path.display()
+                );
+            }
         }
+        None if attr("scene").is_some_and(|m| m != ours) => bail!(
+            "{}: the NB map was made for the scene {made_for}, not {ours}",
+            path.display()
+        ),
+        None => {}
     }
-    let nb = chans
-        .iter()
-        .find(|c| c.0 == "nb")
-        .with_context(|| format!("{}: no channel `nb`", path.display()))?;
     nb.1.iter()
         .map(|&x| {
             if x.is_finite() && x >= 1.0 && x <= (1 << 24) as f32 {

@@ -97,10 +97,7 @@ pub fn check_run(exr: &Path, info: &ShardInfo) -> Result<()> {
         return Ok(());
     }
     let bad = |e: ::exr::error::Error| {
-        anyhow::anyhow!(
-            "{}: the shard's EXR is damaged or truncated ({e}): render the shard again",
-            exr.display()
-        )
+        anyhow::anyhow!("{} (render the shard again)", super::exr::exr_error(exr, e))
     };
     let file = std::io::BufReader::new(
         std::fs::File::open(exr).with_context(|| format!("{}", exr.display()))?,
@@ -136,7 +133,7 @@ impl ShardInfo {
         let s = &r.settings;
         ShardInfo {
             scene: r.scene.name.clone(),
-            scene_fingerprint: format!("{:016x}", scene_fingerprint(&r.scene)),
+            scene_fingerprint: format!("{:016x}", r.scene.fingerprint()),
             width: r.width,
             height: r.height,
             nf: s.nf,
@@ -267,7 +264,11 @@ impl ShardInfo {
             ("estimator", self.estimator.clone(), o.estimator.clone()),
             ("integrator", self.integrator.clone(), o.integrator.clone()),
             ("components", self.components.clone(), o.components.clone()),
-            ("stats", self.stats.to_string(), o.stats.to_string()),
+            (
+                "noise components (off with --no-stats)",
+                if self.stats { "on" } else { "off" }.to_string(),
+                if o.stats { "on" } else { "off" }.to_string(),
+            ),
         ];
         for (what, a, b) in fields {
             if what.starts_with("scene") && self.scene_fingerprint == o.scene_fingerprint {
@@ -321,48 +322,6 @@ pub fn state_path(exr: &Path) -> PathBuf {
     let mut s = exr.as_os_str().to_owned();
     s.push(".state");
     PathBuf::from(s)
-}
-
-/// FNV-1a, 64 bit: a fingerprint stable across builds and platforms.
-struct Fnv(u64);
-
-impl Fnv {
-    fn new() -> Self {
-        Fnv(0xcbf2_9ce4_8422_2325)
-    }
-    fn bytes(&mut self, b: &[u8]) {
-        for &x in b {
-            self.0 ^= x as u64;
-            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
-        }
-    }
-    fn u32(&mut self, x: u32) {
-        self.bytes(&x.to_le_bytes());
-    }
-    fn f32(&mut self, x: f32) {
-        self.u32(x.to_bits());
-    }
-}
-
-/// The fingerprint of what a scene renders: triangles, their materials and emission, the
-/// lights and the camera (its name aside).
-pub fn scene_fingerprint(scene: &crate::scene::Scene) -> u64 {
-    let mut h = Fnv::new();
-    for (k, t) in scene.tri_vertices.iter().enumerate() {
-        t.iter().flat_map(|v| v.to_array()).for_each(|x| h.f32(x));
-        h.u32(scene.tri_material[k]);
-        scene.tri_emission[k]
-            .to_array()
-            .iter()
-            .for_each(|&x| h.f32(x));
-        if let Some(n) = &scene.tri_normals[k] {
-            n.iter().flat_map(|v| v.to_array()).for_each(|x| h.f32(x));
-        }
-    }
-    h.bytes(format!("{:?}", scene.materials).as_bytes());
-    h.bytes(format!("{:?}", scene.lights).as_bytes());
-    h.bytes(format!("{:?}", scene.camera).as_bytes());
-    h.0
 }
 
 fn put_f64(w: &mut Vec<u8>, x: f64) {

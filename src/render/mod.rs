@@ -148,9 +148,7 @@ pub struct IterationStats {
 mod memory;
 pub use memory::*;
 
-/// Most segments of a path, and most diffuse scatterings of a camera path (the MIS partial
-/// sums and path buffers are sized by them).
-pub const MAX_LENGTH: u32 = 1024;
+pub use crate::scene::MAX_LENGTH;
 
 /// Side of the tiles over which the per-pixel tail map pools its draws.
 pub const TAIL_TILE: u32 = 8;

@@ -1,6 +1,7 @@
 //! The TOML scene file: camera, meshes, point lights and render defaults; and the scenes
 //! compiled into the binary.
 
+use super::lint::quoted;
 use super::Camera;
 use super::{err, load_obj, read_text_lossy, RenderDefaults, Scene, SceneError, MAX_COORDINATE};
 use glam::Vec3;
@@ -113,6 +114,58 @@ fn finite3(a: [f32; 3]) -> bool {
     a.iter().all(|x| x.is_finite())
 }
 
+/// Where `key` of the `index`-th table `table` (`camera`, `light`, `render`) is set in the
+/// scene text: " at line N"; empty where it is not found (a default, an inline table).
+fn line_of(text: &str, table: &str, index: usize, key: &str) -> String {
+    let mut current = String::new();
+    let mut seen: usize = 0;
+    for (k, line) in text.lines().enumerate() {
+        let t = line.trim();
+        if let Some(h) = t.strip_prefix('[') {
+            let name = h
+                .trim_start_matches('[')
+                .split(']')
+                .next()
+                .unwrap_or("")
+                .trim();
+            current = name.to_string();
+            if current == table {
+                seen += 1;
+            }
+            continue;
+        }
+        let at_key = t
+            .strip_prefix(key)
+            .is_some_and(|r| r.trim_start().starts_with('='));
+        if current == table && seen == index + 1 && at_key {
+            return format!(" at line {}", k + 1);
+        }
+    }
+    String::new()
+}
+
+/// toml's type errors in the scene's words: Rust's type names become what a scene writes.
+fn plain_toml_message(m: &str) -> String {
+    let mut m = m
+        .replace("expected u32", "expected a whole number")
+        .replace("expected u64", "expected a whole number")
+        .replace("expected f32", "expected a number")
+        .replace("expected f64", "expected a number")
+        .replace("expected struct CameraDef", "expected a [camera] table")
+        .replace(
+            "expected struct RenderDefaults",
+            "expected a [render] table",
+        )
+        .replace(
+            "expected an array of length 3",
+            "expected three numbers [x, y, z]",
+        );
+    if m.contains("expected a sequence") {
+        m += " (meshes and lights are arrays of tables: write [[mesh]] and [[light]])";
+    }
+    m
+}
+
 /// The largest scene file read (a scene of 100000 point lights is about 10 MB).
 pub const MAX_SCENE_FILE: u64 = 64 << 20;
 
@@ -207,6 +260,12 @@ fn obj_scene(path: &Path, shown: &str, resolver: &FsResolver) -> Result<Scene, S
 /// Load a scene file from disk: scene TOML, or a bare OBJ (`obj_scene`).
 pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
     let shown = path.display().to_string();
+    if path.as_os_str() == "-" {
+        return Err(err(
+            &shown,
+            "a scene is read from a file, not from standard input: save it and give its name",
+        ));
+    }
     // Its kind and size first, from the metadata: opening a FIFO would wait for a writer,
     // and a device or a huge file would be read until memory runs out.
     let m = std::fs::metadata(path)
@@ -245,8 +304,20 @@ pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
     let mut scene = if is_obj {
         obj_scene(path, &shown, &resolver)?
     } else {
-        let text = std::fs::read_to_string(path)
+        let bytes = std::fs::read(path)
             .map_err(|e| err(&shown, format!("cannot read the scene file: {e}")))?;
+        let text = String::from_utf8(bytes).map_err(|e| {
+            let ok = &e.as_bytes()[..e.utf8_error().valid_up_to()];
+            let line = ok.iter().filter(|&&b| b == b'\n').count() + 1;
+            let col = ok.len() - ok.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1) + 1;
+            err(
+                &shown,
+                format!(
+                    "the scene file is not UTF-8 text: byte {} (line {line}, column {col}) is not valid UTF-8",
+                    ok.len() + 1
+                ),
+            )
+        })?;
         parse_scene(&shown, &text, &resolver)?
     };
     // A bare OBJ is read through the resolver: it is not listed twice.
@@ -289,45 +360,97 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
             let before = &text[..sp.start.min(text.len())];
             let line = before.matches('\n').count() + 1;
             let col = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
-            let src = text.lines().nth(line - 1).unwrap_or("").trim();
+            let src = quoted(text.lines().nth(line - 1).unwrap_or(""));
             format!(" at line {line}, column {col} (`{src}`)")
         });
+        // A mesh under another name is read as TOML: say what it looks like.
+        let first = text
+            .lines()
+            .map(str::trim)
+            .find(|l| !l.is_empty() && !l.starts_with('#'))
+            .unwrap_or("");
+        let obj_like = ["v ", "vn ", "vt ", "f ", "o ", "g ", "mtllib ", "usemtl "]
+            .iter()
+            .any(|k| first.starts_with(k));
         err(
             shown,
-            format!("malformed scene TOML{place}: {}", e.message()),
+            format!(
+                "malformed scene TOML{place}: {}{}",
+                plain_toml_message(e.message()),
+                if obj_like {
+                    " (the file reads as an OBJ mesh: a bare mesh is taken as a scene when its name ends in .obj)"
+                } else {
+                    ""
+                }
+            ),
         )
     })?;
     let cam = file
         .camera
         .ok_or_else(|| err(shown, "no [camera] table: a scene needs a camera"))?;
-    if !(finite3(cam.eye) && finite3(cam.target) && finite3(cam.up)) {
-        return Err(err(shown, "camera eye/target/up must be finite numbers"));
-    }
+    let at = |table: &str, index: usize, key: &str| line_of(text, table, index, key);
     for (what, v) in [("eye", cam.eye), ("target", cam.target), ("up", cam.up)] {
+        if !finite3(v) {
+            return Err(err(
+                shown,
+                format!(
+                    "camera.{what} = {v:?}{}: each coordinate must be a finite number",
+                    at("camera", 0, what)
+                ),
+            ));
+        }
         if let Some(x) = v.iter().find(|x| x.abs() > MAX_COORDINATE) {
             return Err(err(
                 shown,
                 format!(
-                    "camera {what} {v:?} has a coordinate {x:e}, beyond the {MAX_COORDINATE:e} bdpm accepts"
+                    "camera.{what} = {v:?}{} has a coordinate {x:e}, beyond the {MAX_COORDINATE:e} bdpm accepts",
+                    at("camera", 0, what)
                 ),
             ));
         }
     }
-    if cam.width == 0 || cam.height == 0 {
-        return Err(err(shown, "camera width and height must be at least 1"));
+    for (what, v) in [("width", cam.width), ("height", cam.height)] {
+        if v == 0 {
+            return Err(err(
+                shown,
+                format!(
+                    "camera.{what} = 0{}: an image side must be 1 to 16384 pixels",
+                    at("camera", 0, what)
+                ),
+            ));
+        }
     }
     if !(cam.vfov_deg > 0.0 && cam.vfov_deg < 179.0) {
         return Err(err(
             shown,
-            "camera vfov_deg must be between 0 and 179 degrees",
+            format!(
+                "camera.vfov_deg = {}{}: the vertical field of view must lie above 0 and below 179 degrees",
+                cam.vfov_deg,
+                at("camera", 0, "vfov_deg")
+            ),
         ));
     }
     let forward = (vec3(cam.target) - vec3(cam.eye)).normalize_or_zero();
     let right = forward.cross(vec3(cam.up)).normalize_or_zero();
-    if forward == Vec3::ZERO || right == Vec3::ZERO {
+    if forward == Vec3::ZERO {
         return Err(err(
             shown,
-            "camera target equals eye, or up is parallel to the view direction",
+            format!(
+                "camera.target = {:?}{} is the eye's position: the camera looks nowhere",
+                cam.target,
+                at("camera", 0, "target")
+            ),
+        ));
+    }
+    if right == Vec3::ZERO {
+        return Err(err(
+            shown,
+            format!(
+                "camera.up = {:?}{} is zero or parallel to the view direction {:?} (target - eye): give a direction across it",
+                cam.up,
+                at("camera", 0, "up"),
+                (vec3(cam.target) - vec3(cam.eye)).to_array()
+            ),
         ));
     }
     let up = right.cross(forward);
@@ -345,14 +468,30 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
         meshes.push(load_obj(&m.obj, resolver)?);
     }
     let mut points = Vec::new();
-    for l in &file.light {
+    for (k, l) in file.light.iter().enumerate() {
         if l.kind != "point" {
-            return Err(err(shown, format!("unknown light type \"{}\" (supported: \"point\"; area lights come from Ke in the MTL)", l.kind)));
+            return Err(err(shown, format!("light {} ([[light]] number {}){}: unknown type \"{}\" (supported: \"point\"; area lights come from Ke in the MTL)", k + 1, k + 1, at("light", k, "type"), l.kind)));
         }
-        if !finite3(l.position) || !finite3(l.intensity) || l.intensity.iter().any(|&x| x < 0.0) {
+        if !finite3(l.position) {
             return Err(err(
                 shown,
-                "light position and intensity must be finite, intensity non-negative",
+                format!(
+                    "light {}: position = {:?}{}: each coordinate must be a finite number",
+                    k + 1,
+                    l.position,
+                    at("light", k, "position")
+                ),
+            ));
+        }
+        if !finite3(l.intensity) || l.intensity.iter().any(|&x| x < 0.0) {
+            return Err(err(
+                shown,
+                format!(
+                    "light {}: intensity = {:?}{}: each channel must be a finite number, 0 or more",
+                    k + 1,
+                    l.intensity,
+                    at("light", k, "intensity")
+                ),
             ));
         }
         points.push((vec3(l.position), vec3(l.intensity)));
@@ -364,15 +503,17 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
             format!("render.radius = {a} and render.radius_rel = {b} both given: say one"),
         ));
     }
-    if let Some(l) = file.light.iter().find(|l| {
+    if let Some((k, l)) = file.light.iter().enumerate().find(|(_, l)| {
         let p = vec3(l.intensity);
         p.max_element() > super::MAX_EMISSION
     }) {
         return Err(err(
             shown,
             format!(
-                "light intensity {:?} is too large (at most {:e} per channel: the EXR stores the moments, squares of the radiance, as 32-bit floats)",
+                "light {}: intensity = {:?}{} is too large (at most {:e} per channel: the EXR stores the moments, squares of the radiance, as 32-bit floats)",
+                k + 1,
                 l.intensity,
+                at("light", k, "intensity"),
                 super::MAX_EMISSION
             ),
         ));
@@ -381,7 +522,10 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
         if !(x > 0.0 && x.is_finite()) {
             return Err(err(
                 shown,
-                format!("render.radius must be a positive number (got {x})"),
+                format!(
+                    "render.radius = {x}{}: the radius must be a positive number",
+                    at("render", 0, "radius")
+                ),
             ));
         }
     }
@@ -389,12 +533,38 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
         if !(x > 0.0 && x.is_finite()) {
             return Err(err(
                 shown,
-                format!("render.radius_rel must be a positive number (got {x})"),
+                format!(
+                    "render.radius_rel = {x}{}: the radius must be a positive number",
+                    at("render", 0, "radius_rel")
+                ),
             ));
         }
     }
-    if r.nf == Some(0) || r.nb == Some(0) {
-        return Err(err(shown, "render.nf and render.nb must be at least 1"));
+    for (key, v, lo) in [
+        ("max_length", r.max_length, 2),
+        ("diffuse_depth", r.diffuse_depth, 0),
+    ] {
+        if let Some(v) = v.filter(|&v| v < lo || v > super::MAX_LENGTH) {
+            return Err(err(
+                shown,
+                format!(
+                    "render.{key} = {v}{}: it must be {lo} to {} segments",
+                    at("render", 0, key),
+                    super::MAX_LENGTH
+                ),
+            ));
+        }
+    }
+    for (key, v) in [("nf", r.nf), ("nb", r.nb)] {
+        if v == Some(0) {
+            return Err(err(
+                shown,
+                format!(
+                    "render.{key} = 0{}: at least 1 path per iteration",
+                    at("render", 0, key)
+                ),
+            ));
+        }
     }
     if meshes.iter().all(|m| m.tris.is_empty()) {
         return Err(err(

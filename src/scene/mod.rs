@@ -7,7 +7,9 @@
 //! only the base modules (`arch`, `rng`).
 
 mod file;
+mod fingerprint;
 pub mod geometry;
+mod lint;
 pub mod material;
 mod obj;
 pub mod offset;
@@ -17,10 +19,9 @@ pub use file::{
     default_scene, embedded_scene, load_scene, open_scene, parse_scene, EmbeddedResolver, Resolver,
     EMBEDDED,
 };
+pub use lint::{MAX_COORDINATE, MAX_FACE_CORNERS};
 pub use material::{Material, DEFAULT_MATERIAL};
-pub use obj::{
-    load_obj, normalise_mtl_obj, read_text_lossy, MAX_COORDINATE, MAX_FACE_CORNERS, MAX_MESH_FILE,
-};
+pub use obj::{load_obj, normalise_mtl_obj, read_text_lossy, MAX_MESH_FILE};
 
 use geometry::Geometry;
 use glam::Vec3;
@@ -147,6 +148,11 @@ pub struct SurfaceHit {
 /// and a pixel beside a light of 1e12 keeps them six orders of magnitude below f32's
 /// largest value in the paper's box (tests/attack.rs).
 pub const MAX_EMISSION: f32 = 1e12;
+
+/// Most segments of a path, and most diffuse scatterings of a camera path (the renderer's MIS
+/// partial sums and path buffers are sized by them; a scene's render defaults are checked
+/// against them).
+pub const MAX_LENGTH: u32 = 1024;
 
 pub struct MeshData {
     pub tris: Vec<[Vec3; 3]>,

@@ -2,6 +2,7 @@
 //! (short colour lines, whitespace runs, empty names, Latin-1) accepted.
 
 use super::file::Resolver;
+use super::lint::{self, MAX_COORDINATE};
 use super::{err, Material, MeshData, SceneError, DEFAULT_MATERIAL};
 use glam::Vec3;
 use std::io::{BufReader, Cursor};
@@ -99,27 +100,6 @@ fn is_plain(line: &str) -> bool {
     words_ok && !matches!(key, "Ka" | "Kd" | "Ks" | "Ke" | "Tf" | "newmtl" | "usemtl")
 }
 
-/// Largest vertex coordinate accepted: far beyond any scene, small enough that extents,
-/// areas and the BVH's bounds stay finite in f32 (obvhs indexes out of bounds on an extent
-/// that overflows).
-pub const MAX_COORDINATE: f32 = 1e15;
-
-/// The most corners one face may have. tobj triangulates a polygon in time that grows with
-/// the square of its corners, and recursion as deep: 16384 corners take 0.6 s, 200000 took
-/// 91 s and then overflowed the loader's stack.
-pub const MAX_FACE_CORNERS: usize = 16384;
-
-/// The first face line with more than MAX_FACE_CORNERS corners: (line number, corners).
-fn oversized_face(text: &str) -> Option<(usize, usize)> {
-    text.lines().enumerate().find_map(|(k, line)| {
-        let mut w = line.split_whitespace();
-        (w.next() == Some("f"))
-            .then(|| w.count())
-            .filter(|&n| n > MAX_FACE_CORNERS)
-            .map(|n| (k + 1, n))
-    })
-}
-
 /// The material of an MTL entry and its emission. Values outside what the material can be
 /// (an albedo or reflectance outside [0, 1], an index of refraction below 1 or not a number,
 /// a negative emission) are clamped, each with a warning naming the material and the value.
@@ -186,66 +166,6 @@ fn parse_material(m: &tobj::Material, shown: &str, warnings: &mut Vec<String>) -
 }
 
 /// Load one OBJ (and its MTL) through the resolver.
-/// Where an OBJ the reader refused goes wrong, for its message (tobj's errors name no line):
-/// the first vertex, normal or texture line whose numbers do not parse, or face whose index
-/// does not parse or points past what was defined before it ("at line 12 (`f 1 2 9`):
-/// vertex 9 of 4"). None where no line is to blame.
-fn locate_problem(text: &str) -> Option<String> {
-    // Long: one pass over the lines with the three counts a face's indices are checked
-    // against.
-    let mut counts = [0i64; 3]; // v, vt, vn
-    for (k, line) in text.lines().enumerate() {
-        let mut words = line.split_whitespace();
-        let Some(key) = words.next() else { continue };
-        let at = |why: String| format!("at line {} (`{}`): {why}", k + 1, line.trim());
-        let kinds = ["vertex", "texture coordinate", "normal"];
-        match key {
-            "v" | "vt" | "vn" => {
-                let need = if key == "vt" { 1 } else { 3 };
-                let nums: Vec<&str> = words.collect();
-                if let Some(bad) = nums.iter().find(|w| w.parse::<f32>().is_err()) {
-                    return Some(at(format!("`{bad}` is not a number")));
-                }
-                if nums.len() < need {
-                    return Some(at(format!("{need} numbers needed, {} given", nums.len())));
-                }
-                counts[match key {
-                    "v" => 0,
-                    "vt" => 1,
-                    _ => 2,
-                }] += 1;
-            }
-            "f" => {
-                let corners: Vec<&str> = words.collect();
-                if corners.len() < 3 {
-                    return Some(at(format!(
-                        "a face needs 3 corners, {} given",
-                        corners.len()
-                    )));
-                }
-                for c in corners {
-                    for (j, part) in c.split('/').take(3).enumerate() {
-                        if part.is_empty() && j > 0 {
-                            continue;
-                        }
-                        let Ok(i) = part.parse::<i64>() else {
-                            return Some(at(format!("`{part}` is not an index")));
-                        };
-                        let n = counts[j];
-                        // 1-based, or negative: counted back from the last defined.
-                        let ok = (i > 0 && i <= n) || (i < 0 && -i <= n);
-                        if !ok {
-                            return Some(at(format!("{} {i} of {n} defined before it", kinds[j])));
-                        }
-                    }
-                }
-            }
-            _ => {}
-        }
-    }
-    None
-}
-
 pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneError> {
     // Long: reading an OBJ with tobj and checking every face, material and value it gives, in
     // file order, so each message names what it found where.
@@ -265,19 +185,21 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
         .unwrap_or_default();
     let mut warnings = Vec::new();
     let text = normalise_mtl_obj(&text);
-    if let Some((line, n)) = oversized_face(&text) {
-        return Err(err(
-            &shown,
-            format!(
-                "at line {line}: a face of {n} corners; at most {MAX_FACE_CORNERS} are taken \
-                 (a polygon is triangulated in time that grows with the square of its corners: \
-                 split it)"
-            ),
+    let lines_and_points = lint::face_shapes(&text).map_err(|e| err(&shown, e))?;
+    // tobj reads a polyline of three points as a triangle: they are no surfaces.
+    let text = if lines_and_points > 0 {
+        warnings.push(format!(
+            "{shown}: left out {lines_and_points} polyline and point element(s) (`l`, `p`): they are not surfaces"
         ));
-    }
+        lint::without_lines_and_points(&text)
+    } else {
+        text
+    };
     let mut reader = BufReader::new(Cursor::new(text.as_bytes()));
     // Why a material library failed, for the warning (tobj only says "open file failed").
     let mtl_problem = std::cell::RefCell::new(None::<String>);
+    // What each library says that bdpm does not use, for the warnings.
+    let mtl_said = std::cell::RefCell::new(Vec::<String>::new());
     // The material libraries read, to name them in warnings.
     let mtl_read = std::cell::RefCell::new(Vec::<String>::new());
     let _stage = super::progress::enter(super::progress::Phase::Parsing);
@@ -287,12 +209,20 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
             let rel_s = rel.to_string_lossy().replace('\\', "/");
             match resolver.read(&rel_s) {
                 Ok(s) => {
-                    mtl_read.borrow_mut().push(resolver.display(&rel_s));
+                    let lib = resolver.display(&rel_s);
+                    mtl_read.borrow_mut().push(lib.clone());
                     let s = normalise_mtl_obj(&s);
+                    let (problem, notes) = lint::mtl_notes(&s);
+                    mtl_said
+                        .borrow_mut()
+                        .extend(notes.into_iter().map(|n| format!("{lib}: {n}")));
                     let r = tobj::load_mtl_buf(&mut BufReader::new(Cursor::new(s.into_bytes())));
                     if let Err(e) = &r {
-                        *mtl_problem.borrow_mut() =
-                            Some(format!("{}: {e}", resolver.display(&rel_s)));
+                        // tobj names no line: the first line whose numbers do not parse.
+                        *mtl_problem.borrow_mut() = Some(match problem {
+                            Some(p) => format!("{lib} {p}"),
+                            None => format!("{lib}: {e}"),
+                        });
                     }
                     r
                 }
@@ -304,16 +234,17 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
         })
     }))
     .map_err(|_| {
-        let at = locate_problem(&text).map_or(String::new(), |w| format!(", {w}"));
+        let at = lint::locate_problem(&text).map_or(String::new(), |w| format!(", {w}"));
         err(
             &shown,
             format!("the OBJ/MTL reader failed on this file (malformed input){at}"),
         )
     })?;
     let (models, mats) = loaded.map_err(|e| {
-        let at = locate_problem(&text).map_or(String::new(), |w| format!(", {w}"));
+        let at = lint::locate_problem(&text).map_or(String::new(), |w| format!(", {w}"));
         err(&shown, format!("malformed OBJ: {e}{at}"))
     })?;
+    let loaded_mtl = mats.is_ok();
     let mats = match mats {
         Ok(m) => m,
         Err(e) => {
@@ -333,6 +264,16 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
     } else {
         libraries
     };
+    warnings.extend(mtl_said.into_inner());
+    let names: Vec<&str> = mats.iter().map(|m| m.name.as_str()).collect();
+    // (where a library failed to load, that warning says why its materials are missing)
+    if loaded_mtl {
+        warnings.extend(
+            lint::unknown_materials(&text, &names)
+                .into_iter()
+                .map(|w| format!("{shown} {w}")),
+        );
+    }
     let parsed: Vec<(Material, Vec3)> = mats
         .iter()
         .map(|m| parse_material(m, &mtl_shown, &mut warnings))
@@ -346,7 +287,7 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
         .find(|(_, (_, e))| e.is_nan() || e.max_element() > super::MAX_EMISSION)
     {
         return Err(err(
-            &shown,
+            &mtl_shown,
             if e.is_nan() {
                 format!(
                     "material \"{}\": emission Ke {e} is not a number (give three numbers from 0 to {:e})",
@@ -370,22 +311,19 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
     };
     for model in &models {
         let mesh = &model.mesh;
-        if mesh.positions.iter().any(|x| !x.is_finite()) {
+        // tobj's positions name no line: the first vertex line to blame is found then.
+        if let Some(x) = mesh
+            .positions
+            .iter()
+            .find(|x| !x.is_finite() || x.abs() > MAX_COORDINATE)
+        {
             return Err(err(
                 &shown,
-                format!(
-                    "object \"{}\" has a NaN or infinite vertex coordinate",
-                    model.name
-                ),
-            ));
-        }
-        if let Some(x) = mesh.positions.iter().find(|x| x.abs() > MAX_COORDINATE) {
-            return Err(err(
-                &shown,
-                format!(
-                    "object \"{}\" has a vertex coordinate {x:e}, beyond the {MAX_COORDINATE:e} bdpm accepts",
-                    model.name
-                ),
+                lint::locate_value(&text, "v").unwrap_or_else(|| {
+                    format!(
+                        "a vertex coordinate {x:e} is not finite or beyond the {MAX_COORDINATE:e} bdpm accepts"
+                    )
+                }),
             ));
         }
         let has_normals =
@@ -393,7 +331,8 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
         if has_normals && mesh.normals.iter().any(|x| !x.is_finite()) {
             return Err(err(
                 &shown,
-                format!("object \"{}\" has a NaN or infinite normal", model.name),
+                lint::locate_value(&text, "vn")
+                    .unwrap_or_else(|| "a normal is not a finite vector".into()),
             ));
         }
         let (mat, emit) = mesh
@@ -446,14 +385,21 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
         }
     }
     if out.tris.is_empty() {
-        return Err(err(&shown, "the OBJ has no faces"));
+        return Err(err(
+            &shown,
+            match lint::statements(&text) {
+                (n, 0) if n > 0 => format!(
+                    "the OBJ has no faces: none of its {n} lines is an OBJ statement (v, f, ...): is it an OBJ file?"
+                ),
+                _ => "the OBJ has no faces".to_string(),
+            },
+        ));
     }
     Ok(out)
 }
 
 #[cfg(test)]
 mod tests {
-    use super::locate_problem;
 
     /// The lines `normalise_mtl_obj` copies as they are are those it would rewrite into
     /// themselves.
@@ -525,34 +471,5 @@ mod tests {
             }
         }
         assert!(plain > 500, "{plain} plain lines");
-    }
-
-    #[test]
-    fn a_refused_obj_names_its_line() {
-        let base = "v 0 0 0\nv 1 0 0\nv 1 1 0\n";
-        let say = |tail: &str| locate_problem(&format!("{base}{tail}"));
-        assert_eq!(
-            say("f 1 2 9\n").as_deref(),
-            Some("at line 4 (`f 1 2 9`): vertex 9 of 3 defined before it")
-        );
-        assert_eq!(
-            say("vn 0 0 1\nf 1//1 2//2 3//1\n").as_deref(),
-            Some("at line 5 (`f 1//1 2//2 3//1`): normal 2 of 1 defined before it")
-        );
-        assert_eq!(
-            say("v 1 x 0\n").as_deref(),
-            Some("at line 4 (`v 1 x 0`): `x` is not a number")
-        );
-        assert_eq!(
-            say("f 1 2\n").as_deref(),
-            Some("at line 4 (`f 1 2`): a face needs 3 corners, 2 given")
-        );
-        assert_eq!(
-            say("f 1 a 3\n").as_deref(),
-            Some("at line 4 (`f 1 a 3`): `a` is not an index")
-        );
-        // Negative indices count back; a good file has nothing to blame.
-        assert_eq!(say("f -1 -2 -3\nf 1 2 3\n"), None);
-        assert!(say("f -4 1 2\n").is_some());
     }
 }

@@ -13,6 +13,10 @@ use crate::signal::interrupted;
 use anyhow::{Context, Result};
 use std::sync::Arc;
 
+/// The radii tried where none are given (`suggest --radii`, the viewer), as factors of the
+/// scene's.
+pub const DEFAULT_RADII: [f64; 4] = [0.5, 0.71, 1.41, 2.0];
+
 /// What the stage decides for.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Aim {

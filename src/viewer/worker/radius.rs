@@ -9,9 +9,6 @@ use crate::analysis::radius::RadiusDecision;
 /// The least pilot iterations of each radius (`suggest --pilot-iters`' default).
 const PILOT_ITERS: u64 = 48;
 
-/// The radii tried beside the current one (`suggest --radii`' default).
-const RADII: [f64; 4] = [0.5, 0.71, 1.41, 2.0];
-
 impl Worker {
     /// Run the radius stage for `budget` seconds of rendering. The render waits meanwhile
     /// (the pilots are renders of their own, 5% of the budget each at least); each pilot is
@@ -47,7 +44,7 @@ impl Worker {
             first: &first,
             common,
             pilot_iters: PILOT_ITERS,
-            radii: &RADII,
+            radii: &stage::DEFAULT_RADII,
             opts,
             reuse: None,
             model: &model,
