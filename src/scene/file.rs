@@ -28,8 +28,9 @@ struct CameraDef {
     #[serde(default = "default_up")]
     up: [f32; 3],
     vfov_deg: f32,
-    width: u32,
-    height: u32,
+    /// Either may be left to the command line (`--width`, `--height`; `open_scene` asks).
+    width: Option<u32>,
+    height: Option<u32>,
 }
 
 fn default_up() -> [f32; 3] {
@@ -356,11 +357,15 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
     // found.
     let file: SceneFile = toml::from_str(text).map_err(|e| {
         // Where: the line and column of the span toml reports, and the line itself.
+        let mut single = "";
         let place = e.span().map_or(String::new(), |sp| {
             let before = &text[..sp.start.min(text.len())];
             let line = before.matches('\n').count() + 1;
             let col = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
             let src = quoted(text.lines().nth(line - 1).unwrap_or(""));
+            if src.starts_with("[[camera]]") || src.starts_with("[[render]]") {
+                single = " ([camera] and [render] are single tables: one pair of brackets)";
+            }
             format!(" at line {line}, column {col} (`{src}`)")
         });
         // A mesh under another name is read as TOML: say what it looks like.
@@ -375,7 +380,7 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
         err(
             shown,
             format!(
-                "malformed scene TOML{place}: {}{}",
+                "malformed scene TOML{place}: {}{single}{}",
                 plain_toml_message(e.message()),
                 if obj_like {
                     " (the file reads as an OBJ mesh: a bare mesh is taken as a scene when its name ends in .obj)"
@@ -410,7 +415,7 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
         }
     }
     for (what, v) in [("width", cam.width), ("height", cam.height)] {
-        if v == 0 {
+        if v == Some(0) {
             return Err(err(
                 shown,
                 format!(
@@ -460,12 +465,23 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
         right,
         up,
         tan_half_vfov: (cam.vfov_deg.to_radians() * 0.5).tan(),
-        width: cam.width,
-        height: cam.height,
+        // (0: not given; `open_scene` takes the command line's or says so)
+        width: cam.width.unwrap_or(0),
+        height: cam.height.unwrap_or(0),
     };
     let mut meshes = Vec::new();
-    for m in &file.mesh {
-        meshes.push(load_obj(&m.obj, resolver)?);
+    for (k, m) in file.mesh.iter().enumerate() {
+        let entry = format!("mesh {} (obj = {:?}{})", k + 1, m.obj, at("mesh", k, "obj"));
+        if m.obj.trim().is_empty() {
+            return Err(err(shown, format!("{entry}: the OBJ file's name is empty")));
+        }
+        // A file that cannot be read is named with the entry that names it.
+        meshes.push(load_obj(&m.obj, resolver).map_err(|mut e| {
+            if e.problem.starts_with("cannot read") {
+                e.problem = format!("{} (named by {entry} in {shown})", e.problem);
+            }
+            e
+        })?);
     }
     let mut points = Vec::new();
     for (k, l) in file.light.iter().enumerate() {
@@ -588,6 +604,12 @@ pub fn open_scene(name: &str, width: Option<u32>, height: Option<u32>) -> anyhow
     );
     // Each side named by where it came from: the flag, or the scene's camera.
     for (side, given, v) in [("width", width, w), ("height", height, h)] {
+        if v == 0 && given.is_none() {
+            anyhow::bail!(
+                "{}: camera.{side} is not given: set it in [camera] or give --{side}",
+                scene.name
+            );
+        }
         if !(1..=16384).contains(&v) {
             let from = match given {
                 Some(_) => format!("--{side} {v}"),

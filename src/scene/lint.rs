@@ -264,11 +264,46 @@ pub fn mtl_notes(text: &str) -> (Option<String>, Vec<String>) {
     let mut problem = None;
     let (mut textures, mut ignored, mut unknown): (Vec<&str>, Vec<&str>, Vec<usize>) =
         (Vec::new(), Vec::new(), Vec::new());
+    let (mut names, mut odd): (Vec<&str>, Vec<String>) = (Vec::new(), Vec::new());
     for (k, line) in text.lines().enumerate() {
         let mut w = line.split_whitespace();
         let Some(key) = w.next() else { continue };
         if key.starts_with('#') {
             continue;
+        }
+        if key == "newmtl" {
+            let name = line.trim_start()["newmtl".len()..].trim();
+            if names.contains(&name) {
+                odd.push(at(
+                    k,
+                    line,
+                    format!("a second material \"{name}\": the last one is used"),
+                ));
+            }
+            names.push(name);
+        } else if names.is_empty() && odd.is_empty() {
+            odd.push(at(
+                k,
+                line,
+                "a statement before any newmtl belongs to no material: ignored",
+            ));
+        }
+        if key == "illum" {
+            if let Some(m) = line
+                .split_whitespace()
+                .nth(1)
+                .and_then(|x| x.parse::<u32>().ok())
+            {
+                if m > 10 {
+                    odd.push(at(
+                        k,
+                        line,
+                        format!(
+                            "illum {m} is no MTL illumination model (0 to 10): taken as Lambert"
+                        ),
+                    ));
+                }
+            }
         }
         if MTL_NUMERIC.contains(&key) || key == "illum" {
             let bad = if key == "illum" {
@@ -290,7 +325,7 @@ pub fn mtl_notes(text: &str) -> (Option<String>, Vec<String>) {
             unknown.push(k);
         }
     }
-    let mut notes = Vec::new();
+    let mut notes = odd;
     if !textures.is_empty() {
         notes.push(format!(
             "texture maps are not used ({}): the colours are Kd, Ks and Ke",
@@ -398,5 +433,10 @@ mod tests {
         );
         assert_eq!(notes.len(), 3, "{notes:?}");
         assert!(notes[2].starts_with("1 line(s) not understood") && notes[2].contains("line 5"));
+        let (_, notes) = mtl_notes("Kd 1 1 1\nnewmtl a\nillum 42\nnewmtl a\n");
+        assert_eq!(notes.len(), 3, "{notes:?}");
+        assert!(notes[0].starts_with("at line 1") && notes[0].contains("before any newmtl"));
+        assert!(notes[1].starts_with("at line 3") && notes[1].contains("illum 42 is no MTL"));
+        assert!(notes[2].starts_with("at line 4") && notes[2].contains("a second material \"a\""));
     }
 }
