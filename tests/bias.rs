@@ -134,3 +134,62 @@ fn the_radius_decision_follows_the_bias_and_the_noise() {
     eprintln!("{}", short.decided_by);
     assert!(short.factor >= 1.0, "{short:#?}");
 }
+
+/// A step in the photons' density: the plane ends at an edge inside the view, so a pixel whose
+/// kernel disc reaches past the edge finds fewer photons. Where the disc is smaller than the
+/// pixel and the edge runs through the pixel's middle, the pixel's bias is the disc's missing
+/// part averaged over the pixel: of order r exactly (p = 1; noise-model §8), at every nested
+/// radius. The estimate made without a reference must find p = 1 within 2 se and the bias
+/// within [0.6, 1.6] of the bias measured against the closed form. (1280 iterations: at 640
+/// the exponent's se is 0.25 and the estimate only a lower bound. At 0.62 of a pixel, past
+/// the pixel's half, p falls to 0.79 ± 0.05: the disc then reaches beyond the pixel, and over
+/// many pixels the bias^2 of an edge grows as r, p = 0.5.)
+#[test]
+fn a_step_edge_has_a_bias_of_order_r() {
+    let (h, res) = (1.0f64, 24u32);
+    // The edge through the middle of pixel column 8: sx = (2 * 8.5 / res - 1) tan 30.
+    let t = 30f64.to_radians().tan();
+    let edge = -2.0 * (2.0 * 8.5 / res as f64 - 1.0) * t;
+    let scene = plane_scene_to(h as f32, res, edge as f32);
+    let y: Vec<f64> = (0..res * res)
+        .map(|p| analytic_pixel_to(h, res, p % res, p / res, 16, edge))
+        .collect();
+    let truth = Reference {
+        width: res,
+        height: res,
+        rgb: y.iter().map(|&v| [v as f32; 3]).collect(),
+        y,
+        var: None,
+        iters: None,
+        var_unknown: None,
+        origin: Vec::new(),
+    };
+    // A pixel is 2 tan 30 * 2 / res = 0.096 wide: radii of 0.31 and 0.47 of it.
+    for radius in [0.03f32, 0.045] {
+        let mut r = Renderer::new(
+            scene.clone(),
+            settings(100_000, 4, radius, Integrator::Bdpm),
+        )
+        .unwrap();
+        for _ in 0..1280 {
+            r.iterate();
+        }
+        // The edge's column, rows away from the image's border.
+        let roi = [8, 4, 9, 20];
+        let e = error_estimate(&r.accum, res, res, r.roi_pixels(roi)).unwrap();
+        let m = reference_error(&r.accum, r.roi_pixels(roi), &truth, false).unwrap();
+        let (b, mb) = (e.bias2.value.unwrap(), m.bias2.value.unwrap());
+        let ratio = (b / mb).sqrt();
+        let (p, ps) = (e.p.value.unwrap(), e.p.se.unwrap());
+        let say = format!(
+            "radius {radius}: {}; measured bias^2 {mb:.3e} ± {:.1e}, variance {:.1e}; ratio {ratio:.2}",
+            e.line(),
+            m.bias2.se.unwrap(),
+            m.variance.value.unwrap()
+        );
+        eprintln!("{say}");
+        assert!(e.resolved && e.reliable, "{say}");
+        assert!((p - 1.0).abs() <= 2.0 * ps, "{say}");
+        assert!((0.6..=1.6).contains(&ratio), "{say}");
+    }
+}

@@ -34,10 +34,17 @@ pub fn paper_scene(w: u32, h: u32) -> Arc<Scene> {
 /// A 20 x 20 gray (albedo 0.5) plane at y = 0, a point light of intensity 1 at height
 /// `h`, a camera at height 2 looking straight down (vfov 60 degrees).
 pub fn plane_scene(h: f32, res: u32) -> Arc<Scene> {
+    plane_scene_to(h, res, 10.0)
+}
+
+/// The plane of `plane_scene` cut at world x = `edge` (it spans x from -10 to `edge`): where
+/// the edge lies in view, the density of photons steps from the plane's to none. The camera's
+/// right is world -x, so the plane fills the image's right side.
+pub fn plane_scene_to(h: f32, res: u32, edge: f32) -> Arc<Scene> {
     let c = [
         Vec3::new(-10.0, 0.0, -10.0),
-        Vec3::new(10.0, 0.0, -10.0),
-        Vec3::new(10.0, 0.0, 10.0),
+        Vec3::new(edge, 0.0, -10.0),
+        Vec3::new(edge, 0.0, 10.0),
         Vec3::new(-10.0, 0.0, 10.0),
     ];
     let mesh = MeshData {
@@ -106,13 +113,22 @@ pub fn region_mean(r: &mut Renderer, roi: [u32; 4], iters: usize) -> (f64, f64) 
 /// The exact radiance of pixel (px, py) of `plane_scene(h, res)`, its area integrated on an
 /// n x n grid: L(x) = (rho / pi) I h / (h^2 + |x|^2)^(3/2) with rho = 0.5, I = 1.
 pub fn analytic_pixel(h: f64, res: u32, px: u32, py: u32, n: u32) -> f64 {
+    analytic_pixel_to(h, res, px, py, n, f64::INFINITY)
+}
+
+/// The same for `plane_scene_to(h, res, edge)`: what lies beyond the edge is black.
+pub fn analytic_pixel_to(h: f64, res: u32, px: u32, py: u32, n: u32, edge: f64) -> f64 {
     let t = 30f64.to_radians().tan();
     let mut acc = 0.0;
     for a in 0..n {
         for b in 0..n {
             let sx = (2.0 * (px as f64 + (a as f64 + 0.5) / n as f64) / res as f64 - 1.0) * t;
             let sy = (1.0 - 2.0 * (py as f64 + (b as f64 + 0.5) / n as f64) / res as f64) * t;
-            // camera 2 above the plane looking down: hit at (2 sx, 2 sy) in the plane
+            // camera 2 above the plane looking down: hit at world x = -2 sx (the camera's
+            // right is -x), z = 2 sy
+            if -2.0 * sx > edge {
+                continue;
+            }
             let d2 = h * h + 4.0 * (sx * sx + sy * sy);
             acc += 0.5 / std::f64::consts::PI * h / d2.powf(1.5);
         }
