@@ -12,7 +12,9 @@
 //! squares), and counts the ratios within [0.6, 1.6] over the hot spot and the edges, and
 //! among them where bias^2 >= the variance.
 //! BDPM_REF_EXR=FILE takes an independent reference instead (an unbiased one, as
-//! benches/reference/mitsuba_reference.py renders: the estimate is then compared as it is).
+//! benches/reference/mitsuba_reference.py renders: the estimate is then compared as it is);
+//! its regions are then read from FILE's `_regions.pgm` beside it where there is one (the
+//! committed masks of benches/reference/paper_box_64.exr, written by BDPM_WRITE_REGIONS=PGM).
 //! `cargo bench --bench bias`
 
 #[path = "../tests/common/mod.rs"]
@@ -60,26 +62,60 @@ fn main() {
             Reference::from_run(&reference.accum, res, res)
         }
     };
-    // The regions, from the reference's luminance.
+    // The regions, from the reference's luminance, or from the committed masks where the
+    // reference has them (REF with .exr replaced by _regions.pgm: 2 hot spot, 1 edges, 0 the
+    // rest). BDPM_WRITE_REGIONS=FILE writes the regions computed and stops.
     let y = &rf.y;
     let mut sorted = y.clone();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
     let w = res as usize;
-    let hot: Vec<usize> = (0..y.len()).filter(|&p| y[p] > 3.0 * median).collect();
-    let edge: Vec<usize> = (0..y.len())
-        .filter(|&p| y[p] <= 3.0 * median && y[p] > 0.0)
-        .filter(|&p| {
+    let mut label: Vec<u8> = (0..y.len())
+        .map(|p| {
             let (x0, y0) = (p % w, p / w);
-            [(0, 1), (2, 1), (1, 0), (1, 2)].iter().any(|&(dx, dy)| {
+            let step = [(0, 1), (2, 1), (1, 0), (1, 2)].iter().any(|&(dx, dy)| {
                 let (x, yy) = ((x0 + dx).wrapping_sub(1), (y0 + dy).wrapping_sub(1));
                 x < w && yy < w && (y[yy * w + x] / y[p] - 1.0).abs() > 0.3
-            })
+            });
+            if y[p] > 3.0 * median {
+                2
+            } else if y[p] > 0.0 && step {
+                1
+            } else {
+                0
+            }
         })
         .collect();
-    let rest: Vec<usize> = (0..y.len())
-        .filter(|p| !hot.contains(p) && !edge.contains(p))
-        .collect();
+    if let Ok(out) = std::env::var("BDPM_WRITE_REGIONS") {
+        let mut t = format!("P2\n# regions: 2 hot spot, 1 edges, 0 the rest\n{res} {res}\n2\n");
+        for row in label.chunks(w) {
+            let r: Vec<String> = row.iter().map(|v| v.to_string()).collect();
+            t += &(r.join(" ") + "\n");
+        }
+        std::fs::write(&out, t).unwrap();
+        println!("wrote {out}");
+        return;
+    }
+    if let Some(masks) = external
+        .as_ref()
+        .map(|p| p.replace(".exr", "_regions.pgm"))
+        .filter(|m| std::path::Path::new(m).exists())
+    {
+        let text = std::fs::read_to_string(&masks).unwrap();
+        let nums: Vec<u8> = text
+            .lines()
+            .filter(|l| !l.starts_with('#'))
+            .flat_map(|l| l.split_whitespace())
+            .skip(4)
+            .map(|v| v.parse().unwrap())
+            .collect();
+        assert_eq!(nums.len(), y.len(), "{masks}: not {res}x{res}");
+        println!("regions: {masks}");
+        label = nums;
+    }
+    let hot: Vec<usize> = (0..y.len()).filter(|&p| label[p] == 2).collect();
+    let edge: Vec<usize> = (0..y.len()).filter(|&p| label[p] == 1).collect();
+    let rest: Vec<usize> = (0..y.len()).filter(|&p| label[p] == 0).collect();
     let regions = [
         ("hot spot", hot),
         ("edges", edge),
