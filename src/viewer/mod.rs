@@ -6,8 +6,8 @@ mod browser;
 pub mod charts;
 mod image_view;
 mod panels;
-mod radius_panel;
 pub mod snapshot;
+mod suggest_panel;
 pub mod views;
 pub mod worker;
 
