@@ -52,7 +52,7 @@ fn bad_input_is_reported_clearly() {
         "nan.toml",
         &format!("{CAMERA}[[mesh]]\nobj = \"nan.obj\"\n{LIGHT}"),
     );
-    expect_error(&d, &s, &[], "nan is not a finite number");
+    expect_error(&d, &s, &[], "nan, is not a finite number");
     w("inf.obj", "v 0 0 inf\nv 1 0 0\nv 1 0 1\nf 1 2 3\n");
     let s = w(
         "inf.toml",

@@ -33,7 +33,7 @@ pub struct ConvergeArgs {
     pub plot: Option<PathBuf>,
     /// Pilot iterations of the suggested methods (their curves continue the pilot: its time
     /// and its iterations count in them).
-    #[arg(long, default_value_t = 12, allow_negative_numbers = true, value_parser = super::whole::<u64>)]
+    #[arg(long, default_value_t = 12, allow_negative_numbers = true, value_parser = super::whole::<u64, 9, { u64::MAX }>)]
     pub pilot_iters: u64,
 }
 

@@ -29,7 +29,7 @@ pub struct MergeArgs {
     #[arg(long, value_enum, default_value = "none")]
     pub compression: crate::output::exr::ExrCompression,
     /// Worker threads for the statistics (default: all cores).
-    #[arg(long, allow_negative_numbers = true, value_parser = super::whole::<usize>)]
+    #[arg(long, allow_negative_numbers = true, value_parser = super::whole::<usize, 1, 1024>)]
     pub threads: Option<usize>,
     /// Print nothing but errors.
     #[arg(long, short)]

@@ -67,10 +67,10 @@ pub struct RenderArgs {
     /// Scene file (TOML); `embedded:default` for the built-in scene.
     pub scene: String,
     /// Light paths per iteration.
-    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u64>)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u64, 1, 4294967295>)]
     pub nf: Option<u64>,
     /// Camera paths per pixel per iteration.
-    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32, 1, 16777216>)]
     pub nb: Option<u32>,
     /// Merge radius (scene units).
     #[arg(long, conflicts_with = "radius_rel", allow_negative_numbers = true)]
@@ -80,28 +80,28 @@ pub struct RenderArgs {
     #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
     pub radius_rel: Vec<f64>,
     /// Diffuse scatterings a camera path may make (merges at the first D + 1 diffuse vertices).
-    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32, 0, 1024>)]
     pub diffuse_depth: Option<u32>,
     /// Most segments of a full path, light to camera.
-    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32, 2, 1024>)]
     pub max_length: Option<u32>,
     /// Iterations to run (default 16 unless --seconds is given).
-    #[arg(long, conflicts_with = "seconds", allow_negative_numbers = true, value_parser = whole::<u64>)]
+    #[arg(long, conflicts_with = "seconds", allow_negative_numbers = true, value_parser = whole::<u64, 1, { u64::MAX }>)]
     pub iters: Option<u64>,
     /// Render for this many seconds (whole iterations).
     #[arg(long, allow_negative_numbers = true)]
     pub seconds: Option<f64>,
     /// Random seed: the same seed gives the same image at any thread count.
-    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u64>)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u64, 0, { u64::MAX }>)]
     pub seed: Option<u64>,
     /// Worker threads (default: all cores).
-    #[arg(long, allow_negative_numbers = true, value_parser = whole::<usize>)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<usize, 1, 1024>)]
     pub threads: Option<usize>,
     /// Image width (overrides the scene's camera).
-    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32, 1, 16384>)]
     pub width: Option<u32>,
     /// Image height (overrides the scene's camera).
-    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32>)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u32, 1, 16384>)]
     pub height: Option<u32>,
     /// The method: bidirectional path tracing with photon maps, or the reference path tracer.
     #[arg(long, value_enum, default_value = "bdpm")]
@@ -131,7 +131,7 @@ pub struct RenderArgs {
     pub summary: Option<PathBuf>,
     /// Render as a shard of a longer render, starting at this iteration: writes the state
     /// file `OUT.state` beside `--out`, which `bdpm merge` adds exactly to other shards'.
-    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u64>)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u64, 0, { u64::MAX }>)]
     pub first_iteration: Option<u64>,
     /// Render with a per-pixel NB map (EXR channel `nb`, as `suggest --nb-map-out` writes).
     #[arg(long)]

@@ -23,7 +23,7 @@ pub struct SuggestArgs {
     /// Pilot iterations (cycled over NF and NB each at 1/2, 1 and 2x, to fit the timing model).
     /// 48: on the paper's scene a heavy-tailed camera term read from 24 iterations is so low
     /// that the decision near the optimum flips from seed to seed (benches/advice.sh).
-    #[arg(long, default_value_t = 48, allow_negative_numbers = true, value_parser = super::whole::<u64>)]
+    #[arg(long, default_value_t = 48, allow_negative_numbers = true, value_parser = super::whole::<u64, 9, { u64::MAX }>)]
     pub pilot_iters: u64,
     /// Target relative rms of the region for the time-to-target estimate.
     #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
@@ -39,7 +39,7 @@ pub struct SuggestArgs {
     pub absolute: bool,
     /// Rounds at most: while the suggestion is recommended and lies on the edge of the box the
     /// timing model is trusted in, pilot again at the suggested counts and suggest from there.
-    #[arg(long, default_value_t = 4, allow_negative_numbers = true, value_parser = super::whole::<u32>)]
+    #[arg(long, default_value_t = 4, allow_negative_numbers = true, value_parser = super::whole::<u32, 1, { u32::MAX as u64 }>)]
     pub rounds: u32,
     /// Render this many seconds at the current and at the suggested counts and measure.
     #[arg(long, allow_negative_numbers = true)]
@@ -192,7 +192,15 @@ pub fn run(a: &SuggestArgs) -> Result<SuggestSummary> {
         ("--first-iteration", r.first_iteration.is_some()),
     ] {
         if unused {
-            bail!("suggest does not use {flag} (the pilot's length is --pilot-iters; render takes {flag})");
+            let why = match flag {
+                "--iters" | "--seconds" => "the pilot's length is --pilot-iters",
+                "--no-stats" => "it plans from the noise components",
+                "--nb-map" => "it suggests counts, and --nb-map-out writes a map",
+                "--first-iteration" => "it renders no shards",
+                "--out" => "it writes the image only with --then-render",
+                _ => "it draws no figures",
+            };
+            bail!("suggest does not use {flag} ({why}; render takes {flag})");
         }
     }
     let mut outputs: Vec<(&str, &Path)> = Vec::new();

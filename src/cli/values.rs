@@ -11,26 +11,28 @@ pub(super) fn parse_estimator(s: &str) -> Result<Estimator, String> {
     }
 }
 
-/// A whole-number flag's value, with a message that says what is expected (Rust's own says
-/// "invalid digit found in string", and clap's tip for a negative one would make it the scene).
-pub fn whole<T: TryFrom<u64>>(s: &str) -> Result<T, String> {
+/// A whole-number flag's value from LO to HI, with a message that says so (Rust's own says
+/// "invalid digit found in string", and clap's tip for a negative one would make it the
+/// scene). A value that parses is taken whatever its range: the checks after name the flag's
+/// limits where they depend on more than the flag (HI at the type's largest: no limit said).
+pub fn whole<T: TryFrom<u64>, const LO: u64, const HI: u64>(s: &str) -> Result<T, String> {
     let t = s.trim();
-    let max = match std::mem::size_of::<T>() {
-        n if n >= 8 => u64::MAX,
-        n => (1u64 << (8 * n)) - 1,
+    let range = match (LO, HI) {
+        (0, u64::MAX) => "a whole number, 0 or more,".to_string(),
+        (lo, u64::MAX) => format!("a whole number, {lo} or more,"),
+        (lo, hi) => format!("a whole number from {lo} to {hi}"),
     };
     match t.parse::<u64>() {
-        Ok(v) => T::try_from(v)
-            .map_err(|_| format!("a whole number up to {max} is expected ({t} is larger)")),
+        Ok(v) => T::try_from(v).map_err(|_| format!("{range} is expected ({t} is larger)")),
         Err(_) => Err(match t.parse::<f64>() {
-            Ok(x) if x < 0.0 => format!("a whole number, 0 or more, is expected ({t} is negative)"),
-            Ok(x) if x.is_finite() && x.fract() == 0.0 && x <= max as f64 => {
+            Ok(x) if x < 0.0 => format!("{range} is expected ({t} is negative)"),
+            Ok(x) if x.is_finite() && x.fract() == 0.0 && x <= HI as f64 => {
                 format!("write {t} as a whole number, without a point or an exponent")
             }
             Ok(x) if x.is_finite() && x.fract() == 0.0 => {
-                format!("a whole number up to {max} is expected ({t} is larger)")
+                format!("{range} is expected ({t} is larger)")
             }
-            _ => format!("a whole number is expected ({t} is not one)"),
+            _ => format!("{range} is expected ({t} is not one)"),
         }),
     }
 }

@@ -466,7 +466,7 @@ pub fn read_nb_map(
             if f != mine {
                 bail!(
                     "{}: the NB map was made for another scene ({made_for}, fingerprint {f}; \
-                     {ours} has {mine}: its geometry, materials or lights differ)",
+                     {ours} has {mine}: its geometry, materials, lights or camera differ)",
                     path.display()
                 );
             }

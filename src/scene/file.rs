@@ -20,12 +20,23 @@ struct SceneFile {
     render: RenderDefaults,
 }
 
+/// Three numbers, neither more nor fewer (toml's own reading of `[f32; 3]` drops a fourth in
+/// silence).
+fn three<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f32; 3], D::Error> {
+    let v: Vec<f32> = Deserialize::deserialize(d)?;
+    <[f32; 3]>::try_from(v.as_slice()).map_err(|_| {
+        serde::de::Error::custom(format!("expected three numbers [x, y, z], got {}", v.len()))
+    })
+}
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct CameraDef {
+    #[serde(deserialize_with = "three")]
     eye: [f32; 3],
+    #[serde(deserialize_with = "three")]
     target: [f32; 3],
-    #[serde(default = "default_up")]
+    #[serde(default = "default_up", deserialize_with = "three")]
     up: [f32; 3],
     vfov_deg: f32,
     /// Either may be left to the command line (`--width`, `--height`; `open_scene` asks).
@@ -48,7 +59,9 @@ struct MeshDef {
 struct LightDef {
     #[serde(rename = "type")]
     kind: String,
+    #[serde(deserialize_with = "three")]
     position: [f32; 3],
+    #[serde(deserialize_with = "three")]
     intensity: [f32; 3],
 }
 
@@ -161,6 +174,12 @@ fn plain_toml_message(m: &str) -> String {
             "expected an array of length 3",
             "expected three numbers [x, y, z]",
         );
+    if m.contains("wanted string or table") {
+        m += " (components = \"every\" or \"thinned\")";
+    }
+    if m.contains("number too large to fit in target type") {
+        m += " (a whole number up to 18446744073709551615)";
+    }
     if m.contains("expected a sequence") {
         m += " (meshes and lights are arrays of tables: write [[mesh]] and [[light]])";
     }
@@ -571,7 +590,17 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
             ));
         }
     }
-    for (key, v) in [("nf", r.nf), ("nb", r.nb)] {
+    for (key, v, most) in [("nf", r.nf, u32::MAX as u64), ("nb", r.nb, 1 << 24)] {
+        if let Some(v) = v.filter(|&v| v > most) {
+            return Err(err(
+                shown,
+                format!(
+                    "render.{key} = {v}{}: at most {most} paths per iteration{}",
+                    at("render", 0, key),
+                    if key == "nb" { " a pixel" } else { "" }
+                ),
+            ));
+        }
         if v == Some(0) {
             return Err(err(
                 shown,

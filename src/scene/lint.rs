@@ -52,6 +52,20 @@ pub fn face_shapes(text: &str) -> Result<usize, String> {
     let mut lines_and_points = 0;
     for (k, line) in text.lines().enumerate() {
         let b = line.as_bytes();
+        // A texture or normal index 0 (tobj takes it, as the index before the first).
+        if b.first() == Some(&b'f') && line.contains("/0") {
+            let zero = line
+                .split(' ')
+                .skip(1)
+                .any(|c| c.split('/').skip(1).any(|i| i == "0"));
+            if zero {
+                return Err(at(
+                    k,
+                    line,
+                    "a texture or normal index of 0: indices count from 1 (or back from -1)",
+                ));
+            }
+        }
         if b.len() < 2 || b[1] != b' ' {
             // ("f" alone: a face of no corners)
             if b == b"f" {
@@ -112,7 +126,8 @@ pub fn locate_problem(text: &str) -> Option<String> {
         let kinds = ["vertex", "texture coordinate", "normal"];
         match key {
             "v" | "vt" | "vn" => {
-                let need = if key == "vt" { 1 } else { 3 };
+                // (tobj reads a texture coordinate of one number as malformed)
+                let need = if key == "vt" { 2 } else { 3 };
                 let nums: Vec<&str> = words.collect();
                 if let Some(bad) = nums.iter().find(|w| w.parse::<f32>().is_err()) {
                     return Some(at(k, line, format!("`{}` is not a number", quoted(bad))));
@@ -170,6 +185,16 @@ pub fn locate_problem(text: &str) -> Option<String> {
                     ));
                 }
                 for c in corners {
+                    if c.split('/').count() > 3 {
+                        return Some(at(
+                            k,
+                            line,
+                            format!(
+                                "`{}` is not a corner (v, v/vt, v//vn or v/vt/vn)",
+                                quoted(c)
+                            ),
+                        ));
+                    }
                     for (j, part) in c.split('/').take(3).enumerate() {
                         if part.is_empty() && j > 0 {
                             continue;
@@ -200,18 +225,24 @@ pub fn locate_problem(text: &str) -> Option<String> {
     None
 }
 
-/// The first `key` line (`v`, `vn`) whose first three numbers hold one that is not finite or
-/// beyond MAX_COORDINATE, as a message naming its line and the value.
+/// The first `key` line (`v`, `vn`) with a number that is not finite, or a coordinate beyond
+/// MAX_COORDINATE, as a message naming its line and the value.
 pub fn locate_value(text: &str, key: &str) -> Option<String> {
     text.lines().enumerate().find_map(|(k, line)| {
         let mut w = line.split_whitespace();
         if w.next() != Some(key) {
             return None;
         }
-        w.take(3).find_map(|x| {
+        let names = ["x", "y", "z", "w"];
+        w.enumerate().find_map(|(j, x)| {
             let v = x.parse::<f32>().ok()?;
+            let what = names
+                .get(j)
+                .map_or("a colour".to_string(), |n| format!("its {n}"));
             if !v.is_finite() {
-                Some(at(k, line, format!("{x} is not a finite number")))
+                Some(at(k, line, format!("{what}, {x}, is not a finite number")))
+            } else if j >= 3 {
+                None
             } else if v.abs() > MAX_COORDINATE {
                 Some(at(
                     k,
@@ -255,7 +286,7 @@ pub fn unknown_materials(text: &str, known: &[&str]) -> Vec<String> {
 
 /// MTL statements and how bdpm takes them.
 const MTL_NUMERIC: [&str; 9] = ["Ka", "Kd", "Ks", "Ke", "Tf", "Ns", "Ni", "d", "Tr"];
-const MTL_IGNORED: [&str; 4] = ["d", "Tr", "Tf", "Ka"];
+const MTL_IGNORED: [&str; 5] = ["d", "Tr", "Tf", "Ka", "Ns"];
 
 /// What an MTL text says that bdpm cannot take as it stands: the first line whose numbers do
 /// not parse (tobj refuses the whole library for it, naming no line), and the statements bdpm
@@ -307,12 +338,39 @@ pub fn mtl_notes(text: &str) -> (Option<String>, Vec<String>) {
         }
         if MTL_NUMERIC.contains(&key) || key == "illum" {
             let bad = if key == "illum" {
-                w.find(|x| x.parse::<u32>().is_err())
+                w.clone().find(|x| x.parse::<u32>().is_err())
             } else {
-                w.find(|x| x.parse::<f32>().is_err())
+                w.clone().find(|x| x.parse::<f32>().is_err())
             };
             if let (None, Some(b)) = (&problem, bad) {
-                problem = Some(at(k, line, format!("`{}` is not a number", quoted(b))));
+                problem = Some(at(
+                    k,
+                    line,
+                    if key == "illum" {
+                        format!(
+                            "`{}` is not an illumination model (a whole number 0 to 10)",
+                            quoted(b)
+                        )
+                    } else {
+                        format!("`{}` is not a number", quoted(b))
+                    },
+                ));
+            }
+            // A colour is r g b (one or two numbers are completed, as the format says).
+            let n = w.count();
+            if ["Ka", "Kd", "Ks", "Ke", "Tf"].contains(&key) && !(1..=3).contains(&n) {
+                odd.push(at(
+                    k,
+                    line,
+                    format!(
+                        "{key} takes r g b: {n} numbers given; {}",
+                        if n == 0 {
+                            "ignored"
+                        } else {
+                            "the first three are used"
+                        }
+                    ),
+                ));
             }
             if MTL_IGNORED.contains(&key) && !ignored.contains(&key) {
                 ignored.push(key);
@@ -416,10 +474,31 @@ mod tests {
     fn values_materials_and_mtl_lines_are_named_where_they_are() {
         assert_eq!(
             locate_value("v 0 0 0\nv 1 nan 0\n", "v").as_deref(),
-            Some("at line 2 (`v 1 nan 0`): nan is not a finite number")
+            Some("at line 2 (`v 1 nan 0`): its y, nan, is not a finite number")
         );
-        // The fourth number is w, not a coordinate.
-        assert_eq!(locate_value("v 0 0 0 nan\n", "v"), None);
+        // The fourth number is w: named so.
+        assert_eq!(
+            locate_value("v 0 0 0 nan\n", "v").as_deref(),
+            Some("at line 1 (`v 0 0 0 nan`): its w, nan, is not a finite number")
+        );
+        assert_eq!(locate_value("v 0 0 0 1e20\n", "v"), None);
+        assert_eq!(
+            face_shapes("v 0 0 0\nf 1//0 1//1 1//1\n").unwrap_err(),
+            "at line 2 (`f 1//0 1//1 1//1`): a texture or normal index of 0: indices count from 1 (or back from -1)"
+        );
+        assert_eq!(face_shapes("v 0 0 0\nf 1/10 2/20 3/30\n"), Ok(0));
+        assert!(locate_problem("v 0 0 0\nf 1/1/1/1 1 1\n")
+            .is_some_and(|m| m.contains("is not a corner")));
+        let (_, n) = mtl_notes("newmtl a\nKe\nKd 1 1 1 1\nNs -5\n");
+        assert!(
+            n[0].starts_with("at line 2") && n[0].contains("0 numbers given; ignored"),
+            "{n:?}"
+        );
+        assert!(
+            n[1].starts_with("at line 3") && n[1].contains("the first three are used"),
+            "{n:?}"
+        );
+        assert!(n[2].contains("Ns not used"), "{n:?}");
         let u = unknown_materials("usemtl a\nusemtl purple\nusemtl purple\n", &["a"]);
         assert_eq!(u.len(), 1);
         assert!(

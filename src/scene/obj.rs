@@ -137,6 +137,7 @@ fn parse_material(m: &tobj::Material, shown: &str, warnings: &mut Vec<String>) -
     if ke_raw.cmplt(Vec3::ZERO).any() {
         warn("Ke", format!("{ke_raw}"), format!("{ke}"));
     }
+    let mut glass_without_ni = false;
     let mat = match illum {
         3 | 5 => {
             if !in_unit(ks) {
@@ -146,7 +147,14 @@ fn parse_material(m: &tobj::Material, shown: &str, warnings: &mut Vec<String>) -
                 reflectance: unit(ks),
             }
         }
-        4 | 6 | 7 if m.optical_density.is_some() => {
+        4 | 6 | 7 if m.optical_density.is_none() => {
+            glass_without_ni = true;
+            if !in_unit(kd) {
+                warn("Kd", format!("{kd}"), format!("{}", unit(kd)));
+            }
+            Material::Diffuse { albedo: unit(kd) }
+        }
+        4 | 6 | 7 => {
             let ni = m.optical_density.unwrap_or(1.5);
             // NaN fails the comparison and is replaced too.
             let ior = if ni >= 1.0001 { ni } else { 1.0001 };
@@ -162,6 +170,12 @@ fn parse_material(m: &tobj::Material, shown: &str, warnings: &mut Vec<String>) -
             Material::Diffuse { albedo: unit(kd) }
         }
     };
+    if glass_without_ni {
+        warnings.push(format!(
+            "{shown}: material \"{}\": illum {illum} is glass, but no Ni gives its index of refraction: taken as Lambert",
+            m.name
+        ));
+    }
     (mat, ke)
 }
 
@@ -211,8 +225,9 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
                 Ok(s) => {
                     let lib = resolver.display(&rel_s);
                     mtl_read.borrow_mut().push(lib.clone());
-                    let s = normalise_mtl_obj(&s);
+                    // (noted from the text as written: the normalisation drops a bare colour)
                     let (problem, notes) = lint::mtl_notes(&s);
+                    let s = normalise_mtl_obj(&s);
                     mtl_said
                         .borrow_mut()
                         .extend(notes.into_iter().map(|n| format!("{lib}: {n}")));
@@ -309,6 +324,7 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
         material: Vec::new(),
         emission: Vec::new(),
     };
+    let mut zero_normals = 0usize;
     for model in &models {
         let mesh = &model.mesh;
         // tobj's positions name no line: the first vertex line to blame is found then.
@@ -371,10 +387,15 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
             let v = corners([tri[0], tri[1], tri[2]], &mesh.positions, "vertex")?;
             let normals = if has_normals {
                 let ni = &mesh.normal_indices[3 * f..3 * f + 3];
-                Some(
-                    corners([ni[0], ni[1], ni[2]], &mesh.normals, "normal")?
-                        .map(Vec3::normalize_or_zero),
-                )
+                let n = corners([ni[0], ni[1], ni[2]], &mesh.normals, "normal")?
+                    .map(Vec3::normalize_or_zero);
+                // A corner's normal of no direction (`vn 0 0 0`): the face is shaded flat.
+                if n.contains(&Vec3::ZERO) {
+                    zero_normals += 1;
+                    None
+                } else {
+                    Some(n)
+                }
             } else {
                 None
             };
@@ -383,6 +404,11 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
             out.material.push(mat);
             out.emission.push(emit);
         }
+    }
+    if zero_normals > 0 {
+        eprintln!(
+            "warning: {shown}: {zero_normals} triangle(s) use a normal of no direction (`vn 0 0 0`): they are shaded by their geometric normal"
+        );
     }
     if out.tris.is_empty() {
         return Err(err(
