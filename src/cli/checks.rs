@@ -17,6 +17,20 @@ pub fn check_args(a: &RenderArgs, outputs: &[(&str, &Path)]) -> Result<()> {
         }
     }
     check_threads(a.threads)?;
+    if a.no_stats && !a.quiet {
+        for (flag, given) in [
+            ("--components", a.components.is_some()),
+            ("--estimator", a.estimator != crate::noise::Estimator::U),
+            ("--roi", a.roi.is_some()),
+        ] {
+            if given {
+                eprintln!("note: {flag} is not used: --no-stats switches the noise components off");
+            }
+        }
+    }
+    if a.out.is_none() && a.compression != crate::output::exr::ExrCompression::None && !a.quiet {
+        eprintln!("note: --compression is not used without --out (it compresses the EXR)");
+    }
     if a.no_stats && a.figures.is_some() {
         bail!(
             "--figures draws the noise components, which --no-stats switches off: drop one of them"

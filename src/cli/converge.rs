@@ -204,6 +204,17 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
     reference.check_region(roi, ref_path)?;
     // `--radius-rel` may be a list here: one render of the scene's counts per radius.
     let radii = r.radius_rel.clone();
+    if let Some((k, f)) = radii
+        .iter()
+        .enumerate()
+        .find(|(k, f)| radii[..*k].contains(f))
+    {
+        bail!(
+            "--radius-rel: {f} is given twice (at places {} and {}): one method per radius",
+            radii.iter().position(|x| x == f).unwrap() + 1,
+            k + 1
+        );
+    }
     let radius_settings = radii
         .iter()
         .map(|&f| {

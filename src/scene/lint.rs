@@ -50,8 +50,20 @@ pub fn statements(text: &str) -> (usize, usize) {
 /// over the second). Returns the polyline and point elements (`l`, `p`): not surfaces.
 pub fn face_shapes(text: &str) -> Result<usize, String> {
     let mut lines_and_points = 0;
+    let mut seen_vt = false;
     for (k, line) in text.lines().enumerate() {
         let b = line.as_bytes();
+        seen_vt |= b.starts_with(b"vt ");
+        // A texture index with no texture coordinate before it (tobj takes it in silence).
+        // (a byte scan: a texture index is a slash after the vertex's digits and before more)
+        if !seen_vt && b.first() == Some(&b'f') {
+            let vt = b.windows(3).any(|w| {
+                w[1] == b'/' && w[0].is_ascii_digit() && (w[2].is_ascii_digit() || w[2] == b'-')
+            });
+            if vt {
+                return Err(at(k, line, "a texture index, but no `vt` line before it"));
+            }
+        }
         // A texture or normal index 0 (tobj takes it, as the index before the first).
         if b.first() == Some(&b'f') && line.contains("/0") {
             let zero = line
@@ -486,7 +498,12 @@ mod tests {
             face_shapes("v 0 0 0\nf 1//0 1//1 1//1\n").unwrap_err(),
             "at line 2 (`f 1//0 1//1 1//1`): a texture or normal index of 0: indices count from 1 (or back from -1)"
         );
-        assert_eq!(face_shapes("v 0 0 0\nf 1/10 2/20 3/30\n"), Ok(0));
+        assert_eq!(face_shapes("v 0 0 0\nvt 0 0\nf 1/10 2/20 3/30\n"), Ok(0));
+        assert_eq!(
+            face_shapes("v 0 0 0\nf 1/1 2/1 3/1\n").unwrap_err(),
+            "at line 2 (`f 1/1 2/1 3/1`): a texture index, but no `vt` line before it"
+        );
+        assert_eq!(face_shapes("v 0 0 0\nf 1//1 2//1 3//1\n"), Ok(0));
         assert!(locate_problem("v 0 0 0\nf 1/1/1/1 1 1\n")
             .is_some_and(|m| m.contains("is not a corner")));
         let (_, n) = mtl_notes("newmtl a\nKe\nKd 1 1 1 1\nNs -5\n");
