@@ -54,9 +54,12 @@ pub fn face_shapes(text: &str) -> Result<usize, String> {
     for (k, line) in text.lines().enumerate() {
         let b = line.as_bytes();
         seen_vt |= b.starts_with(b"vt ");
+        // Corners with texture or normal indices (most large meshes have none: one search
+        // for a slash a face).
+        let slashed = b.first() == Some(&b'f') && line.contains('/');
         // A texture index with no texture coordinate before it (tobj takes it in silence).
         // (a byte scan: a texture index is a slash after the vertex's digits and before more)
-        if !seen_vt && b.first() == Some(&b'f') {
+        if slashed && !seen_vt {
             let vt = b.windows(3).any(|w| {
                 w[1] == b'/' && w[0].is_ascii_digit() && (w[2].is_ascii_digit() || w[2] == b'-')
             });
@@ -65,7 +68,7 @@ pub fn face_shapes(text: &str) -> Result<usize, String> {
             }
         }
         // A texture or normal index 0 (tobj takes it, as the index before the first).
-        if b.first() == Some(&b'f') && line.contains("/0") {
+        if slashed && line.contains("/0") {
             let zero = line
                 .split(' ')
                 .skip(1)
