@@ -2,15 +2,17 @@
 //! bias measured with one, on scenes whose truth is known.
 
 mod common;
-use bdpm::analysis::bias::error_estimate;
-use bdpm::analysis::reference::{reference_error, Reference};
+use bdpm::analysis::bias::{error_estimate, ErrorEstimate};
+use bdpm::analysis::reference::{reference_error, Reference, ReferenceError};
 use bdpm::render::{Integrator, Renderer};
 use common::*;
+use std::sync::Arc;
 
-/// The analytic plane as a clean reference (its radiance in closed form, noise-free).
-fn analytic_reference(h: f64, res: u32) -> Reference {
+/// The analytic plane as a clean reference (its radiance in closed form, noise-free), cut
+/// off at world x = `edge` (`plane_scene_to`; infinite: the whole plane).
+fn analytic_reference(h: f64, res: u32, edge: f64) -> Reference {
     let y: Vec<f64> = (0..res * res)
-        .map(|p| analytic_pixel(h, res, p % res, p / res, 16))
+        .map(|p| analytic_pixel_to(h, res, p % res, p / res, 16, edge))
         .collect();
     Reference {
         width: res,
@@ -24,6 +26,29 @@ fn analytic_reference(h: f64, res: u32) -> Reference {
     }
 }
 
+/// `iters` iterations of `scene` at `radius` (NF 100000, NB 4): the error over `roi`
+/// estimated without a reference, and measured against `truth`.
+fn estimated_and_measured(
+    scene: &Arc<bdpm::scene::Scene>,
+    radius: f32,
+    iters: u32,
+    roi: [u32; 4],
+    truth: &Reference,
+) -> (ErrorEstimate, ReferenceError) {
+    let mut r = Renderer::new(
+        scene.clone(),
+        settings(100_000, 4, radius, Integrator::Bdpm),
+    )
+    .unwrap();
+    for _ in 0..iters {
+        r.iterate();
+    }
+    let (w, h) = (r.width, r.height);
+    let e = error_estimate(&r.accum, w, h, r.roi_pixels(roi)).unwrap();
+    let m = reference_error(&r.accum, r.roi_pixels(roi), truth, false).unwrap();
+    (e, m)
+}
+
 #[test]
 fn the_plane_under_a_point_light_has_a_bias_of_order_r_squared() {
     // A smooth irradiance: the kernel's bias is (r^2 / 8) times its Laplacian, p = 2 as r
@@ -34,24 +59,9 @@ fn the_plane_under_a_point_light_has_a_bias_of_order_r_squared() {
     // the measured one, and at the smaller radius p within 2 se of 2.
     let (h, res) = (1.0, 24);
     let scene = plane_scene(h as f32, res);
+    let truth = analytic_reference(h, res, f64::INFINITY);
     for radius in [0.25f32, 0.4] {
-        let mut r = Renderer::new(
-            scene.clone(),
-            settings(100_000, 4, radius, Integrator::Bdpm),
-        )
-        .unwrap();
-        for _ in 0..160 {
-            r.iterate();
-        }
-        let roi = [4, 4, 20, 20];
-        let e = error_estimate(&r.accum, res, res, r.roi_pixels(roi)).unwrap();
-        let m = reference_error(
-            &r.accum,
-            r.roi_pixels(roi),
-            &analytic_reference(h, res),
-            false,
-        )
-        .unwrap();
+        let (e, m) = estimated_and_measured(&scene, radius, 160, [4, 4, 20, 20], &truth);
         let (b, mb) = (e.bias2.value.unwrap(), m.bias2.value.unwrap());
         let ratio = (b / mb).sqrt();
         let say = format!(
@@ -151,33 +161,11 @@ fn a_step_edge_has_a_bias_of_order_r() {
     let t = 30f64.to_radians().tan();
     let edge = -2.0 * (2.0 * 8.5 / res as f64 - 1.0) * t;
     let scene = plane_scene_to(h as f32, res, edge as f32);
-    let y: Vec<f64> = (0..res * res)
-        .map(|p| analytic_pixel_to(h, res, p % res, p / res, 16, edge))
-        .collect();
-    let truth = Reference {
-        width: res,
-        height: res,
-        rgb: y.iter().map(|&v| [v as f32; 3]).collect(),
-        y,
-        var: None,
-        iters: None,
-        var_unknown: None,
-        origin: Vec::new(),
-    };
-    // A pixel is 2 tan 30 * 2 / res = 0.096 wide: radii of 0.31 and 0.47 of it.
+    let truth = analytic_reference(h, res, edge);
+    // A pixel is 2 tan 30 * 2 / res = 0.096 wide: radii of 0.31 and 0.47 of it; the region
+    // is the edge's column, rows away from the image's border.
     for radius in [0.03f32, 0.045] {
-        let mut r = Renderer::new(
-            scene.clone(),
-            settings(100_000, 4, radius, Integrator::Bdpm),
-        )
-        .unwrap();
-        for _ in 0..1280 {
-            r.iterate();
-        }
-        // The edge's column, rows away from the image's border.
-        let roi = [8, 4, 9, 20];
-        let e = error_estimate(&r.accum, res, res, r.roi_pixels(roi)).unwrap();
-        let m = reference_error(&r.accum, r.roi_pixels(roi), &truth, false).unwrap();
+        let (e, m) = estimated_and_measured(&scene, radius, 1280, [8, 4, 9, 20], &truth);
         let (b, mb) = (e.bias2.value.unwrap(), m.bias2.value.unwrap());
         let ratio = (b / mb).sqrt();
         let (p, ps) = (e.p.value.unwrap(), e.p.se.unwrap());
