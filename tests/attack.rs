@@ -204,7 +204,11 @@ fn the_corpus_is_answered_as_it_says() {
         let o = Command::new(BIN).args(&args).output().unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(code), "{line}: {err}");
-        assert!(err.contains(words), "{line}: {err}");
+        // Words after `!` must not be there.
+        match words.strip_prefix('!') {
+            Some(absent) => assert!(!err.contains(absent), "{line}: {err}"),
+            None => assert!(err.contains(words), "{line}: {err}"),
+        }
         assert!(
             start.elapsed() < Duration::from_secs(30),
             "{line}: took {:?}",

@@ -178,6 +178,10 @@ fn a_step_edge_has_a_bias_of_order_r() {
         eprintln!("{say}");
         assert!(e.resolved && e.reliable, "{say}");
         assert!((p - 1.0).abs() <= 2.0 * ps, "{say}");
+        // The two agree within 3 se of their difference (the estimate's se is 2-7x the
+        // measurement's here), and within the issue's [0.6, 1.6].
+        let se = (e.bias2.se.unwrap().powi(2) + m.bias2.se.unwrap().powi(2)).sqrt();
+        assert!((b - mb).abs() <= 3.0 * se, "{say}");
         assert!((0.6..=1.6).contains(&ratio), "{say}");
     }
 }

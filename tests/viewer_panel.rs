@@ -381,8 +381,10 @@ fn apply_steps_toward_the_optimum_and_says_where_it_ends() {
     wait(&mut h, "a suggestion", |a| {
         a.snapshot.as_ref().is_some_and(|s| s.suggestion.is_some())
     });
-    h.state_mut()
-        .push(Command::ApplySuggestion { per_pixel: false });
+    h.state_mut().push(Command::ApplySuggestion {
+        per_pixel: false,
+        radius: None,
+    });
     h.step();
     wait(&mut h, "Apply's next step or its end", |a| {
         a.status.starts_with("Apply")

@@ -20,6 +20,16 @@ pub fn pilot(
     base: &crate::render::Settings,
     iters: u64,
 ) -> Result<(Renderer, timing::TimingModel)> {
+    pilot_until(scene, base, iters, &|| false)
+}
+
+/// `pilot`, ending early (as a signal ends it) when `stop` says so after an iteration.
+pub fn pilot_until(
+    scene: &Arc<crate::scene::Scene>,
+    base: &crate::render::Settings,
+    iters: u64,
+    stop: &dyn Fn() -> bool,
+) -> Result<(Renderer, timing::TimingModel)> {
     let mut r = Renderer::new(scene.clone(), base.clone())?;
     for k in 0..iters {
         let mut s = base.clone();
@@ -31,7 +41,7 @@ pub fn pilot(
         };
         r.update(s)?;
         r.iterate();
-        if interrupted().is_some() {
+        if interrupted().is_some() || stop() {
             break;
         }
     }
@@ -53,7 +63,18 @@ pub fn pilot_plan(
     iters: u64,
     opts: &PlanOptions,
 ) -> Result<(Renderer, TimingModel, Plan)> {
-    let (r, m) = pilot(scene, base, iters)?;
+    pilot_plan_until(scene, base, iters, opts, &|| false)
+}
+
+/// `pilot_plan`, its pilot ending early when `stop` says so (`pilot_until`).
+pub fn pilot_plan_until(
+    scene: &Arc<crate::scene::Scene>,
+    base: &crate::render::Settings,
+    iters: u64,
+    opts: &PlanOptions,
+    stop: &dyn Fn() -> bool,
+) -> Result<(Renderer, TimingModel, Plan)> {
+    let (r, m) = pilot_until(scene, base, iters, stop)?;
     let report = Report::of(
         &r,
         &ReportOptions {

@@ -21,7 +21,6 @@ pub fn check_args(a: &RenderArgs, outputs: &[(&str, &Path)]) -> Result<()> {
         for (flag, given) in [
             ("--components", a.components.is_some()),
             ("--estimator", a.estimator != crate::noise::Estimator::U),
-            ("--roi", a.roi.is_some()),
         ] {
             if given {
                 eprintln!("note: {flag} is not used: --no-stats switches the noise components off");
@@ -54,8 +53,9 @@ pub fn check_args(a: &RenderArgs, outputs: &[(&str, &Path)]) -> Result<()> {
     // (said, not refused: the output checks that follow, one being an input of the run
     // above all, still apply to it)
     if let Some(p) = a.summary.as_deref().filter(|p| {
-        p.extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("exr") || e.eq_ignore_ascii_case("png"))
+        !a.quiet
+            && p.extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("exr") || e.eq_ignore_ascii_case("png"))
     }) {
         eprintln!(
             "note: --summary {}: the summary is JSON, whatever its name says",

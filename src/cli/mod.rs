@@ -209,11 +209,16 @@ pub fn open_scene_shown(
     result
 }
 
-/// Settings from the scene's defaults and the command line.
 /// The largest merge radius over the scene's size that a render accepts.
 pub const MAX_RADIUS_REL: f64 = 1.0;
 
+/// Settings from the scene's defaults and the command line.
 pub fn settings_for(scene: &Scene, a: &RenderArgs) -> Result<Settings> {
+    for (flag, v) in [("--nf", a.nf), ("--nb", a.nb.map(u64::from))] {
+        if v == Some(0) {
+            bail!("{flag} 0: at least 1 path per iteration (a pixel, for --nb)");
+        }
+    }
     let mut s = Settings::from_scene(scene);
     if a.radius_rel.len() > 1 {
         bail!(

@@ -161,8 +161,11 @@ fn line_of(text: &str, table: &str, index: usize, key: &str) -> String {
 /// toml's type errors in the scene's words: Rust's type names become what a scene writes.
 fn plain_toml_message(m: &str) -> String {
     let mut m = m
-        .replace("expected u32", "expected a whole number")
-        .replace("expected u64", "expected a whole number")
+        .replace(
+            "expected u32",
+            "expected a whole number from 0 to 4294967295",
+        )
+        .replace("expected u64", "expected a whole number, 0 or more")
         .replace("expected f32", "expected a number")
         .replace("expected f64", "expected a number")
         .replace("expected struct CameraDef", "expected a [camera] table")
@@ -178,10 +181,7 @@ fn plain_toml_message(m: &str) -> String {
         m += " (components = \"every\" or \"thinned\")";
     }
     if m.contains("number too large to fit in target type") {
-        m += " (a whole number up to 18446744073709551615)";
-    }
-    if m.contains("expected a sequence") {
-        m += " (meshes and lights are arrays of tables: write [[mesh]] and [[light]])";
+        m += " (TOML's whole numbers end at 9223372036854775807)";
     }
     m
 }
@@ -385,6 +385,9 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
             if src.starts_with("[[camera]]") || src.starts_with("[[render]]") {
                 single = " ([camera] and [render] are single tables: one pair of brackets)";
             }
+            if src.starts_with("[mesh]") || src.starts_with("[light]") {
+                single = " (meshes and lights are arrays of tables: write [[mesh]] and [[light]])";
+            }
             format!(" at line {line}, column {col} (`{src}`)")
         });
         // A mesh under another name is read as TOML: say what it looks like.
@@ -583,9 +586,14 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
             return Err(err(
                 shown,
                 format!(
-                    "render.{key} = {v}{}: it must be {lo} to {} segments",
+                    "render.{key} = {v}{}: it must be {lo} to {}{}",
                     at("render", 0, key),
-                    super::MAX_LENGTH
+                    super::MAX_LENGTH,
+                    if key == "max_length" {
+                        " segments"
+                    } else {
+                        " diffuse scatterings"
+                    }
                 ),
             ));
         }
@@ -635,7 +643,7 @@ pub fn open_scene(name: &str, width: Option<u32>, height: Option<u32>) -> anyhow
     for (side, given, v) in [("width", width, w), ("height", height, h)] {
         if v == 0 && given.is_none() {
             anyhow::bail!(
-                "{}: camera.{side} is not given: set it in [camera] or give --{side}",
+                "{}: camera.{side} is not given: set it in [camera] (or give --{side} on the command line)",
                 scene.name
             );
         }

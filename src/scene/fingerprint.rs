@@ -1,8 +1,10 @@
-//! A scene's fingerprint: a hash of what it renders, stable across builds and platforms.
+//! A scene's fingerprint: a hash of what it renders (FNV-1a over its triangles' bits and the
+//! printed form of its materials, lights and camera), the same on every platform and run of
+//! one version of bdpm; a version that changes those types' printed form changes it too.
 
 use super::Scene;
 
-/// FNV-1a, 64 bit: a fingerprint stable across builds and platforms.
+/// FNV-1a, 64 bit: the same hash on every platform.
 struct Fnv(u64);
 
 impl Fnv {

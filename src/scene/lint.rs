@@ -47,10 +47,13 @@ pub fn statements(text: &str) -> (usize, usize) {
 /// One pass over the lines of a normalised text (`normalise_mtl_obj`: words apart by one
 /// space), counting spaces only: the first face of fewer than 3 or of more than
 /// MAX_FACE_CORNERS corners is an error (tobj drops the first in silence and takes minutes
-/// over the second). Returns the polyline and point elements (`l`, `p`): not surfaces.
-pub fn face_shapes(text: &str) -> Result<usize, String> {
+/// over the second). Returns the polyline and point elements (`l`, `p`), which are not
+/// surfaces, and where the file has texture indices but no texture coordinate at all, the
+/// first such face (tobj leaves them out; bdpm does not use them: said, not refused).
+pub fn face_shapes(text: &str) -> Result<(usize, Option<String>), String> {
     let mut lines_and_points = 0;
     let mut seen_vt = false;
+    let mut texture_without_vt = None;
     for (k, line) in text.lines().enumerate() {
         let b = line.as_bytes();
         seen_vt |= b.starts_with(b"vt ");
@@ -59,15 +62,19 @@ pub fn face_shapes(text: &str) -> Result<usize, String> {
         let slashed = b.first() == Some(&b'f') && line.contains('/');
         // A texture index with no texture coordinate before it (tobj takes it in silence).
         // (a byte scan: a texture index is a slash after the vertex's digits and before more)
-        if slashed && !seen_vt {
+        if slashed && !seen_vt && texture_without_vt.is_none() {
             let vt = b.windows(3).any(|w| {
                 w[1] == b'/' && w[0].is_ascii_digit() && (w[2].is_ascii_digit() || w[2] == b'-')
             });
             if vt {
-                return Err(at(k, line, "a texture index, but no `vt` line before it"));
+                texture_without_vt = Some(at(
+                    k,
+                    line,
+                    "texture indices, and the file has no texture coordinate (`vt`): they are left out",
+                ));
             }
         }
-        // A texture or normal index 0 (tobj takes it, as the index before the first).
+        // A texture or normal index 0 (tobj refuses it without a line, or worse).
         if slashed && line.contains("/0") {
             let zero = line
                 .split(' ')
@@ -110,7 +117,7 @@ pub fn face_shapes(text: &str) -> Result<usize, String> {
             _ => {}
         }
     }
-    Ok(lines_and_points)
+    Ok((lines_and_points, texture_without_vt.filter(|_| !seen_vt)))
 }
 
 /// The text without its polyline and point elements (tobj reads `l 1 2 3` as a triangle).
@@ -222,6 +229,16 @@ pub fn locate_problem(text: &str) -> Option<String> {
                             ));
                         };
                         let n = counts[j];
+                        if i == 0 {
+                            return Some(at(
+                                k,
+                                line,
+                                format!(
+                                    "{} index 0: indices count from 1 (or back from -1)",
+                                    kinds[j]
+                                ),
+                            ));
+                        }
                         // 1-based, or negative: counted back from the last defined.
                         let ok = (i > 0 && i <= n) || (i < 0 && -i <= n);
                         if !ok {
@@ -248,14 +265,17 @@ pub fn locate_value(text: &str, key: &str) -> Option<String> {
         if w.next() != Some(key) {
             return None;
         }
+        let nums: Vec<&str> = w.collect();
+        // x y z, and w where there are four (x y z r g b: colours bdpm does not read)
+        let used = if nums.len() == 4 { 4 } else { 3 };
         let names = ["x", "y", "z", "w"];
-        w.enumerate().find_map(|(j, x)| {
+        nums.iter().take(used).enumerate().find_map(|(j, x)| {
             let v = x.parse::<f32>().ok()?;
-            let what = names
-                .get(j)
-                .map_or("a colour".to_string(), |n| format!("its {n}"));
+            let what = format!("its {}", names[j]);
             if !v.is_finite() {
                 Some(at(k, line, format!("{what}, {x}, is not a finite number")))
+            } else if j == 3 && v == 0.0 {
+                Some(at(k, line, "its w, 0, divides the position"))
             } else if j >= 3 {
                 None
             } else if v.abs() > MAX_COORDINATE {
@@ -274,23 +294,26 @@ pub fn locate_value(text: &str, key: &str) -> Option<String> {
 /// The `usemtl` lines that name no material of the libraries read (`known`): their faces are
 /// gray Lambert 0.5. One message per name, at its first use.
 pub fn unknown_materials(text: &str, known: &[&str]) -> Vec<String> {
-    let mut said: Vec<&str> = Vec::new();
+    let known_set: std::collections::HashSet<&str> = known.iter().copied().collect();
+    let mut said = std::collections::HashSet::new();
     let mut out = Vec::new();
     for (k, line) in text.lines().enumerate() {
         let Some(name) = line.strip_prefix("usemtl ").map(str::trim) else {
             continue;
         };
-        if !known.contains(&name) && !said.contains(&name) {
-            said.push(name);
+        if !known_set.contains(name) && said.insert(name) {
             out.push(at(
                 k,
                 line,
                 format!(
-                    "no material \"{name}\" in the material libraries read{}: its faces are gray Lambert 0.5",
+                    "no material \"{name}\" {}: its faces are gray Lambert 0.5",
                     if known.is_empty() {
-                        String::new()
+                        "(no material library was read: the OBJ needs an `mtllib` line)".to_string()
                     } else {
-                        format!(" (they hold: {})", known.join(", "))
+                        format!(
+                            "in the material libraries read (they hold: {})",
+                            known.join(", ")
+                        )
                     }
                 ),
             ));
@@ -299,18 +322,32 @@ pub fn unknown_materials(text: &str, known: &[&str]) -> Vec<String> {
     out
 }
 
-/// MTL statements and how bdpm takes them.
+/// MTL statements and how bdpm takes them: numbers it reads or that exporters write as a
+/// matter of course (not said), and the physically based extension's keys (Blender, 3ds Max:
+/// not used, not said either).
 const MTL_NUMERIC: [&str; 9] = ["Ka", "Kd", "Ks", "Ke", "Tf", "Ns", "Ni", "d", "Tr"];
-const MTL_IGNORED: [&str; 5] = ["d", "Tr", "Tf", "Ka", "Ns"];
+const MTL_PBR: [&str; 9] = [
+    "Pr",
+    "Pm",
+    "Ps",
+    "Pc",
+    "Pcr",
+    "aniso",
+    "anisor",
+    "norm",
+    "sharpness",
+];
 
 /// What an MTL text says that bdpm cannot take as it stands: the first line whose numbers do
-/// not parse (tobj refuses the whole library for it, naming no line), and the statements bdpm
-/// does not use (textures, transparency) or does not know, each named once.
+/// not parse (tobj refuses the whole library for it, naming no line), and what bdpm leaves
+/// out: colours of more or fewer than three numbers, materials defined twice, statements
+/// before any material, unknown illumination models, texture maps, lines it does not know.
 pub fn mtl_notes(text: &str) -> (Option<String>, Vec<String>) {
+    // Long: one pass over the lines, each kind of statement checked where it is met.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut problem = None;
-    let (mut textures, mut ignored, mut unknown): (Vec<&str>, Vec<&str>, Vec<usize>) =
-        (Vec::new(), Vec::new(), Vec::new());
-    let (mut names, mut odd): (Vec<&str>, Vec<String>) = (Vec::new(), Vec::new());
+    let (mut textures, mut unknown): (Vec<&str>, Vec<usize>) = (Vec::new(), Vec::new());
+    let (mut names, mut odd) = (std::collections::HashSet::new(), Vec::<String>::new());
     for (k, line) in text.lines().enumerate() {
         let mut w = line.split_whitespace();
         let Some(key) = w.next() else { continue };
@@ -319,61 +356,52 @@ pub fn mtl_notes(text: &str) -> (Option<String>, Vec<String>) {
         }
         if key == "newmtl" {
             let name = line.trim_start()["newmtl".len()..].trim();
-            if names.contains(&name) {
+            if !names.insert(name) {
                 odd.push(at(
                     k,
                     line,
                     format!("a second material \"{name}\": the last one is used"),
                 ));
             }
-            names.push(name);
-        } else if names.is_empty() && odd.is_empty() {
+            continue;
+        }
+        if names.is_empty() && odd.is_empty() {
             odd.push(at(
                 k,
                 line,
                 "a statement before any newmtl belongs to no material: ignored",
             ));
         }
+        let args: Vec<&str> = w.collect();
         if key == "illum" {
-            if let Some(m) = line
-                .split_whitespace()
-                .nth(1)
-                .and_then(|x| x.parse::<u32>().ok())
-            {
-                if m > 10 {
-                    odd.push(at(
-                        k,
-                        line,
-                        format!(
-                            "illum {m} is no MTL illumination model (0 to 10): taken as Lambert"
-                        ),
-                    ));
-                }
-            }
-        }
-        if MTL_NUMERIC.contains(&key) || key == "illum" {
-            let bad = if key == "illum" {
-                w.clone().find(|x| x.parse::<u32>().is_err())
-            } else {
-                w.clone().find(|x| x.parse::<f32>().is_err())
-            };
-            if let (None, Some(b)) = (&problem, bad) {
-                problem = Some(at(
+            match args.first().map(|x| x.parse::<u32>()) {
+                Some(Ok(m)) if m > 10 => odd.push(at(
                     k,
                     line,
-                    if key == "illum" {
-                        format!(
-                            "`{}` is not an illumination model (a whole number 0 to 10)",
-                            quoted(b)
-                        )
-                    } else {
-                        format!("`{}` is not a number", quoted(b))
-                    },
-                ));
+                    format!("illum {m} is no MTL illumination model (0 to 10): taken as Lambert"),
+                )),
+                Some(Ok(_)) => {}
+                _ if problem.is_none() => {
+                    problem = Some(at(
+                        k,
+                        line,
+                        "an illumination model is a whole number 0 to 10",
+                    ))
+                }
+                _ => {}
+            }
+        } else if MTL_NUMERIC.contains(&key) {
+            // (Tf may be written `Tf xyz r g b` or `Tf spectral FILE`)
+            let nums: &[&str] = match args.first() {
+                Some(&"xyz") | Some(&"spectral") if key == "Tf" => &[],
+                _ => &args,
+            };
+            if let (None, Some(b)) = (&problem, nums.iter().find(|x| x.parse::<f32>().is_err())) {
+                problem = Some(at(k, line, format!("`{}` is not a number", quoted(b))));
             }
             // A colour is r g b (one or two numbers are completed, as the format says).
-            let n = w.count();
-            if ["Ka", "Kd", "Ks", "Ke", "Tf"].contains(&key) && !(1..=3).contains(&n) {
+            let n = nums.len();
+            if ["Ka", "Kd", "Ks", "Ke"].contains(&key) && !(1..=3).contains(&n) {
                 odd.push(at(
                     k,
                     line,
@@ -387,14 +415,13 @@ pub fn mtl_notes(text: &str) -> (Option<String>, Vec<String>) {
                     ),
                 ));
             }
-            if MTL_IGNORED.contains(&key) && !ignored.contains(&key) {
-                ignored.push(key);
-            }
+        } else if MTL_PBR.contains(&key) {
+            // the physically based extension: not used, and written by every exporter
         } else if key.starts_with("map_") || matches!(key, "bump" | "disp" | "decal" | "refl") {
             if !textures.contains(&key) {
                 textures.push(key);
             }
-        } else if key != "newmtl" {
+        } else {
             unknown.push(k);
         }
     }
@@ -403,12 +430,6 @@ pub fn mtl_notes(text: &str) -> (Option<String>, Vec<String>) {
         notes.push(format!(
             "texture maps are not used ({}): the colours are Kd, Ks and Ke",
             textures.join(", ")
-        ));
-    }
-    if !ignored.is_empty() {
-        notes.push(format!(
-            "{} not used (bdpm's materials are Lambert, mirror and glass)",
-            ignored.join(", ")
         ));
     }
     if let Some(&k) = unknown.first() {
@@ -472,7 +493,7 @@ mod tests {
             Err("at line 2 (`f`): a face needs 3 corners, 0 given".into())
         );
         let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nl 1 2 3\np 1\nf 1 2 3\n";
-        assert_eq!(face_shapes(text), Ok(2));
+        assert_eq!(face_shapes(text), Ok((2, None)));
         assert_eq!(statements(text), (6, 6));
         assert_eq!(statements("\u{1}\u{2}zz\nqq 1\n"), (2, 0));
         assert_eq!(
@@ -497,16 +518,36 @@ mod tests {
             Some("at line 1 (`v 0 0 0 nan`): its w, nan, is not a finite number")
         );
         assert_eq!(locate_value("v 0 0 0 1e20\n", "v"), None);
+        // A colour bdpm does not read is not blamed; a w of 0 is.
+        assert_eq!(
+            locate_value("v 1 1 1 nan 0 0\nv 0 0 0 0\n", "v").as_deref(),
+            Some("at line 2 (`v 0 0 0 0`): its w, 0, divides the position")
+        );
+        assert_eq!(
+            locate_problem("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n").as_deref(),
+            Some("at line 4 (`f 0 1 2`): vertex index 0: indices count from 1 (or back from -1)")
+        );
         assert_eq!(
             face_shapes("v 0 0 0\nf 1//0 1//1 1//1\n").unwrap_err(),
             "at line 2 (`f 1//0 1//1 1//1`): a texture or normal index of 0: indices count from 1 (or back from -1)"
         );
-        assert_eq!(face_shapes("v 0 0 0\nvt 0 0\nf 1/10 2/20 3/30\n"), Ok(0));
         assert_eq!(
-            face_shapes("v 0 0 0\nf 1/1 2/1 3/1\n").unwrap_err(),
-            "at line 2 (`f 1/1 2/1 3/1`): a texture index, but no `vt` line before it"
+            face_shapes("v 0 0 0\nvt 0 0\nf 1/10 2/20 3/30\n"),
+            Ok((0, None))
         );
-        assert_eq!(face_shapes("v 0 0 0\nf 1//1 2//1 3//1\n"), Ok(0));
+        // Texture indices without any texture coordinate: said, wherever the vt lines are.
+        assert_eq!(
+            face_shapes("v 0 0 0\nf 1/1 2/1 3/1\n"),
+            Ok((
+                0,
+                Some("at line 2 (`f 1/1 2/1 3/1`): texture indices, and the file has no texture coordinate (`vt`): they are left out".into())
+            ))
+        );
+        assert_eq!(
+            face_shapes("v 0 0 0\nf 1/1 2/1 3/1\nvt 0 0\n"),
+            Ok((0, None))
+        );
+        assert_eq!(face_shapes("v 0 0 0\nf 1//1 2//1 3//1\n"), Ok((0, None)));
         assert!(locate_problem("v 0 0 0\nf 1/1/1/1 1 1\n")
             .is_some_and(|m| m.contains("is not a corner")));
         let (_, n) = mtl_notes("newmtl a\nKe\nKd 1 1 1 1\nNs -5\n");
@@ -518,20 +559,28 @@ mod tests {
             n[1].starts_with("at line 3") && n[1].contains("the first three are used"),
             "{n:?}"
         );
-        assert!(n[2].contains("Ns not used"), "{n:?}");
+        assert_eq!(n.len(), 2, "{n:?}");
         let u = unknown_materials("usemtl a\nusemtl purple\nusemtl purple\n", &["a"]);
         assert_eq!(u.len(), 1);
         assert!(
             u[0].starts_with("at line 2") && u[0].contains("(they hold: a)"),
             "{u:?}"
         );
-        let (p, notes) = mtl_notes("newmtl w\nKd abc 0.5 0.5\nmap_Kd wood.png\nd 0.2\nzzz 1\n");
+        let (p, notes) =
+            mtl_notes("\u{feff}newmtl w\nKd abc 0.5 0.5\nmap_Kd wood.png\nd 0.2\nPr 0.5\nzzz 1\n");
         assert_eq!(
             p.as_deref(),
             Some("at line 2 (`Kd abc 0.5 0.5`): `abc` is not a number")
         );
-        assert_eq!(notes.len(), 3, "{notes:?}");
-        assert!(notes[2].starts_with("1 line(s) not understood") && notes[2].contains("line 5"));
+        // d and Pr (standard, and the PBR extension's) are not said.
+        assert_eq!(notes.len(), 2, "{notes:?}");
+        assert!(notes[0].starts_with("texture maps are not used (map_Kd)"));
+        assert!(notes[1].starts_with("1 line(s) not understood") && notes[1].contains("line 6"));
+        let (p, notes) = mtl_notes("newmtl w\nTf xyz 1 1 1\nillum 2\nNs 96\nNi 1.45\nd 1\n");
+        assert_eq!((p, notes.len()), (None, 0), "a Blender MTL says nothing");
+        assert!(mtl_notes("newmtl w\nillum 2.5\n")
+            .0
+            .is_some_and(|m| m.contains("a whole number 0 to 10")));
         let (_, notes) = mtl_notes("Kd 1 1 1\nnewmtl a\nillum 42\nnewmtl a\n");
         assert_eq!(notes.len(), 3, "{notes:?}");
         assert!(notes[0].starts_with("at line 1") && notes[0].contains("before any newmtl"));

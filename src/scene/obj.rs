@@ -36,7 +36,8 @@ pub fn read_text_lossy(path: &Path) -> Result<String, String> {
 /// Rewrite an MTL or OBJ text into the forms tobj reads without failing or panicking, as
 /// common loaders accept them: a byte-order mark dropped; runs of whitespace as one space;
 /// colour lines (`Ka`, `Kd`, `Ks`, `Ke`, `Tf`) with one or two numbers completed (g and b
-/// default to r, as the MTL format says), bare ones dropped; an empty material name in
+/// default to r, as the MTL format says), bare ones dropped; a texture coordinate of one
+/// number completed with v = 0 (tobj refuses it); an empty material name in
 /// `newmtl` / `usemtl` given a placeholder. tobj 4 panics on a colour line with fewer than
 /// three numbers; this guards it.
 pub fn normalise_mtl_obj(text: &str) -> String {
@@ -73,6 +74,8 @@ fn rewrite_line(line: &str, out: &mut String) {
                 _ => out.push_str(&format!("{key} {}", rest.join(" "))),
             }
         }
+        // A texture coordinate of one number (u alone, as the format allows): v is 0.
+        "vt" if rest.len() == 1 => out.push_str(&format!("vt {} 0", rest[0])),
         "newmtl" | "usemtl" if rest.is_empty() => {
             out.push_str(&format!("{key} (unnamed)"));
         }
@@ -97,7 +100,8 @@ fn is_plain(line: &str) -> bool {
         && b.iter().all(|&c| c > b' ' && c < 0x7f || c == b' ')
         && !b.windows(2).any(|w| w == b"  ");
     let key = line.split(' ').next().unwrap_or("");
-    words_ok && !matches!(key, "Ka" | "Kd" | "Ks" | "Ke" | "Tf" | "newmtl" | "usemtl")
+    let short_vt = key == "vt" && !line["vt ".len().min(line.len())..].contains(' ');
+    words_ok && !short_vt && !matches!(key, "Ka" | "Kd" | "Ks" | "Ke" | "Tf" | "newmtl" | "usemtl")
 }
 
 /// The material of an MTL entry and its emission. Values outside what the material can be
@@ -184,9 +188,12 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
     // Long: reading an OBJ with tobj and checking every face, material and value it gives, in
     // file order, so each message names what it found where.
     let shown = resolver.display(name);
-    let text = resolver
-        .read(name)
-        .map_err(|e| err(&shown, format!("cannot read the OBJ file: {e}")))?;
+    // The text as read is dropped once normalised: a large OBJ is held once, not twice.
+    let text = normalise_mtl_obj(
+        &resolver
+            .read(name)
+            .map_err(|e| err(&shown, format!("cannot read the OBJ file: {e}")))?,
+    );
     let opts = tobj::LoadOptions {
         triangulate: true,
         single_index: false,
@@ -198,14 +205,19 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
         .map(Path::to_path_buf)
         .unwrap_or_default();
     let mut warnings = Vec::new();
-    let text = normalise_mtl_obj(&text);
-    let lines_and_points = lint::face_shapes(&text).map_err(|e| err(&shown, e))?;
+    let (lines_and_points, texture_without_vt) =
+        lint::face_shapes(&text).map_err(|e| err(&shown, e))?;
+    if let Some(w) = texture_without_vt {
+        warnings.push(format!("{shown} {w}"));
+    }
     // tobj reads a polyline of three points as a triangle: they are no surfaces.
     let text = if lines_and_points > 0 {
         warnings.push(format!(
             "{shown}: left out {lines_and_points} polyline and point element(s) (`l`, `p`): they are not surfaces"
         ));
-        lint::without_lines_and_points(&text)
+        let t = lint::without_lines_and_points(&text);
+        drop(text);
+        t
     } else {
         text
     };

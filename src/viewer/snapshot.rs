@@ -19,11 +19,12 @@ pub enum Command {
     Resume,
     Reset,
     Region([u32; 4]),
-    /// Apply the current suggestion: uniform counts, or the per-pixel NB map. With a radius
-    /// choice that recommends another radius, the uniform Apply sets the radius and its
-    /// counts.
+    /// Apply the current suggestion: uniform counts, or the per-pixel NB map. `radius`: the
+    /// radius of the radius choice the window showed, where it recommends one: Apply then
+    /// sets that radius and its counts, if the worker's choice is still that one.
     ApplySuggestion {
         per_pixel: bool,
+        radius: Option<f64>,
     },
     /// Choose the radius for a budget of this many seconds: a pilot at each radius tried, as
     /// `suggest --budget` runs them (the render waits meanwhile).

@@ -105,7 +105,14 @@ impl App {
                 _ => "Render from now on at the suggested uniform NF and NB",
             };
             if ui.button("Apply").on_hover_text(hover).clicked() {
-                self.push(Command::ApplySuggestion { per_pixel: false });
+                self.push(Command::ApplySuggestion {
+                    per_pixel: false,
+                    radius: snap
+                        .radius_choice
+                        .as_deref()
+                        .filter(|d| d.recommended)
+                        .map(|d| d.radius),
+                });
             }
             if g.per_pixel.is_some()
                 && ui
@@ -113,7 +120,10 @@ impl App {
                     .on_hover_text("Render from now on with the suggested NF and per-pixel NB map")
                     .clicked()
             {
-                self.push(Command::ApplySuggestion { per_pixel: true });
+                self.push(Command::ApplySuggestion {
+                    per_pixel: true,
+                    radius: None,
+                });
             }
         });
     }
@@ -130,8 +140,13 @@ impl App {
             )
             .labelled_by(l.id)
             .on_hover_text("The seconds the render will run: the radius with the least error (variance + bias²) after them is chosen");
+            // (while the pilots run, the worker says so in the status line)
+            let busy = self.status.starts_with("choosing the radius");
             if ui
-                .add_enabled(snap.iteration >= 2, egui::Button::new("Choose the radius"))
+                .add_enabled(
+                    snap.iteration >= 2 && !busy,
+                    egui::Button::new("Choose the radius"),
+                )
                 .on_hover_text(
                     "A pilot at 0.5, 0.71, 1.41 and 2 times the radius and at the radius itself, \
                      each 5% of the budget or 48 iterations (the render waits meanwhile), as \
@@ -169,8 +184,16 @@ impl App {
                 }
             });
         ui.label(worker::choice_line(d));
-        if d.recommended {
-            ui.small("Apply renders at this radius and these counts from now on (a restart).");
+        if d.recommended
+            && ui
+                .button("Apply the radius")
+                .on_hover_text("Render from now on at this radius and its counts (a restart); Apply above does the same")
+                .clicked()
+        {
+            self.push(Command::ApplySuggestion {
+                per_pixel: false,
+                radius: Some(d.radius),
+            });
         }
     }
 }

@@ -281,6 +281,8 @@ impl Worker {
             (counts && !restarts && r.iteration > 0 && r.history.len() as u64 == r.iteration)
                 .then(|| crate::analysis::mixture::Segment::of(r));
         r.update(s)?;
+        // A radius choice was made at the settings before (its pilots were centred there).
+        self.radius_choice = None;
         if restarts {
             self.restart_tracks();
         } else if kept.is_some() {
@@ -351,15 +353,18 @@ impl Worker {
             Command::ChooseRadius(budget) => self.choose_radius(budget),
             // With a radius choice that recommends another radius, Apply renders at it and
             // its counts there (a restart: every iteration estimates another image).
-            Command::ApplySuggestion { per_pixel: false } if self.radius_settings().is_some() => {
-                let s = self.radius_settings().expect("checked");
+            Command::ApplySuggestion {
+                per_pixel: false,
+                radius: Some(shown),
+            } if self.radius_settings(shown).is_some() => {
+                let s = self.radius_settings(shown).expect("checked");
                 self.stepping = None;
                 self.radius_choice = None;
                 if let Err(e) = self.update_settings(s) {
                     self.error(format!("{e:#}"));
                 }
             }
-            Command::ApplySuggestion { per_pixel } => {
+            Command::ApplySuggestion { per_pixel, .. } => {
                 // The uniform Apply goes on by itself, as `suggest --rounds` does.
                 self.stepping = match (&self.renderer, per_pixel) {
                     (Some(r), false) => Some((APPLY_STEPS, r.iteration)),

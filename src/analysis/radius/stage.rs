@@ -4,7 +4,7 @@
 
 use super::{budget_for_target, decide, prepare, RadiusDecision, RadiusPoint};
 use crate::analysis::bias::ladder::{ladder, Rung};
-use crate::analysis::pilot::pilot_plan;
+use crate::analysis::pilot::pilot_plan_until;
 use crate::analysis::plan::{Plan, PlanOptions};
 use crate::analysis::timing::TimingModel;
 use crate::render::{Renderer, Settings};
@@ -77,8 +77,8 @@ pub fn pilot_iterations(
 }
 
 /// Run the stage. `progress` hears each pilot as it starts (its factor, its place, how many);
-/// `stop` is asked around each pilot (besides a signal): a stage stopped early decides among
-/// the radii whose pilots finished.
+/// `stop` is asked after each pilot iteration (besides a signal): a stage stopped early
+/// decides among the radii whose pilots finished, or fails where the first did not.
 pub fn run(
     st: &Stage,
     aim: Aim,
@@ -93,7 +93,8 @@ pub fn run(
         let mut s = st.first.clone();
         (s.nf, s.nb) = st.common;
         s.radius = (st.first.radius as f64 * f) as f32;
-        pilot_plan(st.scene, &s, iters, &st.opts).with_context(|| format!("at radius x{f}"))
+        pilot_plan_until(st.scene, &s, iters, &st.opts, stop)
+            .with_context(|| format!("at radius x{f}"))
     };
     // The scene radius's: the pilot given where it ran at those counts for as long.
     let reuse = st

@@ -73,15 +73,19 @@ impl Worker {
                 ));
                 self.radius_choice = Some(Arc::new(d));
             }
-            Err(e) => self.error(format!("choosing the radius: {e:#}")),
+            Err(e) => {
+                self.message("the radius was not chosen (the error says why)".into());
+                self.error(format!("choosing the radius: {e:#}"))
+            }
         }
     }
 
-    /// The settings Apply renders at with a radius choice that recommends a change: its
-    /// radius and its counts there (None: no choice, or the radius kept).
-    pub(super) fn radius_settings(&self) -> Option<Settings> {
+    /// The settings Apply renders at with a radius choice that recommends a change to the
+    /// radius `shown` (the one the window showed): its radius and its counts there (None: no
+    /// choice, the radius kept, or another choice made since).
+    pub(super) fn radius_settings(&self, shown: f64) -> Option<Settings> {
         let (r, d) = (self.renderer.as_ref()?, self.radius_choice.as_ref()?);
-        if !d.recommended {
+        if !d.recommended || d.radius != shown {
             return None;
         }
         let p = &d.points[d.chosen];
