@@ -68,8 +68,18 @@ fn bad_input_is_reported_clearly() {
         "good.toml",
         &format!("{CAMERA}[[mesh]]\nobj = \"good.obj\"\n{LIGHT}"),
     );
-    expect_error(&d, &good, &["--nf", "0"], "--nf 0: at least 1 path per iteration");
-    expect_error(&d, &good, &["--nb", "0"], "--nb 0: at least 1 path per iteration");
+    expect_error(
+        &d,
+        &good,
+        &["--nf", "0"],
+        "--nf 0: at least 1 path per iteration",
+    );
+    expect_error(
+        &d,
+        &good,
+        &["--nb", "0"],
+        "--nb 0: at least 1 path per iteration",
+    );
     expect_error(
         &d,
         &good,

@@ -50,19 +50,23 @@ pub fn check_args(a: &RenderArgs, outputs: &[(&str, &Path)]) -> Result<()> {
             bail!("--diffuse-depth must be at most {MAX_LENGTH} (got {d})");
         }
     }
-    // (said, not refused: the output checks that follow, one being an input of the run
-    // above all, still apply to it)
-    if let Some(p) = a.summary.as_deref().filter(|p| {
-        !a.quiet
-            && p.extension()
-                .is_some_and(|e| e.eq_ignore_ascii_case("exr") || e.eq_ignore_ascii_case("png"))
-    }) {
+    if let Some(p) = a.summary.as_deref().filter(|_| !a.quiet) {
+        note_text_output("--summary", p, "JSON");
+    }
+    check_outputs(outputs)
+}
+
+/// A text output (`--summary`, `--csv`) named as an image: said, not refused (the output
+/// checks that follow, one being an input of the run above all, still apply to it).
+pub fn note_text_output(flag: &str, p: &Path, kind: &str) {
+    if p.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("exr") || e.eq_ignore_ascii_case("png"))
+    {
         eprintln!(
-            "note: --summary {}: the summary is JSON, whatever its name says",
+            "note: {flag} {}: the file is {kind}, whatever its name says",
             p.display()
         );
     }
-    check_outputs(outputs)
 }
 
 /// `--threads`, where given, between 1 and MAX_THREADS.

@@ -185,6 +185,9 @@ pub fn run(a: &ConvergeArgs) -> Result<Vec<Row>> {
             bail!("{}: --plot must end in .png", p.display());
         }
     }
+    if !a.render.quiet {
+        super::note_text_output("--csv", &a.csv, "CSV");
+    }
     let mut outputs: Vec<(&str, &Path)> = vec![("--csv", &a.csv)];
     if let Some(p) = &a.plot {
         outputs.push(("--plot", p));

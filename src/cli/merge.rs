@@ -99,6 +99,9 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
         ("the state file beside --out", out_state),
     ];
     if let Some(s) = &a.summary {
+        if !a.quiet {
+            super::note_text_output("--summary", s, "JSON");
+        }
         outputs.push(("--summary", s.clone()));
     }
     let flagged: Vec<(&str, &std::path::Path)> =

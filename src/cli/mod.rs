@@ -577,6 +577,14 @@ pub fn main() -> i32 {
                             a.out.display()
                         );
                     }
+                    if !a.quiet && info.iterations.len() > 1 {
+                        eprintln!(
+                            "note: the merged iterations have gaps ({}): the image is exact for \
+                             the {} it holds; shards of the missing iterations merge in later",
+                            info.ranges_text(),
+                            info.count()
+                        );
+                    }
                     0
                 }
                 Err(e) => failed(&e),
