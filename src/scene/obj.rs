@@ -229,44 +229,66 @@ pub fn load_obj(name: &str, resolver: &dyn Resolver) -> Result<MeshData, SceneEr
     // The material libraries read, to name them in warnings.
     let mtl_read = std::cell::RefCell::new(Vec::<String>::new());
     let _stage = super::progress::enter(super::progress::Phase::Parsing);
-    let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        tobj::load_obj_buf(&mut reader, &opts, |mtl: &Path| {
-            let rel = obj_dir.join(mtl);
-            let rel_s = rel.to_string_lossy().replace('\\', "/");
-            match resolver.read(&rel_s) {
-                Ok(s) => {
+    let loaded =
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            tobj::load_obj_buf(&mut reader, &opts, |mtl: &Path| {
+                let path_of = |m: &Path| obj_dir.join(m).to_string_lossy().replace('\\', "/");
+                let rel_s = path_of(mtl);
+                // `mtllib a.mtl b.mtl` names two libraries (tobj reads one name with a space):
+                // where no file has the whole name, each word is one, read in turn as one text.
+                let whole = resolver.read(&rel_s);
+                let libs: Vec<(String, Result<String, String>)> = match whole {
+                    Err(_) if mtl.to_string_lossy().contains(' ') => mtl
+                        .to_string_lossy()
+                        .split_whitespace()
+                        .map(|w| {
+                            let r = path_of(Path::new(w));
+                            let t = resolver.read(&r);
+                            (r, t)
+                        })
+                        .collect(),
+                    w => vec![(rel_s, w)],
+                };
+                let mut text = String::new();
+                let mut problems = Vec::new();
+                for (rel_s, read) in libs {
                     let lib = resolver.display(&rel_s);
-                    mtl_read.borrow_mut().push(lib.clone());
-                    // (noted from the text as written: the normalisation drops a bare colour)
-                    let (problem, notes) = lint::mtl_notes(&s);
-                    let s = normalise_mtl_obj(&s);
-                    mtl_said
-                        .borrow_mut()
-                        .extend(notes.into_iter().map(|n| format!("{lib}: {n}")));
-                    let r = tobj::load_mtl_buf(&mut BufReader::new(Cursor::new(s.into_bytes())));
-                    if let Err(e) = &r {
-                        // tobj names no line: the first line whose numbers do not parse.
-                        *mtl_problem.borrow_mut() = Some(match problem {
-                            Some(p) => format!("{lib} {p}"),
-                            None => format!("{lib}: {e}"),
-                        });
+                    match read {
+                        Ok(s) => {
+                            mtl_read.borrow_mut().push(lib.clone());
+                            // (noted from the text as written: the normalisation drops a bare
+                            // colour)
+                            let (problem, notes) = lint::mtl_notes(&s);
+                            mtl_said
+                                .borrow_mut()
+                                .extend(notes.into_iter().map(|n| format!("{lib}: {n}")));
+                            problems.push(problem.map(|p| format!("{lib} {p}")));
+                            text += &normalise_mtl_obj(&s);
+                        }
+                        Err(e) => {
+                            *mtl_problem.borrow_mut() = Some(format!("{lib}: {e}"));
+                            return Err(tobj::LoadError::OpenFileFailed);
+                        }
                     }
-                    r
                 }
-                Err(e) => {
-                    *mtl_problem.borrow_mut() = Some(format!("{}: {e}", resolver.display(&rel_s)));
-                    Err(tobj::LoadError::OpenFileFailed)
+                let r = tobj::load_mtl_buf(&mut BufReader::new(Cursor::new(text.into_bytes())));
+                if let Err(e) = &r {
+                    // tobj names no line: the first line whose numbers do not parse.
+                    *mtl_problem.borrow_mut() =
+                        Some(problems.into_iter().flatten().next().unwrap_or_else(|| {
+                            format!("{}: {e}", resolver.display(&path_of(mtl)))
+                        }));
                 }
-            }
-        })
-    }))
-    .map_err(|_| {
-        let at = lint::locate_problem(&text).map_or(String::new(), |w| format!(", {w}"));
-        err(
-            &shown,
-            format!("the OBJ/MTL reader failed on this file (malformed input){at}"),
-        )
-    })?;
+                r
+            })
+        }))
+        .map_err(|_| {
+            let at = lint::locate_problem(&text).map_or(String::new(), |w| format!(", {w}"));
+            err(
+                &shown,
+                format!("the OBJ/MTL reader failed on this file (malformed input){at}"),
+            )
+        })?;
     let (models, mats) = loaded.map_err(|e| {
         let at = lint::locate_problem(&text).map_or(String::new(), |w| format!(", {w}"));
         err(&shown, format!("malformed OBJ: {e}{at}"))
