@@ -96,7 +96,7 @@ impl Worker {
     }
 }
 
-/// The choice in a line: the radius and counts, or why the radius stays.
+/// The choice in a line: the radius and counts, or why the radius stays (`decided_by`).
 pub fn choice_line(d: &RadiusDecision) -> String {
     let p = &d.points[d.chosen];
     if d.recommended {
@@ -105,6 +105,6 @@ pub fn choice_line(d: &RadiusDecision) -> String {
             d.factor, d.radius, p.nf, p.nb, d.predicted_gain, d.guaranteed_gain
         )
     } else {
-        format!("keep the radius ({})", d.decided_by)
+        d.decided_by.clone()
     }
 }
