@@ -493,14 +493,18 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
     };
     let mut meshes = Vec::new();
     for (k, m) in file.mesh.iter().enumerate() {
-        let entry = format!("mesh {} (obj = {:?}{})", k + 1, m.obj, at("mesh", k, "obj"));
+        // (its line looked up only for a message: a scene may list many meshes)
+        let entry = || format!("mesh {} (obj = {:?}{})", k + 1, m.obj, at("mesh", k, "obj"));
         if m.obj.trim().is_empty() {
-            return Err(err(shown, format!("{entry}: the OBJ file's name is empty")));
+            return Err(err(
+                shown,
+                format!("{}: the OBJ file's name is empty", entry()),
+            ));
         }
         // A file that cannot be read is named with the entry that names it.
         meshes.push(load_obj(&m.obj, resolver).map_err(|mut e| {
             if e.problem.starts_with("cannot read") {
-                e.problem = format!("{} (named by {entry} in {shown})", e.problem);
+                e.problem = format!("{} (named by {} in {shown})", e.problem, entry());
             }
             e
         })?);
@@ -508,7 +512,7 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
     let mut points = Vec::new();
     for (k, l) in file.light.iter().enumerate() {
         if l.kind != "point" {
-            return Err(err(shown, format!("light {} ([[light]] number {}){}: unknown type \"{}\" (supported: \"point\"; area lights come from Ke in the MTL)", k + 1, k + 1, at("light", k, "type"), l.kind)));
+            return Err(err(shown, format!("light {}{}: unknown type \"{}\" (supported: \"point\"; area lights come from Ke in the MTL)", k + 1, at("light", k, "type"), l.kind)));
         }
         if !finite3(l.position) {
             return Err(err(
@@ -556,24 +560,13 @@ pub fn parse_scene(shown: &str, text: &str, resolver: &dyn Resolver) -> Result<S
             ),
         ));
     }
-    if let Some(x) = r.radius {
-        if !(x > 0.0 && x.is_finite()) {
+    for (key, v) in [("radius", r.radius), ("radius_rel", r.radius_rel)] {
+        if let Some(x) = v.filter(|x| !(*x > 0.0 && x.is_finite())) {
             return Err(err(
                 shown,
                 format!(
-                    "render.radius = {x}{}: the radius must be a positive number",
-                    at("render", 0, "radius")
-                ),
-            ));
-        }
-    }
-    if let Some(x) = r.radius_rel {
-        if !(x > 0.0 && x.is_finite()) {
-            return Err(err(
-                shown,
-                format!(
-                    "render.radius_rel = {x}{}: the radius must be a positive number",
-                    at("render", 0, "radius_rel")
+                    "render.{key} = {x}{}: the radius must be a positive number",
+                    at("render", 0, key)
                 ),
             ));
         }

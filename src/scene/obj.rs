@@ -141,7 +141,8 @@ fn parse_material(m: &tobj::Material, shown: &str, warnings: &mut Vec<String>) -
     if ke_raw.cmplt(Vec3::ZERO).any() {
         warn("Ke", format!("{ke_raw}"), format!("{ke}"));
     }
-    let mut glass_without_ni = false;
+    // Glass needs its index of refraction: without Ni the material is Lambert (said below).
+    let glass_without_ni = matches!(illum, 4 | 6 | 7) && m.optical_density.is_none();
     let mat = match illum {
         3 | 5 => {
             if !in_unit(ks) {
@@ -151,14 +152,7 @@ fn parse_material(m: &tobj::Material, shown: &str, warnings: &mut Vec<String>) -
                 reflectance: unit(ks),
             }
         }
-        4 | 6 | 7 if m.optical_density.is_none() => {
-            glass_without_ni = true;
-            if !in_unit(kd) {
-                warn("Kd", format!("{kd}"), format!("{}", unit(kd)));
-            }
-            Material::Diffuse { albedo: unit(kd) }
-        }
-        4 | 6 | 7 => {
+        4 | 6 | 7 if !glass_without_ni => {
             let ni = m.optical_density.unwrap_or(1.5);
             // NaN fails the comparison and is replaced too.
             let ior = if ni >= 1.0001 { ni } else { 1.0001 };
