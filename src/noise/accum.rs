@@ -7,7 +7,7 @@ use super::*;
 /// every pixel stored block-major (block g of all pixels together, a plane). Iteration i
 /// writes plane i mod BLOCKS only, so a run of fewer iterations than BLOCKS never touches
 /// the planes it has not reached (zeroed memory: pages cost nothing until written), and a
-/// pass that reads only the accumulators reads 392 bytes a pixel, not 2056.
+/// pass that reads only the accumulators reads 392 bytes a pixel, not 1480.
 #[derive(Clone, Debug, Default)]
 pub struct Accum {
     pixels: Vec<PixelAccum>,
@@ -153,18 +153,8 @@ impl Accum {
                 continue;
             }
             self.written[g] = true;
-            let b = &mut self.planes[g * n + p];
-            for k in 0..6 {
-                match b.n[k].checked_add(ob.n[k]) {
-                    Some(c) => b.n[k] = c,
-                    None => return false,
-                }
-            }
-            for k in 0..9 {
-                b.x[k] += ob.x[k];
-            }
-            for k in 0..2 {
-                b.d[k] += ob.d[k];
+            if !self.planes[g * n + p].merge(ob) {
+                return false;
             }
         }
         let (t, u) = (&mut a.tails, &o.core.tails);

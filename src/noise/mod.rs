@@ -239,14 +239,25 @@ impl Sums {
     }
 }
 
-/// One block's sums, stored compactly: u32 counts, f64 sums, f32 nested-radius
-/// differences (104 bytes).
+/// One block's sums, stored compactly (68 bytes): u32 counts, f32 sums, f32 nested-radius
+/// differences. The running total beside the blocks keeps f64 sums; a block's part of a
+/// statistic is a difference of the total and the block (a jackknife replicate), where f32
+/// rounding of the block (about 1e-7 of it, growing as the root of its additions) is far
+/// below the statistics' own noise.
+///
+/// The one sum whose f32 rounding would matter is that of S^2, which the measured variance
+/// takes the square of the mean from: at a relative noise of 1/1000 per iteration its f32
+/// rounding would be as large as the variance itself. In its place a block keeps the sum of
+/// squared deviations from its own mean (`x[sum::S2_MEAS]`, Welford's update), which has no
+/// such cancellation: [`Block::value`] gives back S^2's sum.
 #[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Zeroable)]
 pub struct Block {
     pub n: [u32; 6],
-    pub x: [f64; 9],
-    /// Sums of the nested-radius differences (`Sums::d`); f32, as they only feed the bias
-    /// estimate, whose noise is far above their rounding.
+    /// The sums of `Sums::x`, but at `sum::S2_MEAS` the sum of squared deviations of S from
+    /// the block's mean since the counts changed.
+    pub x: [f32; 9],
+    /// Sums of the nested-radius differences (`Sums::d`); they only feed the bias estimate,
+    /// whose noise is far above their rounding.
     pub d: [f32; 2],
 }
 
@@ -256,12 +267,84 @@ impl Block {
         *self == Block::default()
     }
 
+    /// Sum `k` of `Sums::x` (S^2's sum from the deviations and the mean).
+    #[inline(always)]
+    pub fn value(&self, k: usize) -> f64 {
+        let x = self.x[k] as f64;
+        if k != sum::S2_MEAS {
+            return x;
+        }
+        let (n, s) = (self.n[count::MEAS] as f64, self.x[sum::S_MEAS] as f64);
+        if n > 0.0 {
+            x + s * s / n
+        } else {
+            x
+        }
+    }
+
     pub fn sums(&self) -> Sums {
         Sums {
             n: self.n.map(|c| c as f64),
-            x: self.x,
+            x: std::array::from_fn(|k| self.value(k)),
             d: self.d.map(|d| d as f64),
         }
+    }
+
+    /// Add one iteration's sums `d` (counts of 0 or 1, and its S at `sum::S_MEAS`).
+    #[inline(always)]
+    fn add(&mut self, d: &Sums) {
+        // Welford: the squared deviation from the mean before and after the new S.
+        let (n0, s0) = (self.n[count::MEAS] as f64, self.x[sum::S_MEAS] as f64);
+        let s = d.x[sum::S_MEAS];
+        let before = if n0 > 0.0 { s0 / n0 } else { s };
+        let after = (s0 + s) / (n0 + 1.0);
+        for k in 0..6 {
+            self.n[k] += d.n[k] as u32;
+        }
+        for k in 0..9 {
+            if k != sum::S2_MEAS {
+                self.x[k] = (self.x[k] as f64 + d.x[k]) as f32;
+            }
+        }
+        self.x[sum::S2_MEAS] = (self.x[sum::S2_MEAS] as f64 + (s - before) * (s - after)) as f32;
+        for k in 0..2 {
+            self.d[k] = (self.d[k] as f64 + d.d[k]) as f32;
+        }
+    }
+
+    /// Add another block of the same pixel (other iterations). The deviations combine as
+    /// Chan, Golub and LeVeque's pairwise update: both sums of squared deviations, plus the
+    /// squared difference of the two means times na nb / (na + nb). False where a count
+    /// would overflow (and `self` unchanged).
+    #[must_use]
+    pub fn merge(&mut self, o: &Block) -> bool {
+        let mut n = self.n;
+        for k in 0..6 {
+            match n[k].checked_add(o.n[k]) {
+                Some(c) => n[k] = c,
+                None => return false,
+            }
+        }
+        let m2 = {
+            let (na, nb) = (self.n[count::MEAS] as f64, o.n[count::MEAS] as f64);
+            let (sa, sb) = (self.x[sum::S_MEAS] as f64, o.x[sum::S_MEAS] as f64);
+            let (qa, qb) = (self.x[sum::S2_MEAS] as f64, o.x[sum::S2_MEAS] as f64);
+            if na > 0.0 && nb > 0.0 {
+                let delta = sa / na - sb / nb;
+                qa + qb + delta * delta * na * nb / (na + nb)
+            } else {
+                qa + qb
+            }
+        };
+        self.n = n;
+        for k in 0..9 {
+            self.x[k] = (self.x[k] as f64 + o.x[k] as f64) as f32;
+        }
+        self.x[sum::S2_MEAS] = m2 as f32;
+        for k in 0..2 {
+            self.d[k] = (self.d[k] as f64 + o.d[k] as f64) as f32;
+        }
+        true
     }
 }
 
@@ -306,7 +389,7 @@ impl Tails {
 
 /// Everything accumulated for one pixel but its blocks: the image, the running total of its
 /// blocks, and the tails. 24 + 136 + 228 = 388 bytes, 392 aligned; with its [`BLOCKS`]
-/// blocks of 104 bytes (kept in [`Accum`]'s planes) 2056 bytes a pixel (tested).
+/// blocks of 68 bytes (kept in [`Accum`]'s planes) 1480 bytes a pixel (tested).
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Zeroable)]
 pub struct PixelAccum {
     pub rgb: [f64; 3],
@@ -390,15 +473,7 @@ impl PixelAccum {
         for k in 0..3 {
             self.rgb[k] += rgb[k];
         }
-        for k in 0..6 {
-            b.n[k] += d.n[k] as u32;
-        }
-        for k in 0..9 {
-            b.x[k] += d.x[k];
-        }
-        for k in 0..2 {
-            b.d[k] += d.d[k] as f32;
-        }
+        b.add(d);
         self.total.add(d);
         self.tails.s.add(s);
         self.tails.s_draws = self.tails.s_draws.saturating_add(1);

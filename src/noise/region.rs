@@ -98,7 +98,7 @@ fn first_pass(pixels: &[(Pixel<'_>, f64)]) -> FirstPass {
                     p.m[0][g] = f64::max(p.m[0][g], b.n[count::ALL] as f64);
                     p.m[1][g] = f64::max(p.m[1][g], b.n[count::MEAS] as f64);
                     same &= b.n == c0[g];
-                    s[g] = b.x[sum::S];
+                    s[g] = b.value(sum::S);
                 }
                 if same {
                     p.s_total += t.x[sum::S];
@@ -410,7 +410,7 @@ pub fn region_stats<'a>(
             for (r, d) in dels.iter().enumerate() {
                 let (mut s, mut n) = (ts, tn);
                 for g in d.iter().flatten() {
-                    s -= a.block(*g).x[sum::S];
+                    s -= a.block(*g).value(sum::S);
                     n -= a.block(*g).n[count::ALL] as f64;
                 }
                 lbar[r] += if n > 0.0 { s / n } else { 0.0 };

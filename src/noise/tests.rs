@@ -199,9 +199,26 @@ fn estimators_match_exact_moments_and_the_law_matches_the_variance() {
         let mut s4 = Moments::default();
         // L, Cm, B_U, F_U, B_split, F_split, L2_U
         let mut ms = [Moments::default(); 7];
+        // The sums of |x| of each of `Sums::x`: what bounds the f32 blocks' rounding.
+        let mut abs = [0.0f64; 9];
         for it in 0..iters {
             let e = toy.iterate(&mut g, &mut rng, nf, n);
             acc.add(it as u64, [e.s; 3], &e);
+            let o = |x: Option<f64>| x.unwrap_or(0.0).abs();
+            let xs = [
+                e.s,
+                e.cm,
+                o(e.l2_u),
+                o(e.b_u),
+                o(e.f_u),
+                o(e.b_split),
+                o(e.f_split),
+                e.s,
+                e.s * e.s,
+            ];
+            for (a, x) in abs.iter_mut().zip(xs) {
+                *a += x.abs();
+            }
             s4.add((e.s - l).powi(2));
             for (m, x) in ms.iter_mut().zip([
                 Some(e.s),
@@ -215,15 +232,25 @@ fn estimators_match_exact_moments_and_the_law_matches_the_variance() {
                 m.add(x.unwrap());
             }
         }
-        // The running total is the sum of the blocks.
+        // The running total is the sum of the blocks, to the blocks' f32 rounding: each of a
+        // block's m additions rounds once, by at most 2^-24 of the partial sum, itself at
+        // most the block's sum of |x| (S^2's sum, from the deviations and the mean, twice
+        // that: the deviations' rounding and the mean's square's).
         let mut bt = Sums::default();
         for b in &acc.blocks {
             bt.add(&b.sums());
         }
         let tt = acc.totals();
         assert_eq!(bt.n, tt.n);
+        let m = iters.div_ceil(BLOCKS) as f64;
         for k in 0..9 {
-            assert!((bt.x[k] - tt.x[k]).abs() <= 1e-9 * tt.x[k].abs().max(1e-300));
+            let tol = 4.0 * m * f32::EPSILON as f64 / 2.0 * abs[k];
+            assert!(
+                (bt.x[k] - tt.x[k]).abs() <= tol,
+                "({nf},{n}) sum {k}: blocks {} vs total {} (bound {tol:.3e})",
+                bt.x[k],
+                tt.x[k]
+            );
         }
         // The blocks hold the same sums.
         let (mu, msplit) = (acc.moments(Estimator::U), acc.moments(Estimator::Split));
@@ -278,9 +305,10 @@ fn estimators_match_exact_moments_and_the_law_matches_the_variance() {
 fn an_accumulator_is_the_size_the_docs_state() {
     // docs/noise-model.md §6.1 and README state it; memory estimates use it.
     assert_eq!(std::mem::size_of::<PixelAccum>(), 392);
+    assert_eq!(std::mem::size_of::<Block>(), 68);
     assert_eq!(
         std::mem::size_of::<PixelAccum>() + BLOCKS * std::mem::size_of::<Block>(),
-        2056
+        1480
     );
 }
 
@@ -523,4 +551,106 @@ fn standard_errors_are_calibrated_even_with_heavy_tails() {
             "heavy={heavy}: spread {spread} vs reported se {reported} (tol {tol})"
         );
     }
+}
+
+/// Where S barely varies (a relative noise of 1/1000 an iteration), each jackknife
+/// replicate's measured variance (the f64 total less one f32 block) matches the exact f64
+/// computation from the draws far below the spread the jackknife reads from the replicates:
+/// a replicate differs from the full value by about var sqrt(2 / m) / (G - 1) for blocks of
+/// m iterations, and the bound is 1% of that. A block that kept S^2's sum in f32 in place of
+/// the squared deviations would miss it by orders of magnitude (computed alongside).
+#[test]
+fn blocks_keep_the_measured_variance_where_s_barely_varies() {
+    let iters = BLOCKS * 400;
+    let mut seed = 7u64;
+    let mut next = move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    // Mean 1000, standard deviation 1.
+    let draws: Vec<f64> = (0..iters)
+        .map(|_| 1000.0 + (next() - 0.5) * 12f64.sqrt())
+        .collect();
+    let mut acc = PixelRecord::default();
+    let mut raw = [0f32; BLOCKS];
+    for (i, &s) in draws.iter().enumerate() {
+        acc.add_image_only(i as u64, [s; 3], s);
+        raw[block_of(i as u64)] += (s * s) as f32;
+    }
+    let exact_var = |skip: usize| {
+        let v: Vec<f64> = (0..iters)
+            .filter(|&i| i % BLOCKS != skip)
+            .map(|i| draws[i])
+            .collect();
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (v.len() - 1) as f64
+    };
+    let t = acc.totals();
+    let var = t.var_measured().unwrap();
+    let m = (iters / BLOCKS) as f64;
+    let tol = 0.01 * var * (2.0 / m).sqrt() / (BLOCKS - 1) as f64;
+    let (mut worst, mut worst_raw) = (0.0f64, 0.0f64);
+    for (g, b) in acc.blocks.iter().enumerate() {
+        let want = exact_var(g);
+        let got = t.minus(&b.sums()).var_measured().unwrap();
+        worst = worst.max((got - want).abs());
+        // The same replicate from S^2's sum in f32.
+        let mut r = t.minus(&b.sums());
+        r.x[sum::S2_MEAS] = t.x[sum::S2_MEAS] - raw[g] as f64;
+        worst_raw = worst_raw.max((r.var_measured().unwrap() - want).abs());
+    }
+    assert!(
+        worst <= tol,
+        "replicate variance off by {worst:.3e} (bound {tol:.3e})"
+    );
+    assert!(
+        worst_raw > 100.0 * tol,
+        "S^2's f32 sum off by only {worst_raw:.3e}"
+    );
+    println!("worst {worst:.3e}, with S^2 in f32 {worst_raw:.3e}, bound {tol:.3e}");
+}
+
+/// Two blocks of one pixel filled by different iterations (two shards' share of a block)
+/// merge into the block of all of them: the sums to f32 rounding, the squared deviations by
+/// the pairwise formula to the same rounding, relative to the sums of |x| and of S^2.
+#[test]
+fn two_blocks_merge_into_the_block_of_all_their_iterations() {
+    let draws: Vec<f64> = (0..300)
+        .map(|i| 5.0 + ((i * 37 % 101) as f64 / 50.0).sin())
+        .collect();
+    let (mut a, mut b, mut all) = (Block::default(), Block::default(), Block::default());
+    let one = |s: f64| PixelAccum::image_delta(s, [s * 0.1, -s]);
+    for (i, &s) in draws.iter().enumerate() {
+        let d = one(s);
+        all.add(&d);
+        if i % 3 == 0 {
+            a.add(&d)
+        } else {
+            b.add(&d)
+        }
+    }
+    assert!(a.merge(&b));
+    assert_eq!(a.n, all.n);
+    let scale: f64 = draws.iter().map(|s| s * s).sum();
+    let tol = 4.0 * draws.len() as f64 * f32::EPSILON as f64 / 2.0 * scale;
+    for k in 0..9 {
+        assert!(
+            (a.value(k) - all.value(k)).abs() <= tol,
+            "sum {k}: merged {} vs {}",
+            a.value(k),
+            all.value(k)
+        );
+    }
+    // The measured variance itself, which the deviations carry, to 1e-5.
+    let (va, vall) = (
+        a.sums().var_measured().unwrap(),
+        all.sums().var_measured().unwrap(),
+    );
+    assert!((va - vall).abs() <= 1e-5 * vall, "{va} vs {vall}");
+    // A block merged into an empty one is that block bit for bit.
+    let mut e = Block::default();
+    assert!(e.merge(&all));
+    assert_eq!(e, all);
 }

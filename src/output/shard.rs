@@ -8,34 +8,36 @@
 //! shard also writes a state file beside its EXR (`NAME.exr.state`), laid out as follows
 //! (all numbers little-endian):
 //!
-//! - 8 bytes: `BDPMSTA2`;
+//! - 8 bytes: `BDPMSTA3`;
 //! - u64: the length of the JSON header that follows, then the header ([`ShardInfo`]);
 //! - per pixel, row-major, [`RECORD_BYTES`] bytes: the RGB sum (3 f64), the running totals
 //!   (6 counts as f64, 9 sums as f64, 2 nested-radius sums as f64), the 16 blocks (6 counts
-//!   as u32, 9 sums as f64, 2 nested-radius sums as f32 each),
+//!   as u32, 9 sums and 2 nested-radius sums as f32 each; the ninth sum is the squared
+//!   deviations of S from the block's mean, `noise::Block`),
 //!   the six tail lists (camera, light upper and lower, interaction upper and lower, S: a u8
 //!   length and 8 f32 each, largest first) and the three draw counts (u32).
 //!
 //! `bdpm merge` refuses shards that are not of one render (scene, size, counts, radius,
 //! depth, seed, estimator, integrator, component schedule) or whose iterations overlap, and
 //! records no render writes: non-finite sums, tail lists out of order, counts that do not
-//! add up to their totals or exceed their block's iterations.
+//! add up to their totals or exceed their block's iterations, negative squared deviations.
 
 use crate::noise::tail::{Top, TOP};
-use crate::noise::{Accum, Pixel, PixelRecord, BLOCKS};
+use crate::noise::{sum, Accum, Pixel, PixelRecord, BLOCKS};
 use crate::render::{Renderer, MAX_FIRST_ITERATION};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
-const MAGIC: &[u8; 8] = b"BDPMSTA2";
-/// The signature of the format before the nested-radius sums.
+const MAGIC: &[u8; 8] = b"BDPMSTA3";
+/// The signatures of the formats before the nested-radius sums (1) and with f64 block sums (2).
 const MAGIC_1: &[u8; 8] = b"BDPMSTA1";
+const MAGIC_2: &[u8; 8] = b"BDPMSTA2";
 
 /// Bytes of one pixel's record in a state file.
 pub const RECORD_BYTES: usize =
-    3 * 8 + 17 * 8 + BLOCKS * (6 * 4 + 9 * 8 + 2 * 4) + 6 * (1 + TOP * 4) + 3 * 4;
+    3 * 8 + 17 * 8 + BLOCKS * (6 * 4 + 9 * 4 + 2 * 4) + 6 * (1 + TOP * 4) + 3 * 4;
 
 /// What identifies a shard's render and which iterations it holds (the state file's header).
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
@@ -336,8 +338,8 @@ fn encode(a: Pixel<'_>, out: &mut Vec<u8>) {
     for b in (0..BLOCKS).map(|g| a.block(g)) {
         b.n.iter()
             .for_each(|&c| out.extend_from_slice(&c.to_le_bytes()));
-        b.x.iter().for_each(|&x| put_f64(out, x));
-        b.d.iter()
+        b.x.iter()
+            .chain(&b.d)
             .for_each(|&x| out.extend_from_slice(&x.to_le_bytes()));
     }
     let t = &a.tails;
@@ -393,10 +395,7 @@ fn decode(b: &[u8]) -> Option<PixelRecord> {
         for n in blk.n.iter_mut() {
             *n = c.u32()?;
         }
-        for x in blk.x.iter_mut() {
-            *x = c.f64()?;
-        }
-        for x in blk.d.iter_mut() {
+        for x in blk.x.iter_mut().chain(&mut blk.d) {
             *x = c.f32()?;
         }
     }
@@ -410,7 +409,9 @@ fn decode(b: &[u8]) -> Option<PixelRecord> {
     }
     let t = &mut r.core.tails;
     [t.camera_draws, t.pair_draws, t.s_draws] = [c.u32()?, c.u32()?, c.u32()?];
-    (c.at == RECORD_BYTES && finite(r.view()) && counts_consistent(r.view())).then_some(r)
+    let deviations = r.blocks.iter().all(|b| b.x[sum::S2_MEAS] >= 0.0);
+    (c.at == RECORD_BYTES && finite(r.view()) && counts_consistent(r.view()) && deviations)
+        .then_some(r)
 }
 
 /// The counts a render writes: each total is the sum of the blocks' counts, and no count of
@@ -430,9 +431,11 @@ pub fn finite(a: Pixel<'_>) -> bool {
         .chain(&a.total.n)
         .chain(&a.total.x)
         .chain(&a.total.d)
-        .chain((0..BLOCKS).flat_map(|g| a.block(g).x.iter()))
         .all(|x| x.is_finite())
-        && (0..BLOCKS).all(|g| a.block(g).d.iter().all(|x| x.is_finite()))
+        && (0..BLOCKS).all(|g| {
+            let b = a.block(g);
+            b.x.iter().chain(&b.d).all(|x| x.is_finite())
+        })
         && t.tops()
             .iter()
             .all(|top| top.values().iter().all(|x| x.is_finite()))
@@ -498,6 +501,11 @@ pub fn open_state(exr: &Path) -> Result<StateReader> {
     if &magic == MAGIC_1 {
         return Err(bad(
             "written by an older bdpm, without the nested-radius sums: render the shard again",
+        ));
+    }
+    if &magic == MAGIC_2 {
+        return Err(bad(
+            "written by an older bdpm, with the blocks' sums in another layout: render the shard again",
         ));
     }
     if &magic != MAGIC {

@@ -42,7 +42,7 @@ impl Rung {
             for g in (0..BLOCKS).filter(|&g| accum.written(g)) {
                 let b = a.block(g);
                 np[g] = b.n[count::ALL] as f64;
-                sp[g] = b.x[sum::S];
+                sp[g] = b.value(sum::S);
             }
             n.push(np);
             s.push(sp);

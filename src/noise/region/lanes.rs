@@ -180,9 +180,9 @@ impl Lanes {
         // result stored and read back through memory, block by block.)
         let mut bt = [[0.0; BLOCKS + 1 + RUN_PAD]; LANE_SUMS];
         for (s, &g) in groups.iter().enumerate() {
-            let b = &a.block(g).x;
+            let b = a.block(g);
             for (col, &c) in bt.iter_mut().zip(cols) {
-                col[s + 1] = b[c];
+                col[s + 1] = b.value(c);
             }
         }
         // Each replicate's sums: the total less its first deleted block, then its second,

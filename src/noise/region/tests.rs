@@ -148,7 +148,7 @@ fn lanes_compute_each_replicate_as_quantities_fixed_does_bit_for_bit() {
         }
         for b in rec.blocks.iter_mut() {
             for k in 0..9 {
-                b.x[k] = next() * 2.0 - 1.0;
+                b.x[k] = (next() * 2.0 - 1.0) as f32;
             }
         }
         let used: [bool; BLOCKS] = std::array::from_fn(|g| (g * 7 + case) % 5 != 0);

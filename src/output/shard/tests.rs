@@ -8,7 +8,7 @@ fn a_record_round_trips_bit_for_bit() {
     a.core.total.x = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9];
     a.blocks[3].n = [1, 1, 1, 0, 0, 1];
     a.blocks[5].n = [3, 2, 1, 1, 0, 3];
-    a.blocks[3].x[2] = std::f64::consts::PI;
+    a.blocks[3].x[2] = std::f32::consts::PI;
     a.core.total.d = [0.25, -1e-9];
     a.blocks[3].d = [0.25, -1e-9];
     for x in [5.0, 1.0, 9.0, -2.0] {
@@ -27,31 +27,36 @@ fn a_record_round_trips_bit_for_bit() {
     assert_eq!(b.core.tails.camera.values(), [9.0, 5.0, 1.0, -2.0]);
     // A tail list out of order, or a NaN sum, is refused.
     let mut bad = buf.clone();
-    let first_top = 3 * 8 + 17 * 8 + BLOCKS * (6 * 4 + 9 * 8 + 2 * 4) + 1;
+    let first_top = 3 * 8 + 17 * 8 + BLOCKS * (6 * 4 + 9 * 4 + 2 * 4) + 1;
     bad[first_top..first_top + 4].copy_from_slice(&(-100f32).to_le_bytes());
     assert!(decode(&bad).is_none());
     let mut nan = buf.clone();
     nan[..8].copy_from_slice(&f64::NAN.to_le_bytes());
     assert!(decode(&nan).is_none());
+    // So is a negative sum of squared deviations (block 3's ninth sum).
+    let mut neg = buf.clone();
+    let dev = 3 * 8 + 17 * 8 + 3 * (6 * 4 + 9 * 4 + 2 * 4) + 6 * 4 + 8 * 4;
+    neg[dev..dev + 4].copy_from_slice(&(-1f32).to_le_bytes());
+    assert!(decode(&neg).is_none());
     // So are counts that do not add up to their total, or a block count above the
     // block's iterations.
     let mut sum = buf.clone();
     sum[3 * 8..3 * 8 + 8].copy_from_slice(&5.0f64.to_le_bytes());
     assert!(decode(&sum).is_none());
-    let block3 = 3 * 8 + 17 * 8 + 3 * (6 * 4 + 9 * 8 + 2 * 4);
+    let block3 = 3 * 8 + 17 * 8 + 3 * (6 * 4 + 9 * 4 + 2 * 4);
     let mut over = buf.clone();
     over[block3..block3 + 4].copy_from_slice(&0u32.to_le_bytes());
     assert!(decode(&over).is_none());
     // So is a NaN in a block's sums, or an infinite tail value.
     let block0 = 3 * 8 + 17 * 8 + 6 * 4;
     let mut nan = buf.clone();
-    nan[block0..block0 + 8].copy_from_slice(&f64::NAN.to_le_bytes());
+    nan[block0..block0 + 4].copy_from_slice(&f32::NAN.to_le_bytes());
     assert!(decode(&nan).is_none());
     // And in the nested-radius sums, of the total or of a block.
     let mut nan = buf.clone();
     nan[3 * 8 + 15 * 8..3 * 8 + 16 * 8].copy_from_slice(&f64::NAN.to_le_bytes());
     assert!(decode(&nan).is_none());
-    let block0_d = block0 + 9 * 8;
+    let block0_d = block0 + 9 * 4;
     let mut nan = buf.clone();
     nan[block0_d..block0_d + 4].copy_from_slice(&f32::NAN.to_le_bytes());
     assert!(decode(&nan).is_none());
