@@ -185,6 +185,7 @@ pub fn run(a: &MergeArgs) -> Result<ShardInfo> {
             );
         }
     }
+    accum.compact();
     let scene = crate::scene::Scene::placeholder(&info.scene, w, h)?;
     let first = info.iterations.first().map_or(0, |r| r[0]);
     let settings = settings_of(&info, &first_name)?;

@@ -1,19 +1,86 @@
 //! The image's accumulators: every pixel's totals and its interleaved iteration blocks,
-//! stored plane by plane.
+//! stored plane by plane, each plane's counts held once where every pixel has the same.
 
+use super::block::{add_kind, restart_sums};
 use super::*;
+use rayon::prelude::*;
+
+/// The counts of one block plane.
+#[derive(Clone, Debug)]
+enum Counts {
+    /// Every pixel's: a render gives every pixel the same iterations, and the same kinds of
+    /// estimate wherever NB is on the same side of 2.
+    Shared([u32; 6]),
+    /// Each pixel's own, where they differ (an NB map with NB = 1 beside larger NB, pixels an
+    /// interrupted iteration did not reach, records loaded or merged that differ).
+    Own(Vec<[u32; 6]>),
+}
+
+impl Default for Counts {
+    fn default() -> Self {
+        Counts::Shared([0; 6])
+    }
+}
 
 /// The accumulators of an image: every pixel's [`PixelAccum`], and the [`BLOCKS`] blocks of
 /// every pixel stored block-major (block g of all pixels together, a plane). Iteration i
 /// writes plane i mod BLOCKS only, so a run of fewer iterations than BLOCKS never touches
 /// the planes it has not reached (zeroed memory: pages cost nothing until written), and a
-/// pass that reads only the accumulators reads 392 bytes a pixel, not 1480.
+/// pass that reads only the accumulators reads 392 bytes a pixel, not 1096.
+///
+/// A plane keeps the sums of every pixel (44 bytes each, [`BlockSums`]) and its counts once
+/// for all pixels while they agree, which in a render is always but for an NB map that puts
+/// NB = 1 beside larger NB (their F and L^2 counts differ) or an interrupted iteration: then
+/// the plane takes each pixel's own counts (24 bytes more a pixel), exactly as they were.
 #[derive(Clone, Debug, Default)]
 pub struct Accum {
     pixels: Vec<PixelAccum>,
-    planes: Vec<Block>,
+    planes: Vec<BlockSums>,
+    counts: [Counts; BLOCKS],
     /// The planes written so far (the others are still zero, and untouched).
     written: [bool; BLOCKS],
+    /// The counts each pixel's block received in the iteration being written into a plane
+    /// of shared counts (`block::kind_of`; 0: not written), until [`Accum::finish`].
+    kinds: Vec<u8>,
+    /// That plane.
+    pending: Option<usize>,
+}
+
+/// One row of pixels and their blocks in the plane an iteration writes (`Accum::rows_mut`).
+pub struct Row<'a> {
+    pixels: &'a mut [PixelAccum],
+    sums: &'a mut [BlockSums],
+    counts: RowCounts<'a>,
+}
+
+enum RowCounts<'a> {
+    Own(&'a mut [[u32; 6]]),
+    Shared { meas: u32, kinds: &'a mut [u8] },
+}
+
+impl Row<'_> {
+    /// Pixel x of the row and its block, to be written.
+    #[inline(always)]
+    pub fn pixel(&mut self, x: usize) -> (&mut PixelAccum, BlockMut<'_>) {
+        let sums = &mut self.sums[x];
+        let b = match &mut self.counts {
+            RowCounts::Own(n) => BlockMut::Own(sums, &mut n[x]),
+            RowCounts::Shared { meas, kinds } => BlockMut::Shared {
+                sums,
+                meas: *meas,
+                kind: &mut kinds[x],
+            },
+        };
+        (&mut self.pixels[x], b)
+    }
+
+    pub fn len(&self) -> usize {
+        self.pixels.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.pixels.is_empty()
+    }
 }
 
 impl Accum {
@@ -34,7 +101,10 @@ impl Accum {
                 n.saturating_mul(BLOCKS),
                 "the per-pixel iteration blocks",
             )?,
+            counts: Default::default(),
             written: [false; BLOCKS],
+            kinds: crate::arch::try_zeroed_vec(n, "the per-pixel iteration kinds")?,
+            pending: None,
         })
     }
 
@@ -52,6 +122,14 @@ impl Accum {
         self.written.iter().filter(|&&w| w).count()
     }
 
+    /// How many planes hold each pixel's own counts.
+    pub fn planes_with_own_counts(&self) -> usize {
+        self.counts
+            .iter()
+            .filter(|c| matches!(c, Counts::Own(_)))
+            .count()
+    }
+
     pub fn is_empty(&self) -> bool {
         self.pixels.is_empty()
     }
@@ -59,11 +137,26 @@ impl Accum {
     /// Pixel `p` with its blocks.
     #[inline]
     pub fn pixel(&self, p: usize) -> Pixel<'_> {
+        debug_assert!(self.pending.is_none(), "an iteration not finished");
         Pixel {
             core: &self.pixels[p],
-            base: &self.planes[p..],
-            stride: self.pixels.len(),
+            src: Src::Image(self, p),
         }
+    }
+
+    /// The counts of pixel `p`'s block `g`.
+    #[inline(always)]
+    pub(super) fn counts(&self, p: usize, g: usize) -> [u32; 6] {
+        match &self.counts[g] {
+            Counts::Shared(c) => *c,
+            Counts::Own(v) => v[p],
+        }
+    }
+
+    /// Pixel `p`'s block `g`.
+    #[inline(always)]
+    pub(super) fn block(&self, p: usize, g: usize) -> Block {
+        Block::from_parts(self.counts(p, g), &self.planes[g * self.len() + p])
     }
 
     /// Every pixel in order.
@@ -73,21 +166,40 @@ impl Accum {
 
     /// Every pixel, in parallel (collected in order).
     pub fn par_iter(&self) -> impl rayon::iter::IndexedParallelIterator<Item = Pixel<'_>> + '_ {
-        use rayon::prelude::*;
         (0..self.len()).into_par_iter().map(move |p| self.pixel(p))
     }
 
-    /// The plane of iteration `iteration`, marked written: where its blocks start.
+    /// The plane of iteration `iteration`, marked written.
     fn write_plane(&mut self, iteration: u64) -> usize {
         let g = block_of(iteration);
         self.written[g] = true;
-        g * self.len()
+        g
     }
 
-    /// Pixel `p` and its block of iteration `iteration`, to be written.
-    fn slot(&mut self, p: usize, iteration: u64) -> (&mut PixelAccum, &mut Block) {
-        let start = self.write_plane(iteration);
-        (&mut self.pixels[p], &mut self.planes[start + p])
+    /// Give plane `g` each pixel's own counts (the shared ones, copied).
+    fn own(&mut self, g: usize) -> &mut Vec<[u32; 6]> {
+        if let Counts::Shared(c) = self.counts[g] {
+            self.counts[g] = Counts::Own(vec![c; self.len()]);
+        }
+        match &mut self.counts[g] {
+            Counts::Own(v) => v,
+            Counts::Shared(_) => unreachable!("made own just above"),
+        }
+    }
+
+    /// Pixel `p` and its block of iteration `iteration`, to be written on its own (the
+    /// plane takes each pixel's own counts: one pixel is written, not all).
+    fn slot(&mut self, p: usize, iteration: u64) -> (&mut PixelAccum, BlockMut<'_>) {
+        let g = self.write_plane(iteration);
+        let n = self.len();
+        self.own(g);
+        let Counts::Own(v) = &mut self.counts[g] else {
+            unreachable!("made own just above")
+        };
+        (
+            &mut self.pixels[p],
+            BlockMut::Own(&mut self.planes[g * n + p], &mut v[p]),
+        )
     }
 
     /// Add iteration `iteration`'s estimates to pixel `p`.
@@ -108,22 +220,81 @@ impl Accum {
         a.add_image_only(b, rgb, s);
     }
 
-    /// The pixels in rows of `width`, each with the same row of iteration `iteration`'s
-    /// plane, in parallel: how an iteration writes its results.
+    /// The pixels in rows of `width`, each with its blocks in iteration `iteration`'s plane,
+    /// in parallel: how an iteration writes its results. [`Accum::finish`] must follow
+    /// before the accumulators are read.
     pub fn rows_mut(
         &mut self,
         width: usize,
         iteration: u64,
-    ) -> impl rayon::iter::IndexedParallelIterator<Item = (&mut [PixelAccum], &mut [Block])> + '_
-    {
-        use rayon::prelude::*;
-        let (start, n) = (self.write_plane(iteration), self.len());
-        self.pixels
+    ) -> impl rayon::iter::IndexedParallelIterator<Item = Row<'_>> + '_ {
+        use rayon::iter::Either;
+        let (g, n) = (self.write_plane(iteration), self.len());
+        let rows = self
+            .pixels
             .par_chunks_mut(width)
-            .zip(self.planes[start..start + n].par_chunks_mut(width))
+            .zip(self.planes[g * n..(g + 1) * n].par_chunks_mut(width));
+        match &mut self.counts[g] {
+            Counts::Own(v) => Either::Left(rows.zip(v.par_chunks_mut(width)).map(
+                |((pixels, sums), n)| Row {
+                    pixels,
+                    sums,
+                    counts: RowCounts::Own(n),
+                },
+            )),
+            Counts::Shared(c) => {
+                self.pending = Some(g);
+                let meas = c[count::MEAS];
+                Either::Right(rows.zip(self.kinds.par_chunks_mut(width)).map(
+                    move |((pixels, sums), kinds)| Row {
+                        pixels,
+                        sums,
+                        counts: RowCounts::Shared { meas, kinds },
+                    },
+                ))
+            }
+        }
     }
 
-    /// Overwrite pixel `p` with a record.
+    /// End the iteration `rows_mut` wrote: a plane of shared counts takes the counts its
+    /// pixels received, once, where all received the same; otherwise each pixel keeps its
+    /// own (the shared ones plus what it received).
+    pub fn finish(&mut self) {
+        let Some(g) = self.pending.take() else {
+            return;
+        };
+        let k0 = self.kinds.first().copied().unwrap_or(0);
+        let same = k0 != 0 && self.kinds.par_iter().all(|&k| k == k0);
+        if same {
+            if let Counts::Shared(c) = &mut self.counts[g] {
+                add_kind(c, k0);
+            }
+        } else {
+            let kinds = std::mem::take(&mut self.kinds);
+            let v = self.own(g);
+            v.par_iter_mut()
+                .zip(&kinds)
+                .for_each(|(n, &k)| add_kind(n, k));
+            self.kinds = kinds;
+        }
+        self.kinds.par_iter_mut().for_each(|k| *k = 0);
+    }
+
+    /// Planes whose pixels all hold the same counts share them again (after records were
+    /// set or merged pixel by pixel).
+    pub fn compact(&mut self) {
+        for c in self.counts.iter_mut() {
+            if let Counts::Own(v) = c {
+                if let Some(&first) = v.first() {
+                    if v.par_iter().all(|n| *n == first) {
+                        *c = Counts::Shared(first);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Overwrite pixel `p` with a record (`compact` once all are set).
     pub fn set(&mut self, p: usize, r: &PixelRecord) {
         let n = self.len();
         self.pixels[p] = r.core;
@@ -131,7 +302,10 @@ impl Accum {
             // An empty block over an unwritten plane is already there: leave its page alone.
             self.written[g] |= !b.is_empty();
             if self.written[g] {
-                self.planes[g * n + p] = *b;
+                if !matches!(self.counts[g], Counts::Shared(c) if c == b.n) {
+                    self.own(g)[p] = b.n;
+                }
+                self.planes[g * n + p] = b.sums_part();
             }
         }
     }
@@ -139,7 +313,8 @@ impl Accum {
     /// Add another accumulator of pixel `p`, filled by other iterations (a shard of the
     /// same render): sums and counts add block by block, the tails keep the largest of both.
     /// Blocks that only one side filled come out bit for bit as that side's. False (and the
-    /// pixel partly merged) where a block's count would overflow.
+    /// pixel partly merged) where a block's count would overflow. (`compact` once all are
+    /// merged.)
     #[must_use]
     pub fn merge(&mut self, p: usize, o: &PixelRecord) -> bool {
         let n = self.len();
@@ -148,15 +323,6 @@ impl Accum {
             a.rgb[k] += o.core.rgb[k];
         }
         a.total.add(&o.core.total);
-        for (g, ob) in o.blocks.iter().enumerate() {
-            if ob.is_empty() {
-                continue;
-            }
-            self.written[g] = true;
-            if !self.planes[g * n + p].merge(ob) {
-                return false;
-            }
-        }
         let (t, u) = (&mut a.tails, &o.core.tails);
         for (x, y) in t.tops_mut().into_iter().zip(u.tops()) {
             x.merge(y);
@@ -164,6 +330,18 @@ impl Accum {
         t.camera_draws = t.camera_draws.saturating_add(u.camera_draws);
         t.pair_draws = t.pair_draws.saturating_add(u.pair_draws);
         t.s_draws = t.s_draws.saturating_add(u.s_draws);
+        for (g, ob) in o.blocks.iter().enumerate() {
+            if ob.is_empty() {
+                continue;
+            }
+            self.written[g] = true;
+            let mut b = self.block(p, g);
+            if !b.merge(ob) {
+                return false;
+            }
+            self.own(g)[p] = b.n;
+            self.planes[g * n + p] = b.sums_part();
+        }
         true
     }
 
@@ -174,9 +352,13 @@ impl Accum {
     pub fn restart_measured(&mut self) {
         let n = self.len();
         for g in (0..BLOCKS).filter(|&g| self.written[g]) {
+            match &mut self.counts[g] {
+                Counts::Shared(c) => c[count::MEAS] = 0,
+                Counts::Own(v) => v.iter_mut().for_each(|c| c[count::MEAS] = 0),
+            }
             self.planes[g * n..(g + 1) * n]
                 .iter_mut()
-                .for_each(restart_block);
+                .for_each(restart_sums);
         }
         self.pixels.iter_mut().for_each(restart_total);
     }
@@ -188,3 +370,6 @@ impl std::ops::Index<usize> for Accum {
         &self.pixels[p]
     }
 }
+
+#[cfg(test)]
+mod tests;

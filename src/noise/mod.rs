@@ -239,115 +239,6 @@ impl Sums {
     }
 }
 
-/// One block's sums, stored compactly (68 bytes): u32 counts, f32 sums, f32 nested-radius
-/// differences. The running total beside the blocks keeps f64 sums; a block's part of a
-/// statistic is a difference of the total and the block (a jackknife replicate), where f32
-/// rounding of the block (about 1e-7 of it, growing as the root of its additions) is far
-/// below the statistics' own noise.
-///
-/// The one sum whose f32 rounding would matter is that of S^2, which the measured variance
-/// takes the square of the mean from: at a relative noise of 1/1000 per iteration its f32
-/// rounding would be as large as the variance itself. In its place a block keeps the sum of
-/// squared deviations from its own mean (`x[sum::S2_MEAS]`, Welford's update), which has no
-/// such cancellation: [`Block::value`] gives back S^2's sum.
-#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Zeroable)]
-pub struct Block {
-    pub n: [u32; 6],
-    /// The sums of `Sums::x`, but at `sum::S2_MEAS` the sum of squared deviations of S from
-    /// the block's mean since the counts changed.
-    pub x: [f32; 9],
-    /// Sums of the nested-radius differences (`Sums::d`); they only feed the bias estimate,
-    /// whose noise is far above their rounding.
-    pub d: [f32; 2],
-}
-
-impl Block {
-    /// Nothing added: every count and sum zero.
-    pub fn is_empty(&self) -> bool {
-        *self == Block::default()
-    }
-
-    /// Sum `k` of `Sums::x` (S^2's sum from the deviations and the mean).
-    #[inline(always)]
-    pub fn value(&self, k: usize) -> f64 {
-        let x = self.x[k] as f64;
-        if k != sum::S2_MEAS {
-            return x;
-        }
-        let (n, s) = (self.n[count::MEAS] as f64, self.x[sum::S_MEAS] as f64);
-        if n > 0.0 {
-            x + s * s / n
-        } else {
-            x
-        }
-    }
-
-    pub fn sums(&self) -> Sums {
-        Sums {
-            n: self.n.map(|c| c as f64),
-            x: std::array::from_fn(|k| self.value(k)),
-            d: self.d.map(|d| d as f64),
-        }
-    }
-
-    /// Add one iteration's sums `d` (counts of 0 or 1, and its S at `sum::S_MEAS`).
-    #[inline(always)]
-    fn add(&mut self, d: &Sums) {
-        // Welford: the squared deviation from the mean before and after the new S.
-        let (n0, s0) = (self.n[count::MEAS] as f64, self.x[sum::S_MEAS] as f64);
-        let s = d.x[sum::S_MEAS];
-        let before = if n0 > 0.0 { s0 / n0 } else { s };
-        let after = (s0 + s) / (n0 + 1.0);
-        for k in 0..6 {
-            self.n[k] += d.n[k] as u32;
-        }
-        for k in 0..9 {
-            if k != sum::S2_MEAS {
-                self.x[k] = (self.x[k] as f64 + d.x[k]) as f32;
-            }
-        }
-        self.x[sum::S2_MEAS] = (self.x[sum::S2_MEAS] as f64 + (s - before) * (s - after)) as f32;
-        for k in 0..2 {
-            self.d[k] = (self.d[k] as f64 + d.d[k]) as f32;
-        }
-    }
-
-    /// Add another block of the same pixel (other iterations). The deviations combine as
-    /// Chan, Golub and LeVeque's pairwise update: both sums of squared deviations, plus the
-    /// squared difference of the two means times na nb / (na + nb). False where a count
-    /// would overflow (and `self` unchanged).
-    #[must_use]
-    pub fn merge(&mut self, o: &Block) -> bool {
-        let mut n = self.n;
-        for k in 0..6 {
-            match n[k].checked_add(o.n[k]) {
-                Some(c) => n[k] = c,
-                None => return false,
-            }
-        }
-        let m2 = {
-            let (na, nb) = (self.n[count::MEAS] as f64, o.n[count::MEAS] as f64);
-            let (sa, sb) = (self.x[sum::S_MEAS] as f64, o.x[sum::S_MEAS] as f64);
-            let (qa, qb) = (self.x[sum::S2_MEAS] as f64, o.x[sum::S2_MEAS] as f64);
-            if na > 0.0 && nb > 0.0 {
-                let delta = sa / na - sb / nb;
-                qa + qb + delta * delta * na * nb / (na + nb)
-            } else {
-                qa + qb
-            }
-        };
-        self.n = n;
-        for k in 0..9 {
-            self.x[k] = (self.x[k] as f64 + o.x[k] as f64) as f32;
-        }
-        self.x[sum::S2_MEAS] = m2 as f32;
-        for k in 0..2 {
-            self.d[k] = (self.d[k] as f64 + o.d[k] as f64) as f32;
-        }
-        true
-    }
-}
-
 /// The largest draws of what each term averages. Light and interaction values can be
 /// negative: both tails.
 #[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Zeroable)]
@@ -389,7 +280,8 @@ impl Tails {
 
 /// Everything accumulated for one pixel but its blocks: the image, the running total of its
 /// blocks, and the tails. 24 + 136 + 228 = 388 bytes, 392 aligned; with its [`BLOCKS`]
-/// blocks of 68 bytes (kept in [`Accum`]'s planes) 1480 bytes a pixel (tested).
+/// blocks' sums of 44 bytes (kept in [`Accum`]'s planes, their counts once a plane where the
+/// pixels agree) 1096 bytes a pixel (tested).
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Zeroable)]
 pub struct PixelAccum {
     pub rgb: [f64; 3],
@@ -406,7 +298,7 @@ impl Default for PixelAccum {
 
 impl PixelAccum {
     /// Add one iteration's estimates; `block` is the iteration's block of this pixel.
-    pub fn add(&mut self, block: &mut Block, rgb: [f64; 3], e: &IterEstimates) {
+    pub fn add(&mut self, block: BlockMut<'_>, rgb: [f64; 3], e: &IterEstimates) {
         let mut d = Self::image_delta(e.s, e.nested);
         d.n[count::EST] = 1.0;
         d.x[sum::CM] = e.cm;
@@ -441,12 +333,12 @@ impl PixelAccum {
     }
 
     /// Add the image only (the reference path tracer).
-    pub fn add_image_only(&mut self, block: &mut Block, rgb: [f64; 3], s: f64) {
+    pub fn add_image_only(&mut self, block: BlockMut<'_>, rgb: [f64; 3], s: f64) {
         self.add_image(block, rgb, s, [0.0; 2]);
     }
 
     /// Add the image and its nested-radius differences (stats switched off).
-    pub fn add_image(&mut self, block: &mut Block, rgb: [f64; 3], s: f64, nested: [f64; 2]) {
+    pub fn add_image(&mut self, block: BlockMut<'_>, rgb: [f64; 3], s: f64, nested: [f64; 2]) {
         let d = Self::image_delta(s, nested);
         self.apply(block, rgb, &d, s);
     }
@@ -469,7 +361,7 @@ impl PixelAccum {
 
     /// Add one iteration's sums `d` to its block and to the running total.
     #[inline(always)]
-    fn apply(&mut self, b: &mut Block, rgb: [f64; 3], d: &Sums, s: f64) {
+    fn apply(&mut self, b: BlockMut<'_>, rgb: [f64; 3], d: &Sums, s: f64) {
         for k in 0..3 {
             self.rgb[k] += rgb[k];
         }
@@ -531,13 +423,6 @@ pub fn block_of(iteration: u64) -> usize {
     (iteration % BLOCKS as u64) as usize
 }
 
-/// Forget what depends on the counts in a block: its part of the measured variance.
-fn restart_block(b: &mut Block) {
-    b.n[count::MEAS] = 0;
-    b.x[sum::S_MEAS] = 0.0;
-    b.x[sum::S2_MEAS] = 0.0;
-}
-
 /// Forget what depends on the counts in a pixel's running total (`restart_block`'s part).
 fn restart_total(a: &mut PixelAccum) {
     a.total.n[count::MEAS] = 0.0;
@@ -556,21 +441,21 @@ pub struct PixelRecord {
 impl PixelRecord {
     /// Add iteration `iteration`'s estimates.
     pub fn add(&mut self, iteration: u64, rgb: [f64; 3], e: &IterEstimates) {
-        self.core.add(&mut self.blocks[block_of(iteration)], rgb, e);
+        let b = BlockMut::Whole(&mut self.blocks[block_of(iteration)]);
+        self.core.add(b, rgb, e);
     }
 
     /// Add iteration `iteration`'s image only.
     pub fn add_image_only(&mut self, iteration: u64, rgb: [f64; 3], s: f64) {
-        self.core
-            .add_image_only(&mut self.blocks[block_of(iteration)], rgb, s);
+        let b = BlockMut::Whole(&mut self.blocks[block_of(iteration)]);
+        self.core.add_image_only(b, rgb, s);
     }
 
     /// The record read as the statistics read a pixel.
     pub fn view(&self) -> Pixel<'_> {
         Pixel {
             core: &self.core,
-            base: &self.blocks,
-            stride: 1,
+            src: Src::Record(&self.blocks),
         }
     }
 
@@ -593,9 +478,16 @@ impl std::ops::Deref for PixelRecord {
 #[derive(Clone, Copy, Debug)]
 pub struct Pixel<'a> {
     core: &'a PixelAccum,
-    /// Block g is `base[g * stride]`.
-    base: &'a [Block],
-    stride: usize,
+    src: Src<'a>,
+}
+
+/// Where a [`Pixel`]'s blocks are.
+#[derive(Clone, Copy, Debug)]
+enum Src<'a> {
+    /// A record's own.
+    Record(&'a [Block; BLOCKS]),
+    /// Pixel p of an image's planes.
+    Image(&'a Accum, usize),
 }
 
 impl std::ops::Deref for Pixel<'_> {
@@ -606,16 +498,28 @@ impl std::ops::Deref for Pixel<'_> {
 }
 
 impl<'a> Pixel<'a> {
-    /// The pixel's sums of the iterations i with i mod BLOCKS = g.
+    /// The pixel's sums of the iterations i with i mod BLOCKS = g, with their counts.
     #[inline(always)]
-    pub fn block(&self, g: usize) -> &'a Block {
-        &self.base[g * self.stride]
+    pub fn block(&self, g: usize) -> Block {
+        match self.src {
+            Src::Record(b) => b[g],
+            Src::Image(a, p) => a.block(p, g),
+        }
+    }
+
+    /// The counts of block g.
+    #[inline(always)]
+    pub fn counts(&self, g: usize) -> [u32; 6] {
+        match self.src {
+            Src::Record(b) => b[g].n,
+            Src::Image(a, p) => a.counts(p, g),
+        }
     }
 
     /// The blocks that hold the pixel's iterations, with their numbers, in order: reading
     /// stops once the blocks read hold its total count (the rest are empty: every count of a
     /// block is at most its iterations, and an empty block adds nothing).
-    pub fn filled_blocks(&self) -> impl Iterator<Item = (usize, &'a Block)> + 'a {
+    pub fn filled_blocks(&self) -> impl Iterator<Item = (usize, Block)> + 'a {
         let (this, total) = (*self, self.total.n[count::ALL]);
         let mut seen = 0.0;
         (0..BLOCKS).map_while(move |g| {
@@ -631,7 +535,7 @@ impl<'a> Pixel<'a> {
     pub fn record(&self) -> PixelRecord {
         PixelRecord {
             core: *self.core,
-            blocks: std::array::from_fn(|g| *self.block(g)),
+            blocks: std::array::from_fn(|g| self.block(g)),
         }
     }
 
@@ -758,12 +662,15 @@ impl PixelNoise {
 }
 
 mod accum;
+mod block;
 pub mod gather;
 pub mod jackknife;
 pub mod region;
 pub mod tail;
 
-pub use accum::Accum;
+pub use accum::{Accum, Row};
+use block::restart_block;
+pub use block::{Block, BlockMut, BlockSums};
 pub use gather::{MergeSink, PixelGather};
 pub use jackknife::BLOCKS;
 pub use region::{region_stats, Est, RegionStats};

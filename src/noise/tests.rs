@@ -307,8 +307,8 @@ fn an_accumulator_is_the_size_the_docs_state() {
     assert_eq!(std::mem::size_of::<PixelAccum>(), 392);
     assert_eq!(std::mem::size_of::<Block>(), 68);
     assert_eq!(
-        std::mem::size_of::<PixelAccum>() + BLOCKS * std::mem::size_of::<Block>(),
-        1480
+        std::mem::size_of::<PixelAccum>() + BLOCKS * std::mem::size_of::<BlockSums>(),
+        1096
     );
 }
 

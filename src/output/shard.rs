@@ -578,6 +578,7 @@ impl StateReader {
         let n = self.info.width as usize * self.info.height as usize;
         let mut v = Accum::try_new(n)?;
         self.for_each(|p, a| v.set(p, &a))?;
+        v.compact();
         Ok(v)
     }
 }

@@ -80,12 +80,15 @@ pub fn camera_path_bytes(diffuse_depth: u32) -> u64 {
             * std::mem::size_of::<crate::trace::camera_pass::CameraVertex>() as u64
 }
 
-/// Bytes a pixel holds: its accumulator, its blocks in the `planes` block planes written, and
-/// NB, and at the end the outputs (the mean image, and the EXR's channels, filled in place:
-/// `exr_io::channels`).
-fn pixel_bytes(planes: u64) -> u64 {
+/// Bytes a pixel holds: its accumulator, its blocks' sums in the `planes` block planes
+/// written and its own counts in `own` of them (`Accum`), the kind of the iteration being
+/// written, and NB, and at the end the outputs (the mean image, and the EXR's channels,
+/// filled in place: `exr_io::channels`).
+fn pixel_bytes(planes: u64, own: u64) -> u64 {
     std::mem::size_of::<PixelAccum>() as u64
-        + planes * std::mem::size_of::<Block>() as u64
+        + planes * std::mem::size_of::<BlockSums>() as u64
+        + own * std::mem::size_of::<[u32; 6]>() as u64
+        + 1
         + 8
         + 12
         + 4 * OUTPUT_CHANNELS
@@ -109,6 +112,8 @@ pub struct Held {
     pub scratch: u64,
     /// Block planes of the accumulators written (`Accum::planes_written`).
     pub planes: u64,
+    /// Of them, those that hold each pixel's own counts (`Accum::planes_with_own_counts`).
+    pub own_planes: u64,
 }
 
 /// Memory a run needs: the program, the scene (its triangles and BVH, `Scene::bytes`), the
@@ -129,9 +134,12 @@ pub fn memory_estimate(
     held: Option<Held>,
     iterations: u64,
 ) -> u64 {
-    let planes = match held {
-        Some(h) => h.planes,
-        None => iterations.min(BLOCKS as u64),
+    let (planes, own) = match held {
+        Some(h) => (h.planes, h.own_planes),
+        None => {
+            let planes = iterations.min(BLOCKS as u64);
+            (planes, if own_counts(s) { planes } else { 0 })
+        }
     };
     let photon_count = match held {
         Some(h) => h.photons as f64,
@@ -164,8 +172,18 @@ pub fn memory_estimate(
     PROCESS_BYTES
         .saturating_add(scene.bytes())
         .saturating_add(photons)
-        .saturating_add(pixels.saturating_mul(pixel_bytes(planes)))
+        .saturating_add(pixels.saturating_mul(pixel_bytes(planes, own)))
         .saturating_add(scratch)
+}
+
+/// Whether a run's planes will hold each pixel's own counts: where the components are
+/// gathered and an NB map puts NB = 1 (no light term, no F or L^2) beside larger NB.
+fn own_counts(s: &Settings) -> bool {
+    let mixed = s
+        .nb_map
+        .as_ref()
+        .is_some_and(|m| m.iter().any(|&n| n < 2) && m.iter().any(|&n| n >= 2));
+    mixed && s.stats && s.integrator == Integrator::Bdpm
 }
 
 pub const MEMORY_LIMIT: u64 = 16 << 30;

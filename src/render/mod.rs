@@ -2,7 +2,7 @@
 //! the four timed phases (light tracing, photon-map build, camera tracing, merging).
 
 use crate::noise::{
-    Accum, Block, Estimator, PixelAccum, PixelNoise, RawMoments, RegionStats, BLOCKS,
+    Accum, BlockSums, Estimator, PixelAccum, PixelNoise, RawMoments, RegionStats, BLOCKS,
 };
 pub use crate::scene::Schedule;
 use crate::scene::{luminance, Scene};
@@ -206,6 +206,7 @@ impl Renderer {
             photons,
             scratch,
             planes: self.accum.planes_written() as u64,
+            own_planes: self.accum.planes_with_own_counts() as u64,
         })
     }
 
@@ -374,14 +375,14 @@ impl Renderer {
                     .rows_mut(w as usize, it)
                     .with_max_len(1)
                     .enumerate()
-                    .map(|(y, (row, blocks))| {
+                    .map(|(y, mut row)| {
                         let worker = rayon::current_thread_index().unwrap_or(0) % scratch.len();
                         let mut guard = scratch[worker].lock().unwrap_or_else(|e| e.into_inner());
                         let scr = &mut *guard;
                         let mut c = PassCounters::default();
                         let nb = |x: u32| nb_of(y * w as usize + x as usize);
                         let out = |x: u32, px: PixelSample| {
-                            let (acc, b) = (&mut row[x as usize], &mut blocks[x as usize]);
+                            let (acc, b) = row.pixel(x as usize);
                             match &px.estimates {
                                 Some(e) => acc.add(b, px.rgb, e),
                                 None => acc.add_image(b, px.rgb, lum3(px.rgb), px.nested),
@@ -391,6 +392,7 @@ impl Renderer {
                         c
                     })
                     .reduce(PassCounters::default, PassCounters::merged);
+                self.accum.finish();
                 let t3 = Instant::now();
                 let wall = (t3 - t2).as_secs_f64();
                 let cpu = counters.camera_seconds + counters.merge_seconds;
@@ -414,9 +416,10 @@ impl Renderer {
                     .accum
                     .rows_mut(w as usize, it)
                     .enumerate()
-                    .map(|(y, (row, blocks))| {
+                    .map(|(y, mut row)| {
                         let mut paths = 0u64;
-                        for (x, (acc, b)) in row.iter_mut().zip(blocks).enumerate() {
+                        for x in 0..row.len() {
+                            let (acc, b) = row.pixel(x);
                             let n = nb_of(y * w as usize + x);
                             let c = path_tracer::render_pixel(
                                 &scene,
@@ -435,6 +438,7 @@ impl Renderer {
                         paths
                     })
                     .sum();
+                self.accum.finish();
                 st.seconds.camera = t0.elapsed().as_secs_f64();
                 st.counts.camera_paths = paths;
             }
