@@ -81,7 +81,7 @@ fn first_pass(pixels: &[(Pixel<'_>, f64)]) -> FirstPass {
     let Some((a0, _)) = pixels.first() else {
         return FirstPass::default();
     };
-    let (n0, c0): (_, [[u32; 6]; BLOCKS]) = (a0.totals().n, std::array::from_fn(|g| a0.block(g).n));
+    let (n0, c0): (_, [[u32; 6]; BLOCKS]) = (a0.totals().n, std::array::from_fn(|g| a0.counts(g)));
     let parts = pixels
         .par_chunks(CHUNK)
         .enumerate()
@@ -430,7 +430,7 @@ pub fn region_stats<'a>(
     // thread count.
     // Where every pixel has the first one's block counts, the replicates' counts are shared.
     let shared = lit.first().map(|(a0, _)| {
-        let counts = |a: Pixel<'_>| -> [[u32; 6]; BLOCKS] { std::array::from_fn(|g| a.block(g).n) };
+        let counts = |a: Pixel<'_>| -> [[u32; 6]; BLOCKS] { std::array::from_fn(|g| a.counts(g)) };
         let c0 = counts(*a0);
         let t0 = a0.totals();
         let reps: Vec<RepCounts> = dels
@@ -477,7 +477,7 @@ pub fn region_stats<'a>(
             match &shared {
                 // Blocks no pixel used hold no counts anywhere (every count is at most the
                 // block's iteration count): only the used blocks need comparing.
-                Some((c0, rc, lanes)) if groups.iter().all(|&g| a.block(g).n == c0[g]) => {
+                Some((c0, rc, lanes)) if groups.iter().all(|&g| a.counts(g) == c0[g]) => {
                     // What the general path below decides from the replicates' values,
                     // decided from the counts: no per-replicate values kept.
                     let (valid, pairs_some) = *masks.get_or_insert_with(|| shared_masks(rc, &k3));
