@@ -264,8 +264,10 @@ impl Accum {
             return;
         };
         let k0 = self.kinds.first().copied().unwrap_or(0);
-        let same = k0 != 0 && self.kinds.par_iter().all(|&k| k == k0);
+        let same = self.kinds.par_iter().all(|&k| k == k0);
         if same {
+            // Every pixel received the same counts (none, where a signal came before the
+            // first row).
             if let Counts::Shared(c) = &mut self.counts[g] {
                 add_kind(c, k0);
             }

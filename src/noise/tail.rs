@@ -143,9 +143,18 @@ pub fn enough_draws(draws: f64) -> bool {
 /// One tail pooled over pixels (empty: `Pool::new`).
 #[derive(Clone, Debug)]
 pub struct Pool {
+    /// The pooled values at or above `exact_above` (and some below it, until the next
+    /// `prune`).
     values: Vec<f64>,
-    /// Below this, pooled values may be missing (a pixel dropped draws under it).
+    /// Below this, pooled values may be missing (a pixel dropped draws under it). It only
+    /// rises as pixels join, and the diagnosis reads no value below it: such values are
+    /// dropped as the pool grows, which keeps a region's pool to a few values a pixel
+    /// rather than every pixel's TOP of each series.
     exact_above: f64,
+    /// The values' length after the last `prune`.
+    pruned_at: usize,
+    /// The most values the diagnosis can read (`Pool::capped`): the largest `cap` are kept.
+    cap: usize,
     draws: f64,
     /// The fewest draws of any pixel added.
     fewest: f64,
@@ -186,8 +195,21 @@ impl Pool {
         Pool {
             values: Vec::new(),
             exact_above: f64::NEG_INFINITY,
+            pruned_at: 0,
+            cap: usize::MAX,
             draws: 0.0,
             fewest: f64::INFINITY,
+        }
+    }
+
+    /// An empty pool that will hold no more than `draws` draws in all: its diagnosis reads
+    /// at most the largest `tail_length(draws) + 1` values (the tail length only grows with
+    /// the draws, and a value once below that many larger ones stays below them), so only
+    /// those are kept.
+    pub fn capped(draws: f64) -> Self {
+        Pool {
+            cap: tail_length(draws.max(0.0)).saturating_add(1),
+            ..Pool::new()
         }
     }
 
@@ -208,16 +230,36 @@ impl Pool {
             let floor = v.last().map_or(f64::INFINITY, |&x| x as f64 * scale);
             self.exact_above = self.exact_above.max(floor);
         }
+        self.prune();
+    }
+
+    /// Drop the values the diagnosis cannot read (not finite, or below `exact_above`) once
+    /// the pool has doubled since the last time: amortized, one pass per doubling.
+    fn prune(&mut self) {
+        if self.values.len() >= self.pruned_at.max(1024).saturating_mul(2) {
+            let floor = self.exact_above;
+            self.values.retain(|x| x.is_finite() && *x >= floor);
+            if self.values.len() > self.cap {
+                // The largest `cap` (ties: equal values, so which of them stay changes
+                // nothing).
+                self.values
+                    .select_nth_unstable_by(self.cap - 1, |a, b| b.total_cmp(a));
+                self.values.truncate(self.cap);
+            }
+            self.pruned_at = self.values.len();
+        }
     }
 
     /// Add everything another pool holds (pools of parts of a region, joined: the same
     /// diagnosis as one pool filled with all their pixels, whatever the order).
     pub fn absorb(&mut self, o: Pool) {
+        self.cap = self.cap.min(o.cap);
         self.exact_above = self.exact_above.max(o.exact_above);
         self.draws += o.draws;
         self.fewest = self.fewest.min(o.fewest);
         if !self.undiagnosable() {
             self.values.extend(o.values);
+            self.prune();
         }
     }
 
@@ -474,6 +516,71 @@ mod tests {
         let (a, b) = (one.diagnose(), joined.diagnose());
         assert!(a.khat.is_some());
         assert_eq!(a, b);
+    }
+
+    /// A region's pool keeps no more than the diagnosis reads: 20 000 pixels of 16 draws
+    /// (TOP of each kept) hold 160 000 values, of which the pool keeps those above the
+    /// largest value any pixel dropped below (and at most twice as many between prunes).
+    /// The diagnosis is the unpruned pool's, bit for bit.
+    #[test]
+    fn a_pool_keeps_only_what_its_diagnosis_reads() {
+        let mut r = rng(41);
+        let mut pool = Pool::new();
+        // The same pixels into a pool told its draws beforehand, in parts as a region's.
+        let mut capped = Pool::capped(20_000.0 * 16.0);
+        let mut part = Pool::capped(20_000.0 * 16.0);
+        let mut all = Vec::new();
+        let mut floor = f64::NEG_INFINITY;
+        let (mut draws, mut fewest) = (0.0, f64::INFINITY);
+        for i in 0..20_000 {
+            let mut t = Top::default();
+            for _ in 0..16 {
+                t.add(gpd(&mut r, 0.3));
+            }
+            let scale = 1.0 + (i % 5) as f64;
+            pool.add(&t, 16.0, scale);
+            part.add(&t, 16.0, scale);
+            if i % 256 == 255 {
+                capped.absorb(std::mem::replace(&mut part, Pool::capped(20_000.0 * 16.0)));
+            }
+            all.extend(t.values().iter().map(|&x| x as f64 * scale));
+            floor = floor.max(*t.values().last().unwrap() as f64 * scale);
+            draws += 16.0;
+            fewest = f64::min(fewest, 16.0);
+        }
+        let exact = all.iter().filter(|&&x| x >= floor).count();
+        // This pool's values are mostly below the floor, and the pool keeps few of them.
+        assert!(
+            8 * exact < all.len(),
+            "{exact} of {} above the floor",
+            all.len()
+        );
+        assert!(
+            pool.values.len() <= 2 * exact.max(1024),
+            "{} kept, {exact} above the floor",
+            pool.values.len()
+        );
+        let mut unpruned = Pool {
+            values: all,
+            exact_above: floor,
+            pruned_at: usize::MAX,
+            cap: usize::MAX,
+            draws,
+            fewest,
+        };
+        capped.absorb(part);
+        // It keeps at most the tail's length and one (a few thousand) past a prune.
+        assert!(
+            capped.values.len() <= 2 * capped.cap.max(1024),
+            "{}",
+            capped.values.len()
+        );
+        let (a, b, c) = (pool.diagnose(), unpruned.diagnose(), capped.diagnose());
+        assert!(a.khat.is_some());
+        assert_eq!(a.khat.map(f64::to_bits), b.khat.map(f64::to_bits));
+        assert_eq!(c.khat.map(f64::to_bits), b.khat.map(f64::to_bits));
+        assert_eq!(a.draws, b.draws);
+        assert_eq!(c.draws, b.draws);
     }
 
     #[test]

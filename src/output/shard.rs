@@ -20,10 +20,11 @@
 //! `bdpm merge` refuses shards that are not of one render (scene, size, counts, radius,
 //! depth, seed, estimator, integrator, component schedule) or whose iterations overlap, and
 //! records no render writes: non-finite sums, tail lists out of order, counts that do not
-//! add up to their totals or exceed their block's iterations, negative squared deviations.
+//! add up to their totals or exceed their block's iterations, negative squared deviations or
+//! deviations in a block without measured iterations.
 
 use crate::noise::tail::{Top, TOP};
-use crate::noise::{sum, Accum, Pixel, PixelRecord, BLOCKS};
+use crate::noise::{count, sum, Accum, Pixel, PixelRecord, BLOCKS};
 use crate::render::{Renderer, MAX_FIRST_ITERATION};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
@@ -409,7 +410,12 @@ fn decode(b: &[u8]) -> Option<PixelRecord> {
     }
     let t = &mut r.core.tails;
     [t.camera_draws, t.pair_draws, t.s_draws] = [c.u32()?, c.u32()?, c.u32()?];
-    let deviations = r.blocks.iter().all(|b| b.x[sum::S2_MEAS] >= 0.0);
+    // Squared deviations are never negative, and a block with no measured iteration has
+    // neither their sum nor S's since the counts changed.
+    let deviations = r.blocks.iter().all(|b| {
+        b.x[sum::S2_MEAS] >= 0.0
+            && (b.n[count::MEAS] > 0 || (b.x[sum::S_MEAS] == 0.0 && b.x[sum::S2_MEAS] == 0.0))
+    });
     (c.at == RECORD_BYTES && finite(r.view()) && counts_consistent(r.view()) && deviations)
         .then_some(r)
 }

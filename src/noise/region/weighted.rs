@@ -7,8 +7,18 @@ use super::*;
 /// Each pixel's draws are scaled by what one draw weighs in the region's mean: the term's
 /// coefficient, the pixel's weight and 1/(its number of draws); L's draws by 1/L.
 pub fn diagnose(pixels: &[(Pixel<'_>, f64)], nf: f64, lbar: f64) -> [Diagnosis; 6] {
+    // The most draws each pool can receive (every pixel's, lit or not): what bounds the
+    // values its diagnosis reads (`Pool::capped`).
+    let most = pixels
+        .par_iter()
+        .map(|(a, _)| {
+            let t = &a.tails;
+            [t.s_draws as f64, t.pair_draws as f64, t.camera_draws as f64]
+        })
+        .reduce(|| [0.0; 3], |x, y| [x[0] + y[0], x[1] + y[1], x[2] + y[2]]);
+    let caps = [most[0], most[1], most[1], most[2], most[1], most[1]];
     let fill = |chunk: &[(Pixel<'_>, f64)]| {
-        let mut pools: [Pool; 6] = std::array::from_fn(|_| Pool::new());
+        let mut pools: [Pool; 6] = std::array::from_fn(|k| Pool::capped(caps[k]));
         for &(a, n) in chunk {
             let l = a.totals().l();
             if l.is_nan() || l <= 0.0 {

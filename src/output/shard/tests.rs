@@ -38,6 +38,11 @@ fn a_record_round_trips_bit_for_bit() {
     let dev = 3 * 8 + 17 * 8 + 3 * (6 * 4 + 9 * 4 + 2 * 4) + 6 * 4 + 8 * 4;
     neg[dev..dev + 4].copy_from_slice(&(-1f32).to_le_bytes());
     assert!(decode(&neg).is_none());
+    // And deviations in a block that holds no measured iteration (block 0, empty).
+    let mut stray = buf.clone();
+    let dev0 = 3 * 8 + 17 * 8 + 6 * 4 + 8 * 4;
+    stray[dev0..dev0 + 4].copy_from_slice(&1f32.to_le_bytes());
+    assert!(decode(&stray).is_none());
     // So are counts that do not add up to their total, or a block count above the
     // block's iterations.
     let mut sum = buf.clone();
