@@ -6,11 +6,12 @@ use super::{count, sum, Sums};
 
 /// One block's sums with its counts (68 bytes): u32 counts, f32 sums, f32 nested-radius
 /// differences. The running total beside the blocks keeps f64 sums; a block's part of a
-/// statistic is a difference of the total and the block (a jackknife replicate), where f32
-/// rounding of the block (about 1e-7 of it, growing as the root of its additions) is far
-/// below the statistics' own noise.
+/// statistic is a difference of the total and the block (a jackknife replicate), which f32
+/// rounding of the block (about 6e-8 sqrt(m / 3) of a block of m iterations) moves by about
+/// 3e-8 m / tau of the replicates' spread, where an iteration's estimates of Cm, B, F and
+/// L^2 vary by a relative tau (tested in `tests.rs`; docs/noise-model.md §6.1).
 ///
-/// The one sum whose f32 rounding would matter is that of S^2, which the measured variance
+/// The sum whose f32 rounding would matter most is that of S^2, which the measured variance
 /// takes the square of the mean from: at a relative noise of 1/1000 per iteration its f32
 /// rounding would be as large as the variance itself. In its place a block keeps the sum of
 /// squared deviations from its own mean (`x[sum::S2_MEAS]`, Welford's update), which has no
@@ -206,3 +207,6 @@ impl BlockMut<'_> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests;
