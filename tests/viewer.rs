@@ -32,7 +32,7 @@ fn changing_nb_reaches_the_worker_and_components_keep_accumulating() {
     let mut h = harness();
     wait(&mut h, "a few iterations", |a| iteration(a) >= 3);
     let p = 16 * 32 + 16;
-    let before = h.state().snapshot.as_ref().unwrap().noise[p].iterations;
+    let before = h.state().snapshot.as_ref().unwrap().noise.get(p).iterations;
     let mut s = h.state().snapshot.as_ref().unwrap().settings.clone();
     s.nb = 6;
     h.state_mut().push(Command::Settings(s));
@@ -42,18 +42,52 @@ fn changing_nb_reaches_the_worker_and_components_keep_accumulating() {
             .is_some_and(|s| s.settings.nb == 6 && s.nb[p] == 6)
     });
     wait(&mut h, "more iterations", |a| {
-        a.snapshot.as_ref().unwrap().noise[p].iterations > before + 2.0
+        a.snapshot.as_ref().unwrap().noise.get(p).iterations > before + 2.0
     });
-    // The terms shown are the kept moments evaluated at the new counts.
-    let s = h.state().snapshot.as_ref().unwrap();
-    let want = s.moments[p].terms(s.settings.nf as f64, 6.0).unwrap();
-    let got = s.noise[p].terms.unwrap();
-    for k in 0..3 {
-        assert!(
-            (got[k] - want[k]).abs() <= 1e-12 * want[k].abs().max(1e-300),
-            "{got:?} vs {want:?}"
-        );
+    // The terms are the kept moments evaluated at the new counts: in a snapshot saved now,
+    // each pixel's terms are its moments' at NB = 6, to the layers' f32 rounding (each moment
+    // rounded by at most 2^-24 of itself, the root's square by 2^-23 of it).
+    let dir = std::env::temp_dir().join(format!("bdpm-kept-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let nf = h.state().snapshot.as_ref().unwrap().settings.nf as f64;
+    h.state_mut().push(Command::SaveExr(dir.clone()));
+    wait(&mut h, "the saved message", |a| {
+        a.status.starts_with("saved")
+    });
+    let file = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|x| x == "exr"))
+        .expect("an EXR");
+    let e = bdpm::output::exr::read_exr(&file).unwrap();
+    let c = |k: &str| e.channel(k).unwrap();
+    assert_eq!(c("count.nb")[p], 6.0);
+    assert!(c("count.iterations")[p] as f64 > before + 2.0);
+    let (cm, b, f, l2) = (c("raw.Cm"), c("raw.B"), c("raw.F"), c("raw.L2"));
+    let terms = [c("terms.interaction"), c("terms.camera"), c("terms.light")];
+    let n = 6.0;
+    let coef = [1.0 / (nf * n), (1.0 - 1.0 / nf) / n, (1.0 - 1.0 / n) / nf];
+    let mut checked = 0;
+    for q in 0..cm.len() {
+        if c("count.nb")[q] != 6.0 || !b[q].is_finite() || !f[q].is_finite() {
+            continue;
+        }
+        let m = [cm[q] as f64, b[q] as f64, f[q] as f64];
+        for k in 0..3 {
+            let (x, y) = (m[k], l2[q] as f64);
+            let want = coef[k] * (x - y);
+            let got = (terms[k][q] as f64).powi(2);
+            let tol = 2f64.powi(-23) * (coef[k] * (x.abs() + y.abs()) + got);
+            assert!(
+                (got - want.max(0.0)).abs() <= tol,
+                "pixel {q}, term {k}: {got:e} vs {want:e} (within {tol:e})"
+            );
+        }
+        checked += 1;
     }
+    assert!(checked > 500, "{checked} pixels checked");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -92,7 +126,7 @@ fn a_dragged_region_updates_the_statistics() {
     let lit_in = |s: &bdpm::viewer::worker::Snapshot| {
         (g[1]..g[3])
             .flat_map(|y| (g[0]..g[2]).map(move |x| (y * s.width + x) as usize))
-            .filter(|&q| s.noise[q].l > 0.0)
+            .filter(|&q| s.noise.get(q).l > 0.0)
             .count()
     };
     assert!(lit_in(s) > 0);
@@ -385,7 +419,7 @@ fn pixels_without_signal_are_drawn_as_no_data() {
     let a = h.state();
     let s = a.snapshot.as_ref().unwrap();
     let dark: Vec<usize> = (0..s.noise.len())
-        .filter(|&p| s.noise[p].l <= 0.0)
+        .filter(|&p| s.noise.get(p).l <= 0.0)
         .collect();
     assert!(!dark.is_empty(), "the wide view has pixels past the box");
     for &p in &dark {
@@ -528,7 +562,7 @@ fn a_change_of_counts_keeps_the_earlier_iterations_in_the_image() {
         let n = s.iteration as f64;
         let nf = n - np as f64;
         let px: Vec<(f64, f64)> = (0..s.image.len())
-            .map(|p| (lum(s.image[p]), s.noise[p].l * n))
+            .map(|p| (lum(s.image[p]), s.noise.get(p).l * n))
             .collect();
         (np as f64, w, nf, px, s.iteration)
     };

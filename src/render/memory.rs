@@ -94,13 +94,11 @@ fn pixel_bytes(planes: u64, own: u64) -> u64 {
         + 4 * OUTPUT_CHANNELS
 }
 
-/// Bytes a pixel of the viewer's snapshots holds beyond `pixel_bytes`: the moments, the noise
-/// and the NB of each pixel, in the snapshot being drawn and in the one being published.
+/// Bytes a pixel of the viewer's snapshots holds beyond `pixel_bytes`: the noise (12 f32,
+/// `viewer::snapshot::NoiseMap`), the image and the NB of each pixel, in the snapshot being
+/// drawn and in the one being published.
 pub fn snapshot_pixel_bytes() -> u64 {
-    2 * (std::mem::size_of::<crate::noise::RawMoments>() as u64
-        + std::mem::size_of::<PixelNoise>() as u64
-        + 12
-        + 4)
+    2 * (12 * 4 + 12 + 4)
 }
 
 /// What a renderer holds, once it has run (`Renderer::held`).

@@ -1,9 +1,7 @@
 //! One progressive renderer: settings, per-pixel accumulators, and the iteration that runs
 //! the four timed phases (light tracing, photon-map build, camera tracing, merging).
 
-use crate::noise::{
-    Accum, BlockSums, Estimator, PixelAccum, PixelNoise, RawMoments, RegionStats, BLOCKS,
-};
+use crate::noise::{Accum, BlockSums, Estimator, PixelAccum, PixelNoise, RegionStats, BLOCKS};
 pub use crate::scene::Schedule;
 use crate::scene::{luminance, Scene};
 use crate::trace::camera_pass::{
@@ -478,14 +476,13 @@ impl Renderer {
     }
 
     /// Every pixel's raw moments and `noise`, from one pass (a snapshot shows both).
-    pub fn moments_and_noise(&self) -> (Vec<RawMoments>, Vec<PixelNoise>) {
+    /// Every pixel's noise at the current counts, as the viewer's snapshots hold it.
+    #[cfg(feature = "viewer")]
+    pub fn noise_map(&self) -> crate::viewer::snapshot::NoiseMap {
         let s = &self.settings;
-        (0..self.accum.len())
-            .into_par_iter()
-            .map(|p| {
-                self.accum[p].moments_and_values(s.estimator, s.nf as f64, self.nb_at(p) as f64)
-            })
-            .unzip()
+        crate::viewer::snapshot::NoiseMap::build(self.accum.len(), |p| {
+            self.accum[p].values(s.estimator, s.nf as f64, self.nb_at(p) as f64)
+        })
     }
 
     /// The pixel indices of [x0, x1) x [y0, y1).

@@ -378,7 +378,7 @@ fn colour_bar(ui: &mut egui::Ui, r: Rect, bar: &ColourBar) {
 /// The pixel probe: what the hovered pixel holds.
 fn probe(ui: &mut egui::Ui, s: &super::worker::Snapshot, x: u32, y: u32, i: usize) {
     let c = s.image[i];
-    let n = &s.noise[i];
+    let n = &s.noise.get(i);
     ui.label(format!("pixel ({x}, {y})"));
     ui.label(format!("RGB {:.4} {:.4} {:.4}", c[0], c[1], c[2]));
     ui.label(format!("L {:.5}   NB {}", n.l, s.nb[i]));

@@ -367,7 +367,7 @@ impl App {
             for x in g[0]..g[2] {
                 let p = (y * snap.width + x) as usize;
                 la += a.data.y[p];
-                lb += snap.noise[p].l;
+                lb += snap.noise.get(p).l;
                 n += 1;
             }
         }

@@ -3,7 +3,7 @@
 
 use crate::analysis::plan::Suggestion;
 use crate::analysis::timing::TimingModel;
-use crate::noise::{PixelNoise, RawMoments, RegionStats};
+use crate::noise::{PixelNoise, RegionStats};
 use crate::render::{IterationStats, Settings};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -128,8 +128,7 @@ pub struct Snapshot {
     /// Where `image` combines the iterations before the last change of counts with those
     /// after it (`analysis::mixture`): how many came before, and their weight.
     pub kept: Option<(u64, f64)>,
-    pub noise: Vec<PixelNoise>,
-    pub moments: Vec<RawMoments>,
+    pub noise: NoiseMap,
     pub nb: Vec<u32>,
     pub history: Vec<IterationStats>,
     /// Camera paths traced per pixel over every iteration so far, at the counts each ran.
@@ -158,4 +157,120 @@ pub struct Snapshot {
     pub error_track: Vec<ErrorPoint>,
     /// The last radius choice (`Command::ChooseRadius`), until the settings or the region change.
     pub radius_choice: Option<Arc<crate::analysis::radius::RadiusDecision>>,
+}
+
+/// Every pixel's noise as a snapshot holds it: f32 values, NaN where a value is not
+/// estimable (48 bytes a pixel, against 160 for [`PixelNoise`]: the snapshots of a large
+/// image are two of these, the one drawn and the one being published). Exact to f32, which is
+/// what the views, the probe and the EXR show.
+#[derive(Clone, Debug, Default)]
+pub struct NoiseMap(Vec<[f32; 12]>);
+
+impl NoiseMap {
+    /// `noise` of pixel p, for every pixel (in parallel).
+    pub fn build(n: usize, noise: impl Fn(usize) -> PixelNoise + Sync) -> NoiseMap {
+        use rayon::prelude::*;
+        NoiseMap((0..n).into_par_iter().map(|p| pack(&noise(p))).collect())
+    }
+
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// Pixel p's noise (values rounded to f32).
+    pub fn get(&self, p: usize) -> PixelNoise {
+        unpack(&self.0[p])
+    }
+
+    /// Every pixel's, in order.
+    pub fn iter(&self) -> impl Iterator<Item = PixelNoise> + '_ {
+        self.0.iter().map(unpack)
+    }
+}
+
+fn pack(n: &PixelNoise) -> [f32; 12] {
+    let o = |v: Option<f64>| v.map_or(f32::NAN, |x| x as f32);
+    let t = n.terms.map_or([f32::NAN; 3], |t| t.map(|x| x as f32));
+    [
+        n.l as f32,
+        t[0],
+        t[1],
+        t[2],
+        o(n.terms_se[0]),
+        o(n.terms_se[1]),
+        o(n.terms_se[2]),
+        o(n.var_predicted),
+        o(n.var_predicted_se),
+        o(n.var_measured),
+        o(n.var_measured_se),
+        n.iterations as f32,
+    ]
+}
+
+fn unpack(v: &[f32; 12]) -> PixelNoise {
+    let o = |x: f32| (!x.is_nan()).then_some(x as f64);
+    // The terms are present together or not at all (`RawMoments::terms`).
+    let terms = (!v[1].is_nan()).then(|| [v[1] as f64, v[2] as f64, v[3] as f64]);
+    PixelNoise {
+        l: v[0] as f64,
+        terms,
+        terms_se: [o(v[4]), o(v[5]), o(v[6])],
+        var_predicted: o(v[7]),
+        var_predicted_se: o(v[8]),
+        var_measured: o(v[9]),
+        var_measured_se: o(v[10]),
+        iterations: v[11] as f64,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A pixel's noise comes back from the map as it went in, rounded to f32, with what was
+    /// not estimable still not estimable.
+    #[test]
+    fn the_noise_map_keeps_each_value_and_each_absence() {
+        let full = PixelNoise {
+            l: 0.1 + 1e-9,
+            terms: Some([1.5, -2.0e-7, 3.0e12]),
+            terms_se: [Some(0.25), None, Some(1e-30)],
+            var_predicted: Some(7.0),
+            var_predicted_se: None,
+            var_measured: Some(0.0),
+            var_measured_se: Some(2.5),
+            iterations: 1234.0,
+        };
+        let none = PixelNoise {
+            terms: None,
+            var_predicted: None,
+            var_measured: None,
+            ..full
+        };
+        let m = NoiseMap::build(2, |p| if p == 0 { full } else { none });
+        let r = |x: f64| x as f32 as f64;
+        let (a, b) = (m.get(0), m.get(1));
+        assert_eq!(a.l, r(full.l));
+        assert_eq!(a.terms, full.terms.map(|t| t.map(r)));
+        assert_eq!(a.terms_se, full.terms_se.map(|s| s.map(r)));
+        assert_eq!(
+            (
+                a.var_predicted,
+                a.var_predicted_se,
+                a.var_measured,
+                a.var_measured_se
+            ),
+            (Some(7.0), None, Some(0.0), Some(2.5))
+        );
+        assert_eq!(a.iterations, 1234.0);
+        assert_eq!(
+            (b.terms, b.var_predicted, b.var_measured),
+            (None, None, None)
+        );
+        assert_eq!(m.iter().count(), 2);
+    }
 }

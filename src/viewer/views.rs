@@ -139,7 +139,7 @@ fn tone(x: f32, tm: ToneMap) -> f32 {
 
 /// Per-pixel scalar of a scalar view (NaN where undefined).
 pub fn scalar(s: &Snapshot, mode: ViewMode, p: usize) -> f32 {
-    let n = &s.noise[p];
+    let n = &s.noise.get(p);
     let rel = |v: Option<f64>| {
         if n.l > 0.0 {
             v.map_or(f32::NAN, |x| (x.max(0.0).sqrt() / n.l) as f32)
@@ -215,12 +215,12 @@ pub fn render(
         ViewMode::Components => {
             // One shared scale for the three terms, as in the paper's Fig. 3.
             let scale = percentile(
-                s.noise.iter().flat_map(|p| relative_terms(p).into_iter()),
+                s.noise.iter().flat_map(|p| relative_terms(&p).into_iter()),
                 0.99,
             );
-            for p in &s.noise {
+            for p in s.noise.iter() {
                 if p.l > 0.0 {
-                    for x in relative_terms(p) {
+                    for x in relative_terms(&p) {
                         out.push(srgb8(x / scale));
                     }
                 } else {

@@ -14,7 +14,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// The least time between two snapshots while rendering (a change publishes at once). A
-/// snapshot costs the worker about 1.5 ms at 160x160 (the per-pixel noise and moments in
+/// snapshot costs the worker about 1.5 ms at 160x160 (the per-pixel noise in
 /// one parallel pass, the image), 4 a second (README).
 pub const PUBLISH_EVERY: Duration = Duration::from_millis(250);
 

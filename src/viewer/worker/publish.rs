@@ -16,7 +16,7 @@ impl Worker {
         let Some(r) = &self.renderer else { return };
         let (w, h) = (r.width, r.height);
         let region = self.region.unwrap_or([0, 0, w, h]);
-        let (moments, noise) = r.moments_and_noise();
+        let noise = r.noise_map();
         // At most an eightieth of the worker's time goes to them: the render waits meanwhile
         // (at 160x160 they take about 85 ms on two cores, 120 ms with the tail map, so
         // they are recomputed every 7-10 s; a change or a new region recomputes them at once).
@@ -101,7 +101,7 @@ impl Worker {
                         // The variance the components predict for the image, weighted as the error is.
                         let (mut pv, mut np) = (0.0, 0usize);
                         for q in r.roi_pixels(region) {
-                            let p = &noise[q];
+                            let p = noise.get(q);
                             np += 1;
                             if let (Some(v), true) = (p.var_predicted, p.iterations > 0.0) {
                                 pv += v.max(0.0) / p.iterations / (rf.y[q] * rf.y[q] + e.eps);
@@ -136,12 +136,12 @@ impl Worker {
         let mut pred = (0.0, 0usize);
         let lit: Vec<f64> = r
             .roi_pixels(region)
-            .map(|q| noise[q].l)
+            .map(|q| noise.get(q).l)
             .filter(|&l| l > 0.0)
             .collect();
         let lbar = lit.iter().sum::<f64>() / lit.len().max(1) as f64;
         for q in r.roi_pixels(region) {
-            let p = &noise[q];
+            let p = noise.get(q);
             if p.l > 0.0 && p.iterations >= 2.0 {
                 let wt = crate::noise::region::rel_weight(p.l, lbar);
                 if let Some(v) = p.var_measured {
@@ -240,7 +240,6 @@ impl Worker {
             image,
             kept,
             noise,
-            moments,
             nb,
             history: r.history[r.history.len().saturating_sub(200)..].to_vec(),
             samples_per_pixel: r
