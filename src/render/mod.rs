@@ -476,13 +476,10 @@ impl Renderer {
     }
 
     /// Every pixel's raw moments and `noise`, from one pass (a snapshot shows both).
-    /// Every pixel's noise at the current counts, as the viewer's snapshots hold it.
-    #[cfg(feature = "viewer")]
-    pub fn noise_map(&self) -> crate::viewer::snapshot::NoiseMap {
+    /// Pixel p's noise at the current counts (its moments' values, without standard errors).
+    pub fn noise_at(&self, p: usize) -> PixelNoise {
         let s = &self.settings;
-        crate::viewer::snapshot::NoiseMap::build(self.accum.len(), |p| {
-            self.accum[p].values(s.estimator, s.nf as f64, self.nb_at(p) as f64)
-        })
+        self.accum[p].values(s.estimator, s.nf as f64, self.nb_at(p) as f64)
     }
 
     /// The pixel indices of [x0, x1) x [y0, y1).

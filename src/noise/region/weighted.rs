@@ -40,16 +40,22 @@ pub fn diagnose(pixels: &[(Pixel<'_>, f64)], nf: f64, lbar: f64) -> [Diagnosis; 
         pools
     };
     // A tile of the tail map is one chunk, its six fits too small to be worth a task each; a
-    // region's chunks are filled and its fits run in parallel.
+    // region's chunks are filled and joined as they finish (a pool's diagnosis does not depend
+    // on the order its pixels joined in, and joined pools drop what it cannot read, so a
+    // region holds a few pools at a time, not one a chunk), and its fits run in parallel.
     let d: Vec<Diagnosis> = if pixels.len() <= CHUNK {
         fill(pixels).iter_mut().map(|p| p.diagnose()).collect()
     } else {
-        let mut pools: [Pool; 6] = std::array::from_fn(|_| Pool::new());
-        for part in per_chunk(pixels, fill) {
-            for (p, q) in pools.iter_mut().zip(part) {
+        let join = |mut a: [Pool; 6], b: [Pool; 6]| {
+            for (p, q) in a.iter_mut().zip(b) {
                 p.absorb(q);
             }
-        }
+            a
+        };
+        let mut pools = pixels
+            .par_chunks(CHUNK)
+            .map(fill)
+            .reduce(|| std::array::from_fn(|k| Pool::capped(caps[k])), join);
         pools.par_iter_mut().map(|p| p.diagnose()).collect()
     };
     let l = d[0];

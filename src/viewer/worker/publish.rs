@@ -16,7 +16,7 @@ impl Worker {
         let Some(r) = &self.renderer else { return };
         let (w, h) = (r.width, r.height);
         let region = self.region.unwrap_or([0, 0, w, h]);
-        let noise = r.noise_map();
+        let noise = crate::viewer::snapshot::NoiseMap::build(r.accum.len(), |p| r.noise_at(p));
         // At most an eightieth of the worker's time goes to them: the render waits meanwhile
         // (at 160x160 they take about 85 ms on two cores, 120 ms with the tail map, so
         // they are recomputed every 7-10 s; a change or a new region recomputes them at once).
