@@ -44,6 +44,18 @@ pub struct Accum {
     kinds: Vec<u8>,
     /// That plane.
     pending: Option<usize>,
+    /// Merges in progress over planes of shared counts (`Accum::merge`).
+    passes: [Option<Pass>; BLOCKS],
+}
+
+/// A merge in progress over a plane of shared counts: every pixel merged so far, in order
+/// from pixel 0, received the same counts `add`, which the shared counts take up once the
+/// last pixel is merged. Until then the merged pixels' sums hold them and their counts do
+/// not: `compact` (or any write) ends an unfinished pass, giving those pixels their own.
+#[derive(Clone, Copy, Debug)]
+struct Pass {
+    add: [u32; 6],
+    next: usize,
 }
 
 /// One row of pixels and their blocks in the plane an iteration writes (`Accum::rows_mut`).
@@ -105,6 +117,7 @@ impl Accum {
             written: [false; BLOCKS],
             kinds: crate::arch::try_zeroed_vec(n, "the per-pixel iteration kinds")?,
             pending: None,
+            passes: [None; BLOCKS],
         })
     }
 
@@ -187,9 +200,41 @@ impl Accum {
         }
     }
 
+    /// End plane `g`'s unfinished merge pass: the pixels it merged take their own counts.
+    fn end_pass(&mut self, g: usize) {
+        let (Some(pass), Counts::Shared(c)) = (self.passes[g].take(), &self.counts[g]) else {
+            return;
+        };
+        let mut merged = *c;
+        for (m, a) in merged.iter_mut().zip(pass.add) {
+            // The pixels' block merges checked this sum.
+            *m += a;
+        }
+        let v = self.own(g);
+        v[..pass.next].iter_mut().for_each(|n| *n = merged);
+    }
+
+    /// End plane `g`'s merge pass once every pixel is merged: the shared counts take what
+    /// each received (the pixels' block merges checked the sum).
+    fn end_pass_complete(&mut self, g: usize) {
+        if let (Some(pass), Counts::Shared(c)) = (self.passes[g].take(), &mut self.counts[g]) {
+            for (m, a) in c.iter_mut().zip(pass.add) {
+                *m += a;
+            }
+        }
+    }
+
+    /// End every plane's unfinished merge pass.
+    fn end_passes(&mut self) {
+        for g in 0..BLOCKS {
+            self.end_pass(g);
+        }
+    }
+
     /// Pixel `p` and its block of iteration `iteration`, to be written on its own (the
     /// plane takes each pixel's own counts: one pixel is written, not all).
     fn slot(&mut self, p: usize, iteration: u64) -> (&mut PixelAccum, BlockMut<'_>) {
+        self.end_passes();
         let g = self.write_plane(iteration);
         let n = self.len();
         self.own(g);
@@ -229,6 +274,7 @@ impl Accum {
         iteration: u64,
     ) -> impl rayon::iter::IndexedParallelIterator<Item = Row<'_>> + '_ {
         use rayon::iter::Either;
+        self.end_passes();
         let (g, n) = (self.write_plane(iteration), self.len());
         let rows = self
             .pixels
@@ -285,6 +331,7 @@ impl Accum {
     /// Planes whose pixels all hold the same counts share them again (after records were
     /// set or merged pixel by pixel).
     pub fn compact(&mut self) {
+        self.end_passes();
         for c in self.counts.iter_mut() {
             if let Counts::Own(v) = c {
                 if let Some(&first) = v.first() {
@@ -298,6 +345,7 @@ impl Accum {
 
     /// Overwrite pixel `p` with a record (`compact` once all are set).
     pub fn set(&mut self, p: usize, r: &PixelRecord) {
+        self.end_passes();
         let n = self.len();
         self.pixels[p] = r.core;
         for (g, b) in r.blocks.iter().enumerate() {
@@ -316,7 +364,11 @@ impl Accum {
     /// same render): sums and counts add block by block, the tails keep the largest of both.
     /// Blocks that only one side filled come out bit for bit as that side's. False (and the
     /// pixel partly merged) where a block's count would overflow. (`compact` once all are
-    /// merged.)
+    /// merged, before the counts are read.)
+    ///
+    /// A shard merged pixel by pixel in order, every pixel with the same counts in a block
+    /// (as every render's shard is), leaves that plane's counts shared (`Pass`); otherwise
+    /// the plane takes each pixel's own.
     #[must_use]
     pub fn merge(&mut self, p: usize, o: &PixelRecord) -> bool {
         let n = self.len();
@@ -333,6 +385,31 @@ impl Accum {
         t.pair_draws = t.pair_draws.saturating_add(u.pair_draws);
         t.s_draws = t.s_draws.saturating_add(u.s_draws);
         for (g, ob) in o.blocks.iter().enumerate() {
+            if let Counts::Shared(c) = self.counts[g] {
+                let fits = match self.passes[g] {
+                    None => p == 0,
+                    Some(pass) => pass.next == p && pass.add == ob.n,
+                };
+                if fits {
+                    if !ob.is_empty() {
+                        self.written[g] = true;
+                        let mut b = Block::from_parts(c, &self.planes[g * n + p]);
+                        if !b.merge(ob) {
+                            return false;
+                        }
+                        self.planes[g * n + p] = b.sums_part();
+                    }
+                    self.passes[g] = Some(Pass {
+                        add: ob.n,
+                        next: p + 1,
+                    });
+                    if p + 1 == n {
+                        self.end_pass_complete(g);
+                    }
+                    continue;
+                }
+                self.end_pass(g);
+            }
             if ob.is_empty() {
                 continue;
             }
@@ -352,6 +429,7 @@ impl Accum {
     /// counts differ in spread, not in tail shape (a scale mixture has its parts' shape).
     /// `suggest`'s pilot changes the counts every iteration.
     pub fn restart_measured(&mut self) {
+        self.end_passes();
         let n = self.len();
         for g in (0..BLOCKS).filter(|&g| self.written[g]) {
             match &mut self.counts[g] {

@@ -83,3 +83,55 @@ fn rows_write_what_each_pixel_alone_holds_with_counts_shared_while_they_agree() 
     same.compact();
     assert_eq!(same.planes_with_own_counts(), 0);
 }
+
+/// Shards merged pixel by pixel: in order with the same counts everywhere (as a render's
+/// shards are) the planes keep their counts shared; with a pixel whose counts differ each
+/// pixel takes its own; merged out of order, each takes its own until `compact` finds them
+/// equal. Either way every pixel holds what merging its records alone gives.
+#[test]
+fn merges_keep_counts_shared_where_the_shards_agree() {
+    let n = 5;
+    let mut rng = Rng::new(6, 0, Purpose::CameraPath, 0);
+    // Two shards of iterations 0-19 and 20-39; in `odd`, pixel 3 has NB = 1 in the second.
+    let shard = |rng: &mut Rng, its: std::ops::Range<u64>, odd: bool| -> Vec<PixelRecord> {
+        (0..n)
+            .map(|p| {
+                let mut r = PixelRecord::default();
+                for it in its.clone() {
+                    let e = estimates(rng, odd && p == 3);
+                    r.add(it, [e.s; 3], &e);
+                }
+                r
+            })
+            .collect()
+    };
+    let a = shard(&mut rng, 0..20, false);
+    let b = shard(&mut rng, 20..40, false);
+    let c = shard(&mut rng, 20..40, true);
+    let alone = |x: &PixelRecord, y: &PixelRecord| {
+        let mut m = Accum::new(1);
+        assert!(m.merge(0, x) && m.merge(0, y));
+        m.compact();
+        m.pixel(0).record()
+    };
+    // [the second shard, its pixels' order, planes of own counts before and after compact]
+    for (second, order, before, after) in [
+        (&b, (0..n).collect::<Vec<_>>(), 0, 0),
+        (&c, (0..n).collect(), 16, 16),
+        (&b, vec![1, 0, 2, 3, 4], 16, 0),
+    ] {
+        let mut m = Accum::new(n);
+        for p in 0..n {
+            assert!(m.merge(p, &a[p]));
+        }
+        for &p in &order {
+            assert!(m.merge(p, &second[p]));
+        }
+        assert_eq!(m.planes_with_own_counts(), before, "order {order:?}");
+        m.compact();
+        assert_eq!(m.planes_with_own_counts(), after, "order {order:?}");
+        for p in 0..n {
+            assert_eq!(m.pixel(p).record(), alone(&a[p], &second[p]), "pixel {p}");
+        }
+    }
+}
