@@ -44,12 +44,17 @@ fn changing_nb_reaches_the_worker_and_components_keep_accumulating() {
     wait(&mut h, "more iterations", |a| {
         a.snapshot.as_ref().unwrap().noise.get(p).iterations > before + 2.0
     });
-    // The terms are the kept moments evaluated at the new counts: in a snapshot saved now,
-    // each pixel's terms are its moments' at NB = 6, to the layers' f32 rounding (each moment
-    // rounded by at most 2^-24 of itself, the root's square by 2^-23 of it).
+    // The terms shown are the kept moments evaluated at the new counts. Paused, the snapshot
+    // and a saved EXR hold the same iterations: each pixel's terms in the snapshot are its
+    // saved moments' at NB = 6, to f32 rounding (the moments by at most 2^-24 of each, the
+    // snapshot's term by 2^-24 of itself).
+    h.state_mut().push(Command::Pause);
+    h.step();
+    wait(&mut h, "the pause", |a| {
+        a.snapshot.as_ref().is_some_and(|s| s.paused)
+    });
     let dir = std::env::temp_dir().join(format!("bdpm-kept-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let nf = h.state().snapshot.as_ref().unwrap().settings.nf as f64;
     h.state_mut().push(Command::SaveExr(dir.clone()));
     wait(&mut h, "the saved message", |a| {
         a.status.starts_with("saved")
@@ -61,32 +66,34 @@ fn changing_nb_reaches_the_worker_and_components_keep_accumulating() {
         .find(|p| p.extension().is_some_and(|x| x == "exr"))
         .expect("an EXR");
     let e = bdpm::output::exr::read_exr(&file).unwrap();
+    let s = h.state().snapshot.as_ref().unwrap().clone();
     let c = |k: &str| e.channel(k).unwrap();
     assert_eq!(c("count.nb")[p], 6.0);
-    assert!(c("count.iterations")[p] as f64 > before + 2.0);
+    assert_eq!(c("count.iterations")[p] as f64, s.noise.get(p).iterations);
     let (cm, b, f, l2) = (c("raw.Cm"), c("raw.B"), c("raw.F"), c("raw.L2"));
-    let terms = [c("terms.interaction"), c("terms.camera"), c("terms.light")];
-    let n = 6.0;
+    let (nf, n) = (s.settings.nf as f64, 6.0);
     let coef = [1.0 / (nf * n), (1.0 - 1.0 / nf) / n, (1.0 - 1.0 / n) / nf];
-    let mut checked = 0;
+    let mut nonzero = 0;
     for q in 0..cm.len() {
-        if c("count.nb")[q] != 6.0 || !b[q].is_finite() || !f[q].is_finite() {
+        let shown = s.noise.get(q).terms;
+        if s.nb[q] != 6 || !b[q].is_finite() || !f[q].is_finite() || shown.is_none() {
             continue;
         }
+        let shown = shown.unwrap();
         let m = [cm[q] as f64, b[q] as f64, f[q] as f64];
         for k in 0..3 {
             let (x, y) = (m[k], l2[q] as f64);
             let want = coef[k] * (x - y);
-            let got = (terms[k][q] as f64).powi(2);
-            let tol = 2f64.powi(-23) * (coef[k] * (x.abs() + y.abs()) + got);
+            let tol = 2f64.powi(-23) * (coef[k] * (x.abs() + y.abs()) + shown[k].abs());
             assert!(
-                (got - want.max(0.0)).abs() <= tol,
-                "pixel {q}, term {k}: {got:e} vs {want:e} (within {tol:e})"
+                (shown[k] - want).abs() <= tol,
+                "pixel {q}, term {k}: shown {:e}, moments at NB = 6 give {want:e} (within {tol:e})",
+                shown[k]
             );
         }
-        checked += 1;
+        nonzero += (shown[1] != 0.0) as usize;
     }
-    assert!(checked > 500, "{checked} pixels checked");
+    assert!(nonzero > 500, "{nonzero} pixels with a camera term checked");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
