@@ -310,20 +310,24 @@ fn the_memory_estimate_covers_what_the_run_holds() {
     let d = tmpdir("memory");
     let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tiny.toml");
     let summary = d.join("s.json");
-    for args in [
-        [
-            "--width", "256", "--height", "256", "--nf", "1000", "--nb", "1",
-        ],
-        [
-            "--width", "1", "--height", "1", "--nf", "1000", "--nb", "1048576",
-        ],
-        [
-            "--width", "64", "--height", "64", "--nf", "2000000", "--nb", "1",
-        ],
+    // The fourth: an NB map that puts NB = 1 beside NB = 2, so that every block plane holds
+    // each pixel's own counts (384 of 1480 bytes a pixel over 16 iterations, more than the
+    // tolerance).
+    let map = d.join("map.exr");
+    let nb: Vec<f32> = (0..256 * 256).map(|p| 1.0 + (p % 2) as f32).collect();
+    bdpm::output::exr::write_channels(&map, 256, 256, vec![("nb".into(), nb)], &[]).unwrap();
+    let map = map.to_str().unwrap();
+    let size = |w: &'static str, nf: &'static str| ["--width", w, "--height", w, "--nf", nf];
+    for (args, nb, iters) in [
+        (size("256", "1000"), ["--nb", "1"], "2"),
+        (size("1", "1000"), ["--nb", "1048576"], "2"),
+        (size("64", "2000000"), ["--nb", "1"], "2"),
+        (size("256", "1000"), ["--nb-map", map], "16"),
     ] {
         let o = bdpm()
-            .args(["render", scene, "--iters", "2", "--threads", "2"])
+            .args(["render", scene, "--iters", iters, "--threads", "2"])
             .args(args)
+            .args(nb)
             .args(["--out", d.join("r.exr").to_str().unwrap()])
             .args(["--summary", summary.to_str().unwrap()])
             .output()
@@ -337,35 +341,9 @@ fn the_memory_estimate_covers_what_the_run_holds() {
             let e = m[k].as_f64().unwrap();
             assert!(
                 (e - peak).abs() <= 0.25 * peak,
-                "{args:?}: {k} {e:.3e} against a peak of {peak:.3e} bytes"
+                "{args:?} {nb:?}: {k} {e:.3e} against a peak of {peak:.3e} bytes"
             );
         }
-    }
-    // An NB map that puts NB = 1 beside NB = 2: every block plane holds each pixel's own
-    // counts (384 of 1480 bytes a pixel over 16 iterations, more than the tolerance).
-    let map = d.join("map.exr");
-    let nb: Vec<f32> = (0..256 * 256).map(|p| 1.0 + (p % 2) as f32).collect();
-    bdpm::output::exr::write_channels(&map, 256, 256, vec![("nb".into(), nb)], &[]).unwrap();
-    let o = bdpm()
-        .args(["render", scene, "--iters", "16", "--threads", "2"])
-        .args(["--width", "256", "--height", "256", "--nf", "1000"])
-        .args(["--nb-map", map.to_str().unwrap()])
-        .args(["--out", d.join("r.exr").to_str().unwrap()])
-        .args(["--summary", summary.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let j: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
-    let m = &j["memory"];
-    let peak = m["peak_rss_bytes"].as_f64().unwrap();
-    for k in ["estimate_bytes", "estimate_before_bytes"] {
-        let e = m[k].as_f64().unwrap();
-        println!("NB map of 1 and 2: {k} {e:.4e}, peak {peak:.4e}");
-        assert!(
-            (e - peak).abs() <= 0.25 * peak,
-            "NB map of 1 and 2: {k} {e:.3e} against a peak of {peak:.3e} bytes"
-        );
     }
     let _ = std::fs::remove_dir_all(&d);
 }

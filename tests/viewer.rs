@@ -13,6 +13,17 @@ use std::time::Duration;
 mod viewer_common;
 use viewer_common::{harness, iteration, wait, TINY};
 
+/// The EXR a save writes into `dir`, once the status says it is saved.
+fn saved_exr(h: &mut Harness<'static, App>, dir: &Path) -> std::path::PathBuf {
+    wait(h, "the saved message", |a| a.status.starts_with("saved"));
+    std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|x| x == "exr"))
+        .expect("an EXR")
+}
+
 #[test]
 fn starts_and_an_image_appears() {
     let mut h = harness();
@@ -56,15 +67,7 @@ fn changing_nb_reaches_the_worker_and_components_keep_accumulating() {
     let dir = std::env::temp_dir().join(format!("bdpm-kept-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     h.state_mut().push(Command::SaveExr(dir.clone()));
-    wait(&mut h, "the saved message", |a| {
-        a.status.starts_with("saved")
-    });
-    let file = std::fs::read_dir(&dir)
-        .unwrap()
-        .filter_map(|e| e.ok())
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|x| x == "exr"))
-        .expect("an EXR");
+    let file = saved_exr(&mut h, &dir);
     let e = bdpm::output::exr::read_exr(&file).unwrap();
     let s = h.state().snapshot.as_ref().unwrap().clone();
     let c = |k: &str| e.channel(k).unwrap();
@@ -152,15 +155,7 @@ fn save_exr_writes_a_file_with_its_layers() {
     wait(&mut h, "a few iterations", |a| iteration(a) >= 2);
     h.get_by_label("Save EXR (Ctrl+S)").click();
     h.step();
-    wait(&mut h, "the saved message", |a| {
-        a.status.starts_with("saved")
-    });
-    let file = std::fs::read_dir(&dir)
-        .unwrap()
-        .filter_map(|e| e.ok())
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|x| x == "exr"))
-        .expect("an EXR");
+    let file = saved_exr(&mut h, &dir);
     let e = bdpm::output::exr::read_exr(&file).unwrap();
     // Named by the iterations it holds, and naming its scene by an absolute path.
     let attr = |k: &str| e.attributes.iter().find(|a| a.0 == k).unwrap().1.clone();
