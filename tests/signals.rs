@@ -12,7 +12,10 @@ use attack_common::*;
 /// Wait `ms`, send `child` one SIGTERM, and wait for it: its status and how long it took
 /// after the signal.
 #[cfg(unix)]
-fn term_after(child: &mut std::process::Child, ms: u64) -> (std::process::ExitStatus, Duration) {
+fn term_after(
+    child: &mut std::process::Child,
+    ms: u64,
+) -> (std::process::ExitStatus, Duration, String) {
     std::thread::sleep(Duration::from_millis(ms));
     let t = Instant::now();
     let ok = Command::new("kill")
@@ -21,7 +24,13 @@ fn term_after(child: &mut std::process::Child, ms: u64) -> (std::process::ExitSt
         .unwrap()
         .success();
     assert!(ok);
-    (child.wait().unwrap(), t.elapsed())
+    let (status, after) = (child.wait().unwrap(), t.elapsed());
+    // What it printed on its standard error, where that was piped.
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        std::io::Read::read_to_string(&mut e, &mut err).unwrap();
+    }
+    (status, after, err)
 }
 
 /// One SIGTERM ends converge and merge as it ends render: with 143, soon.
@@ -51,7 +60,7 @@ fn converge_ends_on_one_signal_with_143() {
         .arg(d.join("c.csv"))
         .spawn()
         .unwrap();
-    let (status, after) = term_after(&mut child, 1500);
+    let (status, after, _) = term_after(&mut child, 1500);
     assert!(after < Duration::from_secs(5), "{after:?} after the signal");
     assert_eq!(status.code(), Some(143));
     std::fs::remove_dir_all(&d).ok();
@@ -92,9 +101,7 @@ fn a_signal_inside_a_long_iteration_stops_it() {
             cmd.args(["--first-iteration", "0"]);
         }
         let mut child = cmd.stderr(std::process::Stdio::piped()).spawn().unwrap();
-        let (status, after) = term_after(&mut child, 1500);
-        let mut err = String::new();
-        std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+        let (status, after, err) = term_after(&mut child, 1500);
         assert!(
             after < Duration::from_secs(3),
             "{after:?} after the signal: {err}"
@@ -128,9 +135,7 @@ fn a_signal_during_validation_leaves_it_out() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let (status, after) = term_after(&mut child, 2500);
-    let mut err = String::new();
-    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    let (status, after, err) = term_after(&mut child, 2500);
     assert_eq!(status.code(), Some(143), "{err}");
     assert!(
         after < Duration::from_secs(2),
@@ -183,9 +188,7 @@ fn a_signal_while_loading_ends_the_run_at_once() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let (status, after) = term_after(&mut child, 700);
-    let mut err = String::new();
-    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    let (status, after, err) = term_after(&mut child, 700);
     assert_eq!(status.code(), Some(143), "{err}");
     assert!(
         after < Duration::from_secs(1),

@@ -200,7 +200,9 @@ impl Accum {
         }
     }
 
-    /// End plane `g`'s unfinished merge pass: the pixels it merged take their own counts.
+    /// End plane `g`'s merge pass: the pixels it merged received its counts, which the
+    /// shared counts take up where every pixel was merged, and those pixels alone otherwise
+    /// (each then holds its own).
     fn end_pass(&mut self, g: usize) {
         let (Some(pass), Counts::Shared(c)) = (self.passes[g].take(), &self.counts[g]) else {
             return;
@@ -210,17 +212,11 @@ impl Accum {
             // The pixels' block merges checked this sum.
             *m += a;
         }
-        let v = self.own(g);
-        v[..pass.next].iter_mut().for_each(|n| *n = merged);
-    }
-
-    /// End plane `g`'s merge pass once every pixel is merged: the shared counts take what
-    /// each received (the pixels' block merges checked the sum).
-    fn end_pass_complete(&mut self, g: usize) {
-        if let (Some(pass), Counts::Shared(c)) = (self.passes[g].take(), &mut self.counts[g]) {
-            for (m, a) in c.iter_mut().zip(pass.add) {
-                *m += a;
-            }
+        if pass.next == self.len() {
+            self.counts[g] = Counts::Shared(merged);
+        } else {
+            let v = self.own(g);
+            v[..pass.next].iter_mut().for_each(|n| *n = merged);
         }
     }
 
@@ -404,7 +400,7 @@ impl Accum {
                         next: p + 1,
                     });
                     if p + 1 == n {
-                        self.end_pass_complete(g);
+                        self.end_pass(g);
                     }
                     continue;
                 }

@@ -3,6 +3,17 @@
 use super::*;
 use crate::rng::{Purpose, Rng};
 
+/// Uniform draws in [0, 1) from a 64-bit LCG started at `seed` (fixed synthetic data, for
+/// the noise module's tests).
+pub(super) fn uniforms(mut seed: u64) -> impl FnMut() -> f64 {
+    move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
 /// Toy pixel: light path X ~ U(0,1), camera path Y ~ U(0,1), a 1-D merge kernel of
 /// half-width h, and light-independent emission e(Y) = 0.3 Y:
 ///     C(X, Y) = 0.3 Y + (1 + X) 1[|X - Y| < h] / (2h).

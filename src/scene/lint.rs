@@ -451,30 +451,22 @@ mod tests {
     fn a_refused_obj_names_its_line() {
         let base = "v 0 0 0\nv 1 0 0\nv 1 1 0\n";
         let say = |tail: &str| locate_problem(&format!("{base}{tail}"));
-        assert_eq!(
-            say("f 1 2 9\n").as_deref(),
-            Some("at line 4 (`f 1 2 9`): vertex 9 of 3 defined before it")
-        );
-        assert_eq!(
-            say("vn 0 0 1\nf 1//1 2//2 3//1\n").as_deref(),
-            Some("at line 5 (`f 1//1 2//2 3//1`): normal 2 of 1 defined before it")
-        );
-        assert_eq!(
-            say("v 1 x 0\n").as_deref(),
-            Some("at line 4 (`v 1 x 0`): `x` is not a number")
-        );
-        assert_eq!(
-            say("f 1 2\n").as_deref(),
-            Some("at line 4 (`f 1 2`): a face needs 3 corners, 2 given")
-        );
-        assert_eq!(
-            say("f 1 a 3\n").as_deref(),
-            Some("at line 4 (`f 1 a 3`): `a` is not an index")
-        );
-        assert_eq!(
-            say("v 0 0 0 0 0 0 9\n").as_deref(),
-            Some("at line 4 (`v 0 0 0 0 0 0 9`): a vertex is x y z, x y z w or x y z r g b: 7 numbers given")
-        );
+        for (tail, want) in [
+            ("f 1 2 9\n", "at line 4 (`f 1 2 9`): vertex 9 of 3 defined before it"),
+            (
+                "vn 0 0 1\nf 1//1 2//2 3//1\n",
+                "at line 5 (`f 1//1 2//2 3//1`): normal 2 of 1 defined before it",
+            ),
+            ("v 1 x 0\n", "at line 4 (`v 1 x 0`): `x` is not a number"),
+            ("f 1 2\n", "at line 4 (`f 1 2`): a face needs 3 corners, 2 given"),
+            ("f 1 a 3\n", "at line 4 (`f 1 a 3`): `a` is not an index"),
+            (
+                "v 0 0 0 0 0 0 9\n",
+                "at line 4 (`v 0 0 0 0 0 0 9`): a vertex is x y z, x y z w or x y z r g b: 7 numbers given",
+            ),
+        ] {
+            assert_eq!(say(tail).as_deref(), Some(want));
+        }
         assert!(say("v 1 1 1 0.5 0.5 0.5\n")
             .is_some_and(|m| m.starts_with("at line 4") && m.contains("line 1")));
         // Negative indices count back; a good file has nothing to blame.

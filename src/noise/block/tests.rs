@@ -1,3 +1,4 @@
+use crate::noise::tests::uniforms;
 use crate::noise::{block_of, sum, Block, PixelAccum, PixelRecord, BLOCKS};
 
 /// Where S barely varies (a relative noise of 1/1000 an iteration), each jackknife
@@ -9,13 +10,7 @@ use crate::noise::{block_of, sum, Block, PixelAccum, PixelRecord, BLOCKS};
 #[test]
 fn blocks_keep_the_measured_variance_where_s_barely_varies() {
     let iters = BLOCKS * 400;
-    let mut seed = 7u64;
-    let mut next = move || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (seed >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut next = uniforms(7);
     // Mean 1000, standard deviation 1.
     let draws: Vec<f64> = (0..iters)
         .map(|_| 1000.0 + (next() - 0.5) * 12f64.sqrt())
@@ -116,17 +111,10 @@ fn the_terms_replicates_keep_their_precision_where_the_moments_barely_vary() {
     use crate::noise::{count, Estimator, IterEstimates, Sums};
     let m = 400usize;
     for (tau, bound) in [(1e-2, 0.01), (1e-3, 0.05)] {
-        let mut next = {
-            let mut seed = 11u64;
-            move || {
-                seed = seed
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                ((seed >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-            }
-        };
+        let mut next = uniforms(11);
         let mut normal = move || {
-            let (u, v) = (next(), next());
+            // 1 - u: in (0, 1], so that its logarithm is finite.
+            let (u, v) = (1.0 - next(), next());
             (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
         };
         let l = 3.0f64;

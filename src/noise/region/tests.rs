@@ -1,14 +1,5 @@
 use super::*;
-
-/// Uniform draws in [0, 1) from a 64-bit LCG started at `seed` (fixed synthetic data).
-fn uniforms(mut seed: u64) -> impl FnMut() -> f64 {
-    move || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (seed >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+use crate::noise::tests::uniforms;
 
 #[test]
 fn shared_count_path_equals_the_general_one() {
